@@ -1,0 +1,3 @@
+"""antfleet: the command line and the process launcher."""
+
+__version__ = "0.1.0"

@@ -1,0 +1,5 @@
+import sys
+
+from antfleet.cli import main
+
+sys.exit(main())

@@ -1,0 +1,1 @@
+"""The dispatcher service: pure decision core, Zenoh wiring, order journal."""

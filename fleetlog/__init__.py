@@ -1,0 +1,1 @@
+"""MCAP recording, typed reading and analysis of fleet runs."""

@@ -1,0 +1,1 @@
+"""The simulated robot agent: kinematics, plan following, conflict prediction, Zenoh wiring."""

@@ -1,0 +1,161 @@
+"""The fleet configuration (`deploy/fleet.toml`): map, robots, planner, services."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Annotated, Literal, Self
+
+from pydantic import Field, ValidationError, model_validator
+
+from schemas.common import Id, Positive, StrictModel, format_errors
+from schemas.errors import DecodeError, SchemaError
+from schemas.mapspec import MapSpec, RoadmapSpec, WarehouseMapSpec
+from schemas.robot import Pose2D
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+
+
+class Kinematics(StrictModel):
+    """Differential-drive limits; rotation happens in place (so turns cost time)."""
+
+    max_speed: Annotated[float, Field(gt=0.0, le=10.0, allow_inf_nan=False)] = 1.0
+    max_accel: Annotated[float, Field(gt=0.0, le=50.0, allow_inf_nan=False)] = 1.0
+    max_decel: Annotated[float, Field(gt=0.0, le=50.0, allow_inf_nan=False)] = 1.0
+    rotation_rate: Annotated[float, Field(gt=0.0, le=20.0, allow_inf_nan=False)] = math.pi / 2
+
+
+class Footprint(StrictModel):
+    """Robot outline centred on its pose: a rectangle (length along heading) or a circle."""
+
+    shape: Literal["rectangle", "circle"] = "rectangle"
+    length: Annotated[float, Field(gt=0.0, le=10.0, allow_inf_nan=False)] = 0.6
+    width: Annotated[float, Field(gt=0.0, le=10.0, allow_inf_nan=False)] = 0.4
+    radius: Annotated[float, Field(gt=0.0, le=10.0, allow_inf_nan=False)] = 0.3
+
+    @property
+    def bounding_radius(self) -> float:
+        if self.shape == "circle":
+            return self.radius
+        return math.hypot(self.length / 2, self.width / 2)
+
+
+class RobotConfig(StrictModel):
+    """One robot: id, start (a pose or a station name), kinematics, footprint, yield priority."""
+
+    robot_id: Id
+    start: Pose2D | Id
+    kinematics: Kinematics = Kinematics()
+    footprint: Footprint = Footprint()
+    priority: Annotated[int, Field(ge=0, le=1000)] = 0
+
+
+class ObjectiveWeights(StrictModel):
+    """w1..w4 of eq. (8); they must sum to 1."""
+
+    w1: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)] = 0.4
+    w2: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)] = 0.3
+    w3: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)] = 0.15
+    w4: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)] = 0.15
+
+    @model_validator(mode="after")
+    def _sum_to_one(self) -> Self:
+        total = self.w1 + self.w2 + self.w3 + self.w4
+        if abs(total - 1.0) > 1e-6:
+            raise ValueError(f"w1+w2+w3+w4 must equal 1 (got {total:g})")
+        return self
+
+
+class AcoConfig(StrictModel):
+    """ACO parameters: eq. (5) rho, eq. (6) alpha, eq. (7) beta/gamma."""
+
+    n_ants: Annotated[int, Field(ge=1, le=1000)] = 20
+    rho: Annotated[float, Field(gt=0.0, lt=1.0, allow_inf_nan=False)] = 0.1
+    alpha: Annotated[float, Field(ge=0.0, le=100.0, allow_inf_nan=False)] = 1.0
+    beta: Annotated[float, Field(ge=0.0, le=20.0, allow_inf_nan=False)] = 1.0
+    gamma: Annotated[float, Field(ge=0.0, le=20.0, allow_inf_nan=False)] = 2.0
+    q0: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)] = 0.9
+    candidates: Annotated[int, Field(ge=1, le=500)] = 15
+    max_iterations: Annotated[int, Field(ge=1, le=1_000_000)] = 2000
+    time_limit_s: Annotated[float, Field(gt=0.0, le=3600.0, allow_inf_nan=False)] = 0.5
+    no_improvement: Annotated[int, Field(ge=1, le=1_000_000)] = 200
+
+
+class PlannerConfig(StrictModel):
+    weights: ObjectiveWeights = ObjectiveWeights()
+    turn_threshold_rad: Annotated[float, Field(ge=0.0, le=math.pi, allow_inf_nan=False)] = math.pi / 8
+    aco: AcoConfig = AcoConfig()
+
+
+class DispatcherConfig(StrictModel):
+    planning_tick_s: Annotated[float, Field(gt=0.0, le=60.0, allow_inf_nan=False)] = 0.2
+    behind_threshold_s: Annotated[float, Field(gt=0.0, le=3600.0, allow_inf_nan=False)] = 5.0
+    accept_at_risk: bool = False
+    max_open_orders: Annotated[int, Field(ge=1, le=100_000)] = 2000
+    status_period_s: Annotated[float, Field(gt=0.0, le=60.0, allow_inf_nan=False)] = 1.0
+
+
+class AgentConfig(StrictModel):
+    state_rate_hz: Annotated[float, Field(gt=0.0, le=100.0, allow_inf_nan=False)] = 10.0
+    horizon_s: Annotated[float, Field(gt=0.0, le=30.0, allow_inf_nan=False)] = 2.0
+    blocked_replan_s: Annotated[float, Field(gt=0.0, le=600.0, allow_inf_nan=False)] = 3.0
+    plan_start_tolerance_m: Annotated[float, Field(gt=0.0, le=100.0, allow_inf_nan=False)] = 0.75
+    safety_margin_m: Annotated[float, Field(ge=0.0, le=5.0, allow_inf_nan=False)] = 0.05
+
+
+class FleetConfig(StrictModel):
+    """Everything a fleet's processes share; loaded from TOML."""
+
+    fleet: Id = "default"
+    speed: Annotated[float, Field(gt=0.0, le=1000.0, allow_inf_nan=False)] = 1.0
+    endpoint: Annotated[str, Field(min_length=1, max_length=512)] = DEFAULT_ENDPOINT
+    map: MapSpec = WarehouseMapSpec()
+    roadmap: RoadmapSpec = RoadmapSpec()
+    robots: Annotated[list[RobotConfig], Field(min_length=1, max_length=1000)]
+    planner: PlannerConfig = PlannerConfig()
+    dispatcher: DispatcherConfig = DispatcherConfig()
+    agent: AgentConfig = AgentConfig()
+
+    @model_validator(mode="after")
+    def _unique_robots(self) -> Self:
+        ids = [r.robot_id for r in self.robots]
+        dup = sorted({i for i in ids if ids.count(i) > 1})
+        if dup:
+            raise ValueError(f"robot_id repeated: {dup}")
+        return self
+
+    def robot(self, robot_id: str) -> RobotConfig:
+        for r in self.robots:
+            if r.robot_id == robot_id:
+                return r
+        raise SchemaError(f"robot {robot_id!r} is not in fleet {self.fleet!r}")
+
+
+def default_fleet(n_robots: int = 4, speed: float = 1.0) -> FleetConfig:
+    """The built-in fleet: the paper's map and `n_robots` robots starting at the docks."""
+    robots = [RobotConfig(robot_id=f"r{i + 1}", start=f"dock{i + 1}") for i in range(n_robots)]
+    return FleetConfig(robots=robots, speed=speed,
+                       map=WarehouseMapSpec(docks=max(4, n_robots)))
+
+
+def load_fleet_config(path: str | Path) -> FleetConfig:
+    """Read and validate a fleet TOML file; errors name the file and each field."""
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text())
+    except FileNotFoundError:
+        raise SchemaError(f"{p}: no such file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise DecodeError(str(p), [f"<document>: invalid TOML: {exc}"]) from None
+    try:
+        return FleetConfig.model_validate(data)
+    except ValidationError as exc:
+        raise DecodeError(str(p), format_errors(exc)) from None
+
+
+__all__ = [
+    "AcoConfig", "AgentConfig", "DispatcherConfig", "FleetConfig", "Footprint", "Kinematics",
+    "ObjectiveWeights", "PlannerConfig", "Positive", "RobotConfig", "default_fleet",
+    "load_fleet_config",
+]

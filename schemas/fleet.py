@@ -1,0 +1,65 @@
+"""Fleet-wide status and the map as published on the bus."""
+
+from __future__ import annotations
+
+from typing import Annotated, ClassVar
+
+from pydantic import Field
+
+from schemas.common import Finite, Id, Message, Positive, StrictModel
+from schemas.robot import RobotMode
+
+
+class FleetClock(StrictModel):
+    """Fleet time = (unix time - epoch) * speed."""
+
+    epoch: Annotated[float, Field(gt=0, allow_inf_nan=False)]
+    speed: Positive
+
+
+class RobotSummary(StrictModel):
+    robot_id: Id
+    alive: bool
+    mode: RobotMode | None = None
+    task_id: Id | None = None
+    revision: int | None = None
+
+
+class FleetStatus(Message):
+    """Published on `fleet/status` at 1 Hz by the dispatcher."""
+
+    fleet: Id
+    clock: FleetClock
+    robots: Annotated[list[RobotSummary], Field(max_length=1000)] = []
+    orders_by_state: dict[str, int] = {}
+
+
+class Station(StrictModel):
+    name: Id
+    x: Finite
+    y: Finite
+    node: int
+
+
+class MapMessage(Message):
+    """The occupancy grid and roadmap the fleet uses, on the `map` key.
+
+    `occupancy_rle` run-length encodes the row-major grid (row 0 at `origin_y`),
+    starting with a run of free cells; runs alternate free/occupied.
+    """
+
+    max_payload_bytes: ClassVar[int] = 8 * 1024 * 1024
+
+    name: Annotated[str, Field(max_length=256)]
+    resolution: Positive
+    width: Annotated[int, Field(gt=0, le=10000)]
+    height: Annotated[int, Field(gt=0, le=10000)]
+    origin_x: Finite = 0.0
+    origin_y: Finite = 0.0
+    occupancy_rle: Annotated[list[int], Field(max_length=2_000_000)]
+    stations: Annotated[list[Station], Field(max_length=10000)] = []
+    nodes: Annotated[list[tuple[float, float]], Field(max_length=200_000)] = []
+    edges: Annotated[list[tuple[int, int]], Field(max_length=1_000_000)] = []
+
+
+__all__ = ["FleetClock", "FleetStatus", "MapMessage", "RobotSummary", "Station"]

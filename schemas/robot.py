@@ -1,0 +1,128 @@
+"""Messages between the dispatcher and the robot agents: plans, states, events."""
+
+from __future__ import annotations
+
+from enum import StrEnum
+from typing import Annotated, Self
+
+from pydantic import Field, model_validator
+
+from schemas.common import Finite, FleetSeconds, Id, Message, NonNegative, StrictModel, Text
+from schemas.orders import MAX_SERVICE_SECONDS, TimeWindow
+
+MAX_WAYPOINTS = 5000
+MAX_PLAN_TASKS = 200
+
+
+class Pose2D(StrictModel):
+    """A planar pose in map metres and radians."""
+
+    x: Finite
+    y: Finite
+    theta: Finite = 0.0
+
+
+class Waypoint(StrictModel):
+    """A pose the robot must reach no earlier than fleet time `t`."""
+
+    x: Finite
+    y: Finite
+    theta: Finite
+    t: FleetSeconds
+
+
+class PlanTask(StrictModel):
+    """A task served at `waypoint_index` of a plan; window in absolute fleet seconds."""
+
+    task_id: Id
+    order_id: Id
+    waypoint_index: Annotated[int, Field(ge=0)]
+    window: TimeWindow
+    service_time: Annotated[float, Field(ge=0.0, le=MAX_SERVICE_SECONDS, allow_inf_nan=False)] = 0.0
+
+
+class Plan(Message):
+    """A robot's whole plan; a higher `revision` replaces a lower one."""
+
+    robot_id: Id
+    plan_id: Id
+    revision: Annotated[int, Field(ge=0)]
+    waypoints: Annotated[list[Waypoint], Field(max_length=MAX_WAYPOINTS)]
+    tasks: Annotated[list[PlanTask], Field(max_length=MAX_PLAN_TASKS)] = []
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Self:
+        for i in range(1, len(self.waypoints)):
+            if self.waypoints[i].t < self.waypoints[i - 1].t:
+                raise ValueError(
+                    f"waypoints.{i}.t ({self.waypoints[i].t:g}) is earlier than "
+                    f"waypoints.{i - 1}.t ({self.waypoints[i - 1].t:g})"
+                )
+        for k, task in enumerate(self.tasks):
+            if task.waypoint_index >= len(self.waypoints):
+                raise ValueError(
+                    f"tasks.{k}.waypoint_index ({task.waypoint_index}) is past the last "
+                    f"waypoint ({len(self.waypoints) - 1})"
+                )
+        return self
+
+
+class RobotMode(StrEnum):
+    IDLE = "idle"
+    MOVING = "moving"
+    SERVING = "serving"
+    WAITING = "waiting"
+    BLOCKED = "blocked"
+    FAULT = "fault"
+
+
+class RobotState(Message):
+    """Published by each agent at 10 Hz fleet time."""
+
+    robot_id: Id
+    pose: Pose2D
+    speed: NonNegative
+    plan_id: Id | None = None
+    revision: Annotated[int, Field(ge=0)] | None = None
+    waypoint_index: Annotated[int, Field(ge=0)] = 0
+    mode: RobotMode
+    task_id: Id | None = None
+
+
+class EventKind(StrEnum):
+    PLAN_ACCEPTED = "plan_accepted"
+    PLAN_REJECTED = "plan_rejected"
+    TASK_ARRIVED = "task_arrived"
+    TASK_STARTED = "task_started"
+    TASK_DONE = "task_done"
+    CONFLICT_DETECTED = "conflict_detected"
+    REPLAN_REQUESTED = "replan_requested"
+    FAULT = "fault"
+
+
+class Conflict(StrictModel):
+    """A predicted footprint overlap: who, where, when (fleet seconds)."""
+
+    robots: Annotated[list[Id], Field(min_length=2, max_length=16)]
+    x: Finite
+    y: Finite
+    t: FleetSeconds
+
+
+class RobotEvent(Message):
+    """Progress and trouble reported by an agent on `robots/<id>/events`."""
+
+    robot_id: Id
+    kind: EventKind
+    task_id: Id | None = None
+    order_id: Id | None = None
+    plan_id: Id | None = None
+    revision: Annotated[int, Field(ge=0)] | None = None
+    conflict: Conflict | None = None
+    reason: Text | None = None
+
+
+__all__ = [
+    "Conflict", "EventKind", "FleetSeconds", "Plan", "PlanTask", "Pose2D", "RobotEvent",
+    "RobotMode", "RobotState", "Waypoint",
+]

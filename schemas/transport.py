@@ -1,0 +1,68 @@
+"""Zenoh session settings every antfleet process shares (pure: no zenoh import).
+
+Multicast scouting is off and endpoints are explicit (as rmw_zenoh does);
+robots and clients run in `client` mode so the router sees all traffic.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from typing import Literal
+
+Mode = Literal["router", "peer", "client"]
+LEASE_MS = 2000  # a frozen process's liveliness token drops after about this long
+
+
+@dataclass(frozen=True)
+class SessionSettings:
+    mode: Mode = "client"
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+    config_file: str | None = None
+    extra: dict[str, object] = field(default_factory=dict)
+
+    def entries(self) -> list[tuple[str, str]]:
+        """(path, json5 value) pairs to insert into a zenoh.Config."""
+        out: list[tuple[str, str]] = [
+            ("mode", json.dumps(self.mode)),
+            ("scouting/multicast/enabled", "false"),
+            ("timestamping/enabled", "true"),
+            ("transport/link/tx/lease", str(LEASE_MS)),
+            ("transport/link/tx/keep_alive", "4"),
+        ]
+        if self.connect:
+            out.append(("connect/endpoints", json.dumps(list(self.connect))))
+            # Keep retrying so a restarted router is found again.
+            out.append(("connect/timeout_ms", "-1" if self.mode == "client" else "0"))
+        if self.listen:
+            out.append(("listen/endpoints", json.dumps(list(self.listen))))
+        for path, value in self.extra.items():
+            out.append((path, json.dumps(value)))
+        return out
+
+
+__all__ = ["LEASE_MS", "Mode", "SessionSettings"]
+
+
+def open_session(settings: SessionSettings):  # type: ignore[no-untyped-def]
+    """Open a zenoh session with `settings` (the one place a zenoh.Config is built).
+
+    zenoh is imported here, not at module level, so `schemas` stays importable
+    (and its models testable) without the transport.
+    """
+    import zenoh
+
+    conf = zenoh.Config.from_file(settings.config_file) if settings.config_file else zenoh.Config()
+    for path, value in settings.entries():
+        if settings.config_file and path in ("mode",) and _has(conf, path):
+            continue
+        conf.insert_json5(path, value)
+    return zenoh.open(conf)
+
+
+def _has(conf: object, path: str) -> bool:
+    try:
+        return conf.get_json(path) not in ("null", "")  # type: ignore[attr-defined]
+    except Exception:  # zenoh raises its own error type for unknown paths
+        return False

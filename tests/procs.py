@@ -1,0 +1,62 @@
+"""Real processes and free loopback ports for end-to-end tests."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def endpoint(port: int) -> str:
+    return f"tcp/127.0.0.1:{port}"
+
+
+def spawn(args: Sequence[str], log: Path, env: dict[str, str] | None = None) -> subprocess.Popen[bytes]:
+    """Start `python -m antfleet ARGS` with output to `log`."""
+    full_env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
+    fh = open(log, "wb")  # noqa: SIM115 - closed when the process is stopped
+    return subprocess.Popen([sys.executable, "-m", "antfleet", *args], stdout=fh,
+                            stderr=subprocess.STDOUT, cwd=REPO, env=full_env)
+
+
+def stop(proc: subprocess.Popen[bytes], sig: int = signal.SIGINT, timeout: float = 10.0) -> int:
+    """Signal a process and wait; kill it if it does not exit in time. Returns its exit code."""
+    if proc.poll() is None:
+        proc.send_signal(sig)
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+    return int(proc.returncode)
+
+
+def wait_for(pred: Callable[[], bool], timeout: float, what: str, period: float = 0.05) -> None:
+    """Poll `pred` until true or fail the test naming `what`."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pred():
+            return
+        time.sleep(period)
+    raise AssertionError(f"timed out after {timeout:g}s waiting for {what}")
+
+
+def wait_port(port: int, timeout: float = 10.0) -> None:
+    def listening() -> bool:
+        with socket.socket() as s:
+            return s.connect_ex(("127.0.0.1", port)) == 0
+
+    wait_for(listening, timeout, f"port {port} to listen")
