@@ -1,0 +1,170 @@
+"""The paper's metrics, one implementation for planner, benchmarks and log analysis.
+
+- f1 path length, eq. (1): sum of Euclidean segment lengths.
+- f2 makespan, eq. (2): latest task completion time.
+- f3 turning count, eq. (3): vertices whose turning angle exceeds the threshold.
+- f4 smoothness, eq. (4): sum |theta_i - theta_{i-1}| over consecutive turning angles.
+- Table I "Turning (rad)": mean absolute turning angle per vertex where the path turns;
+  we also keep the total turned angle.
+- Table I "Smoothness (rad)": standard deviation of the discrete path curvature.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+MIN_STEP = 1e-6  # m; consecutive points closer than this are one point (waits, repeats)
+
+
+@dataclass(frozen=True)
+class PathMetrics:
+    """Geometric metrics of one path."""
+
+    length: float  # f1, m
+    turns: int  # f3, count over threshold
+    turning_rad: float  # total |turn angle|, rad
+    mean_turn_rad: float  # mean |turn angle| over turning vertices, rad
+    f4: float  # eq. (4), rad
+    curvature_std: float  # std of curvature, rad/m
+    n_points: int
+
+
+def dedupe(xy: ArrayLike) -> np.ndarray:
+    """Drop consecutive repeated points (a wait is not a segment)."""
+    pts = np.asarray(xy, dtype=float).reshape(-1, 2)
+    if len(pts) < 2:
+        return pts
+    keep = np.ones(len(pts), dtype=bool)
+    keep[1:] = np.linalg.norm(np.diff(pts, axis=0), axis=1) > MIN_STEP
+    return pts[keep]
+
+
+def turning_angles(xy: ArrayLike) -> np.ndarray:
+    """Signed turning angle at each interior vertex of a polyline (rad, in (-pi, pi])."""
+    pts = dedupe(xy)
+    if len(pts) < 3:
+        return np.zeros(0)
+    d = np.diff(pts, axis=0)
+    h = np.arctan2(d[:, 1], d[:, 0])
+    dh = np.diff(h)
+    return (dh + np.pi) % (2 * np.pi) - np.pi
+
+
+def path_metrics(xy: ArrayLike, turn_threshold: float) -> PathMetrics:
+    """Metrics of the polyline `xy` (N, 2); `turn_threshold` in rad for f3."""
+    pts = dedupe(xy)
+    if len(pts) < 2:
+        return PathMetrics(0.0, 0, 0.0, 0.0, 0.0, 0.0, len(pts))
+    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    ang = turning_angles(pts)
+    absang = np.abs(ang)
+    turning = absang[absang > 1e-9]
+    # Curvature at vertex i: turning angle over the mean of its two segment lengths.
+    if len(ang):
+        ds = 0.5 * (seg[:-1] + seg[1:])
+        kappa = ang / np.maximum(ds, MIN_STEP)
+        curv_std = float(np.std(kappa))
+    else:
+        curv_std = 0.0
+    return PathMetrics(
+        length=float(seg.sum()),
+        turns=int(np.count_nonzero(absang > turn_threshold)),
+        turning_rad=float(absang.sum()),
+        mean_turn_rad=float(turning.mean()) if len(turning) else 0.0,
+        f4=float(np.abs(np.diff(ang)).sum()) if len(ang) > 1 else 0.0,
+        curvature_std=curv_std,
+        n_points=len(pts),
+    )
+
+
+@dataclass(frozen=True)
+class TaskOutcome:
+    """When a task was reached and finished against its window (fleet seconds)."""
+
+    task_id: str
+    earliest: float
+    latest: float
+    arrival: float | None  # None: never reached (unserved)
+    done: float | None
+
+    @property
+    def served(self) -> bool:
+        return self.arrival is not None
+
+    @property
+    def on_time(self) -> bool:
+        # Hard windows (sec. II.A): the robot must arrive no later than `latest`;
+        # arriving early means waiting until `earliest`, which is on time.
+        return self.arrival is not None and self.arrival <= self.latest + 1e-6
+
+
+@dataclass(frozen=True)
+class FleetMetrics:
+    """Fleet totals in the paper's reporting units."""
+
+    length: float  # f1 summed over robots, m
+    makespan: float  # f2, s from `start`
+    turns: int  # f3 summed
+    turning_rad: float
+    mean_turn_rad: float
+    f4: float
+    curvature_std: float  # pooled over every robot's vertices
+    tasks: int
+    served: int
+    on_time: int
+    completion_pct: float  # % of tasks served inside their windows
+
+
+def fleet_metrics(
+    paths: Iterable[ArrayLike],
+    outcomes: Iterable[TaskOutcome],
+    turn_threshold: float,
+    start: float = 0.0,
+) -> FleetMetrics:
+    """Combine per-robot paths and task outcomes into the paper's fleet metrics."""
+    paths = [np.asarray(p, dtype=float).reshape(-1, 2) for p in paths]
+    per = [path_metrics(p, turn_threshold) for p in paths]
+    kappas: list[np.ndarray] = []
+    turning: list[np.ndarray] = []
+    for p in paths:
+        pts = dedupe(p)
+        ang = turning_angles(pts)
+        if len(ang):
+            seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+            kappas.append(ang / np.maximum(0.5 * (seg[:-1] + seg[1:]), MIN_STEP))
+            a = np.abs(ang)
+            turning.append(a[a > 1e-9])
+    outs = list(outcomes)
+    done = [o.done for o in outs if o.done is not None]
+    on_time = sum(o.on_time for o in outs)
+    allk = np.concatenate(kappas) if kappas else np.zeros(0)
+    allt = np.concatenate(turning) if turning else np.zeros(0)
+    return FleetMetrics(
+        length=sum(m.length for m in per),
+        makespan=(max(done) - start) if done else 0.0,
+        turns=sum(m.turns for m in per),
+        turning_rad=sum(m.turning_rad for m in per),
+        mean_turn_rad=float(allt.mean()) if len(allt) else 0.0,
+        f4=sum(m.f4 for m in per),
+        curvature_std=float(np.std(allk)) if len(allk) else 0.0,
+        tasks=len(outs),
+        served=sum(o.served for o in outs),
+        on_time=on_time,
+        completion_pct=100.0 * on_time / len(outs) if outs else 100.0,
+    )
+
+
+def angle_between(a: float, b: float) -> float:
+    """Absolute smallest difference between two headings."""
+    return abs((b - a + math.pi) % (2 * math.pi) - math.pi)
+
+
+__all__ = [
+    "FleetMetrics", "PathMetrics", "TaskOutcome", "angle_between", "dedupe", "fleet_metrics",
+    "path_metrics", "turning_angles",
+]
