@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from typing import Annotated, ClassVar
 
 from pydantic import Field
@@ -15,6 +16,17 @@ class FleetClock(StrictModel):
 
     epoch: Annotated[float, Field(gt=0, allow_inf_nan=False)]
     speed: Positive
+
+    def now(self) -> float:
+        """Current fleet time in fleet seconds."""
+        return (time.time() - self.epoch) * self.speed
+
+    def wall_delay(self, fleet_seconds: float) -> float:
+        """Wall-clock seconds that `fleet_seconds` of fleet time take."""
+        return fleet_seconds / self.speed
+
+    def to_unix(self, fleet_t: float) -> float:
+        return self.epoch + fleet_t / self.speed
 
 
 class RobotSummary(StrictModel):
