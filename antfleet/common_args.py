@@ -13,7 +13,8 @@ def add_bus_args(parser: argparse.ArgumentParser) -> None:
                         help=f"Zenoh router endpoint (default {DEFAULT_ENDPOINT})")
     parser.add_argument("--zenoh-config", metavar="FILE", default=None,
                         help="Zenoh JSON5 config file (TLS, access control, ...)")
-    parser.add_argument("--fleet", default=None, help="fleet name (default: from config, else 'default')")
+    parser.add_argument("--fleet", default=None,
+                        help="fleet name (default: from config, else 'default')")
 
 
 def session_settings(args: argparse.Namespace, default_endpoint: str = DEFAULT_ENDPOINT,

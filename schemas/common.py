@@ -9,7 +9,7 @@ from pydantic import BaseModel, ConfigDict, Field, StringConstraints, Validation
 
 from schemas.errors import DecodeError, PayloadTooLarge
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION: Literal[1] = 1
 ID_PATTERN = r"^[A-Za-z0-9_.-]+$"
 ID_MAX_LENGTH = 64
 # Largest payload accepted for an ordinary message; the map message raises its own limit.

@@ -84,7 +84,9 @@ class AcoConfig(StrictModel):
 
 class PlannerConfig(StrictModel):
     weights: ObjectiveWeights = ObjectiveWeights()
-    turn_threshold_rad: Annotated[float, Field(ge=0.0, le=math.pi, allow_inf_nan=False)] = math.pi / 8
+    turn_threshold_rad: Annotated[
+        float, Field(ge=0.0, le=math.pi, allow_inf_nan=False)
+    ] = math.pi / 8
     aco: AcoConfig = AcoConfig()
 
 

@@ -14,7 +14,7 @@ MAX_SERVICE_SECONDS = 3600.0
 
 
 class TimeWindow(StrictModel):
-    """`[earliest, latest]` in fleet seconds; relative to acceptance unless the order is absolute."""
+    """`[earliest, latest]` in fleet s; relative to acceptance unless the order is absolute."""
 
     earliest: FleetSeconds
     latest: FleetSeconds

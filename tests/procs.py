@@ -24,7 +24,9 @@ def endpoint(port: int) -> str:
     return f"tcp/127.0.0.1:{port}"
 
 
-def spawn(args: Sequence[str], log: Path, env: dict[str, str] | None = None) -> subprocess.Popen[bytes]:
+def spawn(
+    args: Sequence[str], log: Path, env: dict[str, str] | None = None
+) -> subprocess.Popen[bytes]:
     """Start `python -m antfleet ARGS` with output to `log`."""
     full_env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
     fh = open(log, "wb")  # noqa: SIM115 - closed when the process is stopped

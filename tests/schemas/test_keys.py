@@ -1,0 +1,36 @@
+"""Key expressions are built in one place and parse back."""
+
+from __future__ import annotations
+
+import pytest
+
+from schemas import FleetKeys, model_for_key, parse_key
+from schemas.errors import SchemaError
+from schemas.robot import RobotState
+
+
+def test_keys_follow_the_contract() -> None:
+    """Every key sits under antfleet/<fleet>/ with entity ids at a fixed chunk."""
+    k = FleetKeys("f1")
+    assert k.orders_submit() == "antfleet/f1/orders/submit"
+    assert k.order_status("o1") == "antfleet/f1/orders/o1/status"
+    assert k.robot_state() == "antfleet/f1/robots/*/state"
+    assert k.robot_plan("r2") == "antfleet/f1/robots/r2/plan"
+    assert k.all() == "antfleet/f1/**"
+
+
+def test_parse_and_registry() -> None:
+    """Concrete keys parse to their kind and carry the registered model."""
+    k = FleetKeys()
+    p = parse_key(k.robot_state("r1"))
+    assert p is not None and p.kind == "robot_state" and p.entity == "r1"
+    assert model_for_key(k.robot_state("r1")) is RobotState
+    assert model_for_key(k.robot_alive("r1")) is None
+    assert parse_key("elsewhere/x") is None
+
+
+@pytest.mark.parametrize("bad", ["a/b", "r*", "", "x y", "$r", "#1", "q?"])
+def test_bad_ids_refused(bad: str) -> None:
+    """An id that would break key matching is refused, naming it."""
+    with pytest.raises(SchemaError, match="not a valid id"):
+        FleetKeys().robot_state(bad)
