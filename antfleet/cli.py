@@ -17,6 +17,7 @@ from antfleet import __version__
 COMMAND_MODULES = [
     "antfleet.cmd_schemas",
     "antfleet.cmd_router",
+    "antfleet.cmd_client",
 ]
 
 
@@ -42,12 +43,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    from dispatcher.client import ClientError
     from planner.errors import PlannerError
     from schemas.errors import SchemaError
 
     try:
         return int(args.func(args))
-    except (CliError, SchemaError, PlannerError, OSError) as exc:
+    except (CliError, SchemaError, PlannerError, ClientError, OSError) as exc:
         print(f"antfleet {args.command}: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

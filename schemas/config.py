@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import tomllib
 from pathlib import Path
@@ -142,14 +143,20 @@ def default_fleet(n_robots: int = 4, speed: float = 1.0) -> FleetConfig:
 
 
 def load_fleet_config(path: str | Path) -> FleetConfig:
-    """Read and validate a fleet TOML file; errors name the file and each field."""
+    """Read and validate a fleet file (TOML, or JSON as the launcher writes it).
+
+    Errors name the file and each field.
+    """
     p = Path(path)
     try:
-        data = tomllib.loads(p.read_text())
+        text = p.read_text()
     except FileNotFoundError:
         raise SchemaError(f"{p}: no such file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise DecodeError(str(p), [f"<document>: invalid TOML: {exc}"]) from None
+    try:
+        data = json.loads(text) if p.suffix == ".json" else tomllib.loads(text)
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
+        kind = "JSON" if p.suffix == ".json" else "TOML"
+        raise DecodeError(str(p), [f"<document>: invalid {kind}: {exc}"]) from None
     try:
         return FleetConfig.model_validate(data)
     except ValidationError as exc:
