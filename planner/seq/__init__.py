@@ -1,0 +1,23 @@
+"""Sequencing core: multi-vehicle task sequencing under hard time windows (ACO + local search)."""
+
+from planner.seq.aco import IterationInfo, SeqResult, solve
+from planner.seq.evaluate import Evaluation, check_solution, evaluate, to_solution
+from planner.seq.instance import SeqInstance, SeqSolution
+from planner.seq.stop import FirstOf, MaxIterations, MaxRuntime, NoImprovement, StoppingRule
+
+__all__ = [
+    "SeqInstance",
+    "SeqSolution",
+    "SeqResult",
+    "IterationInfo",
+    "solve",
+    "Evaluation",
+    "evaluate",
+    "check_solution",
+    "to_solution",
+    "MaxRuntime",
+    "MaxIterations",
+    "NoImprovement",
+    "FirstOf",
+    "StoppingRule",
+]
