@@ -14,7 +14,7 @@ from types import TracebackType
 from typing import Any
 
 from schemas.errors import SchemaError
-from schemas.fleet import FleetStatus
+from schemas.fleet import FleetStatus, MapMessage
 from schemas.keys import FleetKeys
 from schemas.orders import (
     CancelAccepted,
@@ -92,6 +92,13 @@ class FleetClient:
         if ok:
             return CancelAccepted.from_bytes(data)
         raise Refused(_rejection(data))
+
+    def fleet_map(self) -> MapMessage:
+        """The map and roadmap the fleet uses, from the dispatcher's `map` queryable."""
+        ok, data = self._query(self.keys.map(), b"")
+        if not ok:
+            raise ClientError(f"map query failed: {data[:200]!r}")
+        return MapMessage.from_bytes(data)
 
     def fleet_status(self, timeout: float | None = None) -> FleetStatus:
         """The next `fleet/status` the dispatcher publishes (it does so every second)."""

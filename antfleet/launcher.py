@@ -1,0 +1,165 @@
+"""Run a whole fleet on one machine: router, dispatcher, recorder and agents as child processes.
+
+Children are started in dependency order and stopped in reverse with SIGINT
+(agents first, the recorder after the dispatcher so it logs the shutdown, the
+router last), so the MCAP is finalised and the journal flushed.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO
+
+from schemas.config import FleetConfig
+
+
+class LaunchError(Exception):
+    """A child could not be started or the router did not come up."""
+
+
+@dataclass
+class Child:
+    name: str
+    args: list[str]
+    log_path: Path
+    proc: subprocess.Popen[bytes] | None = None
+    log: IO[bytes] | None = None
+    expected_exit: bool = False
+
+    @property
+    def running(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+
+@dataclass
+class LaunchPlan:
+    """What `antfleet up` starts."""
+
+    config: FleetConfig
+    config_path: Path
+    run_dir: Path
+    endpoint: str
+    embedded_router: bool
+    record: Path | None = None
+    epoch: float = field(default_factory=time.time)
+    zenoh_config: str | None = None
+    agent_faults: dict[str, str] = field(default_factory=dict)
+
+
+def free_tcp_endpoint() -> str:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+def _port_of(endpoint: str) -> tuple[str, int] | None:
+    if not endpoint.startswith("tcp/"):
+        return None
+    host, _, port = endpoint[4:].rpartition(":")
+    return host.strip("[]"), int(port)
+
+
+def wait_listening(endpoint: str, timeout: float) -> None:
+    hp = _port_of(endpoint)
+    if hp is None:
+        time.sleep(1.0)
+        return
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        with socket.socket() as s:
+            if s.connect_ex(hp) == 0:
+                return
+        time.sleep(0.05)
+    raise LaunchError(f"router did not listen on {endpoint} within {timeout:g} s")
+
+
+class FleetProcesses:
+    """The running children of one fleet."""
+
+    def __init__(self, plan: LaunchPlan) -> None:
+        self.plan = plan
+        self.children: list[Child] = []
+
+    def _bus(self) -> list[str]:
+        out = ["--connect", self.plan.endpoint]
+        if self.plan.zenoh_config:
+            out += ["--zenoh-config", self.plan.zenoh_config]
+        return out
+
+    def _clock(self) -> list[str]:
+        return ["--epoch", repr(self.plan.epoch), "--speed", repr(self.plan.config.speed)]
+
+    def specs(self) -> list[Child]:
+        p, cfg, logs = self.plan, str(self.plan.config_path), self.plan.run_dir
+        out: list[Child] = []
+        if p.embedded_router:
+            out.append(Child("router", ["router", "--listen", p.endpoint], logs / "router.log"))
+        if p.record is not None:
+            out.append(Child("recorder", ["record", "--out", str(p.record), "--config", cfg,
+                                          *self._bus()], logs / "recorder.log"))
+        out.append(Child("dispatcher", ["dispatcher", "--config", cfg, "--journal",
+                                        str(logs / "journal.db"), *self._bus(), *self._clock()],
+                         logs / "dispatcher.log"))
+        for r in p.config.robots:
+            args = ["agent", "--id", r.robot_id, "--config", cfg, *self._bus(), *self._clock()]
+            if r.robot_id in p.agent_faults:
+                args += ["--faults", p.agent_faults[r.robot_id]]
+            out.append(Child(r.robot_id, args, logs / f"agent-{r.robot_id}.log"))
+        return out
+
+    def start(self) -> None:
+        self.plan.run_dir.mkdir(parents=True, exist_ok=True)
+        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        for child in self.specs():
+            child.log = open(child.log_path, "wb")  # noqa: SIM115 - closed in stop()
+            child.proc = subprocess.Popen([sys.executable, "-m", "antfleet", *child.args],
+                                          stdout=child.log, stderr=subprocess.STDOUT, env=env,
+                                          start_new_session=True)
+            self.children.append(child)
+            if child.name == "router":
+                wait_listening(self.plan.endpoint, 15.0)
+
+    def child(self, name: str) -> Child:
+        for c in self.children:
+            if c.name == name:
+                return c
+        raise KeyError(name)
+
+    def died(self) -> list[Child]:
+        """Children that exited without being asked to."""
+        return [c for c in self.children
+                if c.proc is not None and c.proc.poll() is not None and not c.expected_exit]
+
+    def stop(self, timeout: float = 15.0) -> dict[str, int]:
+        """SIGINT in reverse dependency order; returns each child's exit code."""
+        services = ("dispatcher", "recorder", "router")
+        groups = [[c for c in self.children if c.name not in services]] + [
+            [c for c in self.children if c.name == name] for name in services]
+        codes: dict[str, int] = {}
+        for group in groups:
+            for c in group:
+                c.expected_exit = True
+                if c.running and c.proc is not None:
+                    c.proc.send_signal(signal.SIGINT)
+            for c in group:
+                if c.proc is None:
+                    continue
+                try:
+                    c.proc.wait(timeout)
+                except subprocess.TimeoutExpired:
+                    c.proc.kill()
+                    c.proc.wait(5)
+                codes[c.name] = int(c.proc.returncode)
+                if c.log is not None:
+                    c.log.close()
+        return codes
+
+
+__all__ = ["Child", "FleetProcesses", "LaunchError", "LaunchPlan", "free_tcp_endpoint"]
