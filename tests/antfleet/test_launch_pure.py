@@ -1,0 +1,51 @@
+"""Pure parts of the launcher and demo: effective config and the demo scenario."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from antfleet.demo import demo_orders
+from antfleet.fleetconf import effective_config, write_config
+from antfleet.launcher import FleetProcesses, LaunchPlan
+from schemas.config import load_fleet_config
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def test_effective_config_overrides() -> None:
+    """--robots and --speed override the file; extra robots get further docks."""
+    cfg = effective_config(str(REPO / "deploy" / "fleet.toml"), 6, 25.0)
+    assert [r.robot_id for r in cfg.robots] == ["r1", "r2", "r3", "r4", "r5", "r6"]
+    assert cfg.robots[5].start == "dock6" and cfg.speed == 25.0
+    assert cfg.map.kind == "warehouse" and cfg.map.docks >= 6
+    assert [r.robot_id for r in effective_config(None, 2, None).robots] == ["r1", "r2"]
+
+
+def test_written_config_round_trips(tmp_path: Path) -> None:
+    """Children read back exactly the config the launcher wrote."""
+    cfg = effective_config(None, 3, 10.0)
+    assert load_fleet_config(write_config(cfg, tmp_path)) == cfg
+
+
+def test_children_and_stop_order(tmp_path: Path) -> None:
+    """Router first, recorder before the dispatcher, one agent per robot with the shared clock."""
+    cfg = effective_config(None, 2, 10.0)
+    plan = LaunchPlan(config=cfg, config_path=tmp_path / "f.json", run_dir=tmp_path,
+                      endpoint="tcp/127.0.0.1:1", embedded_router=True,
+                      record=tmp_path / "r.mcap", epoch=1000.0)
+    names = [c.name for c in FleetProcesses(plan).specs()]
+    assert names == ["router", "recorder", "dispatcher", "r1", "r2"]
+    agent = FleetProcesses(plan).specs()[-1].args
+    assert agent[agent.index("--epoch") + 1] == "1000.0"
+    assert agent[agent.index("--speed") + 1] == "10.0"
+
+
+def test_demo_orders_are_seeded_and_valid() -> None:
+    """Same seed, same scenario; windows open 5-30 s after acceptance like the paper's."""
+    a = demo_orders(["s01", "s02", "s03"], 30, seed=3)
+    b = demo_orders(["s01", "s02", "s03"], 30, seed=3)
+    assert a == b and len(a) == 30
+    assert [x.submit_at for x in a] == sorted(x.submit_at for x in a)
+    for item in a:
+        for t in item.order.tasks:
+            assert 5.0 <= t.window.earliest <= 30.0 < t.window.latest
