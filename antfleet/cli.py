@@ -17,6 +17,8 @@ from antfleet import __version__
 COMMAND_MODULES = [
     "antfleet.cmd_schemas",
     "antfleet.cmd_router",
+    "antfleet.cmd_record",
+    "antfleet.cmd_log",
     "antfleet.cmd_demo",
     "antfleet.cmd_up",
     "antfleet.cmd_client",
