@@ -1,7 +1,17 @@
 """Ant colony optimisation for SeqInstance (paper sec. II.B, eqs. 5-7).
 
-Placeholder implementation while the full solver lands: a greedy earliest-start
-construction. The signature and result types are the stable API.
+Ants build one route per vehicle with the ACS pseudo-random-proportional rule
+over the allowed set (tasks still reachable inside their window, within
+capacity, with the vehicle still able to reach its end in time), selection
+eq. (7) p ~ tau^beta * eta^gamma (beta weights pheromone, gamma the heuristic,
+as in the paper), heuristic eq. (6) eta = 1/d * 1/(1 + alpha * penalty).
+The best ant of each iteration is improved by the time-window-aware local
+search (``_kernels.local_search``), and the pheromone follows eq. (5):
+evaporation by rho and a deposit 1/F from the best-so-far solution, kept inside
+MAX-MIN bounds; on stagnation the pheromone is reset (restart) while the
+incumbent is kept.  Routes are built vehicle by vehicle when the objective has
+no makespan term (fewest vehicles, as ACS-VRPTW), otherwise the vehicle that is
+free earliest extends its route (spreads work, which a makespan rewards).
 """
 
 from __future__ import annotations
@@ -12,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner.seq import _kernels as K
+from planner.seq._data import Packed, empty_routes, from_arrays, pack, to_arrays
 from planner.seq.evaluate import to_solution
 from planner.seq.instance import SeqInstance, SeqSolution
 from planner.seq.stop import StoppingRule
@@ -25,16 +37,67 @@ class IterationInfo:
     iteration: int
     seconds: float
     best: SeqSolution
+    improved: bool
 
 
 @dataclass(frozen=True)
 class SeqResult:
     best: SeqSolution
-    history: tuple[
-        tuple[int, float, int, float], ...
-    ]  # (iteration, seconds, served, cost) on improvement
+    # (iteration, seconds, served, cost) each time the incumbent improved
+    history: tuple[tuple[int, float, int, float], ...]
     iterations: int
     seconds: float
+
+
+def _candidates(p: Packed, k: int) -> np.ndarray:
+    """Each node's k nearest tasks by arc cost (ties by travel), -1 padded."""
+    n1 = p.T.shape[0]
+    tasks = p.tasks
+    k = max(1, min(k, tasks.shape[0]))
+    cand = np.full((n1, k), -1, dtype=np.int64)
+    if tasks.shape[0] == 0:
+        return cand
+    sub_c = p.C[:, tasks]
+    sub_t = p.T[:, tasks]
+    for i in range(n1):
+        idx = np.lexsort((sub_t[i], sub_c[i]))
+        idx = idx[tasks[idx] != i][:k]
+        cand[i, : idx.shape[0]] = tasks[idx]
+    return cand
+
+
+class _Colony:
+    """The pheromone matrix and its update rules (eq. 5 with MAX-MIN bounds)."""
+
+    def __init__(self, n1: int, tau0: float, rho: float) -> None:
+        self.tau0 = tau0
+        self.rho = rho
+        self.tau = np.full((n1, n1), tau0)
+        self.tmin = tau0 * 1e-3
+        self.tmax = tau0 * 1e3
+
+    def reset(self) -> None:
+        self.tau.fill(self.tau0)
+
+    def deposit(self, R: np.ndarray, lens: np.ndarray, quality: float) -> None:
+        """Eq. (5): tau <- (1 - rho) tau + rho * quality on the best solution's arcs."""
+        self.tau *= 1.0 - self.rho
+        for v in range(R.shape[0]):
+            row = R[v, : lens[v] + 2]
+            self.tau[row[:-1], row[1:]] += self.rho * quality
+        self.tmax = quality
+        self.tmin = quality / (5.0 * max(2, self.tau.shape[0]))
+        np.clip(self.tau, self.tmin, self.tmax, out=self.tau)
+
+    def seed(self, R: np.ndarray, lens: np.ndarray, quality: float) -> None:
+        """Warm start: bias the trail towards a previous solution's arcs."""
+        for v in range(R.shape[0]):
+            row = R[v, : lens[v] + 2]
+            self.tau[row[:-1], row[1:]] = max(self.tau0, quality)
+
+
+def _key(served: int, cost: float) -> tuple[int, float]:
+    return (-served, cost)
 
 
 def solve(
@@ -45,27 +108,185 @@ def solve(
     warm_start: Sequence[Sequence[int]] | None = None,
     on_iteration: Callable[[IterationInfo], None] | None = None,
 ) -> SeqResult:
-    """Best routes found before ``stop`` says so; lexicographic (served, cost)."""
+    """Best routes found before ``stop`` says so; objective lexicographic (served, cost).
+
+    Deterministic for a given seed when ``stop`` does not look at the clock.
+    """
     t0 = time.perf_counter()
-    routes: list[list[int]] = [[] for _ in range(inst.n_vehicles)]
-    left = set(int(t) for t in inst.tasks)
-    for v in range(inst.n_vehicles):
-        cur = int(inst.starts[v])
-        t = max(float(inst.ready[v]), float(inst.earliest[cur])) + float(inst.service[cur])
-        while True:
-            best_j, best_t = -1, np.inf
-            for j in sorted(left):
-                a = t + inst.travel[cur, j]
-                if a <= inst.latest[j] and max(a, inst.earliest[j]) < best_t:
-                    best_j, best_t = j, max(a, inst.earliest[j])
-            if best_j < 0:
-                break
-            routes[v].append(best_j)
-            left.discard(best_j)
-            t = best_t + float(inst.service[best_j])
-            cur = best_j
-    sol = to_solution(inst, routes)
-    secs = time.perf_counter() - t0
-    return SeqResult(
-        best=sol, history=((0, secs, sol.served, sol.cost),), iterations=1, seconds=secs
+    params = params or AcoConfig()
+    gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    p = pack(inst)
+    ca = p.costargs()
+    m = inst.n_vehicles
+    n_tasks = inst.n_tasks
+    cand = _candidates(p, params.candidates)
+    pen = (
+        np.ascontiguousarray(np.pad(inst.turn_penalty, ((0, 1), (0, 1))))
+        if inst.turn_penalty is not None
+        else np.full((1, 1), -1.0)
     )
+    parallel = p.mw > 0.0
+    cscale = (
+        float(np.mean(p.C[: inst.n_nodes, : inst.n_nodes]))
+        / max(float(np.mean(p.T[: inst.n_nodes, : inst.n_nodes][np.isfinite(inst.travel)])), 1e-12)
+        if inst.n_nodes > 1
+        else 1.0
+    )
+    n_rand = 2 * n_tasks + 4
+
+    def ls(R: np.ndarray, lens: np.ndarray) -> tuple[int, float]:
+        """Local search in place, returns (served, objective)."""
+        present = np.zeros(p.T.shape[0], dtype=bool)
+        for v in range(m):
+            present[R[v, 1 : lens[v] + 1]] = True
+        uns = np.array([t for t in p.tasks if not present[t]], dtype=np.int64)
+        left = K.local_search(
+            p.T,
+            p.C,
+            p.E,
+            p.L,
+            p.S,
+            p.Q,
+            p.cap,
+            p.x0,
+            p.ready,
+            p.ends2,
+            p.trivial,
+            p.mw,
+            R,
+            lens,
+            uns,
+            uns.shape[0],
+            10_000,
+        )
+        obj, _ = K.solution_cost(*ca, R, lens)
+        return n_tasks - int(left), float(obj)
+
+    def build(
+        tau: np.ndarray, q0: float, tau0: float, rand: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, int, float]:
+        R, lens = empty_routes(p, inst.starts)
+        served = K.construct(
+            p.T,
+            p.C,
+            p.E,
+            p.L,
+            p.S,
+            p.Q,
+            p.cap,
+            p.x0,
+            p.ends2,
+            p.tasks,
+            tau,
+            pen,
+            params.alpha,
+            cand,
+            params.beta,
+            params.gamma,
+            q0,
+            params.rho,
+            tau0,
+            cscale,
+            parallel,
+            rand,
+            R,
+            lens,
+        )
+        obj, _ = K.solution_cost(*ca, R, lens)
+        return R, lens, int(served), float(obj)
+
+    # greedy ant (q0 = 1, flat trail) gives the scale for tau0 = 1 / (n * F_greedy) as in ACS
+    flat = np.ones((p.T.shape[0], p.T.shape[0]))
+    gR, glens, gserved, gobj = build(flat, 1.0, 1.0, np.zeros(n_rand))
+    gserved, gobj = ls(gR, glens)
+    best_R, best_lens, best_served, best_obj = gR, glens, gserved, gobj
+    if warm_start is not None:
+        wR, wlens = _warm_arrays(inst, p, warm_start)
+        ws, wo = ls(wR, wlens)
+        if _key(ws, wo) < _key(best_served, best_obj):
+            best_R, best_lens, best_served, best_obj = wR, wlens, ws, wo
+    scale = max(abs(best_obj), 1e-9)
+    colony = _Colony(p.T.shape[0], 1.0 / (max(n_tasks, 1) * scale), params.rho)
+    if warm_start is not None:
+        colony.seed(best_R, best_lens, 1.0 / scale)
+    history: list[tuple[int, float, int, float]] = [
+        (0, time.perf_counter() - t0, best_served, best_obj)
+    ]
+    stall_restart = max(25, params.no_improvement // 4)
+    since = 0
+    it = 0
+    while n_tasks > 0 and not stop(it, time.perf_counter() - t0, _key(best_served, best_obj)):
+        it += 1
+        iter_best: tuple[np.ndarray, np.ndarray, int, float] | None = None
+        for _ in range(params.n_ants):
+            ant = build(colony.tau, params.q0, colony.tau0, gen.random(n_rand))
+            if iter_best is None or _key(ant[2], ant[3]) < _key(iter_best[2], iter_best[3]):
+                iter_best = ant
+        assert iter_best is not None
+        R, lens, _, _ = iter_best
+        served, obj = ls(R, lens)
+        improved = _key(served, obj) < _key(best_served, best_obj)
+        if improved:
+            best_R, best_lens, best_served, best_obj = R, lens, served, obj
+            history.append((it, time.perf_counter() - t0, served, obj))
+            since = 0
+        else:
+            since += 1
+        colony.deposit(best_R, best_lens, 1.0 / max(abs(best_obj), 1e-9 * scale))
+        if since >= stall_restart:
+            colony.reset()
+            since = 0
+        if on_iteration is not None:
+            on_iteration(
+                IterationInfo(
+                    it,
+                    time.perf_counter() - t0,
+                    to_solution(inst, from_arrays(best_R, best_lens)),
+                    improved,
+                )
+            )
+    sol = to_solution(inst, from_arrays(best_R, best_lens))
+    return SeqResult(
+        best=sol, history=tuple(history), iterations=it, seconds=time.perf_counter() - t0
+    )
+
+
+def _warm_arrays(
+    inst: SeqInstance, p: Packed, warm: Sequence[Sequence[int]]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Previous routes cut to what is still feasible (unknown/duplicate tasks dropped)."""
+    if len(warm) != inst.n_vehicles:
+        raise ValueError(f"warm_start: expected {inst.n_vehicles} routes, got {len(warm)}")
+    task_set = set(int(t) for t in inst.tasks)
+    seen: set[int] = set()
+    routes: list[list[int]] = []
+    for r in warm:
+        keep = []
+        for j in r:
+            j = int(j)
+            if j in task_set and j not in seen:
+                keep.append(j)
+                seen.add(j)
+        routes.append(keep)
+    # drop visits from the point a route stops being feasible; local search reinserts them
+    for v, r in enumerate(routes):
+        while r:
+            R, lens = to_arrays(p, inst.starts[v : v + 1], [r])
+            c, f, q = K.route_stats(
+                R,
+                lens,
+                0,
+                p.T,
+                p.C,
+                p.E,
+                p.L,
+                p.S,
+                p.Q,
+                p.x0[v : v + 1],
+                p.ready[v : v + 1],
+                p.trivial[v : v + 1],
+            )
+            if f >= 0.0 and q <= p.cap + K.EPS:
+                break
+            r.pop()
+    return to_arrays(p, inst.starts, routes)
