@@ -22,6 +22,7 @@ COMMAND_MODULES = [
     "antfleet.cmd_demo",
     "antfleet.cmd_up",
     "antfleet.cmd_client",
+    "antfleet.cmd_plan",
 ]
 
 

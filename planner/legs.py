@@ -41,7 +41,7 @@ import numpy as np
 
 from planner.errors import RoadmapError
 from planner.metrics import path_metrics
-from planner.motion import HEADING_EPS, rotation_time, time_path
+from planner.motion import HEADING_EPS, rotation_time, run_time
 from planner.problem import RoadmapLike
 from schemas.config import Kinematics
 
@@ -280,6 +280,41 @@ def _search(cache: _RoadmapCache, kin: Kinematics, ep: Endpoint) -> _Search:
     return s
 
 
+def polyline_time(xy: np.ndarray, theta0: float, kin: Kinematics) -> float:
+    """Duration of `planner.motion.time_path(xy, theta0, 0, kin)`, without the points.
+
+    Same rules (zero-length steps skipped, collinear segments merged into one
+    rest-to-rest run, rotation in place between runs) in plain floats: the leg
+    table times hundreds of legs per plan.
+    """
+    t, theta = 0.0, theta0
+    run = 0.0
+    run_h: float | None = None
+    for k in range(len(xy) - 1):
+        dx = float(xy[k + 1, 0] - xy[k, 0])
+        dy = float(xy[k + 1, 1] - xy[k, 1])
+        d = math.hypot(dx, dy)
+        # motion.time_path's np.allclose(p_k, p_k+1) test for a repeated point.
+        if abs(dx) <= 1e-8 + 1e-5 * abs(float(xy[k + 1, 0])) and \
+                abs(dy) <= 1e-8 + 1e-5 * abs(float(xy[k + 1, 1])):
+            if run_h is not None:
+                t += run_time(run, kin)
+                run, run_h = 0.0, None
+            continue
+        h = math.atan2(dy, dx)
+        if run_h is not None and _turn(run_h, h) < HEADING_EPS:
+            run += d
+            continue
+        if run_h is not None:
+            t += run_time(run, kin)
+        t += rotation_time(h - theta, kin)
+        theta = h
+        run, run_h = d, h
+    if run_h is not None:
+        t += run_time(run, kin)
+    return t
+
+
 def _make_leg(lat: _Lattice, src: Endpoint, nodes: list[int], kin: Kinematics,
               threshold: float) -> Leg:
     pts = [lat.pos[n] for n in nodes]
@@ -295,8 +330,7 @@ def _make_leg(lat: _Lattice, src: Endpoint, nodes: list[int], kin: Kinematics,
         theta0 = src.theta
     else:
         theta0 = dep if dep is not None else 0.0
-    tp = time_path(xy, theta0, 0.0, kin)
-    return Leg(tuple(nodes), xy, m.length, tp[-1].t if tp else 0.0, m.turns,
+    return Leg(tuple(nodes), xy, m.length, polyline_time(xy, theta0, kin), m.turns,
                m.turning_rad, m.f4, theta0, dep, arr)
 
 
@@ -407,5 +441,5 @@ def build_leg_table(roadmap: RoadmapLike, endpoints: Sequence[Endpoint], kin: Ki
 
 __all__ = [
     "Endpoint", "Leg", "LegTable", "build_leg_table", "clear_cache", "compute_legs",
-    "endpoint_for_pose", "endpoint_for_station", "stop_penalty",
+    "endpoint_for_pose", "endpoint_for_station", "polyline_time", "stop_penalty",
 ]

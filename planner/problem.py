@@ -27,9 +27,14 @@ class RoadmapLike(Protocol):
     attribute; `positions[i]` is node i's (x, y); `stations` maps a name to a node.
     """
 
-    graph: nx.Graph
-    positions: np.ndarray
-    stations: Mapping[str, int]
+    @property
+    def graph(self) -> nx.Graph: ...
+
+    @property
+    def positions(self) -> np.ndarray: ...
+
+    @property
+    def stations(self) -> Mapping[str, int]: ...
 
     def nearest_node(self, x: float, y: float) -> int: ...
 
