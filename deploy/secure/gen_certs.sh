@@ -1,0 +1,79 @@
+#!/usr/bin/env bash
+# Generate TEST certificates for the antfleet TLS + access-control example.
+#
+#   deploy/secure/gen_certs.sh OUT_DIR [FLEET_CONFIG]
+#
+# Writes into OUT_DIR (PEM, keys are PKCS#8 EC P-256, valid 30 days):
+#   ca.pem / ca.key                 a throw-away test CA (never use it in production)
+#   router.pem / router.key         the router's certificate, SAN = 127.0.0.1, ::1, localhost
+#                                   (plus $ROUTER_SANS, e.g. ROUTER_SANS="DNS:site-a,IP:10.0.0.5")
+#   dispatcher.pem / .key           CN = dispatcher
+#   recorder.pem / .key             CN = recorder
+#   client.pem / .key               CN = client   (antfleet submit/status/cancel, FleetClient)
+#   robot-<id>.pem / .key           CN = robot-<id>, one per robot of FLEET_CONFIG
+#                                   (default deploy/fleet.toml)
+#
+# The router's access_control matches these common names (cert_common_names), so the
+# CN *is* the identity: deploy/secure/gen_acl.py writes the rules for the same names.
+# Needs openssl (1.1.1 or 3.x) and, to read the fleet config, the project venv's python
+# ($PYTHON, default .venv/bin/python next to this repo, else python3).
+set -euo pipefail
+
+usage() { echo "usage: $0 OUT_DIR [FLEET_CONFIG]" >&2; exit 2; }
+[ $# -ge 1 ] && [ $# -le 2 ] || usage
+
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+repo="$(cd "$here/../.." && pwd)"
+out="$1"
+config="${2:-$repo/deploy/fleet.toml}"
+if [ -z "${PYTHON:-}" ]; then
+  if [ -x "$repo/.venv/bin/python" ]; then PYTHON="$repo/.venv/bin/python"; else PYTHON=python3; fi
+fi
+command -v openssl >/dev/null || { echo "$0: openssl not found" >&2; exit 3; }
+
+# Robot ids come from the validated fleet config (one place that parses it).
+robots="$(cd "$repo" && "$PYTHON" "$here/gen_acl.py" --list-robots "$config")"
+
+mkdir -p "$out"
+cd "$out"
+days=30
+
+newkey() { openssl genpkey -algorithm EC -pkeyopt ec_paramgen_curve:P-256 -out "$1.key" 2>/dev/null; chmod 600 "$1.key"; }
+
+# sign NAME CN EXTFILE_CONTENT: a leaf certificate signed by the test CA.
+sign() {
+  local name="$1" cn="$2" ext="$3"
+  newkey "$name"
+  openssl req -new -key "$name.key" -subj "/O=antfleet test/CN=$cn" -out "$name.csr" 2>/dev/null
+  printf '%s\n' "$ext" > "$name.ext"
+  openssl x509 -req -in "$name.csr" -CA ca.pem -CAkey ca.key -CAcreateserial \
+    -days "$days" -sha256 -extfile "$name.ext" -out "$name.pem" 2>/dev/null
+  rm -f "$name.csr" "$name.ext"
+}
+
+# The CA: basicConstraints CA:TRUE and keyCertSign, which rustls (zenoh's TLS) insists on.
+newkey ca
+openssl req -x509 -new -key ca.key -sha256 -days "$days" -subj "/O=antfleet test/CN=antfleet test CA" \
+  -addext "basicConstraints=critical,CA:TRUE" -addext "keyUsage=critical,keyCertSign,cRLSign" \
+  -out ca.pem 2>/dev/null
+
+leaf_ext="basicConstraints=critical,CA:FALSE
+keyUsage=critical,digitalSignature"
+
+# The router presents this to clients (serverAuth) and to other routers it connects to (clientAuth).
+sans="DNS:localhost,IP:127.0.0.1,IP:::1${ROUTER_SANS:+,$ROUTER_SANS}"
+sign router router "$leaf_ext
+extendedKeyUsage=serverAuth,clientAuth
+subjectAltName=$sans"
+
+client_ext="$leaf_ext
+extendedKeyUsage=clientAuth"
+for who in dispatcher recorder client; do
+  sign "$who" "$who" "$client_ext"
+done
+for rid in $robots; do
+  sign "robot-$rid" "robot-$rid" "$client_ext"
+done
+rm -f ca.srl
+
+echo "certificates for router, dispatcher, recorder, client and robots: $(echo $robots) in $out"
