@@ -1,0 +1,354 @@
+"""The pure agent core: time ticks and decoded bus inputs in, state messages and events out.
+
+No bus, no clock, no threads: the Zenoh shell (`robot_agent.service`) feeds
+payloads and fleet times, and publishes what `tick` returns. Tests drive
+several cores in lockstep to check the yield rule without processes.
+
+Per tick the core (1) applies faults, (2) predicts its own footprint and every
+peer's over `agent.horizon_s` and applies the yield rule of
+`robot_agent.conflicts`, (3) moves, but never into a pose whose inflated
+footprint overlaps a peer's reported footprint or its short-horizon prediction
+(the last safety layer, which holds even when the dispatcher is gone), and
+(4) asks for a replan after `agent.blocked_replan_s` of being blocked.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+import zlib
+from dataclasses import dataclass, field
+
+from robot_agent.conflicts import (
+    Conflict,
+    PoseT,
+    first_overlap,
+    is_static,
+    must_yield,
+    overlap,
+    rank,
+    swept,
+)
+from robot_agent.faults import Faults, Stall
+from robot_agent.follower import PlanFollower, Verdict
+from robot_agent.kinematics import Gate, MotionEvent, MotionState, advance, predict, scaled
+from schemas.config import FleetConfig, Footprint, Kinematics, RobotConfig
+from schemas.errors import SchemaError
+from schemas.robot import Conflict as ConflictMsg
+from schemas.robot import (
+    EventKind,
+    Plan,
+    Pose2D,
+    RobotEvent,
+    RobotMode,
+    RobotState,
+)
+
+PREDICT_DT = 0.1  # fleet s between predicted samples (0.1 m at 1 m/s, well under a footprint)
+SAFETY_HORIZON_S = 0.5  # fleet s of a peer's predicted motion the last safety layer keeps clear of
+RESUME_CLEAR_S = 0.3  # fleet s a blocked robot waits with a clear horizon before it moves again
+STALE_PEER_S = 1.5  # fleet s without a state after which a peer is held static at its last pose
+PLANS_KEPT = 4  # per peer: its state may name a revision older than the newest plan seen
+
+
+@dataclass
+class Peer:
+    """What this agent knows about another robot."""
+
+    robot_id: str
+    footprint: Footprint
+    kinematics: Kinematics
+    priority: int
+    state: RobotState | None = None
+    plans: dict[tuple[str, int], Plan] = field(default_factory=dict)
+    _motion: MotionState | None = None
+
+    def motion(self) -> MotionState | None:
+        if self.state is None:
+            return None
+        if self._motion is None:
+            st = self.state
+            plan = self.plans.get((st.plan_id, st.revision)) if st.plan_id is not None \
+                and st.revision is not None else None
+            self._motion = MotionState.from_report(
+                plan, st.pose.x, st.pose.y, st.pose.theta, st.speed, st.waypoint_index, st.mode,
+                st.stamp, self.kinematics)
+        return self._motion
+
+
+@dataclass(frozen=True)
+class TickOutput:
+    """What the shell publishes after a tick; `crash` asks it to exit hard."""
+
+    state: RobotState | None
+    events: list[RobotEvent]
+    crash: bool = False
+
+
+class AgentCore:
+    """One simulated robot's decisions."""
+
+    def __init__(self, config: FleetConfig, robot_id: str, start: Pose2D, t: float,
+                 faults: Faults | None = None, seed: int | None = None) -> None:
+        self.config = config
+        self.robot: RobotConfig = config.robot(robot_id)
+        self.robot_id = robot_id
+        self.faults = faults or Faults()
+        self.kin = scaled(self.robot.kinematics, self.faults.slowdown)
+        self.agent = config.agent
+        self.rank = rank(self.robot.priority, robot_id)
+        self.follower = PlanFollower(robot_id, self.agent.plan_start_tolerance_m)
+        self.motion = MotionState.idle(start.x, start.y, start.theta, t)
+        self.peers: dict[str, Peer] = {}
+        self._rng = random.Random(zlib.crc32(robot_id.encode()) if seed is None else seed)
+        self._blocked_since: float | None = None
+        self._clear_since: float | None = None
+        self._last_replan: float | None = None
+        self._in_conflict: set[str] = set()
+        self._stall: Stall | None = None
+        self._mode = RobotMode.IDLE
+
+    # -- inputs ---------------------------------------------------------------------------
+
+    def on_own_plan(self, payload: bytes) -> list[RobotEvent]:
+        """A payload from this robot's plan key: adopt, ignore (stale) or refuse it."""
+        st = self.motion
+        decision = self.follower.decide_bytes(payload, st.x, st.y)
+        plan = decision.plan
+        if decision.verdict == Verdict.STALE:
+            return []
+        if decision.verdict == Verdict.REJECT:
+            ev = self._event(EventKind.PLAN_REJECTED, st.t, reason=decision.reason,
+                             plan_id=plan.plan_id if plan else None,
+                             revision=plan.revision if plan else None)
+            return [ev]
+        assert plan is not None
+        self.motion = MotionState.adopt(plan, st, st.t, self.kin)
+        self._blocked_since = self._clear_since = self._last_replan = None
+        events = [self._event(EventKind.PLAN_ACCEPTED, st.t, plan_id=plan.plan_id,
+                              revision=plan.revision)]
+        if self.motion.visit is not None:
+            events += [self._task_event(MotionEvent("task_arrived", st.t, self.motion.route.tasks[
+                s.task])) for s in self.motion.visit.services]
+        return events
+
+    def on_peer_state(self, payload: bytes) -> None:
+        """Another robot's state report (malformed or own ones are ignored)."""
+        try:
+            msg = RobotState.from_bytes(payload)
+        except SchemaError:
+            return
+        if msg.robot_id == self.robot_id:
+            return
+        peer = self._peer(msg.robot_id)
+        if peer.state is not None and msg.stamp < peer.state.stamp:
+            return
+        peer.state = msg
+        peer._motion = None
+
+    def on_peer_plan(self, payload: bytes) -> None:
+        """Another robot's plan (kept so its future footprint can be predicted)."""
+        try:
+            plan = Plan.from_bytes(payload)
+        except SchemaError:
+            return
+        if plan.robot_id == self.robot_id:
+            return
+        peer = self._peer(plan.robot_id)
+        peer.plans[(plan.plan_id, plan.revision)] = plan
+        while len(peer.plans) > PLANS_KEPT:
+            peer.plans.pop(next(iter(peer.plans)))
+        peer._motion = None
+
+    # -- the tick -------------------------------------------------------------------------
+
+    def tick(self, t: float) -> TickOutput:
+        """Advance to fleet time `t`: decide, move, report."""
+        events: list[RobotEvent] = []
+        f = self.faults
+        if f.crash_at is not None and t >= f.crash_at:
+            events.append(self._event(EventKind.FAULT, t,
+                                      reason=f"crash injected at t={f.crash_at:g}"))
+            return TickOutput(None, events, crash=True)
+        t = max(t, self.motion.t)
+        stall = f.stall_at(t)
+        if stall is not None and self._stall is None:
+            events.append(self._event(EventKind.FAULT, t, reason=(
+                f"stall injected: no motion from t={stall.start:g} for {stall.duration:g} s")))
+        elif stall is None and self._stall is not None:
+            events.append(self._event(EventKind.FAULT, t, reason="stall over: moving again"))
+        self._stall = stall
+
+        conflict, yielding = self._predict(t, events)
+        blocked = False
+        gate: Gate = "go"
+        if stall is not None:
+            gate = "freeze"
+        elif yielding:
+            gate, blocked = "brake", True
+            self._clear_since = None
+        elif self._blocked_since is not None:
+            # Hysteresis: a horizon that just cleared may flicker back.
+            self._clear_since = t if self._clear_since is None else self._clear_since
+            if t - self._clear_since < RESUME_CLEAR_S:
+                gate, blocked = "brake", True
+
+        prev = self.motion
+        cand, mevents = advance(prev, t, self.kin, gate)
+        unsafe = self._unsafe(prev, cand, t)
+        if unsafe is not None:
+            cand, mevents = advance(prev, t, self.kin, "freeze")
+            blocked = True
+            conflict = conflict or unsafe
+        self.motion = cand
+        events += [self._task_event(e) for e in mevents]
+
+        if blocked and stall is None:
+            if self._blocked_since is None:
+                self._blocked_since = t
+            due = self._last_replan is None or t - self._last_replan >= self.agent.blocked_replan_s
+            if conflict is not None and t - self._blocked_since >= self.agent.blocked_replan_s \
+                    and due:
+                self._last_replan = t
+                events.append(self._event(
+                    EventKind.REPLAN_REQUESTED, t, plan_id=self._plan_id(),
+                    revision=self._revision(), conflict=self._conflict_msg(conflict),
+                    reason=f"blocked by {conflict.other} for "
+                           f"{t - self._blocked_since:.1f} s"))
+        elif stall is None:
+            self._blocked_since = self._clear_since = None
+
+        if stall is not None:
+            self._mode = RobotMode.FAULT
+        elif blocked:
+            self._mode = RobotMode.BLOCKED
+        else:
+            self._mode = cand.mode()
+        state: RobotState | None = self.state_message(t)
+        if f.drop_state > 0 and self._rng.random() < f.drop_state:
+            state = None
+        return TickOutput(state, events)
+
+    def state_message(self, t: float) -> RobotState:
+        m = self.motion
+        task = m.current_task() if m.plan is not None else None
+        return RobotState(
+            robot_id=self.robot_id, stamp=t, pose=Pose2D(x=m.x, y=m.y, theta=_wrap(m.theta)),
+            speed=m.speed, plan_id=self._plan_id(), revision=self._revision(),
+            waypoint_index=m.waypoint_index, mode=self._mode,
+            task_id=task.task_id if task else None)
+
+    @property
+    def mode(self) -> RobotMode:
+        return self._mode
+
+    # -- helpers --------------------------------------------------------------------------
+
+    def _predict(self, t: float, events: list[RobotEvent]) -> tuple[Conflict | None, bool]:
+        """Earliest predicted conflict over the horizon and whether this robot must yield."""
+        n = max(1, math.ceil(self.agent.horizon_s / PREDICT_DT))
+        times = [t + k * PREDICT_DT for k in range(n + 1)]
+        mine = predict(self.motion, times, self.kin)
+        found: list[Conflict] = []
+        now_conflict: set[str] = set()
+        if not is_static(mine):
+            for peer in self.peers.values():
+                theirs = self._peer_poses(peer, times)
+                if theirs is None:
+                    continue
+                k = first_overlap(self.robot.footprint, mine, peer.footprint, theirs,
+                                  self.agent.safety_margin_m)
+                if k is None:
+                    continue
+                c = Conflict(peer.robot_id, times[k], (mine[k][0] + theirs[k][0]) / 2,
+                             (mine[k][1] + theirs[k][1]) / 2,
+                             must_yield(self.rank, rank(peer.priority, peer.robot_id),
+                                        is_static(theirs)))
+                found.append(c)
+                now_conflict.add(peer.robot_id)
+                if peer.robot_id not in self._in_conflict:
+                    events.append(self._event(
+                        EventKind.CONFLICT_DETECTED, t, plan_id=self._plan_id(),
+                        revision=self._revision(), conflict=self._conflict_msg(c),
+                        reason="yielding" if c.yield_ else "keeping right of way"))
+        self._in_conflict = now_conflict
+        if not found:
+            return None, False
+        yielding = [c for c in found if c.yield_]
+        pick = min(yielding or found, key=lambda c: c.t)
+        return pick, bool(yielding)
+
+    def _peer_poses(self, peer: Peer, times: list[float]) -> list[PoseT] | None:
+        st = peer.state
+        if st is None:
+            return None
+        motion = peer.motion()
+        if motion is None or times[0] - st.stamp > STALE_PEER_S:
+            pose = (st.pose.x, st.pose.y, st.pose.theta)
+            return [pose] * len(times)
+        return predict(motion, times, peer.kinematics)
+
+    def _unsafe(self, prev: MotionState, cand: MotionState, t: float) -> Conflict | None:
+        """The last safety layer: a peer that the move from `prev` to `cand` would run into."""
+        a: PoseT = (prev.x, prev.y, prev.theta)
+        b: PoseT = (cand.x, cand.y, cand.theta)
+        if a == b:
+            return None
+        path = swept(a, b)
+        margin = self.agent.safety_margin_m
+        fp = self.robot.footprint
+        k = max(1, math.ceil(SAFETY_HORIZON_S / PREDICT_DT))
+        for peer in self.peers.values():
+            st = peer.state
+            if st is None:
+                continue
+            here = (st.pose.x, st.pose.y, st.pose.theta)
+            ahead = self._peer_poses(peer, [t + i * PREDICT_DT for i in range(k + 1)]) or []
+            for q in [here, *ahead]:
+                if not any(overlap(fp, p, peer.footprint, q, margin) for p in path):
+                    continue
+                # Already too close: moving away is allowed, closing in is not.
+                if overlap(fp, a, peer.footprint, q, margin) and _dist(b, q) > _dist(a, q):
+                    continue
+                return Conflict(peer.robot_id, t, (b[0] + q[0]) / 2, (b[1] + q[1]) / 2, True)
+        return None
+
+    def _peer(self, robot_id: str) -> Peer:
+        peer = self.peers.get(robot_id)
+        if peer is None:
+            rc = next((r for r in self.config.robots if r.robot_id == robot_id), None)
+            rc = rc or RobotConfig(robot_id=robot_id, start=Pose2D(x=0.0, y=0.0))
+            peer = self.peers[robot_id] = Peer(robot_id, rc.footprint, rc.kinematics,
+                                               rc.priority)
+        return peer
+
+    def _plan_id(self) -> str | None:
+        plan = self.motion.plan
+        return plan.plan_id if plan else None
+
+    def _revision(self) -> int | None:
+        plan = self.motion.plan
+        return plan.revision if plan else None
+
+    def _conflict_msg(self, c: Conflict) -> ConflictMsg:
+        return ConflictMsg(robots=[self.robot_id, c.other], x=c.x, y=c.y, t=max(c.t, 0.0))
+
+    def _event(self, kind: EventKind, t: float, **fields: object) -> RobotEvent:
+        return RobotEvent(robot_id=self.robot_id, kind=kind, stamp=max(t, 0.0),
+                          **fields)  # type: ignore[arg-type]
+
+    def _task_event(self, e: MotionEvent) -> RobotEvent:
+        return self._event(EventKind(e.kind), e.t, task_id=e.task.task_id,
+                           order_id=e.task.order_id, plan_id=self._plan_id(),
+                           revision=self._revision())
+
+
+def _dist(a: PoseT, b: PoseT) -> float:
+    return math.hypot(a[0] - b[0], a[1] - b[1])
+
+
+def _wrap(a: float) -> float:
+    return math.remainder(a, 2 * math.pi)
+
+
+__all__ = ["AgentCore", "Peer", "TickOutput"]

@@ -1,0 +1,504 @@
+"""Pure simulation of a robot following a `Plan` (shared Plan semantics, planner/motion.py).
+
+A plan is cut into legs: the robot stands at a stop point, leaves when fleet
+time reaches the `t` of the last waypoint there (and its service is done),
+turns in place, then drives one straight run rest to rest. Runs end at
+corners, at holds (repeated points) and at task waypoints, exactly where
+`planner.motion.time_path` makes the robot stop, so an undisturbed robot is
+at every waypoint at its planned `t`.
+
+Positions are analytic in time (no integration error): `advance(state, t)`
+gives the state at any later time, whatever the tick rate. A gate says whether
+the robot may move ("go"), must slow to a halt ("brake": conflict yield), or
+stops dead ("freeze": e-stop, stall). A run interrupted by a halt resumes with
+a fresh rest-to-rest profile to its end.
+
+`MotionState.waypoint_index` is the highest waypoint index the robot has
+reached (a hold's later duplicates count once the hold is over).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from enum import StrEnum
+from typing import Literal
+
+from planner.motion import HEADING_EPS, rotation_time, wrap_angle
+from schemas.config import Kinematics
+from schemas.robot import Plan, PlanTask, RobotMode
+
+STOP_EPS = 1e-3  # m; points closer than this are one place
+ALIGN_TOL = 0.2  # rad; a moving robot keeps its speed into a lead-in this close to its heading
+
+Gate = Literal["go", "brake", "freeze"]
+
+
+def scaled(kin: Kinematics, factor: float) -> Kinematics:
+    """Kinematics slowed by `factor` (speed and rotation rate; braking stays as good)."""
+    if factor == 1.0:
+        return kin
+    return Kinematics(max_speed=kin.max_speed * factor, max_accel=kin.max_accel,
+                      max_decel=kin.max_decel, rotation_rate=kin.rotation_rate * factor)
+
+
+@dataclass(frozen=True)
+class RunProfile:
+    """Speed profile over `length` metres from speed `v0` to rest.
+
+    Accelerate at max_accel to `peak` (<= max_speed), cruise, decelerate at
+    `decel` (max_decel, or harder when v0 cannot stop within `length`). With
+    v0 = 0 this is planner.motion's trapezoid.
+    """
+
+    length: float
+    v0: float
+    accel: float
+    decel: float
+    peak: float
+    t_acc: float
+    t_cruise: float
+    t_dec: float
+
+    @classmethod
+    def build(cls, length: float, v0: float, kin: Kinematics) -> RunProfile:
+        length = max(length, 0.0)
+        a, d = kin.max_accel, kin.max_decel
+        v0 = min(max(v0, 0.0), kin.max_speed)
+        if length <= 0.0:
+            return cls(0.0, 0.0, a, d, 0.0, 0.0, 0.0, 0.0)
+        if v0 > 0 and v0 * v0 / (2 * d) >= length:
+            decel = v0 * v0 / (2 * length)
+            return cls(length, v0, a, decel, v0, 0.0, 0.0, v0 / decel)
+        peak = min(kin.max_speed, math.sqrt((2 * a * d * length + d * v0 * v0) / (a + d)))
+        s_acc = (peak * peak - v0 * v0) / (2 * a)
+        s_dec = peak * peak / (2 * d)
+        cruise = max(length - s_acc - s_dec, 0.0)
+        return cls(length, v0, a, d, peak, (peak - v0) / a, cruise / peak, peak / d)
+
+    @property
+    def duration(self) -> float:
+        return self.t_acc + self.t_cruise + self.t_dec
+
+    def at(self, t: float) -> tuple[float, float]:
+        """(distance covered, speed) `t` seconds after the profile starts."""
+        if t <= 0.0:
+            return 0.0, self.v0
+        if t < self.t_acc:
+            return self.v0 * t + 0.5 * self.accel * t * t, self.v0 + self.accel * t
+        s_acc = self.v0 * self.t_acc + 0.5 * self.accel * self.t_acc ** 2
+        if t < self.t_acc + self.t_cruise:
+            return s_acc + self.peak * (t - self.t_acc), self.peak
+        rest = self.duration - t
+        if rest <= 0.0:
+            return self.length, 0.0
+        return self.length - 0.5 * self.decel * rest * rest, self.decel * rest
+
+
+@dataclass(frozen=True)
+class Leg:
+    """Leave the stop point (x0, y0), turn to `heading`, drive `length` metres straight.
+
+    `depart_t` is the planned departure (the `t` of the last waypoint at the
+    start point; -inf for the lead-in to the plan's first waypoint).
+    `hold_index` is that waypoint's index (None for lead-in and braking legs),
+    `end_index` the waypoint reached at the end (None for a braking leg), and
+    `marks` the (waypoint index, distance) of every waypoint inside the run.
+    """
+
+    x0: float
+    y0: float
+    heading: float
+    length: float
+    depart_t: float
+    hold_index: int | None
+    end_index: int | None
+    marks: tuple[tuple[int, float], ...] = ()
+
+    def point(self, s: float) -> tuple[float, float]:
+        return (self.x0 + s * math.cos(self.heading), self.y0 + s * math.sin(self.heading))
+
+
+@dataclass(frozen=True)
+class Service:
+    """A task served at a stop: [start, end) in fleet seconds."""
+
+    task: int  # index into Route.tasks
+    start: float
+    end: float
+
+
+@dataclass(frozen=True)
+class Visit:
+    """The robot standing at a plan stop: when it came, what it serves, when it may leave."""
+
+    arrive_t: float
+    last_index: int
+    services: tuple[Service, ...]
+    depart_t: float
+    emitted: int = 0  # service events (started, done per task) already reported
+
+
+@dataclass(frozen=True)
+class MotionEvent:
+    """Task progress found while advancing: kind is task_arrived/task_started/task_done."""
+
+    kind: str
+    t: float
+    task: PlanTask
+
+
+@dataclass(frozen=True)
+class Route:
+    """A plan cut into legs, plus what each stop serves."""
+
+    plan: Plan | None
+    legs: tuple[Leg, ...]
+    tasks: tuple[PlanTask, ...]  # sorted by waypoint index
+
+    @classmethod
+    def from_plan(cls, plan: Plan | None, prefix: tuple[Leg, ...] = ()) -> Route:
+        if plan is None:
+            return cls(None, prefix, ())
+        tasks = tuple(sorted(plan.tasks, key=lambda k: k.waypoint_index))
+        return cls(plan, prefix + _plan_legs(plan, {k.waypoint_index for k in tasks}), tasks)
+
+    def stop_last(self, index: int) -> int:
+        """The last waypoint index at the same place as waypoint `index`."""
+        assert self.plan is not None
+        wps = self.plan.waypoints
+        b = index
+        while b + 1 < len(wps) and _same(wps[b + 1].x, wps[b + 1].y, wps[index].x, wps[index].y):
+            b += 1
+        return b
+
+    def visit(self, index: int, arrive_t: float, done_before: int) -> Visit:
+        """Arrive at the stop of waypoint `index` at `arrive_t`: schedule its services.
+
+        Service starts no earlier than the window opens and lasts the task's
+        service time even when the robot is late (the hold's planned end alone
+        would cut it short).
+        """
+        assert self.plan is not None
+        last = self.stop_last(index)
+        services: list[Service] = []
+        free = arrive_t
+        for k, task in enumerate(self.tasks):
+            if k >= done_before and index <= task.waypoint_index <= last:
+                start = max(free, task.window.earliest)
+                services.append(Service(k, start, start + task.service_time))
+                free = start + task.service_time
+        depart = max(self.plan.waypoints[last].t, free)
+        return Visit(arrive_t, last, tuple(services), depart)
+
+
+def _same(x0: float, y0: float, x1: float, y1: float) -> bool:
+    return math.hypot(x1 - x0, y1 - y0) <= STOP_EPS
+
+
+def _plan_legs(plan: Plan, task_indices: set[int]) -> tuple[Leg, ...]:
+    wps = plan.waypoints
+    n = len(wps)
+    legs: list[Leg] = []
+    i = 0
+    while i < n:
+        b = i
+        while b + 1 < n and _same(wps[b + 1].x, wps[b + 1].y, wps[i].x, wps[i].y):
+            b += 1
+        if b == n - 1:
+            break
+        h = math.atan2(wps[b + 1].y - wps[b].y, wps[b + 1].x - wps[b].x)
+        marks: list[tuple[int, float]] = []
+        s = math.hypot(wps[b + 1].x - wps[b].x, wps[b + 1].y - wps[b].y)
+        marks.append((b + 1, s))
+        j = b + 1
+        # Extend the straight run as planner.motion.time_path does; a task point always stops.
+        while j < n - 1 and j not in task_indices \
+                and not _same(wps[j].x, wps[j].y, wps[j + 1].x, wps[j + 1].y):
+            hj = math.atan2(wps[j + 1].y - wps[j].y, wps[j + 1].x - wps[j].x)
+            if abs(wrap_angle(hj - h)) >= HEADING_EPS:
+                break
+            s += math.hypot(wps[j + 1].x - wps[j].x, wps[j + 1].y - wps[j].y)
+            j += 1
+            marks.append((j, s))
+        legs.append(Leg(wps[b].x, wps[b].y, h, s, wps[b].t, b, j, tuple(marks)))
+        i = j
+    return tuple(legs)
+
+
+class Phase(StrEnum):
+    HOLD = "hold"  # standing at the start of leg `leg` (or at the final stop)
+    ROTATE = "rotate"
+    RUN = "run"
+    DONE = "done"  # no plan, or the plan is finished
+
+
+@dataclass(frozen=True)
+class MotionState:
+    """Where the robot is on its route at fleet time `t`."""
+
+    route: Route
+    t: float
+    x: float
+    y: float
+    theta: float
+    speed: float = 0.0
+    phase: Phase = Phase.DONE
+    leg: int = 0
+    t0: float = 0.0  # anchor of the current rotation or run profile
+    theta0: float = 0.0
+    s0: float = 0.0  # RUN: distance along the leg at t0
+    profile: RunProfile | None = None  # RUN: None while halted mid-run
+    braking: bool = False
+    waypoint_index: int = 0
+    visit: Visit | None = None
+    tasks_done: int = 0
+
+    @classmethod
+    def idle(cls, x: float, y: float, theta: float, t: float) -> MotionState:
+        return cls(Route.from_plan(None), t, x, y, theta)
+
+    @classmethod
+    def adopt(cls, plan: Plan, current: MotionState, t: float, kin: Kinematics) -> MotionState:
+        """Start following `plan` at time `t` from where `current` is, as smoothly as it can.
+
+        A robot at rest turns and drives to the first waypoint (the lead-in).
+        A moving robot keeps its speed into the lead-in when it points the
+        right way, else it first brakes along its heading.
+        """
+        x, y, theta, v = current.x, current.y, current.theta, current.speed
+        if not plan.waypoints:
+            return replace(cls.idle(x, y, theta, t), speed=0.0)
+        w0 = plan.waypoints[0]
+        prefix: list[Leg] = []
+        start_running = False
+        dist = math.hypot(w0.x - x, w0.y - y)
+        lead_heading = math.atan2(w0.y - y, w0.x - x) if dist > STOP_EPS else theta
+        if v > 0.0:
+            if dist > STOP_EPS and abs(wrap_angle(lead_heading - theta)) <= ALIGN_TOL:
+                lead_heading = theta if abs(wrap_angle(lead_heading - theta)) < HEADING_EPS \
+                    else lead_heading
+                start_running = True
+            else:
+                brake = v * v / (2 * kin.max_decel)
+                bx, by = x + brake * math.cos(theta), y + brake * math.sin(theta)
+                dist = math.hypot(w0.x - bx, w0.y - by)
+                # Braking onto the first waypoint itself counts as arriving there.
+                prefix.append(Leg(x, y, theta, brake, -math.inf, None,
+                                  0 if dist <= STOP_EPS else None))
+                lead_heading = math.atan2(w0.y - by, w0.x - bx)
+                x, y = bx, by
+                start_running = True
+        if dist > STOP_EPS:
+            prefix.append(Leg(x, y, lead_heading, dist, -math.inf, None, 0, ((0, dist),)))
+        route = Route.from_plan(plan, tuple(prefix))
+        base = cls(route, t, current.x, current.y, theta, phase=Phase.HOLD)
+        if start_running:
+            first = route.legs[0]
+            return replace(base, phase=Phase.RUN, speed=v, t0=t, s0=0.0,
+                           profile=RunProfile.build(first.length, v, kin))
+        if not prefix:
+            # Already at the first waypoint: that stop's tasks begin now.
+            base = replace(base, visit=route.visit(0, t, 0))
+            if not route.legs:
+                return base
+        return base
+
+    @classmethod
+    def from_report(cls, plan: Plan | None, x: float, y: float, theta: float, speed: float,
+                    waypoint_index: int, mode: RobotMode, t: float,
+                    kin: Kinematics) -> MotionState:
+        """Rebuild another robot's motion from its last state report, to predict it.
+
+        Static (DONE) when it has no plan, is idle, blocked or faulty, or the
+        report cannot be placed on the plan.
+        """
+        static = cls.idle(x, y, theta, t)
+        if plan is None or not plan.waypoints or mode in (
+                RobotMode.IDLE, RobotMode.BLOCKED, RobotMode.FAULT):
+            return static
+        route = Route.from_plan(plan)
+        w0 = plan.waypoints[0]
+        if waypoint_index == 0 and mode == RobotMode.MOVING and route.legs:
+            first = route.legs[0]
+            along = (x - first.x0) * math.cos(first.heading) + (y - first.y0) * math.sin(
+                first.heading)
+            across = -(x - first.x0) * math.sin(first.heading) + (y - first.y0) * math.cos(
+                first.heading)
+            if math.hypot(w0.x - x, w0.y - y) > 0.05 and (along < -0.05 or abs(across) > 0.05):
+                # Still on its lead-in to the first waypoint.
+                return cls.adopt(plan, replace(static, speed=speed), t, kin)
+        k = next((i for i, leg in enumerate(route.legs)
+                  if leg.end_index is not None and leg.end_index > waypoint_index), None)
+        if k is None:
+            return static
+        leg = route.legs[k]
+        s = (x - leg.x0) * math.cos(leg.heading) + (y - leg.y0) * math.sin(leg.heading)
+        s = min(max(s, 0.0), leg.length)
+        base = replace(static, route=route, leg=k, waypoint_index=waypoint_index,
+                       tasks_done=sum(1 for task in route.tasks
+                                      if task.waypoint_index < waypoint_index))
+        if s > STOP_EPS:
+            return replace(base, phase=Phase.RUN, speed=speed, t0=t, s0=s,
+                           profile=RunProfile.build(leg.length - s, speed, kin))
+        if mode == RobotMode.MOVING:
+            return replace(base, phase=Phase.ROTATE, t0=t, theta0=theta)
+        return replace(base, phase=Phase.HOLD)
+
+    # -- derived ---------------------------------------------------------------------------
+
+    @property
+    def plan(self) -> Plan | None:
+        return self.route.plan
+
+    def mode(self) -> RobotMode:
+        """The mode this motion alone implies (the agent core adds blocked and fault)."""
+        if self.phase in (Phase.ROTATE, Phase.RUN):
+            return RobotMode.MOVING
+        if self.phase == Phase.HOLD:
+            if self.visit and any(s.start <= self.t < s.end for s in self.visit.services):
+                return RobotMode.SERVING
+            return RobotMode.WAITING
+        return RobotMode.IDLE
+
+    def current_task(self) -> PlanTask | None:
+        """The task the robot is serving or heading for (the first one not done)."""
+        tasks = self.route.tasks
+        return tasks[self.tasks_done] if self.tasks_done < len(tasks) else None
+
+    @property
+    def moving(self) -> bool:
+        return self.phase in (Phase.ROTATE, Phase.RUN) and not (
+            self.phase == Phase.RUN and self.profile is None)
+
+
+def advance(state: MotionState, t: float, kin: Kinematics,
+            gate: Gate = "go") -> tuple[MotionState, list[MotionEvent]]:
+    """The state at fleet time `t` >= state.t, with the task events passed on the way."""
+    events: list[MotionEvent] = []
+    st = state
+    if t <= st.t:
+        return st, events
+    for _ in range(10_000):  # bounded: each pass finishes a phase or returns
+        if st.phase == Phase.DONE:
+            return replace(st, t=t, speed=0.0), events
+        if st.phase == Phase.HOLD:
+            st = _emit_services(st, t, events)
+            depart = st.route.legs[st.leg].depart_t if st.leg < len(st.route.legs) else -math.inf
+            if st.visit is not None:
+                depart = max(depart, st.visit.depart_t)
+            if t < depart or gate != "go":
+                return replace(st, t=t, speed=0.0), events
+            td = max(depart, st.t)
+            wpi = st.visit.last_index if st.visit is not None else st.waypoint_index
+            if st.leg >= len(st.route.legs):
+                return replace(st, t=t, phase=Phase.DONE, waypoint_index=wpi, visit=None), events
+            st = replace(st, t=td, phase=Phase.ROTATE, t0=td, theta0=st.theta,
+                         waypoint_index=wpi, visit=None)
+            continue
+        leg = st.route.legs[st.leg]
+        if st.phase == Phase.ROTATE:
+            if gate != "go":
+                return replace(st, t=t, t0=t, theta0=st.theta, speed=0.0), events
+            dtheta = wrap_angle(leg.heading - st.theta0)
+            t_end = st.t0 + rotation_time(dtheta, kin)
+            if t < t_end:
+                theta = st.theta0 + math.copysign(kin.rotation_rate * (t - st.t0), dtheta)
+                return replace(st, t=t, theta=theta, speed=0.0), events
+            st = replace(st, t=t_end, theta=leg.heading, phase=Phase.RUN, t0=t_end, s0=0.0,
+                         profile=RunProfile.build(leg.length, 0.0, kin), braking=False)
+            continue
+        # RUN
+        s_now, v_now = _run_position(st)
+        if gate == "freeze":
+            return replace(st, t=t, t0=t, s0=s_now, profile=None, speed=0.0,
+                           braking=False), events
+        if gate == "brake" and not st.braking and st.profile is not None:
+            st = replace(st, t0=st.t, s0=s_now, braking=True,
+                         profile=RunProfile.build(min(leg.length - s_now,
+                                                      v_now * v_now / (2 * kin.max_decel)),
+                                                  v_now, kin))
+        elif gate == "brake" and st.profile is None:
+            return replace(st, t=t, t0=t, speed=0.0), events
+        elif gate == "go" and (st.braking or st.profile is None):
+            st = replace(st, t0=st.t, s0=s_now, braking=False,
+                         profile=RunProfile.build(leg.length - s_now, v_now, kin))
+        assert st.profile is not None
+        t_end = st.t0 + st.profile.duration
+        if t < t_end:
+            s, v = st.profile.at(t - st.t0)
+            s += st.s0
+            x, y = leg.point(s)
+            return replace(st, t=t, x=x, y=y, theta=leg.heading, speed=v,
+                           waypoint_index=_passed(leg, s, st.waypoint_index)), events
+        s_end = st.s0 + st.profile.length
+        if st.braking and s_end < leg.length - STOP_EPS:
+            x, y = leg.point(s_end)
+            return replace(st, t=t, x=x, y=y, speed=0.0, t0=t, s0=s_end, profile=None,
+                           waypoint_index=_passed(leg, s_end, st.waypoint_index)), events
+        st = _arrive(st, leg, t_end, events)
+    raise AssertionError("advance did not converge")  # pragma: no cover
+
+
+def _run_position(st: MotionState) -> tuple[float, float]:
+    if st.profile is None:
+        return st.s0, 0.0
+    s, v = st.profile.at(st.t - st.t0)
+    return st.s0 + s, v
+
+
+def _passed(leg: Leg, s: float, current: int) -> int:
+    best = current
+    for index, at in leg.marks:
+        if at <= s + STOP_EPS:
+            best = max(best, index)
+    return best
+
+
+def _arrive(st: MotionState, leg: Leg, t_arr: float, events: list[MotionEvent]) -> MotionState:
+    x, y = leg.point(leg.length)
+    st = replace(st, t=t_arr, x=x, y=y, theta=leg.heading, speed=0.0, phase=Phase.HOLD,
+                 leg=st.leg + 1, profile=None, braking=False, s0=0.0)
+    if leg.end_index is None or st.plan is None:
+        return st
+    visit = st.route.visit(leg.end_index, t_arr, st.tasks_done)
+    for svc in visit.services:
+        events.append(MotionEvent("task_arrived", t_arr, st.route.tasks[svc.task]))
+    return replace(st, waypoint_index=max(st.waypoint_index, leg.end_index), visit=visit)
+
+
+def _emit_services(st: MotionState, t: float, events: list[MotionEvent]) -> MotionState:
+    visit = st.visit
+    if visit is None:
+        return st
+    emitted, done = visit.emitted, st.tasks_done
+    while emitted < 2 * len(visit.services):
+        svc = visit.services[emitted // 2]
+        at = svc.start if emitted % 2 == 0 else svc.end
+        if at > t:
+            break
+        kind = "task_started" if emitted % 2 == 0 else "task_done"
+        events.append(MotionEvent(kind, at, st.route.tasks[svc.task]))
+        if emitted % 2 == 1:
+            done = max(done, svc.task + 1)
+        emitted += 1
+    if emitted == visit.emitted:
+        return st
+    return replace(st, visit=replace(visit, emitted=emitted), tasks_done=done)
+
+
+def predict(state: MotionState, times: list[float],
+            kin: Kinematics) -> list[tuple[float, float, float]]:
+    """Poses at each of `times` (ascending) if nothing stops the robot."""
+    out: list[tuple[float, float, float]] = []
+    st = state
+    for t in times:
+        st, _ = advance(st, t, kin)
+        out.append((st.x, st.y, st.theta))
+    return out
+
+
+__all__ = [
+    "Gate", "Leg", "MotionEvent", "MotionState", "Phase", "Route", "RunProfile", "Service",
+    "Visit", "advance", "predict", "scaled",
+]

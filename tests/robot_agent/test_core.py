@@ -1,0 +1,207 @@
+"""The pure agent core: plan adoption, task events, faults, and the yield rule in lockstep."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from robot_agent.core import AgentCore
+from robot_agent.faults import Stall, parse_faults
+from schemas.config import AgentConfig, FleetConfig, RobotConfig
+from schemas.robot import EventKind, Plan, Pose2D, RobotEvent, RobotMode, RobotState
+from tests.robot_agent.geometry import footprints_overlap
+from tests.robot_agent.helpers import timed_plan
+
+AGENT = AgentConfig(blocked_replan_s=1.0)
+
+
+def _fleet(*robots: tuple[str, int]) -> FleetConfig:
+    return FleetConfig(fleet="t", agent=AGENT,
+                       robots=[RobotConfig(robot_id=r, start=Pose2D(x=0, y=0), priority=p)
+                               for r, p in robots])
+
+
+def _kinds(events: list[RobotEvent]) -> list[EventKind]:
+    return [e.kind for e in events]
+
+
+class Lockstep:
+    """Cores exchanging states and plans every tick, as the bus would (serialised)."""
+
+    def __init__(self, cfg: FleetConfig, starts: dict[str, Pose2D]) -> None:
+        self.cores = {rid: AgentCore(cfg, rid, pose, 0.0) for rid, pose in starts.items()}
+        self.cfg = cfg
+        self.events: list[RobotEvent] = []
+        self.states: list[RobotState] = []
+        self.t = 0.0
+
+    def send_plan(self, plan: Plan) -> None:
+        for rid, core in self.cores.items():
+            if rid == plan.robot_id:
+                self.events += core.on_own_plan(plan.to_bytes())
+            else:
+                core.on_peer_plan(plan.to_bytes())
+
+    def run(self, until: float, dt: float = 0.1) -> None:
+        while self.t < until:
+            self.t += dt
+            outs = {rid: core.tick(self.t) for rid, core in self.cores.items()}
+            for rid, out in outs.items():
+                self.events += out.events
+                if out.state is None:
+                    continue
+                self.states.append(out.state)
+                for other, core in self.cores.items():
+                    if other != rid:
+                        core.on_peer_state(out.state.to_bytes())
+            self.check_apart()
+
+    def check_apart(self) -> None:
+        ids = sorted(self.cores)
+        for i, a in enumerate(ids):
+            for b in ids[i + 1:]:
+                ma, mb = self.cores[a].motion, self.cores[b].motion
+                fa, fb = self.cfg.robot(a).footprint, self.cfg.robot(b).footprint
+                assert not footprints_overlap(fa, (ma.x, ma.y, ma.theta),
+                                              fb, (mb.x, mb.y, mb.theta)), (self.t, a, b)
+
+
+def test_accepts_plan_near_pose_and_rejects_far_one() -> None:
+    """A plan starting near the robot is accepted; one starting far is refused with the distance."""
+    cfg = _fleet(("r1", 0))
+    core = AgentCore(cfg, "r1", Pose2D(x=1.0, y=1.0), 0.0)
+    kin = cfg.robot("r1").kinematics
+    far = timed_plan("r1", [(5.0, 5.0), (6.0, 5.0)], 0.0, 1.0, kin, plan_id="far")
+    [ev] = core.on_own_plan(far.to_bytes())
+    assert ev.kind == EventKind.PLAN_REJECTED and ev.plan_id == "far"
+    assert "5.66 m" in (ev.reason or "") and "tolerance" in (ev.reason or "")
+    near = timed_plan("r1", [(1.3, 1.0), (4.0, 1.0)], 0.0, 1.0, kin, plan_id="near")
+    assert _kinds(core.on_own_plan(near.to_bytes())) == [EventKind.PLAN_ACCEPTED]
+    assert core.on_own_plan(near.to_bytes()) == []  # same revision again: stale, silent
+    older = near.model_copy(update={"revision": 0})
+    assert core.on_own_plan(older.to_bytes()) == []
+    core.tick(0.5)
+    assert core.state_message(0.5).plan_id == "near"
+
+
+def test_malformed_plan_payload_is_refused_naming_the_problem() -> None:
+    """Garbage and schema-invalid plans give plan_rejected events and do not crash the core."""
+    core = AgentCore(_fleet(("r1", 0)), "r1", Pose2D(x=0.0, y=0.0), 0.0)
+    [ev] = core.on_own_plan(b"{not json")
+    assert ev.kind == EventKind.PLAN_REJECTED and "malformed plan" in (ev.reason or "")
+    bad = (b'{"robot_id":"r1","plan_id":"p","revision":1,'
+           b'"waypoints":[{"x":0,"y":0,"theta":0,"t":5},{"x":1,"y":0,"theta":0,"t":2}]}')
+    [ev] = core.on_own_plan(bad)
+    assert "waypoints.1.t" in (ev.reason or "")
+    other = timed_plan("r2", [(0.0, 0.0), (1.0, 0.0)], 0.0, 0.0,
+                       _fleet(("r1", 0)).robot("r1").kinematics)
+    [ev] = core.on_own_plan(other.to_bytes())
+    assert "for robot 'r2'" in (ev.reason or "")
+    assert core.tick(0.1).state is not None
+
+
+def test_task_events_carry_ids_and_fleet_stamps() -> None:
+    """Arrived/started/done are reported with task and order ids at their exact fleet times."""
+    cfg = _fleet(("r1", 0))
+    kin = cfg.robot("r1").kinematics
+    plan = timed_plan("r1", [(0.0, 0.0), (3.0, 0.0)], 0.0, 1.0, kin, tasks=[(1, 8.0, 2.0)])
+    sim = Lockstep(cfg, {"r1": Pose2D(x=0.0, y=0.0)})
+    sim.send_plan(plan)
+    sim.run(12.0, dt=0.3)
+    tasks = {e.kind: e for e in sim.events if e.task_id}
+    assert tasks[EventKind.TASK_ARRIVED].stamp == pytest.approx(plan.waypoints[1].t)
+    assert tasks[EventKind.TASK_STARTED].stamp == pytest.approx(8.0)
+    assert tasks[EventKind.TASK_DONE].stamp == pytest.approx(10.0)
+    assert tasks[EventKind.TASK_DONE].order_id == "order1"
+    modes = [(s.stamp, s.mode) for s in sim.states]
+    assert any(m == RobotMode.SERVING and 8.0 < t < 10.0 for t, m in modes)
+    assert modes[-1][1] == RobotMode.IDLE
+
+
+def test_fault_spec_parsing_names_bad_items() -> None:
+    """The fault spec parses, and each bad item is named in the error."""
+    f = parse_faults("slowdown=0.5,stall=12:5,crash=30,drop_state=0.1")
+    assert (f.slowdown, f.stalls, f.crash_at, f.drop_state) == (0.5, (Stall(12, 5),), 30, 0.1)
+    from robot_agent.errors import FaultSpecError
+
+    for bad, needle in [("slowdown=fast", "'slowdown=fast'"), ("stall=12", "stall=T:D"),
+                        ("warp=9", "unknown fault 'warp'"), ("drop_state=1.5", "[0, 1)"),
+                        ("crash", "NAME=VALUE"), ("crash=1,crash=2", "more than once")]:
+        with pytest.raises(FaultSpecError, match=None) as exc:
+            parse_faults(bad)
+        assert needle in str(exc.value), (bad, str(exc.value))
+
+
+def test_stall_crash_and_dropped_states() -> None:
+    """A stall freezes the robot in fault mode; crash asks for exit; drop_state drops some."""
+    cfg = _fleet(("r1", 0))
+    kin = cfg.robot("r1").kinematics
+    core = AgentCore(cfg, "r1", Pose2D(x=0.0, y=0.0), 0.0,
+                     faults=parse_faults("stall=2:3,crash=9,drop_state=0.3"), seed=7)
+    core.on_own_plan(timed_plan("r1", [(0.0, 0.0), (8.0, 0.0)], 0.0, 0.0, kin).to_bytes())
+    outs = []
+    t = 0.0
+    while t < 8.9:
+        t += 0.1
+        outs.append((t, core.tick(t), core.motion.x))
+    during = [(x, o) for tt, o, x in outs if 2.05 < tt < 4.95]
+    assert len({x for x, _ in during}) == 1
+    assert all(core_mode == RobotMode.FAULT for core_mode in
+               [o.state.mode for _, o in during if o.state is not None])
+    faults = [e for _, o, _ in outs for e in o.events if e.kind == EventKind.FAULT]
+    assert len(faults) == 2 and "stall injected" in (faults[0].reason or "")
+    dropped = sum(o.state is None for _, o, _ in outs)
+    assert 0.15 * len(outs) < dropped < 0.45 * len(outs)
+    assert core.tick(9.0).crash
+
+
+def _head_on(sim: Lockstep, kin_cfg: FleetConfig, y1: float = 5.0, y2: float = 5.0) -> None:
+    kin = kin_cfg.robot("r1").kinematics
+    sim.send_plan(timed_plan("r1", [(2.0, y1), (14.0, y1)], 0.0, 1.0, kin))
+    sim.send_plan(timed_plan("r2", [(14.0, y2), (2.0, y2)], math.pi, 1.0, kin))
+
+
+@pytest.mark.parametrize("dt", [0.1, 0.4])
+def test_head_on_lower_yields_both_block_and_ask_for_replan(dt: float) -> None:
+    """Head-on in one corridor: r1 (lower) yields first, r2 then stops, both request a replan."""
+    cfg = _fleet(("r1", 0), ("r2", 5))
+    sim = Lockstep(cfg, {"r1": Pose2D(x=2.0, y=5.0), "r2": Pose2D(x=14.0, y=5.0, theta=math.pi)})
+    _head_on(sim, cfg)
+    sim.run(16.0, dt)
+    blocked = [s for s in sim.states if s.mode == RobotMode.BLOCKED]
+    assert blocked and blocked[0].robot_id == "r1"
+    assert {s.robot_id for s in blocked} == {"r1", "r2"}
+    replans = [e for e in sim.events if e.kind == EventKind.REPLAN_REQUESTED]
+    assert {e.robot_id for e in replans} == {"r1", "r2"}
+    c = replans[0].conflict
+    assert c is not None and set(c.robots) == {"r1", "r2"} and 2.0 < c.x < 14.0
+    assert any(e.kind == EventKind.CONFLICT_DETECTED for e in sim.events)
+    gap = abs(sim.cores["r1"].motion.x - sim.cores["r2"].motion.x)
+    assert 0.6 < gap < 4.5
+
+
+def test_crossing_higher_passes_lower_waits_then_goes() -> None:
+    """Crossing paths: the lower robot waits, the higher passes, then the lower finishes."""
+    cfg = _fleet(("r1", 0), ("r2", 5))
+    kin = cfg.robot("r1").kinematics
+    sim = Lockstep(cfg, {"r1": Pose2D(x=2.0, y=5.0), "r2": Pose2D(x=6.0, y=1.0,
+                                                                  theta=math.pi / 2)})
+    sim.send_plan(timed_plan("r1", [(2.0, 5.0), (10.0, 5.0)], 0.0, 1.0, kin))
+    sim.send_plan(timed_plan("r2", [(6.0, 1.0), (6.0, 10.0)], math.pi / 2, 1.0, kin))
+    sim.run(25.0)
+    assert any(s.robot_id == "r1" and s.mode == RobotMode.BLOCKED for s in sim.states)
+    assert not any(s.robot_id == "r2" and s.mode == RobotMode.BLOCKED for s in sim.states)
+    assert sim.cores["r1"].motion.x == pytest.approx(10.0)
+    assert sim.cores["r2"].motion.y == pytest.approx(10.0)
+
+
+def test_safety_layer_holds_without_any_prediction() -> None:
+    """A peer with no plan known standing in the way stops the robot before contact."""
+    cfg = _fleet(("r1", 0), ("r2", 0))
+    kin = cfg.robot("r1").kinematics
+    sim = Lockstep(cfg, {"r1": Pose2D(x=2.0, y=5.0), "r2": Pose2D(x=6.0, y=5.0)})
+    sim.send_plan(timed_plan("r1", [(2.0, 5.0), (10.0, 5.0)], 0.0, 0.5, kin))
+    sim.run(10.0, dt=0.4)
+    assert sim.cores["r1"].motion.x < 6.0 - 0.6
+    assert sim.cores["r1"].mode == RobotMode.BLOCKED
