@@ -19,6 +19,7 @@ COMMAND_MODULES = [
     "antfleet.cmd_router",
     "antfleet.cmd_record",
     "antfleet.cmd_log",
+    "antfleet.cmd_analyze",
     "antfleet.cmd_demo",
     "antfleet.cmd_up",
     "antfleet.cmd_client",

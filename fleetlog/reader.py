@@ -107,20 +107,15 @@ class LogEntry:
 
 @dataclass(frozen=True)
 class TopicInfo:
+    """One topic of a run; `rate_hz` is its count over the whole run's duration."""
+
     topic: str
     count: int
     first_ns: int
     last_ns: int
     schema: str | None
     encodings: tuple[str, ...]
-
-    @property
-    def duration_s(self) -> float:
-        return (self.last_ns - self.first_ns) / 1e9
-
-    @property
-    def rate_hz(self) -> float:
-        return (self.count - 1) / self.duration_s if self.count > 1 and self.duration_s > 0 else 0.0
+    rate_hz: float = 0.0
 
 
 @dataclass
@@ -142,7 +137,13 @@ class TopicTally:
             row[4].add(e.encoding)
 
     def topics(self) -> dict[str, TopicInfo]:
-        return {t: TopicInfo(t, r[0], r[1], r[2], r[3], tuple(sorted(r[4])))
+        if not self.counts:
+            return {}
+        # Rates over the run's span: a topic sent twice in a burst is not "1 GHz".
+        span = (max(r[2] for r in self.counts.values())
+                - min(r[1] for r in self.counts.values())) / 1e9
+        return {t: TopicInfo(t, r[0], r[1], r[2], r[3], tuple(sorted(r[4])),
+                             r[0] / span if span > 0 else 0.0)
                 for t, r in sorted(self.counts.items())}
 
 
