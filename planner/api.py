@@ -235,7 +235,7 @@ def _assemble(problem: PlanningProblem, tab: _Tables, routes_idx: list[list[int]
         legs_tab = tab.by_kin[robot.kinematics]
         seq: list[TaskRequest] = [problem.tasks[k] for k in routes_idx[r]]
         ends = [m + k for k in routes_idx[r]]
-        prev = [r] + ends[:-1]
+        prev = ([r] + ends)[: len(ends)]
         legs = []
         for a, b in zip(prev, ends, strict=True):
             leg = legs_tab.legs[a][b]
