@@ -1,0 +1,1 @@
+"""Benchmark scripts: print a table, write bench-out/*.json; never run as tests."""
