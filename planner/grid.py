@@ -87,6 +87,13 @@ class OccupancyGrid:
         merged.update(stations)
         return OccupancyGrid(self.occupied, self.resolution, self.origin, merged, self.name)
 
+    def __reduce__(self) -> tuple[type[OccupancyGrid], tuple[object, ...]]:
+        # the read-only stations view does not pickle; rebuild from plain values
+        return (
+            OccupancyGrid,
+            (np.array(self.occupied), self.resolution, self.origin, dict(self.stations), self.name),
+        )
+
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, OccupancyGrid):
             return NotImplemented

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pickle
 from pathlib import Path
 
 import numpy as np
@@ -54,6 +55,14 @@ def test_grid_cell_geometry_is_y_up() -> None:
     assert not g.is_free_point(1.3, 10.1)
     assert g.is_free_point(1.3, 11.9)
     assert not g.is_free_point(-1.1, 10.1)  # off the map
+
+
+def test_grid_and_roadmap_pickle(paper_grid: OccupancyGrid, paper_roadmap: Roadmap) -> None:
+    """Grids and roadmaps pickle (for worker processes) and come back equal."""
+    assert pickle.loads(pickle.dumps(paper_grid)) == paper_grid
+    rm = pickle.loads(pickle.dumps(paper_roadmap))
+    assert rm.grid == paper_grid and rm.stations == paper_roadmap.stations
+    assert np.array_equal(rm.positions, paper_roadmap.positions)
 
 
 def test_grid_rejects_bad_resolution() -> None:
