@@ -1,0 +1,53 @@
+"""`antfleet agent`: one simulated robot process on the bus."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from antfleet.cli import CliError
+from antfleet.common_args import add_bus_args, session_settings
+from antfleet.signals import stop_event
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser("agent", help="run one simulated robot (plans in, state and events out)")
+    p.add_argument("--id", required=True, dest="robot_id", metavar="ROBOT",
+                   help="robot id (must be in the fleet config)")
+    p.add_argument("--config", metavar="fleet.toml", default=None,
+                   help="fleet config (default: the built-in fleet)")
+    add_bus_args(p)
+    p.add_argument("--start", metavar="X,Y[,THETA]", default=None,
+                   help="start pose (default: the robot's start in the config)")
+    p.add_argument("--faults", metavar="SPEC", default=None,
+                   help="inject faults, e.g. slowdown=0.5,stall=12:5,crash=30,drop_state=0.1")
+    p.add_argument("--epoch", type=float, default=None, metavar="UNIX_SECONDS",
+                   help="fleet epoch (default: from the first fleet/status)")
+    p.add_argument("--speed", type=float, default=None,
+                   help="fleet speed factor (default: the config's, or fleet/status's)")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from robot_agent.errors import AgentError
+    from robot_agent.faults import parse_faults
+    from robot_agent.service import AgentOptions, resolve_start, run_agent
+    from schemas.config import default_fleet, load_fleet_config
+    from schemas.keys import check_id
+
+    config = load_fleet_config(args.config) if args.config else default_fleet()
+    if args.fleet:
+        config = config.model_copy(update={"fleet": check_id(args.fleet, "--fleet")})
+    if args.speed is not None and not 0 < args.speed <= 1000:
+        raise CliError(f"--speed must be in (0, 1000] (got {args.speed:g})")
+    try:
+        config.robot(args.robot_id)
+        faults = parse_faults(args.faults)
+        base = Path(args.config).parent if args.config else None
+        start = resolve_start(config, args.robot_id, args.start, base)
+        opts = AgentOptions(robot_id=args.robot_id, config=config,
+                            settings=session_settings(args, config.endpoint), start=start,
+                            faults=faults, epoch=args.epoch, speed=args.speed)
+        return run_agent(opts, stop_event())
+    except AgentError as exc:
+        raise CliError(str(exc)) from None

@@ -1,0 +1,214 @@
+"""The agent's thin Zenoh shell: session, token, subscriptions, the tick loop.
+
+Zenoh callbacks only put payloads on a queue; the loop drains it, ticks the
+pure `AgentCore` and publishes. State goes out every `1/agent.state_rate_hz`
+fleet seconds (10 Hz fleet time), but never faster than MAX_WALL_HZ wall:
+at speed x10 that is 100 Hz wall, capped to 50 Hz (a state every 0.2 fleet
+s); at x50, every 1 fleet s. The cap keeps a few agents from swamping two
+shared cores; positions stay exact at any period because the kinematics are
+analytic in time, and conflict prediction samples every 0.1 fleet s anyway.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import queue
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from robot_agent.core import AgentCore
+from robot_agent.errors import AgentError, StartPoseError
+from robot_agent.faults import Faults
+from schemas.config import FleetConfig
+from schemas.errors import SchemaError
+from schemas.fleet import FleetClock, FleetStatus
+from schemas.keys import FleetKeys, parse_key
+from schemas.robot import Pose2D, RobotEvent
+from schemas.transport import SessionSettings, open_session
+
+MAX_WALL_HZ = 50.0
+CRASH_EXIT = 3
+CRASH_FLUSH_S = 0.05  # let the fault event leave before the hard exit
+
+
+@dataclass(frozen=True)
+class AgentOptions:
+    """Everything `antfleet agent` resolved from its arguments."""
+
+    robot_id: str
+    config: FleetConfig
+    settings: SessionSettings
+    start: Pose2D
+    faults: Faults = Faults()
+    epoch: float | None = None
+    speed: float | None = None
+
+
+def wall_period(state_rate_hz: float, speed: float) -> float:
+    """Wall seconds between ticks: the fleet-time state period, capped at MAX_WALL_HZ."""
+    return max(1.0 / (state_rate_hz * speed), 1.0 / MAX_WALL_HZ)
+
+
+def resolve_start(config: FleetConfig, robot_id: str, start: str | None,
+                  base_dir: Path | None = None) -> Pose2D:
+    """The start pose: `--start X,Y[,THETA]`, else the config's pose or station."""
+    if start is not None:
+        parts = start.split(",")
+        try:
+            nums = [float(p) for p in parts]
+        except ValueError:
+            raise StartPoseError(f"--start {start!r}: expected X,Y[,THETA] numbers") from None
+        if len(nums) not in (2, 3) or not all(math.isfinite(v) for v in nums):
+            raise StartPoseError(f"--start {start!r}: expected 2 or 3 finite numbers X,Y[,THETA]")
+        return Pose2D(x=nums[0], y=nums[1], theta=nums[2] if len(nums) == 3 else 0.0)
+    where = config.robot(robot_id).start
+    if isinstance(where, Pose2D):
+        return where
+    from planner.errors import PlannerError
+    from planner.maps import load_map
+    from planner.roadmap import build_roadmap
+
+    try:
+        grid = load_map(config.map, base_dir)
+        roadmap = build_roadmap(grid, config.robot(robot_id).footprint, config.roadmap)
+        x, y = roadmap.station_xy(where)
+    except PlannerError as exc:
+        raise StartPoseError(f"robot {robot_id!r} start station {where!r}: {exc}") from None
+    return Pose2D(x=x, y=y, theta=0.0)
+
+
+def _log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _describe(ev: RobotEvent) -> str:
+    extra = " ".join(f"{k}={v}" for k, v in (("task", ev.task_id), ("plan", ev.plan_id),
+                                              ("rev", ev.revision), ("reason", ev.reason))
+                     if v is not None)
+    return f"t={ev.stamp:.2f} {ev.kind.value} {extra}".rstrip()
+
+
+def run_agent(opts: AgentOptions, stop: threading.Event) -> int:
+    """Run one robot until `stop` is set (exit 0) or an injected crash (os._exit)."""
+    import zenoh
+    import zenoh.ext
+
+    rid = opts.robot_id
+    keys = FleetKeys(opts.config.fleet)
+    inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
+
+    def handler(kind: str, skip_own: bool = False):  # type: ignore[no-untyped-def]
+        def on_sample(sample: zenoh.Sample) -> None:
+            if skip_own:
+                parsed = parse_key(str(sample.key_expr))
+                if parsed is not None and parsed.entity == rid:
+                    return
+            inbox.put((kind, sample.payload.to_bytes()))
+        return on_sample
+
+    with open_session(opts.settings) as session:
+        entities: list[object] = []
+        try:
+            entities.append(session.liveliness().declare_token(keys.robot_alive(rid)))
+            status_sub = None
+            if opts.epoch is None:
+                status_sub = session.declare_subscriber(keys.fleet_status(),
+                                                        handler("status"))
+                entities.append(status_sub)
+            entities.append(zenoh.ext.declare_advanced_subscriber(
+                session, keys.robot_plan(rid), handler("plan"),
+                history=zenoh.ext.HistoryConfig(detect_late_publishers=True),
+                recovery=zenoh.ext.RecoveryConfig(periodic_queries=None, heartbeat=True)))
+            entities.append(zenoh.ext.declare_advanced_subscriber(
+                session, keys.robot_plan("*"), handler("peer_plan", skip_own=True),
+                history=zenoh.ext.HistoryConfig(detect_late_publishers=True)))
+            entities.append(session.declare_subscriber(keys.robot_state("*"),
+                                                       handler("peer_state", skip_own=True)))
+            state_pub = session.declare_publisher(keys.robot_state(rid))
+            event_pub = session.declare_publisher(
+                keys.robot_events(rid), congestion_control=zenoh.CongestionControl.BLOCK)
+            entities += [state_pub, event_pub]
+
+            clock = _clock(opts, inbox, stop)
+            if clock is None:
+                return 0
+            core = AgentCore(opts.config, rid, opts.start, clock.now(), opts.faults)
+            period = wall_period(opts.config.agent.state_rate_hz, clock.speed)
+            _log(f"antfleet agent {rid}: fleet {opts.config.fleet!r} at "
+                 f"({opts.start.x:g}, {opts.start.y:g}), speed x{clock.speed:g}, "
+                 f"state every {period * clock.speed:.3g} fleet s")
+
+            def publish(events: list[RobotEvent]) -> None:
+                for ev in events:
+                    event_pub.put(ev.to_bytes())
+                    _log(f"agent {rid}: {_describe(ev)}")
+
+            next_wall = time.monotonic()
+            while not stop.is_set():
+                while True:
+                    try:
+                        kind, payload = inbox.get_nowait()
+                    except queue.Empty:
+                        break
+                    if kind == "plan":
+                        publish(core.on_own_plan(payload))
+                    elif kind == "peer_state":
+                        core.on_peer_state(payload)
+                    elif kind == "peer_plan":
+                        core.on_peer_plan(payload)
+                out = core.tick(clock.now())
+                publish(out.events)
+                if out.crash:
+                    time.sleep(CRASH_FLUSH_S)
+                    os._exit(CRASH_EXIT)  # a hard crash: no undeclare, the token just vanishes
+                if out.state is not None:
+                    state_pub.put(out.state.to_bytes())
+                next_wall += period
+                delay = next_wall - time.monotonic()
+                if delay < 0:
+                    next_wall = time.monotonic()  # overrun: do not try to catch up in a burst
+                stop.wait(max(delay, 0.0))
+        finally:
+            for ent in reversed(entities):
+                undeclare = getattr(ent, "undeclare", None)
+                if undeclare is not None:
+                    undeclare()
+    _log(f"antfleet agent {rid}: stopped")
+    return 0
+
+
+def _clock(opts: AgentOptions, inbox: queue.SimpleQueue[tuple[str, bytes]],
+           stop: threading.Event) -> FleetClock | None:
+    """The fleet clock from --epoch/--speed, else from the first fleet/status (None if stopped)."""
+    if opts.epoch is not None:
+        return FleetClock(epoch=opts.epoch, speed=opts.speed or opts.config.speed)
+    _log(f"antfleet agent {opts.robot_id}: no --epoch, waiting for fleet/status")
+    held: list[tuple[str, bytes]] = []
+    clock: FleetClock | None = None
+    while clock is None and not stop.is_set():
+        try:
+            kind, payload = inbox.get(timeout=0.1)
+        except queue.Empty:
+            continue
+        if kind != "status":
+            held.append((kind, payload))
+            continue
+        try:
+            status = FleetStatus.from_bytes(payload)
+        except SchemaError as exc:
+            _log(f"antfleet agent {opts.robot_id}: ignoring bad fleet/status: {exc}")
+            continue
+        clock = status.clock
+        if opts.speed is not None:
+            clock = FleetClock(epoch=clock.epoch, speed=opts.speed)
+    for item in held:
+        inbox.put(item)
+    return clock
+
+
+__all__ = ["AgentError", "AgentOptions", "MAX_WALL_HZ", "resolve_start", "run_agent",
+           "wall_period"]
