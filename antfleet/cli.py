@@ -24,6 +24,7 @@ COMMAND_MODULES = [
     "antfleet.cmd_up",
     "antfleet.cmd_client",
     "antfleet.cmd_plan",
+    "antfleet.cmd_agent",
 ]
 
 
