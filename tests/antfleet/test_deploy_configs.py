@@ -1,0 +1,207 @@
+"""The shipped deploy/ files: Zenoh configs load, systemd units are whole, the ACL is per robot."""
+
+from __future__ import annotations
+
+import json
+import re
+import shlex
+from pathlib import Path
+
+import pytest
+import zenoh
+
+from antfleet import acl
+from antfleet.cli import build_parser
+from schemas.config import load_fleet_config
+from schemas.keys import FleetKeys
+from tests.procs import REPO
+
+DEPLOY = REPO / "deploy"
+ZENOH_CONFIGS = sorted((DEPLOY / "zenoh").glob("*.json5"))
+UNITS = sorted((DEPLOY / "systemd").glob("*.service"))
+
+
+def _load_gen_acl():  # type: ignore[no-untyped-def]
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("gen_acl", DEPLOY / "secure" / "gen_acl.py")
+    assert spec and spec.loader
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_every_role_has_a_zenoh_config() -> None:
+    """router, dispatcher, agent, client and recorder configs are all shipped."""
+    assert {p.stem for p in ZENOH_CONFIGS} >= {"router", "dispatcher", "agent", "client",
+                                                "recorder"}
+
+
+@pytest.mark.parametrize("path", ZENOH_CONFIGS, ids=lambda p: p.name)
+def test_zenoh_config_loads_with_explicit_endpoints(path: Path) -> None:
+    """zenoh.Config.from_file accepts it (it rejects unknown keys); no multicast scouting."""
+    conf = zenoh.Config.from_file(str(path))
+    expected = "router" if path.stem == "router" else "client"
+    assert json.loads(conf.get_json("mode")) == expected
+    assert json.loads(conf.get_json("scouting/multicast/enabled")) is False
+    assert json.loads(conf.get_json("timestamping/enabled")) is True
+    side = "listen" if expected == "router" else "connect"
+    assert json.loads(conf.get_json(f"{side}/endpoints")), f"{path.name}: no {side} endpoints"
+    assert "//" in path.read_text(), f"{path.name}: settings are not explained"
+
+
+def _unit(path: Path) -> dict[str, dict[str, list[str]]]:
+    """systemd's INI dialect: keys may repeat (Environment=), so values are lists."""
+    sections: dict[str, dict[str, list[str]]] = {}
+    current: dict[str, list[str]] | None = None
+    for line in path.read_text().splitlines():
+        line = line.strip()
+        if not line or line.startswith(("#", ";")):
+            continue
+        if line.startswith("["):
+            current = sections.setdefault(line.strip("[]"), {})
+            continue
+        assert current is not None, f"{path.name}: {line!r} outside a section"
+        key, sep, value = line.partition("=")
+        assert sep, f"{path.name}: {line!r} is not key=value"
+        current.setdefault(key, []).append(value)
+    return sections
+
+
+def test_the_four_units_are_shipped() -> None:
+    """router, dispatcher, recorder and the per-robot agent template."""
+    assert {p.name for p in UNITS} == {"antfleet-router.service", "antfleet-dispatcher.service",
+                                       "antfleet-recorder.service", "antfleet-agent@.service"}
+
+
+@pytest.mark.parametrize("path", UNITS, ids=lambda p: p.name)
+def test_unit_has_restart_and_clean_stop(path: Path) -> None:
+    """Restart=on-failure, SIGINT for a clean shutdown, a stop timeout, an install target."""
+    unit = _unit(path)
+    service = unit["Service"]
+    assert unit["Unit"]["Description"]
+    assert service["Restart"] == ["on-failure"]
+    assert service["KillSignal"] == ["SIGINT"]
+    assert int(service["TimeoutStopSec"][0]) > 0
+    assert service["ExecStart"][0].startswith("/")
+    assert unit["Install"]["WantedBy"] == ["multi-user.target"]
+
+
+@pytest.mark.parametrize("path", UNITS, ids=lambda p: p.name)
+def test_unit_command_line_parses(path: Path) -> None:
+    """The antfleet arguments in ExecStart parse with the real CLI (if that command exists)."""
+    exec_start = _unit(path)["Service"]["ExecStart"][0]
+    tail = exec_start.split("bin/antfleet ", 1)[1].rstrip("'")
+    tail = re.sub(r"\$\([^)]*\)", "TIME", tail)  # the recorder's $(date ...) in its file name
+    tail = re.sub(r"\$\{?(\w+)\}?", r"\1", tail).replace("%i", "r1").replace('"', "")
+    argv = shlex.split(tail)
+    if path.name.startswith("antfleet-agent@"):
+        assert argv[:3] == ["agent", "--id", "r1"]
+    parser = build_parser()
+    commands = parser._subparsers._group_actions[0].choices  # type: ignore[union-attr]
+    if argv[0] not in commands:
+        pytest.skip(f"`antfleet {argv[0]}` is not registered yet")
+    args = parser.parse_args(argv)
+    assert args.zenoh_config
+
+
+def test_gen_acl_writes_loadable_configs_with_per_robot_rules(tmp_path: Path) -> None:
+    """gen_acl on deploy/fleet.toml: JSON5 zenoh accepts, one subject and publish rule per robot."""
+    gen_acl = _load_gen_acl()
+    assert gen_acl.main([str(DEPLOY / "fleet.toml"), "--certs", str(tmp_path / "certs"),
+                         "--out", str(tmp_path)]) == 0
+    cfg = load_fleet_config(DEPLOY / "fleet.toml")
+    keys = FleetKeys(cfg.fleet)
+    for path in tmp_path.glob("*.json5"):
+        zenoh.Config.from_file(str(path))
+    router = json.loads(re.sub(r"^//.*\n", "", (tmp_path / "router.json5").read_text()))
+    ac = router["access_control"]
+    assert ac["enabled"] is True and ac["default_permission"] == "deny"
+    rules = {r["id"]: r for r in ac["rules"]}
+    subjects = {s["id"]: s for s in ac["subjects"]}
+    for robot in cfg.robots:
+        rid = robot.robot_id
+        who = f"robot-{rid}"
+        assert subjects[who]["cert_common_names"] == [who]
+        assert (tmp_path / f"{who}.json5").exists()
+        publish = rules[f"{who}:publish:ingress"]
+        assert publish["messages"] == ["put", "reply"]
+        assert publish["key_exprs"] == [keys.robot_state(rid), keys.robot_events(rid)]
+        assert rules[f"{who}:token:ingress"]["key_exprs"] == [keys.robot_alive(rid)]
+    for policy in ac["policies"]:
+        assert all(r in rules for r in policy["rules"]), policy["id"]
+        assert all(s in subjects for s in policy["subjects"]), policy["id"]
+    tls = router["transport"]["link"]["tls"]
+    assert tls["enable_mtls"] is True
+    assert tls["listen_certificate"].endswith("router.pem")
+
+
+def test_gen_acl_usrpwd_writes_credentials(tmp_path: Path) -> None:
+    """The user/password variant: usernames subjects and a dictionary file zenoh can read."""
+    gen_acl = _load_gen_acl()
+    assert gen_acl.main([str(DEPLOY / "fleet.toml"), "--auth", "usrpwd",
+                         "--out", str(tmp_path)]) == 0
+    lines = (tmp_path / "credentials.txt").read_text().splitlines()
+    users = [line.split(":", 1)[0] for line in lines]
+    assert users == acl.identities(["r1", "r2", "r3", "r4"])
+    for path in tmp_path.glob("*.json5"):
+        zenoh.Config.from_file(str(path))
+    router = json.loads(re.sub(r"^//.*\n", "", (tmp_path / "router.json5").read_text()))
+    assert {"id": "robot-r1", "usernames": ["robot-r1"]} in router["access_control"]["subjects"]
+
+
+def test_gen_acl_lists_robots(capsys: pytest.CaptureFixture[str]) -> None:
+    """--list-robots prints the ids gen_certs.sh makes certificates for."""
+    assert _load_gen_acl().main(["--list-robots", str(DEPLOY / "fleet.toml")]) == 0
+    assert capsys.readouterr().out.split() == ["r1", "r2", "r3", "r4"]
+
+
+def _allowed(fleet: str, robots: list[str], message: str, flow: str) -> dict[str, set[str]]:
+    """identity -> key expressions it is allowed `message` on in `flow`."""
+    ac = acl.access_control(fleet, robots)
+    rules = {r["id"]: r for r in ac["rules"]}  # type: ignore[attr-defined, index]
+    out: dict[str, set[str]] = {}
+    for policy in ac["policies"]:  # type: ignore[attr-defined]
+        for rid in policy["rules"]:
+            rule = rules[rid]
+            if message in rule["messages"] and flow in rule["flows"]:
+                for who in policy["subjects"]:
+                    out.setdefault(who, set()).update(rule["key_exprs"])
+    return out
+
+
+def test_only_the_dispatcher_publishes_plans_and_status() -> None:
+    """put ingress on plans / fleet and order status: the dispatcher (and linked routers) only."""
+    k = FleetKeys("f")
+    puts = _allowed("f", ["r1", "r2"], "put", "ingress")
+    for key in (k.robot_plan(), k.fleet_status(), k.order_status()):
+        assert {who for who, keys in puts.items() if key in keys} == {"dispatcher"}
+    assert puts["robot-r1"] == {k.robot_state("r1"), k.robot_events("r1")}
+    assert puts["robot-r2"] == {k.robot_state("r2"), k.robot_events("r2")}
+    assert "recorder" not in puts and "client" not in puts
+    assert puts["router"] == {k.all(), f"{k.all()}/@adv/**"}
+
+
+def test_only_the_dispatcher_serves_orders() -> None:
+    """declare_queryable on orders/submit and orders/cancel: the dispatcher only; clients query."""
+    k = FleetKeys("f")
+    serve = _allowed("f", ["r1"], "declare_queryable", "ingress")
+    ask = _allowed("f", ["r1"], "query", "ingress")
+    for key in (k.orders_submit(), k.orders_cancel()):
+        assert {who for who, keys in serve.items() if key in keys} == {"dispatcher"}
+        assert key in ask["client"] and key not in ask.get("robot-r1", set())
+
+
+def test_recorder_subscribes_to_everything() -> None:
+    """The recorder may declare a subscriber on the whole fleet and receive every put."""
+    k = FleetKeys("f")
+    assert k.all() in _allowed("f", ["r1"], "declare_subscriber", "ingress")["recorder"]
+    assert k.all() in _allowed("f", ["r1"], "put", "egress")["recorder"]
+
+
+def test_bad_robot_lists_are_rejected() -> None:
+    """Repeated ids and ids that are not key chunks fail, naming the value."""
+    with pytest.raises(ValueError, match="r1"):
+        acl.access_control("f", ["r1", "r1"])
+    with pytest.raises(Exception, match="r/1"):
+        acl.access_control("f", ["r/1"])
