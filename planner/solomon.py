@@ -12,7 +12,6 @@ number of routes used is reported, not minimised.
 
 from __future__ import annotations
 
-
 import time
 from dataclasses import dataclass
 from pathlib import Path
