@@ -144,8 +144,8 @@ def main(argv: list[str] | None = None) -> int:
         }
         line = (
             f"{r['instance']:10} {cust:4d} {int(r['vehicles']):3d} {best:8.1f} | "
-            f"{ours['vehicles']:3d} {ours['distance']:8.1f} {gap:6.2f} {'yes' if ours['feasible'] else 'NO':>4} "
-            f"{ours['seconds']:5.1f} |"
+            f"{ours['vehicles']:3d} {ours['distance']:8.1f} {gap:6.2f} "
+            f"{'yes' if ours['feasible'] else 'NO':>4} {ours['seconds']:5.1f} |"
         )
         ref = None if args.no_pyvrp else pyvrp_solve(path, cust, limit, args.seed)
         if ref is not None:
