@@ -179,7 +179,12 @@ class AgentCore:
             events.append(self._event(EventKind.FAULT, t, reason="stall over: moving again"))
         self._stall = stall
 
-        conflict, yielding = self._predict(t, events)
+        horizon = self.agent.horizon_s
+        if self._blocked_since is not None:
+            # Resume only if the way stays clear for a full stop more: a robot that
+            # halted at the edge of the horizon would otherwise creep forward.
+            horizon += self.kin.max_speed / self.kin.max_decel
+        conflict, yielding = self._predict(t, horizon, events)
         blocked = False
         gate: Gate = "go"
         if stall is not None:
@@ -206,9 +211,9 @@ class AgentCore:
         if blocked and stall is None:
             if self._blocked_since is None:
                 self._blocked_since = t
-            due = self._last_replan is None or t - self._last_replan >= self.agent.blocked_replan_s
-            if conflict is not None and t - self._blocked_since >= self.agent.blocked_replan_s \
-                    and due:
+            wait = self.agent.blocked_replan_s - 1e-9  # ticks are sums of floats
+            due = self._last_replan is None or t - self._last_replan >= wait
+            if conflict is not None and t - self._blocked_since >= wait and due:
                 self._last_replan = t
                 events.append(self._event(
                     EventKind.REPLAN_REQUESTED, t, plan_id=self._plan_id(),
@@ -244,9 +249,10 @@ class AgentCore:
 
     # -- helpers --------------------------------------------------------------------------
 
-    def _predict(self, t: float, events: list[RobotEvent]) -> tuple[Conflict | None, bool]:
-        """Earliest predicted conflict over the horizon and whether this robot must yield."""
-        n = max(1, math.ceil(self.agent.horizon_s / PREDICT_DT))
+    def _predict(self, t: float, horizon: float,
+                 events: list[RobotEvent]) -> tuple[Conflict | None, bool]:
+        """Earliest predicted conflict over `horizon` and whether this robot must yield."""
+        n = max(1, math.ceil(horizon / PREDICT_DT))
         times = [t + k * PREDICT_DT for k in range(n + 1)]
         mine = predict(self.motion, times, self.kin)
         found: list[Conflict] = []

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from schemas.config import AgentConfig, FleetConfig, RobotConfig
-from schemas.fleet import FleetClock
+from schemas.fleet import FleetClock, FleetStatus
 from schemas.keys import FleetKeys, parse_key
 from schemas.robot import EventKind, Plan, Pose2D, RobotEvent, RobotMode, RobotState
 from schemas.transport import SessionSettings, open_session
@@ -116,11 +116,12 @@ def _watcher(router: str) -> Iterator[Watcher]:
             w.close()
 
 
-def _agent(robot_id: str, cfg: Path, router: str, epoch: float, tmp_path: Path,
+def _agent(robot_id: str, cfg: Path, router: str, epoch: float | None, tmp_path: Path,
            *extra: str) -> subprocess.Popen[bytes]:
+    """An agent process; with `epoch` None it takes the clock from fleet/status."""
+    clock = ["--epoch", repr(epoch), "--speed", repr(SPEED)] if epoch is not None else []
     return spawn(["agent", "--id", robot_id, "--config", str(cfg), "--connect", router,
-                  "--epoch", repr(epoch), "--speed", repr(SPEED), *extra],
-                 tmp_path / f"agent-{robot_id}.log")
+                  *clock, *extra], tmp_path / f"agent-{robot_id}.log")
 
 
 def _pose_at(states: list[RobotState], t: float) -> tuple[float, float, float] | None:
@@ -192,8 +193,8 @@ def test_head_on_agents_yield_request_replan_and_never_overlap(router: str,
 
 def test_tokens_vanish_for_frozen_killed_and_crashed_agents(router: str,
                                                              tmp_path: Path) -> None:
-    """A late joiner gets its cached plan; a malformed plan is refused; SIGSTOP, SIGKILL and
-    an injected crash each drop the token within 3 s."""
+    """A late joiner gets its cached plan; a malformed plan is refused; an agent without
+    --epoch takes the fleet/status clock; SIGSTOP, SIGKILL and a crash drop tokens in 3 s."""
     cfg_path = _config(tmp_path)
     cfg = FleetConfig.model_validate_json(cfg_path.read_text())
     epoch = time.time()
@@ -205,10 +206,17 @@ def test_tokens_vanish_for_frozen_killed_and_crashed_agents(router: str,
         crash_at = clock.now() + 70.0  # 7 s wall: after start-up, before the test ends
         procs = {"r1": _agent("r1", cfg_path, router, epoch, tmp_path),
                  "r2": _agent("r2", cfg_path, router, epoch, tmp_path),
-                 "r3": _agent("r3", cfg_path, router, epoch, tmp_path,
+                 "r3": _agent("r3", cfg_path, router, None, tmp_path,
                               "--faults", f"crash={crash_at:.3f},drop_state=0.2")}
+        status = FleetStatus(fleet=FLEET, clock=clock).to_bytes()
+
+        def r3_ticking() -> bool:
+            w.session.put(KEYS.fleet_status(), status)  # stands in for the dispatcher
+            return w.has_state("r3")
+
         try:
             wait_for(lambda: all(w.alive.get(r) for r in procs), 20, "three tokens")
+            wait_for(r3_ticking, 10, "r3 to take the clock from fleet/status", period=0.2)
             wait_for(lambda: EventKind.PLAN_ACCEPTED in w.kinds("r1"), 10,
                      "r1 to accept the cached plan")
             w.session.put(KEYS.robot_plan("r1"), b'{"robot_id": "r1", "plan_id": 7}')
