@@ -1,0 +1,675 @@
+"""The dispatcher's pure decision core: events in, commands out.
+
+No bus, no clock, no threads, no files: the shell (`dispatcher.service`)
+stamps every event with the fleet time, feeds it to `DispatcherCore.handle`,
+and carries out the commands it returns, in order. Journal writes come first
+in a command list, so the shell commits them before any reply or publication
+of the same list goes out (an accepted order is durable before its accept).
+
+Planning is asked for with `StartPlanning` and its result comes back as the
+`PlanReady` event, so the shell can run the ACO on a worker thread while the
+core keeps answering intake within milliseconds.
+
+Replanning triggers: a new order, a cancel, an agent's replan request or
+conflict report, a rejected plan, a robot behind its plan by more than
+`dispatcher.behind_threshold_s`, a robot lost (its unfinished tasks go back to
+the pool) or appearing. Triggers set `dirty`; the next `Tick` batches them into
+one planning run.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from typing import TypeVar
+
+from dispatcher.intake import (
+    Accepted,
+    IntakeContext,
+    KnownOrder,
+    Rejected,
+    RobotAvailability,
+    TravelTable,
+    review,
+)
+from dispatcher.journal import (
+    JournalOp,
+    SaveEvent,
+    SaveMeta,
+    SaveOrder,
+    SavePlan,
+    SaveTask,
+    Snapshot,
+)
+from dispatcher.orders import OrderBook, OrderRecord, TaskRecord
+from dispatcher.scheduler import (
+    OpenTask,
+    PlanningOutcome,
+    PlanningRequest,
+    RobotView,
+    TaskKey,
+    rebase,
+)
+from planner.problem import RoadmapLike
+from schemas.config import FleetConfig, RobotConfig
+from schemas.errors import SchemaError
+from schemas.fleet import FleetClock, FleetStatus, RobotSummary
+from schemas.orders import (
+    CancelAccepted,
+    CancelRequest,
+    OrderAccepted,
+    OrderRejected,
+    OrderState,
+    OrderStatus,
+    RejectCode,
+    TaskState,
+)
+from schemas.robot import EventKind, Plan, Pose2D, RobotEvent, RobotState, Waypoint
+
+MALFORMED_ORDER_ID = "_malformed"
+"""Status key chunk for submissions that carry no usable order id."""
+PLANS_KEPT = 8  # sent plans remembered per robot, to read states that refer to older ones
+SETTLE_TICKS = 10  # after a restart, ticks to wait for robot states before planning anyway
+
+
+# --- events -------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class OrderSubmitted:
+    now: float
+    query: int
+    payload: bytes
+
+
+@dataclass(frozen=True)
+class CancelRequested:
+    now: float
+    query: int
+    payload: bytes
+
+
+@dataclass(frozen=True)
+class RobotStateReceived:
+    now: float
+    robot_id: str
+    payload: bytes
+
+
+@dataclass(frozen=True)
+class RobotEventReceived:
+    now: float
+    robot_id: str
+    payload: bytes
+
+
+@dataclass(frozen=True)
+class RobotAppeared:
+    now: float
+    robot_id: str
+
+
+@dataclass(frozen=True)
+class RobotLost:
+    now: float
+    robot_id: str
+
+
+@dataclass(frozen=True)
+class Tick:
+    now: float
+
+
+@dataclass(frozen=True)
+class PlanReady:
+    now: float
+    outcome: PlanningOutcome
+
+
+@dataclass(frozen=True)
+class PlanFailed:
+    """The planner raised: the request is dropped and retried on the next tick."""
+
+    now: float
+    error: str
+
+
+Event = (OrderSubmitted | CancelRequested | RobotStateReceived | RobotEventReceived
+         | RobotAppeared | RobotLost | Tick | PlanReady | PlanFailed)
+
+
+# --- commands -----------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Persist:
+    ops: tuple[JournalOp, ...]
+
+
+@dataclass(frozen=True)
+class Reply:
+    query: int
+    ok: bool
+    payload: bytes
+
+
+@dataclass(frozen=True)
+class PublishStatus:
+    status: OrderStatus
+
+
+@dataclass(frozen=True)
+class PublishPlan:
+    plan: Plan
+
+
+@dataclass(frozen=True)
+class PublishFleetStatus:
+    status: FleetStatus
+
+
+@dataclass(frozen=True)
+class StartPlanning:
+    request: PlanningRequest
+
+
+Command = Persist | Reply | PublishStatus | PublishPlan | PublishFleetStatus | StartPlanning
+C = TypeVar("C")
+
+
+# --- state --------------------------------------------------------------------------------
+
+@dataclass
+class RobotTrack:
+    config: RobotConfig
+    start: Pose2D
+    alive: bool | None = None  # None: never heard of
+    state: RobotState | None = None
+    plan: Plan | None = None  # the last plan sent
+    sent: dict[int, Plan] = field(default_factory=dict)
+    triggered: bool = False
+    trigger_at: float = -math.inf
+    lag: float = 0.0
+
+    @property
+    def robot_id(self) -> str:
+        return self.config.robot_id
+
+    @property
+    def pose(self) -> Pose2D:
+        return self.state.pose if self.state is not None else self.start
+
+    def driving(self) -> tuple[Plan | None, int]:
+        """The plan the robot reports it follows and the highest waypoint reached on it."""
+        st = self.state
+        if st is None or st.revision is None:
+            return (self.plan, -1) if self.plan is not None and st is None else (None, -1)
+        p = self.sent.get(st.revision)
+        if p is None:
+            return None, -1
+        return p, st.waypoint_index
+
+
+@dataclass
+class _Out:
+    """Commands being collected while handling one event (journal first)."""
+
+    ops: list[JournalOp] = field(default_factory=list)
+    cmds: list[Command] = field(default_factory=list)
+
+    def done(self) -> list[Command]:
+        return ([Persist(tuple(self.ops))] if self.ops else []) + self.cmds
+
+
+class DispatcherCore:
+    """Orders, robots and plans of one fleet; `handle` is the only entry point."""
+
+    def __init__(self, config: FleetConfig, clock: FleetClock, roadmap: RoadmapLike,
+                 starts: Mapping[str, Pose2D], snapshot: Snapshot | None = None,
+                 seed: int = 0) -> None:
+        self.config = config
+        self.clock = clock
+        self.roadmap = roadmap
+        self.travel = TravelTable(roadmap.graph, roadmap.stations)
+        self.book = OrderBook()
+        self.robots = {r.robot_id: RobotTrack(r, starts[r.robot_id]) for r in config.robots}
+        self.revision = -1
+        self.dirty = False
+        self.planning = False
+        self.seed = seed
+        self.rounds = 0
+        self.last_status: float = -math.inf
+        self.ticks = 0
+        self.restored = False
+        self.stats: dict[str, int] = {"bad_states": 0, "bad_events": 0, "plans": 0,
+                                      "plan_failures": 0}
+        if snapshot is not None:
+            self._restore(snapshot)
+
+    # --- restore ---------------------------------------------------------------------------
+
+    def _restore(self, snap: Snapshot) -> None:
+        for order in snap.orders:
+            self.book.add(order)
+        self.revision = snap.max_revision
+        for rid, plan in snap.plans.items():
+            track = self.robots.get(rid)
+            if track is not None:
+                track.plan = plan
+                track.sent[plan.revision] = plan
+        self.restored = bool(snap.orders) or bool(snap.plans)
+        self.dirty = any(True for _ in self.book.open_tasks())
+
+    def initial_ops(self) -> list[JournalOp]:
+        """Journal writes for a fresh start (the fleet clock)."""
+        return [SaveMeta("epoch", repr(self.clock.epoch)),
+                SaveMeta("speed", repr(self.clock.speed))]
+
+    def current_plans(self) -> list[Plan]:
+        """Plans to publish again after a restart, so late joiners find them cached."""
+        return [t.plan for t in self.robots.values() if t.plan is not None]
+
+    # --- entry point -----------------------------------------------------------------------
+
+    def handle(self, event: Event) -> list[Command]:
+        out = _Out()
+        if isinstance(event, OrderSubmitted):
+            self._submit(event, out)
+        elif isinstance(event, CancelRequested):
+            self._cancel(event, out)
+        elif isinstance(event, RobotStateReceived):
+            self._state(event, out)
+        elif isinstance(event, RobotEventReceived):
+            self._event(event, out)
+        elif isinstance(event, RobotAppeared):
+            self._appeared(event, out)
+        elif isinstance(event, RobotLost):
+            self._lost(event, out)
+        elif isinstance(event, Tick):
+            self._tick(event, out)
+        elif isinstance(event, PlanReady):
+            self._plan_ready(event, out)
+        else:
+            self.planning = False
+            self.dirty = True
+            self.stats["plan_failures"] += 1
+        return out.done()
+
+    # --- intake ----------------------------------------------------------------------------
+
+    def _known(self, order_id: str) -> KnownOrder | None:
+        o = self.book.find(order_id)
+        if o is None:
+            return None
+        return KnownOrder(o.content_key, o.accepted_at, tuple(o.at_risk))
+
+    def availability(self, now: float) -> list[RobotAvailability]:
+        out = []
+        for t in self.robots.values():
+            if t.alive is False:
+                continue
+            pose = t.pose
+            out.append(RobotAvailability(t.robot_id, self.roadmap.nearest_node(pose.x, pose.y),
+                                         now, t.config.kinematics))
+        return out
+
+    def _submit(self, ev: OrderSubmitted, out: _Out) -> None:
+        open_orders = sum(1 for _ in self.book.open_orders())
+        ctx = IntakeContext(
+            now=ev.now, travel=self.travel, robots=self.availability(ev.now), known=self._known,
+            open_orders=open_orders, max_open_orders=self.config.dispatcher.max_open_orders,
+            accept_at_risk=self.config.dispatcher.accept_at_risk)
+        res = review(ev.payload, ctx)
+        stamp = _stamp(ev.now)
+        if isinstance(res, Rejected):
+            out.cmds.append(Reply(ev.query, False, OrderRejected(
+                stamp=stamp, order_id=res.order_id, code=res.code,
+                message=res.message[:1024]).to_bytes()))
+            existing = self.book.find(res.order_id) if res.order_id else None
+            if existing is not None:
+                # The log keeps the refused resubmission; watchers keep the order's true state.
+                st = existing.status(ev.now)
+                out.cmds.append(PublishStatus(st.model_copy(update={
+                    "code": res.code, "reason": res.message[:1024]})))
+            else:
+                out.cmds.append(PublishStatus(OrderStatus(
+                    stamp=stamp, order_id=res.order_id or MALFORMED_ORDER_ID,
+                    state=OrderState.REJECTED, code=res.code, reason=res.message[:1024])))
+            return
+        assert isinstance(res, Accepted)
+        order = res.order
+        if res.duplicate:
+            rec = self.book.get(order.order_id)
+        else:
+            rec = OrderRecord(order.order_id, ev.payload, order.content_key(), ev.now,
+                              order.priority)
+            for spec in order.tasks:
+                rec.tasks[spec.task_id] = TaskRecord(
+                    order.order_id, spec.task_id, spec.station, res.windows[spec.task_id],
+                    spec.service_time, at_risk=spec.task_id in res.at_risk)
+            self.book.add(rec)
+            out.ops.append(SaveOrder(rec))
+            self.dirty = True
+        out.cmds.append(Reply(ev.query, True, OrderAccepted(
+            stamp=stamp, order_id=order.order_id, accepted_at=_stamp(rec.accepted_at),
+            duplicate=res.duplicate, at_risk=list(res.at_risk)).to_bytes()))
+        out.cmds.append(PublishStatus(rec.status(ev.now)))
+
+    def _cancel(self, ev: CancelRequested, out: _Out) -> None:
+        stamp = _stamp(ev.now)
+
+        def refuse(code: RejectCode, msg: str, oid: str | None) -> None:
+            out.cmds.append(Reply(ev.query, False, OrderRejected(
+                stamp=stamp, order_id=oid, code=code, message=msg[:1024]).to_bytes()))
+
+        try:
+            req = CancelRequest.from_bytes(ev.payload)
+        except SchemaError as exc:
+            code = RejectCode.TOO_LARGE if "exceeds the limit" in str(exc) else \
+                RejectCode.MALFORMED
+            refuse(code, str(exc), None)
+            return
+        order = self.book.find(req.order_id)
+        if order is None:
+            refuse(RejectCode.UNKNOWN_ORDER, f"order_id {req.order_id!r} is not known",
+                   req.order_id)
+            return
+        if order.state.final:
+            refuse(RejectCode.ALREADY_FINAL,
+                   f"order {req.order_id!r} is already {order.state.value}", req.order_id)
+            return
+        for t in order.tasks.values():
+            if t.robot_id is not None and not t.state.final:
+                self._trigger(t.robot_id, ev.now, force=True)
+        self.book.cancel(req.order_id)
+        out.ops.append(SaveOrder(order))
+        out.cmds.append(Reply(ev.query, True, CancelAccepted(
+            stamp=stamp, order_id=req.order_id, state=order.state).to_bytes()))
+        out.cmds.append(PublishStatus(order.status(ev.now)))
+        self.dirty = True
+
+    # --- robots ----------------------------------------------------------------------------
+
+    def _trigger(self, robot_id: str, now: float, force: bool = False) -> None:
+        """Ask for a new plan for `robot_id` (at most once per threshold unless forced)."""
+        t = self.robots.get(robot_id)
+        if t is None:
+            return
+        if not force and now - t.trigger_at < self.config.dispatcher.behind_threshold_s:
+            return
+        t.triggered, t.trigger_at = True, now
+        self.dirty = True
+
+    def _state(self, ev: RobotStateReceived, out: _Out) -> None:
+        track = self.robots.get(ev.robot_id)
+        try:
+            st = RobotState.from_bytes(ev.payload)
+        except SchemaError:
+            self.stats["bad_states"] += 1
+            return
+        if track is None or st.robot_id != ev.robot_id:
+            self.stats["bad_states"] += 1
+            return
+        if track.state is not None and st.stamp < track.state.stamp:
+            return
+        track.state = st
+        plan, reached = track.driving()
+        if plan is None:
+            track.lag = 0.0
+            return
+        wps = plan.waypoints
+        nxt = reached + 1
+        track.lag = max(0.0, ev.now - wps[nxt].t) if nxt < len(wps) else 0.0
+        if track.lag > self.config.dispatcher.behind_threshold_s:
+            self._trigger(ev.robot_id, ev.now)
+        self._infer_done(track, plan, reached, ev.now, out)
+
+    def _infer_done(self, track: RobotTrack, plan: Plan, reached: int, now: float,
+                    out: _Out) -> None:
+        """Tasks whose hold the robot has left are done, even if their task_done was lost."""
+        wps = plan.waypoints
+        for pt in plan.tasks:
+            end = pt.waypoint_index
+            while end + 1 < len(wps) and _same_xy(wps[end], wps[end + 1]):
+                end += 1
+            if reached <= end or reached < pt.waypoint_index + 1:
+                continue
+            task = self.book.task(pt.order_id, pt.task_id)
+            if task is None or task.state.final:
+                continue
+            if task.arrived_at is None:
+                task.arrived_at = wps[pt.waypoint_index].t + track.lag
+            self._finish(task, track.robot_id, now, out, inferred=True)
+
+    def _finish(self, task: TaskRecord, robot_id: str, now: float, out: _Out,
+                inferred: bool = False) -> None:
+        if not self.book.done(task, robot_id, now):
+            return
+        out.ops.append(SaveTask(task))
+        out.ops.append(SaveEvent(robot_id, "task_done_inferred" if inferred else "task_done",
+                                 task.order_id, task.task_id, now))
+        self._order_changed(task.order_id, now, out)
+
+    def _order_changed(self, order_id: str, now: float, out: _Out) -> None:
+        """Recompute and publish the order's status (the task tables already changed)."""
+        order = self.book.get(order_id)
+        before = order.state
+        self.book.refresh(order_id)
+        if order.state != before:
+            out.ops.append(SaveOrder(order))
+        out.cmds.append(PublishStatus(order.status(now)))
+
+    def _event(self, ev: RobotEventReceived, out: _Out) -> None:
+        try:
+            e = RobotEvent.from_bytes(ev.payload)
+        except SchemaError:
+            self.stats["bad_events"] += 1
+            return
+        track = self.robots.get(ev.robot_id)
+        if track is None or e.robot_id != ev.robot_id:
+            self.stats["bad_events"] += 1
+            return
+        kind = e.kind
+        t = e.stamp or ev.now
+        if kind in (EventKind.TASK_ARRIVED, EventKind.TASK_STARTED, EventKind.TASK_DONE):
+            if e.order_id is None or e.task_id is None:
+                self.stats["bad_events"] += 1
+                return
+            task = self.book.task(e.order_id, e.task_id)
+            if task is None:
+                return
+            if kind == EventKind.TASK_DONE:
+                self._finish(task, e.robot_id, t, out)
+                return
+            if kind == EventKind.TASK_ARRIVED:
+                changed = self.book.arrived(task, e.robot_id, t)
+            else:
+                changed = self.book.started(task, e.robot_id, t)
+            if changed:
+                out.ops.append(SaveTask(task))
+                self._order_changed(task.order_id, ev.now, out)
+        elif kind == EventKind.REPLAN_REQUESTED:
+            self._trigger(e.robot_id, ev.now, force=True)
+        elif kind == EventKind.CONFLICT_DETECTED:
+            for rid in ([e.robot_id] + (list(e.conflict.robots) if e.conflict else [])):
+                self._trigger(rid, ev.now)
+        elif kind == EventKind.PLAN_REJECTED:
+            if track.plan is not None and e.revision == track.plan.revision:
+                self._trigger(e.robot_id, ev.now, force=True)
+
+    def _appeared(self, ev: RobotAppeared, out: _Out) -> None:
+        track = self.robots.get(ev.robot_id)
+        if track is None or track.alive:
+            return
+        track.alive = True
+        self.dirty = True
+        if track.plan is not None:
+            # A restarted agent must not resume an old plan: it gets a fresh one.
+            self._trigger(ev.robot_id, ev.now, force=True)
+
+    def _lost(self, ev: RobotLost, out: _Out) -> None:
+        track = self.robots.get(ev.robot_id)
+        if track is None or track.alive is False:
+            return
+        track.alive = False
+        track.triggered = False
+        for task in list(self.book.open_tasks()):
+            if task.robot_id == ev.robot_id and self.book.unassign(task):
+                out.ops.append(SaveTask(task))
+                self._order_changed(task.order_id, ev.now, out)
+        # Leave a plan without tasks in the cache: a restarted agent must not redo them.
+        pose = track.pose
+        self._send(track, Plan(stamp=_stamp(ev.now), robot_id=track.robot_id,
+                               plan_id=track.robot_id, revision=self.revision + 1,
+                               waypoints=[_wp(pose, ev.now)], tasks=[]), out)
+        self.dirty = True
+
+    def _send(self, track: RobotTrack, plan: Plan, out: _Out) -> None:
+        self.revision = plan.revision
+        track.plan = plan
+        track.sent[plan.revision] = plan
+        while len(track.sent) > PLANS_KEPT:
+            track.sent.pop(min(track.sent))
+        out.ops.append(SavePlan(plan))
+        out.cmds.append(PublishPlan(plan))
+        self.stats["plans"] += 1
+
+    # --- ticks and planning ----------------------------------------------------------------
+
+    def _tick(self, ev: Tick, out: _Out) -> None:
+        self.ticks += 1
+        for task in self.book.expire(ev.now):
+            out.ops.append(SaveTask(task))
+            self._order_changed(task.order_id, ev.now, out)
+        period = self.config.dispatcher.status_period_s * self.clock.speed
+        if ev.now - self.last_status >= period * 0.999:
+            self.last_status = ev.now
+            out.cmds.append(PublishFleetStatus(self.fleet_status(ev.now)))
+        if self.dirty and not self.planning and self._ready():
+            req = self.planning_request(ev.now)
+            if req is not None:
+                self.dirty = False
+                self.planning = True
+                for t in self.robots.values():
+                    t.triggered = False
+                out.cmds.append(StartPlanning(req))
+
+    def _ready(self) -> bool:
+        """After a restart, wait (a few ticks) for the robots that hold plans to report."""
+        if not self.restored or self.ticks > SETTLE_TICKS:
+            return True
+        return all(t.state is not None for t in self.robots.values()
+                   if t.alive and t.plan is not None)
+
+    def planning_request(self, now: float) -> PlanningRequest | None:
+        """The problem as it stands: alive robots and every open task not yet at a stop."""
+        views = []
+        for t in self.robots.values():
+            if not t.alive:
+                continue
+            plan, reached = t.driving()
+            views.append(RobotView(
+                robot_id=t.robot_id, kinematics=t.config.kinematics,
+                footprint=t.config.footprint, pose=t.pose, plan=plan, reached=reached,
+                lag=t.lag, priority=t.config.priority, triggered=t.triggered))
+        if not views:
+            return None
+        tasks = tuple(
+            OpenTask(task.order_id, task.task_id, task.station, task.window, task.service_time,
+                     task.robot_id, task.at_risk)
+            for task in self.book.open_tasks())
+        self.rounds += 1
+        return PlanningRequest(now, tuple(views), tasks, self.config.planner, self.clock.speed,
+                               seed=self.seed + self.rounds)
+
+    def _plan_ready(self, ev: PlanReady, out: _Out) -> None:
+        self.planning = False
+        outcome = ev.outcome
+        in_service: dict[TaskKey, float] = {}
+        for task in self.book.open_tasks():
+            if task.state == TaskState.IN_SERVICE and task.started_at is not None:
+                in_service[task.key] = task.started_at + task.service_time
+        placed: dict[TaskKey, tuple[str, float]] = {}
+        sent_to: set[str] = set()
+        for rid, ro in outcome.robots.items():
+            track = self.robots[rid]
+            if not track.alive:
+                continue
+            live = [pt for pt in ro.tasks if _open(self.book.task(*pt.key))]
+            if not ro.changed:
+                for pt in live:
+                    placed[pt.key] = (rid, pt.eta)
+                continue
+            ro_live = type(ro)(ro.robot_id, ro.waypoints, tuple(live), ro.changed,
+                               ro.base_revision, ro.base_index)
+            rb = rebase(ro_live, track.state, ev.now, in_service)
+            if rb is None or not rb.waypoints:
+                self._trigger(rid, ev.now, force=True)
+                # Keep what the robot drives now assigned to it.
+                continue
+            plan = Plan(stamp=_stamp(ev.now), robot_id=rid, plan_id=rid,
+                        revision=self.revision + 1, waypoints=rb.waypoints, tasks=rb.tasks)
+            self._send(track, plan, out)
+            sent_to.add(rid)
+            etas = {p.key: p.eta for p in live}
+            for sent in rb.tasks:
+                key = (sent.order_id, sent.task_id)
+                placed[key] = (rid, etas.get(key, math.nan))
+        touched: set[str] = set()
+        for task in list(self.book.open_tasks()):
+            where = placed.get(task.key)
+            if where is not None:
+                rid, when = where
+                if task.state in (TaskState.PENDING, TaskState.ASSIGNED):
+                    changed = self.book.assign(task, rid, None if math.isnan(when) else when)
+                    if changed:
+                        out.ops.append(SaveTask(task))
+                        touched.add(task.order_id)
+            elif task.robot_id in sent_to and task.state == TaskState.ASSIGNED:
+                # Its robot got a plan without it and nobody else has it: back to the pool.
+                if self.book.unassign(task):
+                    out.ops.append(SaveTask(task))
+                    touched.add(task.order_id)
+        for oid in sorted(touched):
+            self._order_changed(oid, ev.now, out)
+
+    # --- status ----------------------------------------------------------------------------
+
+    def fleet_status(self, now: float) -> FleetStatus:
+        robots = []
+        for t in self.robots.values():
+            st = t.state
+            robots.append(RobotSummary(
+                robot_id=t.robot_id, alive=bool(t.alive), mode=st.mode if st else None,
+                task_id=st.task_id if st else None,
+                revision=t.plan.revision if t.plan else None))
+        return FleetStatus(stamp=_stamp(now), fleet=self.config.fleet, clock=self.clock,
+                           robots=robots, orders_by_state=self.book.counts_by_state())
+
+
+def _open(task: TaskRecord | None) -> bool:
+    return task is not None and not task.state.final
+
+
+def _same_xy(a: Waypoint, b: Waypoint) -> bool:
+    return math.hypot(a.x - b.x, a.y - b.y) <= 1e-3
+
+
+def _stamp(t: float) -> float:
+    return min(max(t, 0.0), 1e9)
+
+
+def _wp(pose: Pose2D, t: float) -> Waypoint:
+    return Waypoint(x=pose.x, y=pose.y, theta=pose.theta, t=_stamp(t))
+
+
+def commands_of(kind: type[C], cmds: Iterable[Command]) -> list[C]:
+    """The commands of one kind (tests and the shell's bookkeeping)."""
+    return [c for c in cmds if isinstance(c, kind)]
+
+
+__all__ = [
+    "CancelRequested", "Command", "DispatcherCore", "Event", "MALFORMED_ORDER_ID",
+    "OrderSubmitted", "Persist", "PlanFailed", "PlanReady", "PublishFleetStatus",
+    "PublishPlan", "PublishStatus", "Reply", "RobotAppeared", "RobotEventReceived", "RobotLost",
+    "RobotStateReceived", "StartPlanning", "Tick", "commands_of",
+]

@@ -1,0 +1,237 @@
+"""The dispatcher's crash-safe journal: SQLite in WAL mode.
+
+Holds every accepted order (its raw bytes and state), its tasks (state, robot,
+times), every plan revision sent, task_done events and the fleet clock. The
+service commits the journal writes a batch of core commands carries *before*
+it sends any reply or publication of that batch, so an accepted order is on
+disk before its accept reply leaves. `synchronous=FULL` makes each commit
+durable against power loss too, not only against a killed process (WAL with
+NORMAL would already survive SIGKILL); a commit costs about one fsync.
+
+On restart `load()` gives back everything the core needs to resume: orders
+and tasks as they were (tasks done stay done), the last plan of each robot and
+the highest revision, so new revisions keep increasing.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from dispatcher.orders import OrderRecord, TaskRecord
+from schemas.orders import OrderState, TaskState, TimeWindow
+from schemas.robot import Plan
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS orders (
+    order_id TEXT PRIMARY KEY, seq INTEGER NOT NULL, raw BLOB NOT NULL,
+    content_key TEXT NOT NULL, accepted_at REAL NOT NULL, priority INTEGER NOT NULL,
+    state TEXT NOT NULL, reason TEXT);
+CREATE TABLE IF NOT EXISTS tasks (
+    order_id TEXT NOT NULL, task_id TEXT NOT NULL, pos INTEGER NOT NULL,
+    station TEXT NOT NULL, earliest REAL NOT NULL, latest REAL NOT NULL,
+    service_time REAL NOT NULL, state TEXT NOT NULL, robot_id TEXT, eta REAL,
+    arrived_at REAL, started_at REAL, done_at REAL, at_risk INTEGER NOT NULL,
+    PRIMARY KEY (order_id, task_id));
+CREATE TABLE IF NOT EXISTS plans (
+    revision INTEGER PRIMARY KEY, robot_id TEXT NOT NULL, plan TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS events (
+    id INTEGER PRIMARY KEY AUTOINCREMENT, robot_id TEXT NOT NULL, kind TEXT NOT NULL,
+    order_id TEXT, task_id TEXT, stamp REAL NOT NULL);
+"""
+
+
+class JournalError(Exception):
+    """The journal file cannot be opened or holds something unreadable (names the row)."""
+
+
+# --- what the core asks to be written -------------------------------------------------------
+
+@dataclass(frozen=True)
+class SaveOrder:
+    """Insert or update an order and all its tasks."""
+
+    order: OrderRecord
+
+
+@dataclass(frozen=True)
+class SaveTask:
+    task: TaskRecord
+
+
+@dataclass(frozen=True)
+class SaveOrderState:
+    order_id: str
+    state: OrderState
+    reason: str | None = None
+
+
+@dataclass(frozen=True)
+class SavePlan:
+    plan: Plan
+
+
+@dataclass(frozen=True)
+class SaveEvent:
+    """A robot event worth keeping (task_done: the proof a task must never be redone)."""
+
+    robot_id: str
+    kind: str
+    order_id: str | None
+    task_id: str | None
+    stamp: float
+
+
+@dataclass(frozen=True)
+class SaveMeta:
+    key: str
+    value: str
+
+
+JournalOp = SaveOrder | SaveTask | SaveOrderState | SavePlan | SaveEvent | SaveMeta
+
+
+@dataclass
+class Snapshot:
+    """Everything the journal holds, as the core resumes from it."""
+
+    orders: list[OrderRecord] = field(default_factory=list)
+    plans: dict[str, Plan] = field(default_factory=dict)
+    max_revision: int = -1
+    meta: dict[str, str] = field(default_factory=dict)
+    done_events: int = 0
+
+    @property
+    def epoch(self) -> float | None:
+        v = self.meta.get("epoch")
+        return float(v) if v is not None else None
+
+
+class Journal:
+    """One SQLite file; use from one thread (the service's loop thread)."""
+
+    def __init__(self, path: str | Path, synchronous: str = "FULL") -> None:
+        self.path = str(path)
+        try:
+            self._db = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False)
+            self._db.execute("PRAGMA journal_mode=WAL")
+            self._db.execute(f"PRAGMA synchronous={synchronous}")
+            self._db.executescript(_SCHEMA)
+        except sqlite3.Error as exc:
+            raise JournalError(f"{self.path}: cannot open journal: {exc}") from None
+        self._seq = self._db.execute("SELECT COALESCE(MAX(seq), -1) FROM orders").fetchone()[0]
+
+    def close(self) -> None:
+        self._db.close()
+
+    def write(self, ops: Iterable[JournalOp]) -> int:
+        """Apply `ops` in one transaction and commit; returns how many were written."""
+        n = 0
+        db = self._db
+        db.execute("BEGIN IMMEDIATE")
+        try:
+            for op in ops:
+                self._apply(op)
+                n += 1
+            db.execute("COMMIT")
+        except BaseException:
+            db.execute("ROLLBACK")
+            raise
+        return n
+
+    def _apply(self, op: JournalOp) -> None:
+        db = self._db
+        if isinstance(op, SaveOrder):
+            o = op.order
+            row = db.execute("SELECT seq FROM orders WHERE order_id=?", (o.order_id,)).fetchone()
+            if row is None:
+                self._seq += 1
+                seq = self._seq
+            else:
+                seq = row[0]
+            db.execute(
+                "INSERT OR REPLACE INTO orders VALUES (?,?,?,?,?,?,?,?)",
+                (o.order_id, seq, o.raw, o.content_key, o.accepted_at, o.priority,
+                 o.state.value, o.reason))
+            for pos, t in enumerate(o.tasks.values()):
+                self._save_task(t, pos)
+        elif isinstance(op, SaveTask):
+            self._save_task(op.task, None)
+        elif isinstance(op, SaveOrderState):
+            db.execute("UPDATE orders SET state=?, reason=? WHERE order_id=?",
+                       (op.state.value, op.reason, op.order_id))
+        elif isinstance(op, SavePlan):
+            db.execute("INSERT OR REPLACE INTO plans VALUES (?,?,?)",
+                       (op.plan.revision, op.plan.robot_id, op.plan.model_dump_json()))
+        elif isinstance(op, SaveEvent):
+            db.execute("INSERT INTO events (robot_id, kind, order_id, task_id, stamp) "
+                       "VALUES (?,?,?,?,?)",
+                       (op.robot_id, op.kind, op.order_id, op.task_id, op.stamp))
+        else:
+            db.execute("INSERT OR REPLACE INTO meta VALUES (?,?)", (op.key, op.value))
+
+    def _save_task(self, t: TaskRecord, pos: int | None) -> None:
+        if pos is None:
+            row = self._db.execute("SELECT pos FROM tasks WHERE order_id=? AND task_id=?",
+                                   (t.order_id, t.task_id)).fetchone()
+            pos = row[0] if row else 0
+        self._db.execute(
+            "INSERT OR REPLACE INTO tasks VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
+            (t.order_id, t.task_id, pos, t.station, t.window.earliest, t.window.latest,
+             t.service_time, t.state.value, t.robot_id, t.eta, t.arrived_at, t.started_at,
+             t.done_at, int(t.at_risk)))
+
+    def load(self) -> Snapshot:
+        """Read everything back (orders in acceptance order, tasks in order position)."""
+        db = self._db
+        snap = Snapshot()
+        snap.meta = dict(db.execute("SELECT key, value FROM meta").fetchall())
+        tasks: dict[str, list[TaskRecord]] = {}
+        for row in db.execute("SELECT * FROM tasks ORDER BY order_id, pos"):
+            (oid, tid, _pos, station, e, lt, svc, state, rid, eta, arr, st, done, risk) = row
+            try:
+                tasks.setdefault(oid, []).append(TaskRecord(
+                    oid, tid, station, TimeWindow(earliest=e, latest=lt), svc,
+                    TaskState(state), rid, eta, arr, st, done, bool(risk)))
+            except ValueError as exc:
+                raise JournalError(f"{self.path}: task {oid}/{tid} is unreadable: {exc}") from None
+        for row in db.execute("SELECT order_id, raw, content_key, accepted_at, priority, state,"
+                              " reason FROM orders ORDER BY seq"):
+            oid, raw, ck, acc, prio, state, reason = row
+            try:
+                rec = OrderRecord(oid, bytes(raw), ck, acc, prio, OrderState(state), reason)
+            except ValueError as exc:
+                raise JournalError(f"{self.path}: order {oid} is unreadable: {exc}") from None
+            rec.tasks = {t.task_id: t for t in tasks.get(oid, [])}
+            snap.orders.append(rec)
+        for rev, rid, text in db.execute(
+                "SELECT revision, robot_id, plan FROM plans WHERE revision IN "
+                "(SELECT MAX(revision) FROM plans GROUP BY robot_id)"):
+            snap.plans[rid] = Plan.model_validate_json(text)
+            snap.max_revision = max(snap.max_revision, rev)
+        row = db.execute("SELECT COALESCE(MAX(revision), -1) FROM plans").fetchone()
+        snap.max_revision = max(snap.max_revision, int(row[0]))
+        snap.done_events = int(db.execute(
+            "SELECT COUNT(*) FROM events WHERE kind='task_done'").fetchone()[0])
+        return snap
+
+    def done_counts(self) -> dict[tuple[str, str], int]:
+        """How many task_done events each (order, task) got (tests: nothing done twice)."""
+        rows = self._db.execute(
+            "SELECT order_id, task_id, COUNT(*) FROM events WHERE kind='task_done' "
+            "GROUP BY order_id, task_id").fetchall()
+        return {(o, t): int(n) for o, t, n in rows}
+
+
+def plan_json(plan: Plan) -> str:
+    return json.dumps(plan.model_dump(mode="json"))
+
+
+__all__ = [
+    "Journal", "JournalError", "JournalOp", "SaveEvent", "SaveMeta", "SaveOrder",
+    "SaveOrderState", "SavePlan", "SaveTask", "Snapshot",
+]

@@ -1,0 +1,230 @@
+"""Orders and their tasks as the dispatcher tracks them: the order/task state machines.
+
+Task: pending → assigned → arrived → in_service → done | late; pending/assigned →
+unserved (window passed with nobody there) | cancelled. A task whose robot is
+lost goes back to pending (it is served again by another robot).
+
+Order: accepted → planned (every open task is in a published plan) →
+in_progress (a robot reached one of its tasks) → completed (every task done on
+time) | late (all served, some after its window) | failed (some task unserved)
+| cancelled. The non-final states only move forward, so a replan that
+unassigns a task does not take an order back from planned to accepted.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+
+from schemas.orders import OrderState, OrderStatus, TaskState, TaskStatus, TimeWindow
+
+# A start this much past `latest` still counts as on time: agents report times
+# from a simulation stepped at 10 Hz fleet time, so they jitter by a step.
+ON_TIME_TOLERANCE_S = 0.25
+
+_FORWARD = {OrderState.ACCEPTED: 0, OrderState.PLANNED: 1, OrderState.IN_PROGRESS: 2}
+
+
+class OrderError(Exception):
+    """An operation on the order book names an order or task it does not hold."""
+
+
+@dataclass
+class TaskRecord:
+    order_id: str
+    task_id: str
+    station: str
+    window: TimeWindow
+    service_time: float = 0.0
+    state: TaskState = TaskState.PENDING
+    robot_id: str | None = None
+    eta: float | None = None
+    arrived_at: float | None = None
+    started_at: float | None = None
+    done_at: float | None = None
+    at_risk: bool = False
+
+    @property
+    def key(self) -> tuple[str, str]:
+        return (self.order_id, self.task_id)
+
+    @property
+    def committed(self) -> bool:
+        """The robot is at the station: the task stays with it when plans change."""
+        return self.state in (TaskState.ARRIVED, TaskState.IN_SERVICE)
+
+    def status(self) -> TaskStatus:
+        return TaskStatus(
+            task_id=self.task_id, station=self.station, window=self.window, state=self.state,
+            robot_id=self.robot_id, eta=_fleet(self.eta), arrived_at=_fleet(self.arrived_at),
+            done_at=_fleet(self.done_at))
+
+
+@dataclass
+class OrderRecord:
+    order_id: str
+    raw: bytes
+    content_key: str
+    accepted_at: float
+    priority: int = 0
+    state: OrderState = OrderState.ACCEPTED
+    reason: str | None = None
+    tasks: dict[str, TaskRecord] = field(default_factory=dict)
+
+    @property
+    def at_risk(self) -> list[str]:
+        return [t.task_id for t in self.tasks.values() if t.at_risk]
+
+    def derived_state(self) -> OrderState:
+        """The state the tasks imply, never moving back from a later non-final state."""
+        if self.state.final:
+            return self.state
+        tasks = list(self.tasks.values())
+        if all(t.state.final for t in tasks):
+            if any(t.state in (TaskState.UNSERVED, TaskState.CANCELLED) for t in tasks):
+                return OrderState.FAILED
+            if any(t.state == TaskState.LATE for t in tasks):
+                return OrderState.LATE
+            return OrderState.COMPLETED
+        if any(t.state in (TaskState.ARRIVED, TaskState.IN_SERVICE, TaskState.DONE,
+                           TaskState.LATE) for t in tasks):
+            new = OrderState.IN_PROGRESS
+        elif all(t.state == TaskState.ASSIGNED for t in tasks if not t.state.final):
+            new = OrderState.PLANNED
+        else:
+            new = OrderState.ACCEPTED
+        return new if _FORWARD[new] >= _FORWARD[self.state] else self.state
+
+    def status(self, stamp: float) -> OrderStatus:
+        return OrderStatus(stamp=_fleet(stamp) or 0.0, order_id=self.order_id, state=self.state,
+                           reason=self.reason, tasks=[t.status() for t in self.tasks.values()])
+
+
+def _fleet(t: float | None) -> float | None:
+    """Clamp to the FleetSeconds range (a time can be a hair below zero after rounding)."""
+    return None if t is None else min(max(t, 0.0), 1e9)
+
+
+def on_time(task: TaskRecord) -> bool:
+    """Service started (or, lacking that, the robot arrived) no later than the window's end."""
+    t = task.started_at if task.started_at is not None else task.arrived_at
+    if t is None and task.done_at is not None:
+        t = task.done_at - task.service_time
+    return t is not None and t <= task.window.latest + ON_TIME_TOLERANCE_S
+
+
+class OrderBook:
+    """Every accepted order; the methods return whether an order's status changed."""
+
+    def __init__(self) -> None:
+        self._orders: dict[str, OrderRecord] = {}
+
+    def __contains__(self, order_id: object) -> bool:
+        return order_id in self._orders
+
+    def __len__(self) -> int:
+        return len(self._orders)
+
+    def add(self, order: OrderRecord) -> None:
+        if order.order_id in self._orders:
+            raise OrderError(f"order {order.order_id!r} is already in the book")
+        self._orders[order.order_id] = order
+
+    def get(self, order_id: str) -> OrderRecord:
+        try:
+            return self._orders[order_id]
+        except KeyError:
+            raise OrderError(f"order {order_id!r} is not known") from None
+
+    def find(self, order_id: str) -> OrderRecord | None:
+        return self._orders.get(order_id)
+
+    def task(self, order_id: str, task_id: str) -> TaskRecord | None:
+        order = self._orders.get(order_id)
+        return None if order is None else order.tasks.get(task_id)
+
+    def orders(self) -> Iterator[OrderRecord]:
+        return iter(self._orders.values())
+
+    def open_orders(self) -> Iterator[OrderRecord]:
+        return (o for o in self._orders.values() if not o.state.final)
+
+    def open_tasks(self) -> Iterator[TaskRecord]:
+        for o in self.open_orders():
+            yield from (t for t in o.tasks.values() if not t.state.final)
+
+    def refresh(self, order_id: str) -> bool:
+        """Recompute the order's state from its tasks; True when it changed."""
+        order = self.get(order_id)
+        new = order.derived_state()
+        if new == order.state:
+            return False
+        order.state = new
+        return True
+
+    # task transitions -------------------------------------------------------------------
+
+    def assign(self, task: TaskRecord, robot_id: str, eta: float | None) -> bool:
+        """Put a pending/assigned task on `robot_id`'s plan; True when something changed."""
+        if task.state not in (TaskState.PENDING, TaskState.ASSIGNED):
+            return False
+        changed = task.state != TaskState.ASSIGNED or task.robot_id != robot_id
+        task.state, task.robot_id, task.eta = TaskState.ASSIGNED, robot_id, eta
+        return changed
+
+    def unassign(self, task: TaskRecord) -> bool:
+        """Back to pending (its robot was lost, or the new plan leaves it out)."""
+        if task.state.final or task.state == TaskState.PENDING:
+            return False
+        task.state, task.robot_id, task.eta = TaskState.PENDING, None, None
+        task.arrived_at = task.started_at = None
+        return True
+
+    def arrived(self, task: TaskRecord, robot_id: str, t: float) -> bool:
+        if task.state.final or task.state in (TaskState.ARRIVED, TaskState.IN_SERVICE):
+            return False
+        task.state, task.robot_id, task.arrived_at = TaskState.ARRIVED, robot_id, t
+        return True
+
+    def started(self, task: TaskRecord, robot_id: str, t: float) -> bool:
+        if task.state.final or task.state == TaskState.IN_SERVICE:
+            return False
+        if task.arrived_at is None:
+            task.arrived_at = t
+        task.state, task.robot_id, task.started_at = TaskState.IN_SERVICE, robot_id, t
+        return True
+
+    def done(self, task: TaskRecord, robot_id: str, t: float) -> bool:
+        """Final: done (on time) or late. A task reported done twice stays as it was."""
+        if task.state.final:
+            return False
+        task.robot_id, task.done_at = robot_id, t
+        task.state = TaskState.DONE if on_time(task) else TaskState.LATE
+        return True
+
+    def expire(self, now: float) -> list[TaskRecord]:
+        """Pending tasks whose window has passed become unserved."""
+        out = []
+        for task in self.open_tasks():
+            if task.state == TaskState.PENDING and now > task.window.latest + ON_TIME_TOLERANCE_S:
+                task.state = TaskState.UNSERVED
+                out.append(task)
+        return out
+
+    def cancel(self, order_id: str, reason: str = "cancelled by client") -> OrderRecord:
+        order = self.get(order_id)
+        for t in order.tasks.values():
+            if not t.state.final:
+                t.state = TaskState.CANCELLED
+        order.state, order.reason = OrderState.CANCELLED, reason
+        return order
+
+    def counts_by_state(self) -> dict[str, int]:
+        counts: dict[str, int] = {}
+        for o in self._orders.values():
+            counts[o.state.value] = counts.get(o.state.value, 0) + 1
+        return counts
+
+
+__all__ = ["ON_TIME_TOLERANCE_S", "OrderBook", "OrderError", "OrderRecord", "TaskRecord",
+           "on_time"]

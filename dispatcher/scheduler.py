@@ -1,0 +1,331 @@
+"""From the dispatcher's state to robot plans: planning problem, ACO, reservations (pure).
+
+`build_request` is cheap and runs on the core's loop; `solve` runs `planner.api.plan`
+(the ACO, with a short time limit and a warm start from the current assignment)
+and the reservation table, and may run on a worker thread; `rebase` trims a
+computed plan to where its robot actually is when the plan goes out.
+
+Committed legs: a robot keeps its current plan up to the first waypoint planned
+at or after `now + latency` (the commit point, extended to the end of a hold
+there), where `latency` is the planner's time limit plus a margin, in fleet
+seconds. The planner starts the robot at the commit point at its planned time
+(shifted by how far the robot is behind), so a new plan continues the old one
+seamlessly. Tasks on the committed stretch stay with the robot.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+from planner.api import PlanResult, plan
+from planner.motion import TimedPoint
+from planner.problem import PlanningProblem, RoadmapLike, RobotStart, TaskRequest
+from planner.reservations import PathTask, RobotPath, Unresolved, resolve
+from planner.seq.stop import FirstOf, MaxRuntime, NoImprovement
+from schemas.config import AcoConfig, Footprint, Kinematics, PlannerConfig
+from schemas.orders import TimeWindow
+from schemas.robot import Plan, PlanTask, Pose2D, RobotState, Waypoint
+
+LATENCY_MARGIN_S = 0.15  # wall seconds on top of the planner's limit until a plan is out
+LEAD_M = 0.35  # a moving robot's new plan starts this far ahead of it on its path
+AT_RISK_LATEST = 1e9  # at-risk tasks are planned with an open window (served as soon as can be)
+SAME_EPS = 1e-3
+
+TaskKey = tuple[str, str]  # (order_id, task_id)
+
+
+@dataclass(frozen=True)
+class RobotView:
+    """What the core knows of one robot when it asks for a plan."""
+
+    robot_id: str
+    kinematics: Kinematics
+    footprint: Footprint
+    pose: Pose2D
+    plan: Plan | None = None
+    reached: int = -1
+    """Highest waypoint of `plan` the robot reported reaching (-1: not started)."""
+    lag: float = 0.0
+    """Fleet seconds the robot is behind `plan`."""
+    priority: int = 0
+    triggered: bool = False
+    """The robot must get a new plan (it asked, or fell behind)."""
+
+
+@dataclass(frozen=True)
+class OpenTask:
+    order_id: str
+    task_id: str
+    station: str
+    window: TimeWindow
+    service_time: float
+    robot_id: str | None = None
+    at_risk: bool = False
+
+    @property
+    def key(self) -> TaskKey:
+        return (self.order_id, self.task_id)
+
+
+@dataclass(frozen=True)
+class PlanningRequest:
+    now: float
+    robots: tuple[RobotView, ...]
+    tasks: tuple[OpenTask, ...]
+    planner: PlannerConfig
+    speed: float
+    seed: int = 0
+    margin: float = 0.1
+
+    @property
+    def latency(self) -> float:
+        """Fleet seconds until a plan computed now reaches the robots."""
+        return (self.planner.aco.time_limit_s + LATENCY_MARGIN_S) * self.speed
+
+
+@dataclass(frozen=True)
+class PlannedTask:
+    order_id: str
+    task_id: str
+    waypoint_index: int
+    window: TimeWindow
+    service_time: float
+    eta: float
+
+    @property
+    def key(self) -> TaskKey:
+        return (self.order_id, self.task_id)
+
+
+@dataclass(frozen=True)
+class RobotOutcome:
+    robot_id: str
+    waypoints: tuple[Waypoint, ...]
+    tasks: tuple[PlannedTask, ...]
+    changed: bool
+    base_revision: int | None
+    """Revision of the plan the committed prefix was cut from (None: no plan)."""
+    base_index: int
+    """Waypoint of that plan the new waypoint 0 is (the robot's `reached` then)."""
+
+
+@dataclass(frozen=True)
+class PlanningOutcome:
+    now: float
+    robots: dict[str, RobotOutcome]
+    unserved: dict[TaskKey, str] = field(default_factory=dict)
+    seconds: float = 0.0
+    waits: int = 0
+    unresolved: tuple[Unresolved, ...] = ()
+
+
+@dataclass
+class _Commit:
+    prefix: list[TimedPoint]
+    prefix_tasks: list[tuple[OpenTask, int]]  # task, index in prefix
+    start: RobotStart
+    later: list[TaskKey]  # the old plan's tasks after the commit point, in order
+    base_index: int
+    passed: list[TaskKey]  # open tasks whose stop the robot has left: never planned again
+
+
+def _timed(w: Waypoint, lag: float = 0.0) -> TimedPoint:
+    return TimedPoint(w.x, w.y, w.theta, w.t + lag)
+
+
+def commit(view: RobotView, open_tasks: Mapping[TaskKey, OpenTask], now: float,
+           latency: float) -> _Commit:
+    """The committed stretch of `view`'s plan and where the planner starts it."""
+    kin, fp = view.kinematics, view.footprint
+    p = view.plan
+    horizon = now + latency
+    if p is None or not p.waypoints or view.reached >= len(p.waypoints) - 1:
+        pose = view.pose
+        start = RobotStart(view.robot_id, pose.x, pose.y, pose.theta, horizon, kin, fp)
+        return _Commit([], [], start, [], max(view.reached, 0), [])
+    wps = p.waypoints
+    first = max(view.reached, 0)
+    lag = max(view.lag, 0.0)
+    k = next((i for i in range(first, len(wps)) if wps[i].t + lag >= horizon), len(wps) - 1)
+    while k + 1 < len(wps) and _same(wps[k], wps[k + 1]):
+        k += 1
+    prefix = [_timed(w, lag) for w in wps[first:k + 1]]
+    prefix_tasks, later, passed = [], [], []
+    for task in sorted(p.tasks, key=lambda pt: pt.waypoint_index):
+        key = (task.order_id, task.task_id)
+        ot = open_tasks.get(key)
+        if ot is None:
+            continue
+        if task.waypoint_index > k:
+            later.append(key)
+        elif task.waypoint_index >= first:
+            prefix_tasks.append((ot, task.waypoint_index - first))
+        else:
+            passed.append(key)  # served already; its task_done is on its way
+    end = prefix[-1]
+    start = RobotStart(view.robot_id, end.x, end.y, end.theta, max(end.t, now), kin, fp)
+    return _Commit(prefix, prefix_tasks, start, later, first, passed)
+
+
+def _same(a: Waypoint | TimedPoint, b: Waypoint | TimedPoint) -> bool:
+    return math.hypot(a.x - b.x, a.y - b.y) <= SAME_EPS
+
+
+def solve(req: PlanningRequest, roadmap: RoadmapLike) -> PlanningOutcome:
+    """Plan every robot of `req`: assignment and sequence by ACO, then reservations."""
+    open_tasks = {t.key: t for t in req.tasks}
+    commits = {v.robot_id: commit(v, open_tasks, req.now, req.latency) for v in req.robots}
+    committed = {ot.key for c in commits.values() for ot, _ in c.prefix_tasks}
+    committed |= {k for c in commits.values() for k in c.passed}
+    free = [t for t in req.tasks if t.key not in committed]
+    ids = {t.key: f"k{i}" for i, t in enumerate(free)}
+    back = {v: k for k, v in ids.items()}
+    requests = [TaskRequest(ids[t.key], t.order_id, t.station, t.window.earliest,
+                            AT_RISK_LATEST if t.at_risk else t.window.latest, t.service_time)
+                for t in free]
+    problem = PlanningProblem(roadmap, tuple(c.start for c in commits.values()),
+                              tuple(requests), req.planner.weights, req.planner.turn_threshold_rad)
+    warm = {rid: [ids[k] for k in c.later if k in ids] for rid, c in commits.items()}
+    aco: AcoConfig = req.planner.aco
+    stop = FirstOf(MaxRuntime(aco.time_limit_s), NoImprovement(aco.no_improvement))
+    result: PlanResult = plan(problem, stop, seed=req.seed, params=aco, warm_start=warm)
+
+    views = {v.robot_id: v for v in req.robots}
+    staged: dict[str, tuple[list[TimedPoint], list[tuple[OpenTask, int]], bool, int]] = {}
+    for rid, c in commits.items():
+        route = result.routes.get(rid)
+        rwps = list(route.waypoints) if route is not None else []
+        if c.prefix:
+            offset = len(c.prefix) - 1
+            wps = c.prefix + rwps[1:]
+        else:
+            offset = 0
+            wps = rwps or [TimedPoint(c.start.x, c.start.y, c.start.theta, c.start.ready_at)]
+        tasks = list(c.prefix_tasks)
+        if route is not None:
+            for rt in route.tasks:
+                tasks.append((open_tasks[back[rt.task_id]], rt.waypoint_index + offset))
+        view = views[rid]
+        old = _old_sequence(view, open_tasks)
+        new = [ot.key for ot, _ in tasks]
+        changed = view.triggered or new != old
+        staged[rid] = (wps, tasks, changed, offset)
+
+    order = sorted(staged, key=lambda r: (staged[r][2], -views[r].priority, r))
+    paths = []
+    for rid in order:
+        wps, tasks, changed, offset = staged[rid]
+        view = views[rid]
+        if not changed and view.plan is not None:
+            # Unchanged: reserve the plan the robot already drives, as it is.
+            wps = [_timed(w, max(view.lag, 0.0))
+                   for w in view.plan.waypoints[max(view.reached, 0):]]
+            base = max(view.reached, 0)
+            tasks = [(open_tasks[(t.order_id, t.task_id)], t.waypoint_index - base)
+                     for t in view.plan.tasks
+                     if (t.order_id, t.task_id) in open_tasks and t.waypoint_index >= base]
+            fixed = len(wps) - 1
+        else:
+            fixed = offset
+        staged[rid] = (wps, tasks, changed, offset)
+        paths.append(RobotPath(
+            rid, tuple(wps),
+            tuple(PathTask(i, ot.window.earliest, ot.service_time) for ot, i in tasks),
+            view.footprint.bounding_radius, view.kinematics, fixed_until=fixed))
+    res = resolve(paths, margin=req.margin)
+
+    outcomes: dict[str, RobotOutcome] = {}
+    for rid in order:
+        _, tasks, changed, _ = staged[rid]
+        rp = res.paths[rid]
+        waypoints = tuple(Waypoint(x=w.x, y=w.y, theta=w.theta, t=min(max(w.t, 0.0), 1e9))
+                          for w in rp.waypoints)
+        planned = tuple(
+            PlannedTask(ot.order_id, ot.task_id, i, ot.window, ot.service_time, eta)
+            for (ot, _), i, eta in zip(tasks, rp.task_indices, rp.task_arrivals, strict=True))
+        view = views[rid]
+        outcomes[rid] = RobotOutcome(
+            rid, waypoints, planned, changed or rp.waits > 0,
+            view.plan.revision if view.plan is not None else None, commits[rid].base_index)
+    unserved = {back[tid]: reason for tid, reason in result.unserved.items()}
+    return PlanningOutcome(req.now, outcomes, unserved, result.seconds, res.waits,
+                           res.unresolved)
+
+
+def _old_sequence(view: RobotView, open_tasks: Mapping[TaskKey, OpenTask]) -> list[TaskKey]:
+    """The open tasks still ahead on the robot's current plan, in plan order."""
+    if view.plan is None:
+        return []
+    base = max(view.reached, 0)
+    return [(t.order_id, t.task_id)
+            for t in sorted(view.plan.tasks, key=lambda pt: pt.waypoint_index)
+            if (t.order_id, t.task_id) in open_tasks and t.waypoint_index >= base]
+
+
+@dataclass(frozen=True)
+class Rebased:
+    waypoints: list[Waypoint]
+    tasks: list[PlanTask]
+
+
+def rebase(out: RobotOutcome, state: RobotState | None, now: float,
+           in_service: Mapping[TaskKey, float]) -> Rebased | None:
+    """Trim a computed plan to where its robot is now; None when it has gone past it.
+
+    Waypoints the robot has passed since the plan was requested are dropped. A
+    moving robot gets a lead point `LEAD_M` ahead of it on its path as the first
+    waypoint (agents accept a plan only if it starts near them). A task being
+    served keeps its remaining service time (`in_service`: key -> service end),
+    so the agent does not serve it again in full.
+    """
+    wps = list(out.waypoints)
+    tasks = list(out.tasks)
+    cut = 0
+    moving = False
+    if state is not None and out.base_revision is not None and state.revision == out.base_revision:
+        cut = state.waypoint_index - out.base_index
+        moving = state.speed > 0.01
+        if cut < 0:
+            cut = 0
+    if cut >= len(wps):
+        return None
+    if cut > 0 and moving and cut + 1 >= len(wps):
+        return None
+    # A robot standing at a stop keeps the whole stop (its tasks there are served from it).
+    while cut > 0 and _same(wps[cut - 1], wps[cut]) and not moving:
+        cut -= 1
+    first: list[Waypoint] = []
+    if moving and state is not None and cut + 1 < len(wps):
+        a, b = wps[cut], wps[cut + 1]
+        seg = math.hypot(b.x - a.x, b.y - a.y)
+        if seg > SAME_EPS:
+            s = ((state.pose.x - a.x) * (b.x - a.x) + (state.pose.y - a.y) * (b.y - a.y)) / seg
+            s = min(max(s, 0.0), seg)
+            lead = s + LEAD_M
+            if lead < seg - 0.05:
+                f = lead / seg
+                first = [Waypoint(x=a.x + f * (b.x - a.x), y=a.y + f * (b.y - a.y),
+                                  theta=b.theta, t=min(max(a.t + f * (b.t - a.t), 0.0), 1e9))]
+            cut += 1
+    kept = first + wps[cut:]
+    shift = len(first) - cut
+    plan_tasks: list[PlanTask] = []
+    for t in tasks:
+        i = t.waypoint_index + shift
+        if t.waypoint_index < cut:
+            continue
+        service = t.service_time
+        end = in_service.get(t.key)
+        if end is not None:
+            service = max(0.0, min(service, end - now))
+        plan_tasks.append(PlanTask(task_id=t.task_id, order_id=t.order_id, waypoint_index=i,
+                                   window=t.window, service_time=service))
+    return Rebased(kept, plan_tasks)
+
+
+__all__ = [
+    "LATENCY_MARGIN_S", "OpenTask", "PlannedTask", "PlanningOutcome", "PlanningRequest",
+    "Rebased", "RobotOutcome", "RobotView", "TaskKey", "commit", "rebase", "solve",
+]
