@@ -176,16 +176,23 @@ def _warm_routes(problem: PlanningProblem, warm: PlanResult | Mapping[str, Seque
     return routes
 
 
-def plan(
-    problem: PlanningProblem,
-    stop: StoppingRule,
-    seed: int = 0,
-    params: AcoConfig | None = None,
-    warm_start: PlanResult | Mapping[str, Sequence[str]] | None = None,
-    on_iteration: Callable[[IterationInfo], None] | None = None,
-) -> PlanResult:
-    """Plan `problem`: routes serving the most tasks on time, then the least F."""
-    params = params if params is not None else AcoConfig()
+@dataclass(frozen=True)
+class Prepared:
+    """A problem made ready for sequencing: what plan() hands the ACO.
+
+    `instance` is None when no task survived the reachability and window checks;
+    its task node j (j >= number of robots) is problem task `task_index[j - m]`.
+    """
+
+    instance: SeqInstance | None
+    task_index: tuple[int, ...]  # problem task index of each instance task node
+    unserved: dict[str, str]  # tasks set aside before sequencing, with the reason
+    normalisers: Normalisers
+    tables: _Tables
+
+
+def prepare(problem: PlanningProblem) -> Prepared:
+    """Leg tables, tasks set aside with their reason, and the SeqInstance of the rest."""
     tab = _tables(problem)
     m, tasks = tab.m, problem.tasks
     arrive = _earliest_arrivals(problem, tab)
@@ -206,22 +213,52 @@ def plan(
     norm = reference_normalisers(first.length, first.turns, first.f4,
                                  np.where(np.isfinite(arrive), first_done, np.inf),
                                  problem.start_time, np.arange(m, m + len(tasks)))
+    inst = _seq_instance(problem, tab, keep, norm)[0] if keep else None
+    return Prepared(inst, tuple(keep), unserved, norm, tab)
+
+
+def plan(
+    problem: PlanningProblem,
+    stop: StoppingRule,
+    seed: int = 0,
+    params: AcoConfig | None = None,
+    warm_start: PlanResult | Mapping[str, Sequence[str]] | None = None,
+    on_iteration: Callable[[IterationInfo], None] | None = None,
+) -> PlanResult:
+    """Plan `problem`: routes serving the most tasks on time, then the least F."""
+    params = params if params is not None else AcoConfig()
+    prep = prepare(problem)
+    m = prep.tables.m
+    keep = list(prep.task_index)
     routes_idx: list[list[int]] = [[] for _ in range(m)]
     history: tuple[tuple[int, float, int, float], ...] = ()
     iterations, seconds = 0, 0.0
-    if keep:
-        inst, nodes = _seq_instance(problem, tab, keep, norm)
+    if prep.instance is not None:
         warm = _warm_routes(problem, warm_start, keep) if warm_start is not None else None
-        res = solve(inst, stop, np.random.default_rng(seed), params, warm_start=warm,
+        res = solve(prep.instance, stop, np.random.default_rng(seed), params, warm_start=warm,
                     on_iteration=on_iteration)
         history, iterations, seconds = res.history, res.iterations, res.seconds
-        for r, route in enumerate(res.best.routes):
-            routes_idx[r] = [nodes[j] - m for j in route]
+        routes_idx = routes_from_solution(prep, res.best.routes)
+    return result_from_routes(problem, prep, routes_idx, history, iterations, seconds)
+
+
+def routes_from_solution(prep: Prepared, routes: Sequence[Sequence[int]]) -> list[list[int]]:
+    """Instance routes (task nodes) as problem task indices per robot."""
+    m = prep.tables.m
+    return [[prep.task_index[j - m] for j in r] for r in routes]
+
+
+def result_from_routes(problem: PlanningProblem, prep: Prepared, routes_idx: list[list[int]],
+                       history: tuple[tuple[int, float, int, float], ...] = (),
+                       iterations: int = 0, seconds: float = 0.0) -> PlanResult:
+    """Expand per-robot sequences (problem task indices) into a PlanResult."""
+    unserved = dict(prep.unserved)
     scheduled = {k for r in routes_idx for k in r}
-    for k in keep:
+    for k in prep.task_index:
         if k not in scheduled:
-            unserved[tasks[k].task_id] = REASON_CONFLICT
-    return _assemble(problem, tab, routes_idx, unserved, norm, history, iterations, seconds)
+            unserved[problem.tasks[k].task_id] = REASON_CONFLICT
+    return _assemble(problem, prep.tables, routes_idx, unserved, prep.normalisers, history,
+                     iterations, seconds)
 
 
 def _assemble(problem: PlanningProblem, tab: _Tables, routes_idx: list[list[int]],
@@ -267,4 +304,7 @@ def _assemble(problem: PlanningProblem, tab: _Tables, routes_idx: list[list[int]
     )
 
 
-__all__ = ["PlanResult", "REASON_CONFLICT", "REASON_UNREACHABLE", "earliest_arrival", "plan"]
+__all__ = [
+    "PlanResult", "Prepared", "REASON_CONFLICT", "REASON_UNREACHABLE", "earliest_arrival", "plan",
+    "prepare", "result_from_routes", "routes_from_solution",
+]
