@@ -25,6 +25,7 @@ COMMAND_MODULES = [
     "antfleet.cmd_client",
     "antfleet.cmd_plan",
     "antfleet.cmd_agent",
+    "antfleet.cmd_bench",
 ]
 
 

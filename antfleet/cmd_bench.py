@@ -1,0 +1,67 @@
+"""`antfleet bench paper`: the paper's Tables I-II and Figs. 1-2 (code in benchmarks/paper.py)."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from pathlib import Path
+from types import ModuleType
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser("bench", help="run a benchmark from benchmarks/ (needs a source checkout)")
+    which = p.add_subparsers(dest="bench", metavar="BENCH")
+    paper = which.add_parser("paper", help="the paper's experiment: six methods, Tables I-II, "
+                             "Figs. 1-2")
+    paper.add_argument("--runs", type=int, default=50, help="scenarios (default 50)")
+    paper.add_argument("--tasks", default="5-20", metavar="LO-HI",
+                       help="tasks per scenario, drawn uniformly (default 5-20)")
+    paper.add_argument("--seed", type=int, default=0)
+    paper.add_argument("--out", default="bench-paper", metavar="DIR")
+    paper.add_argument("--iterations", type=int, default=None,
+                       help="ACO iterations per run (GA/PSO get the same evaluations)")
+    paper.add_argument("--fig2-iterations", type=int, default=None)
+    paper.set_defaults(func=_paper)
+    p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
+
+
+def _benchmarks() -> ModuleType:
+    """benchmarks/ is not installed; find it next to the package in a source checkout."""
+    from antfleet.cli import CliError
+
+    try:
+        return importlib.import_module("benchmarks.paper")
+    except ModuleNotFoundError as exc:
+        if exc.name not in ("benchmarks", "benchmarks.paper"):
+            raise
+    root = Path(__file__).resolve().parent.parent
+    if not (root / "benchmarks" / "paper.py").is_file():
+        raise CliError(f"benchmarks/paper.py not found under {root} (needs a source checkout)")
+    sys.path.insert(0, str(root))
+    return importlib.import_module("benchmarks.paper")
+
+
+def _paper(args: argparse.Namespace) -> int:
+    from antfleet.cli import CliError
+
+    bp = _benchmarks()
+    try:
+        tasks = bp.parse_range(args.tasks)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    if args.runs < 1:
+        raise CliError(f"--runs: must be >= 1 (got {args.runs})")
+    kw = {}
+    if args.iterations is not None:
+        kw["iterations"] = args.iterations
+    if args.fig2_iterations is not None:
+        kw["fig2_iterations"] = args.fig2_iterations
+    out = Path(args.out)
+    res = bp.run_benchmark(out, args.runs, tasks, args.seed,
+                           progress=lambda s: print(s, file=sys.stderr, flush=True), **kw)
+    print(bp.table1_md(res["table1"]))
+    print(bp.table2_md(res["table2"]))
+    print(f"wrote table1.csv/.md, table2.csv/.md, runs.csv, fig1.png, fig2.png to {out} "
+          f"({res['seconds']:.0f} s)")
+    return 0

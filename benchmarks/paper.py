@@ -1,0 +1,770 @@
+"""The paper's experiment (sec. III, Tables I-II, Figs. 1-2), reproduced with our planners.
+
+Setup (paper sec. III, with what the paper leaves open fixed here and stated):
+- map: `generate_warehouse(WarehouseMapSpec())`, 20 m x 20 m at 0.1 m, static shelves;
+  the lattice roadmap of planner.roadmap (0.5 m) for ACO/GA/PSO.
+- one robot (the paper's Fig. 1 shows one vehicle) at dock1, heading +y, with the
+  default kinematics: 1.0 m/s, 1.0 m/s^2 acceleration and deceleration, rotation in
+  place at pi/2 rad/s; footprint 0.6 m x 0.4 m (bounding radius 0.36 m).
+- per run, n tasks with n uniform in --tasks (5-20), at distinct shelf stations
+  (16 on this map; beyond 16 stations repeat), service time 0 s. Each window is
+  [min(a, b), max(a, b)] of two independent uniform draws a, b in [5 s, 30 s],
+  redrawn while narrower than 1 s. Times are from the plan start (t = 0).
+- every method gets the same seeded scenarios; run i uses seed (S, i).
+
+Methods: ACO (planner.plan), GA and PSO (planner.baselines) on the same SeqInstance
+(same F, same count of evaluated solutions: 1 + ants x iterations), A*, Hybrid A*,
+RRT* and RRT* with shortcut smoothing on the occupancy grid visiting tasks in
+earliest-deadline-first order (a task is skipped when the planned path reaches it
+after its window closes), EDF on the roadmap (the ACO's paths with the EDF order,
+separating the effect of the order from that of the graph), and the exact optimum
+of the sequencing instance where it has at most EXACT_MAX tasks (the tasks that
+can be reached inside their windows at all).
+
+All metrics come from planner.metrics on the final paths. Planning time is wall
+time on a shared machine (noisy): for the roadmap methods it includes building the
+turn-aware leg tables (paid once per scenario and charged to each of them).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from planner import api
+from planner.baselines import (
+    FootprintChecker,
+    GridFrame,
+    NoPathError,
+    astar_grid,
+    edf_routes,
+    grid_frame,
+    hybrid_astar,
+    rrt_star,
+    shortcut,
+    solve_ga,
+    solve_pso,
+)
+from planner.baselines.ga import OrderResult
+from planner.grid import OccupancyGrid
+from planner.legs import clear_cache
+from planner.mapgen import generate_warehouse
+from planner.metrics import TaskOutcome, fleet_metrics
+from planner.motion import run_time, time_path
+from planner.objective import Normalisers, objective_F
+from planner.problem import PlanningProblem, RobotStart, TaskRequest
+from planner.roadmap import Roadmap, build_roadmap
+from planner.seq import MaxIterations, SeqInstance
+from schemas.config import AcoConfig, Footprint, Kinematics, ObjectiveWeights
+from schemas.mapspec import WarehouseMapSpec
+
+WINDOW = (5.0, 30.0)  # s, the paper's range
+MIN_WIDTH = 1.0  # s
+SERVICE = 0.0  # s
+TURN_THRESHOLD = math.pi / 8  # f3 threshold (PlannerConfig default)
+KIN = Kinematics()
+FOOTPRINT = Footprint()
+N_ANTS = 20
+TABLE_ITERATIONS = 200  # ACO iterations per table run (GA/PSO: the same evaluations)
+FIG2_ITERATIONS = 1000  # the paper's Fig. 2
+EXACT_MAX = 14  # tasks in the instance (reachable in their window) for the exact DP
+
+METHODS = ["A*", "GA", "PSO", "RRT*", "RRT*+shortcut", "Hybrid A*", "EDF (roadmap)", "ACO",
+           "optimal"]
+PAPER_TABLE1 = {  # Length (m), Time (s), Turning (rad), Smoothness (rad)
+    "A*": (1349, 0.12, 0.4014, 0.2269), "GA": (1455, 3.78, 0.3665, 0.2967),
+    "PSO": (1734, 2.37, 0.5934, 0.1571), "RRT*": (1627, 4.61, 0.4887, 0.2094),
+    "Hybrid A*": (1264, 0.75, 0.3316, 0.192), "ACO": (1201, 0.64, 0.2793, 0.1222),
+}
+PAPER_TABLE2 = {"PSO": (75, 3.37), "GA": (73, 4.61), "ACO": (91, 3.64)}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    index: int
+    n_tasks: int
+    problem: PlanningProblem
+    points: tuple[tuple[float, float], ...]  # task points (the stations' roadmap nodes)
+
+
+@dataclass
+class MethodRun:
+    """One method on one scenario: the paper's metrics on its final path."""
+
+    method: str
+    scenario: int
+    n_tasks: int
+    length: float
+    seconds: float
+    mean_turn: float
+    total_turn: float
+    smoothness: float
+    completion: float
+    makespan: float
+    objective: float
+    served: int
+    evaluations: int = 0
+    failure: str = ""
+    path: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    outcomes: tuple[TaskOutcome, ...] = ()
+
+
+@dataclass
+class Context:
+    """What every method shares: map, roadmap, grid views."""
+
+    grid: OccupancyGrid
+    roadmap: Roadmap
+    frame: GridFrame
+    checker: FootprintChecker
+
+
+def make_context() -> Context:
+    grid = generate_warehouse(WarehouseMapSpec())
+    roadmap = build_roadmap(grid, FOOTPRINT)
+    frame = grid_frame(grid, FOOTPRINT.bounding_radius)
+    return Context(grid, roadmap, frame, FootprintChecker(grid, FOOTPRINT, 0.05))
+
+
+def draw_window(rng: np.random.Generator) -> tuple[float, float]:
+    while True:
+        a, b = sorted(rng.uniform(WINDOW[0], WINDOW[1], 2))
+        if b - a >= MIN_WIDTH:
+            return float(a), float(b)
+
+
+def make_scenario(ctx: Context, index: int, seed: int, tasks: tuple[int, int]) -> Scenario:
+    rng = np.random.default_rng([seed, index])
+    n = int(rng.integers(tasks[0], tasks[1] + 1))
+    shelf = sorted(s for s in ctx.roadmap.stations if not s.startswith("dock"))
+    picks = list(rng.permutation(shelf))
+    while len(picks) < n:
+        picks.append(str(rng.choice(shelf)))
+    reqs = []
+    for k in range(n):
+        a, b = draw_window(rng)
+        reqs.append(TaskRequest(f"t{k + 1:02d}", "paper", str(picks[k]), a, b, SERVICE))
+    dock = ctx.roadmap.positions[ctx.roadmap.stations["dock1"]]
+    robot = RobotStart("r1", float(dock[0]), float(dock[1]), math.pi / 2, 0.0, KIN, FOOTPRINT)
+    problem = PlanningProblem(ctx.roadmap, (robot,), tuple(reqs),
+                              ObjectiveWeights(), TURN_THRESHOLD)
+    pts = tuple(tuple(float(v) for v in ctx.roadmap.positions[ctx.roadmap.stations[t.station]])
+                for t in reqs)
+    return Scenario(index, n, problem, pts)  # type: ignore[arg-type]
+
+
+# ---------------------------------------------------------------- roadmap methods
+
+
+@dataclass
+class Prepared:
+    """The plan() prelude (leg tables, set-aside tasks, normalisers, instance), timed once."""
+
+    tab: Any
+    keep: list[int]
+    unserved: dict[str, str]
+    norm: Normalisers
+    inst: SeqInstance | None
+    nodes: list[int]
+    seconds: float
+
+
+def prepare(problem: PlanningProblem) -> Prepared:
+    """The same steps as planner.api.plan before the ACO runs (see its source)."""
+    clear_cache()  # the leg searches are cached per roadmap; time them from scratch
+    t0 = time.perf_counter()
+    tab = api._tables(problem)
+    m, tasks = tab.m, problem.tasks
+    arrive = api._earliest_arrivals(problem, tab)
+    unserved: dict[str, str] = {}
+    keep: list[int] = []
+    for k, task in enumerate(tasks):
+        if not math.isfinite(arrive[k]):
+            unserved[task.task_id] = api.REASON_UNREACHABLE
+        elif arrive[k] > task.latest + 1e-9:
+            unserved[task.task_id] = "infeasible window"
+        else:
+            keep.append(k)
+    first_done = np.asarray([max(arrive[k], t.earliest) + t.service_time
+                             for k, t in enumerate(tasks)])
+    first = next(iter(tab.by_kin.values()))
+    from planner.objective import reference_normalisers
+    norm = reference_normalisers(first.length, first.turns, first.f4,
+                                 np.where(np.isfinite(arrive), first_done, np.inf),
+                                 problem.start_time, np.arange(m, m + len(tasks)))
+    inst, nodes = (api._seq_instance(problem, tab, keep, norm) if keep else (None, []))
+    return Prepared(tab, keep, unserved, norm, inst, nodes, time.perf_counter() - t0)
+
+
+def assemble(problem: PlanningProblem, prep: Prepared,
+             routes: Sequence[Sequence[int]]) -> api.PlanResult:
+    m = prep.tab.m
+    routes_idx = [[prep.nodes[j] - m for j in r] for r in routes] if prep.inst is not None \
+        else [[] for _ in range(m)]
+    unserved = dict(prep.unserved)
+    done = {k for r in routes_idx for k in r}
+    for k in prep.keep:
+        if k not in done:
+            unserved[problem.tasks[k].task_id] = api.REASON_CONFLICT
+    return api._assemble(problem, prep.tab, routes_idx, unserved, prep.norm, (), 0, 0.0)
+
+
+def _from_plan(method: str, sc: Scenario, res: api.PlanResult, seconds: float,
+               evaluations: int = 0) -> MethodRun:
+    route = next(iter(res.routes.values()))
+    outcomes = []
+    reached = {t.task_id: t for t in route.tasks}
+    for t in sc.problem.tasks:
+        rt = reached.get(t.task_id)
+        outcomes.append(TaskOutcome(t.task_id, t.earliest, t.latest,
+                                    rt.arrival if rt else None, rt.end if rt else None))
+    return _run(method, sc, route.xy, outcomes, seconds, res.normalisers, evaluations)
+
+
+def _run(method: str, sc: Scenario, xy: np.ndarray, outcomes: Sequence[TaskOutcome],
+         seconds: float, norm: Normalisers, evaluations: int = 0, failure: str = "") -> MethodRun:
+    fm = fleet_metrics([xy], outcomes, TURN_THRESHOLD, start=0.0)
+    return MethodRun(
+        method, sc.index, sc.n_tasks, fm.length, seconds, fm.mean_turn_rad, fm.turning_rad,
+        fm.curvature_std, fm.completion_pct, fm.makespan,
+        objective_F(fm, sc.problem.weights, norm), fm.on_time, evaluations, failure,
+        np.asarray(xy, dtype=float), tuple(outcomes))
+
+
+def aco_evaluations(iterations: int, n_ants: int = N_ANTS) -> int:
+    """Full solutions the ACO evaluates: its greedy start ant plus n_ants per iteration.
+
+    (The local search on each iteration's best ant evaluates moves, not full
+    solutions, and is not counted; see benchmarks/README.md.)
+    """
+    return 1 + n_ants * iterations
+
+
+def run_aco(sc: Scenario, prep: Prepared, iterations: int, seed: int,
+            on_iteration: Callable[[Any], None] | None = None) -> tuple[MethodRun, api.PlanResult]:
+    params = AcoConfig(n_ants=N_ANTS, max_iterations=max(iterations, 1))
+    t0 = time.perf_counter()
+    res = api.plan(sc.problem, MaxIterations(iterations), seed, params,
+                   on_iteration=on_iteration)
+    secs = prep.seconds + (time.perf_counter() - t0)
+    return _from_plan("ACO", sc, res, secs, aco_evaluations(res.iterations)), res
+
+
+def run_order(method: str, sc: Scenario, prep: Prepared, budget: int,
+              seed: int) -> tuple[MethodRun, OrderResult | None]:
+    t0 = time.perf_counter()
+    out: OrderResult | None = None
+    if prep.inst is None:
+        routes: Sequence[Sequence[int]] = [[]]
+    elif method == "GA":
+        out = solve_ga(prep.inst, budget, np.random.default_rng([seed, 1]))
+        routes = out.routes
+    elif method == "PSO":
+        out = solve_pso(prep.inst, budget, np.random.default_rng([seed, 2]))
+        routes = out.routes
+    elif method == "EDF (roadmap)":
+        routes = edf_routes(prep.inst)
+    elif method == "optimal":
+        routes = exact_routes(prep.inst)
+    else:
+        raise ValueError(f"run_order: unknown method {method!r}")
+    res = assemble(sc.problem, prep, routes)
+    secs = prep.seconds + (time.perf_counter() - t0)
+    return _from_plan(method, sc, res, secs, out.evaluations if out else 0), out
+
+
+# ---------------------------------------------------------------- exact reference
+
+
+def exact_routes(inst: SeqInstance) -> list[list[int]]:
+    """The optimum of a one-vehicle instance: most tasks served, then least cost.
+
+    Uses planner.seq.exact when present; otherwise a label-setting DP over
+    (visited set, last task) keeping (departure time, arc cost) labels that no
+    other label beats on both (waiting is free, so an earlier departure never hurts).
+    """
+    try:
+        from planner.seq import exact  # type: ignore[attr-defined]
+        sol = exact.solve_exact(inst)  # type: ignore[attr-defined]
+        return [list(r) for r in sol.routes]
+    except (ImportError, AttributeError):
+        pass
+    if inst.n_vehicles != 1:
+        raise ValueError("exact_routes: the fallback DP handles one vehicle")
+    tasks = [int(t) for t in inst.tasks]
+    n = len(tasks)
+    s0 = int(inst.starts[0])
+    T, C, E, L, S = inst.travel, inst.cost, inst.earliest, inst.latest, inst.service
+    dep0 = max(float(inst.ready[0]), float(E[s0])) + float(S[s0])
+    # labels[(mask, k)] = list of (depart, cost, parent_label_ref)
+    labels: dict[tuple[int, int], list[tuple[float, float, Any]]] = {}
+    frontier: list[tuple[int, int]] = []
+    for k, j in enumerate(tasks):
+        arr = dep0 + float(T[s0, j])
+        if arr <= L[j] + 1e-9:
+            key = (1 << k, k)
+            labels[key] = [(max(arr, float(E[j])) + float(S[j]), float(C[s0, j]), None)]
+            frontier.append(key)
+    by_size: dict[int, list[tuple[int, int]]] = {1: frontier}
+    for size in range(1, n):
+        nxt: dict[tuple[int, int], list[tuple[float, float, Any]]] = {}
+        for mask, k in by_size.get(size, []):
+            i = tasks[k]
+            for lab in labels[(mask, k)]:
+                dep, cost, _ = lab
+                for k2, j in enumerate(tasks):
+                    if mask >> k2 & 1:
+                        continue
+                    arr = dep + float(T[i, j])
+                    if arr > L[j] + 1e-9:
+                        continue
+                    new = (max(arr, float(E[j])) + float(S[j]), cost + float(C[i, j]),
+                           ((mask, k), lab))
+                    bucket = nxt.setdefault((mask | 1 << k2, k2), [])
+                    if any(d <= new[0] + 1e-12 and c <= new[1] + 1e-12 for d, c, _ in bucket):
+                        continue
+                    bucket[:] = [b for b in bucket if not (new[0] <= b[0] and new[1] <= b[1])]
+                    bucket.append(new)
+        labels.update(nxt)
+        by_size[size + 1] = list(nxt)
+    best: tuple[tuple[int, float], tuple[int, int] | None, Any] = ((0, float(inst.makespan_weight)
+                                                                    * float(inst.ready[0])),
+                                                                   None, None)
+    for (mask, k), labs in labels.items():
+        served = bin(mask).count("1")
+        for lab in labs:
+            total = lab[1] + float(inst.makespan_weight) * lab[0]
+            if (-served, total) < (-best[0][0], best[0][1]):
+                best = ((served, total), (mask, k), lab)
+    route: list[int] = []
+    state, lab = best[1], best[2]
+    while state is not None:
+        route.append(tasks[state[1]])
+        parent = lab[2]
+        if parent is None:
+            break
+        state, lab = parent
+    route.reverse()
+    return [route]
+
+
+# ---------------------------------------------------------------- grid path planners
+
+
+def run_path_planner(method: str, sc: Scenario, ctx: Context, seed: int,
+                     norm: Normalisers) -> list[MethodRun]:
+    """A*, Hybrid A* or RRT* (the last also yields RRT*+shortcut) over the EDF order.
+
+    From where it stands, the robot plans to the next task by deadline; the path is
+    timed with the shared motion model (rest-to-rest runs, turns in place; Hybrid A*
+    drives its curvature-continuous path as one run per leg, as a car-like robot
+    would), and a task whose planned arrival is after its window is skipped. The
+    shortcut variant smooths the legs RRT* kept and times them on its own clock.
+    """
+    robot = sc.problem.robots[0]
+    rng = np.random.default_rng([seed, 3])
+    t0 = time.perf_counter()
+    here = (robot.x, robot.y)
+    theta, now = robot.theta, robot.ready_at
+    kept: list[tuple[TaskRequest, np.ndarray]] = []
+    outcomes: dict[str, TaskOutcome] = {}
+    failures: list[str] = []
+    for k in _edf_task_order(sc):
+        task = sc.problem.tasks[int(k)]
+        goal = sc.points[int(k)]
+        # No path is shorter than the straight line and no run of it faster than the
+        # rest-to-rest trapezoid: a task this bound already makes late is skipped unplanned.
+        if now + run_time(math.hypot(goal[0] - here[0], goal[1] - here[1]), KIN) \
+                > task.latest + 1e-6:
+            continue
+        try:
+            if method == "A*":
+                res = astar_grid(ctx.frame, here, goal)
+            elif method == "RRT*":
+                res = rrt_star(ctx.frame, here, goal, rng)
+            elif method == "Hybrid A*":
+                res = hybrid_astar(ctx.grid, FOOTPRINT, (here[0], here[1], theta), goal,
+                                   checker=ctx.checker)
+            else:
+                raise ValueError(f"run_path_planner: unknown method {method!r}")
+        except NoPathError as exc:
+            failures.append(f"{task.task_id}: {exc}")
+            continue
+        xy = res.xy
+        if method == "Hybrid A*":
+            arrive = now + run_time(res.length, KIN)
+            end_theta = res.end_heading if res.end_heading is not None else theta
+        else:
+            tp = time_path(xy, theta, now, KIN)
+            arrive, end_theta = tp[-1].t, tp[-1].theta
+        if arrive <= task.latest + 1e-6:
+            done = max(arrive, task.earliest) + task.service_time
+            outcomes[task.task_id] = TaskOutcome(task.task_id, task.earliest, task.latest,
+                                                 arrive, done)
+            kept.append((task, xy))
+            now, theta, here = done, end_theta, (float(xy[-1, 0]), float(xy[-1, 1]))
+    secs = time.perf_counter() - t0
+    path = np.vstack([np.array([[robot.x, robot.y]])] + [xy[1:] for _, xy in kept])
+    runs = [_run(method, sc, path, _outcomes(sc, outcomes), secs, norm,
+                 failure="; ".join(failures))]
+    if method == "RRT*":
+        ts = time.perf_counter()
+        smooth = [(task, shortcut(ctx.frame, xy)) for task, xy in kept]
+        secs_sc = secs + time.perf_counter() - ts
+        theta, now = robot.theta, robot.ready_at
+        got: dict[str, TaskOutcome] = {}
+        for task, xy in smooth:
+            tp = time_path(xy, theta, now, KIN)
+            arrive, theta = tp[-1].t, tp[-1].theta
+            now = max(arrive, task.earliest) + task.service_time
+            got[task.task_id] = TaskOutcome(task.task_id, task.earliest, task.latest, arrive, now)
+        spath = np.vstack([np.array([[robot.x, robot.y]])] + [xy[1:] for _, xy in smooth])
+        runs.append(_run("RRT*+shortcut", sc, spath, _outcomes(sc, got), secs_sc, norm,
+                         failure="; ".join(failures)))
+    return runs
+
+
+def _edf_task_order(sc: Scenario) -> np.ndarray:
+    tasks = sc.problem.tasks
+    latest = np.array([t.latest for t in tasks])
+    earliest = np.array([t.earliest for t in tasks])
+    return np.lexsort((np.arange(len(tasks)), earliest, latest))
+
+
+def _outcomes(sc: Scenario, got: dict[str, TaskOutcome]) -> list[TaskOutcome]:
+    return [got.get(t.task_id, TaskOutcome(t.task_id, t.earliest, t.latest, None, None))
+            for t in sc.problem.tasks]
+
+
+# ---------------------------------------------------------------- statistics
+
+
+def wilcoxon_signed_rank(x: Sequence[float], y: Sequence[float]) -> float:
+    """Two-sided p-value of the paired Wilcoxon signed-rank test (Wilcoxon 1945).
+
+    Zero differences are dropped; ties get average ranks. Exact (the permutation
+    distribution of the rank sum, ties included) for up to 60 non-zero pairs, a
+    normal approximation with tie and continuity correction beyond.
+    """
+    d = np.asarray(x, dtype=float) - np.asarray(y, dtype=float)
+    d = d[np.abs(d) > 1e-12 * max(1.0, float(np.abs(d).max(initial=0.0)))]
+    n = len(d)
+    if n == 0:
+        return 1.0
+    a = np.abs(d)
+    order = np.argsort(a, kind="stable")
+    ranks = np.empty(n)
+    i = 0
+    sa = a[order]
+    while i < n:
+        j = i
+        while j + 1 < n and math.isclose(sa[j + 1], sa[i], rel_tol=1e-9, abs_tol=1e-12):
+            j += 1
+        ranks[order[i: j + 1]] = (i + j) / 2.0 + 1.0
+        i = j + 1
+    w_plus = float(ranks[d > 0].sum())
+    if n <= 60:
+        r2 = np.rint(2 * ranks).astype(np.int64)  # average ranks are multiples of 1/2
+        total = int(r2.sum())
+        dist = np.zeros(total + 1)
+        dist[0] = 1.0
+        for r in r2:
+            dist[r:] = dist[r:] + dist[: total + 1 - r].copy()
+        dist /= dist.sum()
+        w2 = int(round(2 * w_plus))
+        lo = float(dist[: w2 + 1].sum())
+        hi = float(dist[w2:].sum())
+        return min(1.0, 2.0 * min(lo, hi))
+    mean = n * (n + 1) / 4.0
+    _, counts = np.unique(ranks, return_counts=True)
+    var = n * (n + 1) * (2 * n + 1) / 24.0 - float((counts ** 3 - counts).sum()) / 48.0
+    z = (abs(w_plus - mean) - 0.5) / math.sqrt(var)
+    return min(1.0, math.erfc(z / math.sqrt(2.0)))
+
+
+# ---------------------------------------------------------------- the benchmark
+
+
+def run_scenario(ctx: Context, sc: Scenario, seed: int, iterations: int,
+                 exact_max: int) -> list[MethodRun]:
+    prep = prepare(sc.problem)
+    runs: list[MethodRun] = []
+    runs += run_path_planner("A*", sc, ctx, seed, prep.norm)
+    budget = aco_evaluations(iterations)
+    runs.append(run_order("GA", sc, prep, budget, seed)[0])
+    runs.append(run_order("PSO", sc, prep, budget, seed)[0])
+    runs += run_path_planner("RRT*", sc, ctx, seed, prep.norm)
+    runs += run_path_planner("Hybrid A*", sc, ctx, seed, prep.norm)
+    runs.append(run_order("EDF (roadmap)", sc, prep, budget, seed)[0])
+    runs.append(run_aco(sc, prep, iterations, seed)[0])
+    # The instance holds only the tasks some robot can reach inside their window (the
+    # rest are unserved for every method), so the exact DP's size is that count.
+    if prep.inst is None or prep.inst.n_tasks <= exact_max:
+        runs.append(run_order("optimal", sc, prep, budget, seed)[0])
+    return runs
+
+
+def _ms(v: Sequence[float]) -> tuple[float, float]:
+    a = np.asarray(v, dtype=float)
+    return (float(a.mean()), float(a.std())) if len(a) else (math.nan, math.nan)
+
+
+def summarise(runs: list[MethodRun]) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """Rows of Tables I and II (mean, std per method; p-values vs ACO on paired runs)."""
+    by: dict[str, dict[int, MethodRun]] = {}
+    for r in runs:
+        by.setdefault(r.method, {})[r.scenario] = r
+    aco = by.get("ACO", {})
+    t1, t2 = [], []
+    for m in METHODS:
+        rs = list(by.get(m, {}).values())
+        if not rs:
+            continue
+        base = {"method": m, "runs": len(rs)}
+        row1 = dict(base)
+        for name, attr in (("length_m", "length"), ("time_s", "seconds"),
+                           ("turning_rad", "mean_turn"), ("total_turn_rad", "total_turn"),
+                           ("smoothness", "smoothness")):
+            row1[name], row1[name + "_std"] = _ms([getattr(r, attr) for r in rs])
+        row2 = dict(base)
+        for name, attr in (("completion_pct", "completion"), ("makespan_s", "makespan"),
+                           ("time_s", "seconds"), ("F", "objective")):
+            row2[name], row2[name + "_std"] = _ms([getattr(r, attr) for r in rs])
+        row2["failures"] = sum(1 for r in rs if r.failure)
+        if m != "ACO" and aco:
+            common = sorted(set(aco) & set(by[m]))
+            for row, attrs in ((row1, ("length", "mean_turn", "smoothness", "seconds")),
+                               (row2, ("completion", "objective"))):
+                for attr in attrs:
+                    row[f"p_{attr}"] = wilcoxon_signed_rank(
+                        [getattr(aco[s], attr) for s in common],
+                        [getattr(by[m][s], attr) for s in common])
+        t1.append(row1)
+        t2.append(row2)
+    return t1, t2
+
+
+def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    keys: list[str] = []
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    with path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=keys)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+
+
+def _pm(row: dict[str, Any], key: str, digits: int) -> str:
+    return f"{row[key]:.{digits}f} ± {row[key + '_std']:.{digits}f}"
+
+
+def _p(row: dict[str, Any], key: str) -> str:
+    v = row.get(key)
+    return "—" if v is None else (f"{v:.2g}" if v >= 1e-4 else "<1e-4")
+
+
+def table1_md(rows: list[dict[str, Any]]) -> str:
+    out = ["| Method | runs | Length (m) | Time (s) | Turning (rad) | Total turn (rad) | "
+           "Smoothness (rad) | p length | p turning | p smooth | p time |",
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        out.append(f"| {r['method']} | {r['runs']} | {_pm(r, 'length_m', 2)} | "
+                   f"{_pm(r, 'time_s', 3)} | {_pm(r, 'turning_rad', 4)} | "
+                   f"{_pm(r, 'total_turn_rad', 2)} | {_pm(r, 'smoothness', 4)} | "
+                   f"{_p(r, 'p_length')} | {_p(r, 'p_mean_turn')} | {_p(r, 'p_smoothness')} | "
+                   f"{_p(r, 'p_seconds')} |")
+    return "\n".join(out) + "\n"
+
+
+def table2_md(rows: list[dict[str, Any]]) -> str:
+    out = ["| Method | runs | Task completion (%) | Makespan (s) | Time (s) | F (eq. 8) | "
+           "p completion | p F |",
+           "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        out.append(f"| {r['method']} | {r['runs']} | {_pm(r, 'completion_pct', 1)} | "
+                   f"{_pm(r, 'makespan_s', 2)} | {_pm(r, 'time_s', 3)} | {_pm(r, 'F', 3)} | "
+                   f"{_p(r, 'p_completion')} | {_p(r, 'p_objective')} |")
+    return "\n".join(out) + "\n"
+
+
+def fig1(ctx: Context, sc: Scenario, run: MethodRun, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    g = ctx.grid
+    fig, ax = plt.subplots(figsize=(7, 7))
+    ax.imshow(g.occupied, origin="lower", cmap="Greys", extent=(
+        g.origin[0], g.origin[0] + g.width_m, g.origin[1], g.origin[1] + g.height_m))
+    ax.plot(run.path[:, 0], run.path[:, 1], "-", color="tab:blue", lw=2, label="ACO path")
+    r0 = sc.problem.robots[0]
+    ax.plot([r0.x], [r0.y], "s", color="tab:green", ms=10, label="start (dock1)")
+    outc = {o.task_id: o for o in run.outcomes}
+    for t, (x, y) in zip(sc.problem.tasks, sc.points, strict=True):
+        o = outc[t.task_id]
+        ok = o.on_time
+        ax.plot([x], [y], "o", color="tab:red" if ok else "0.6", ms=8)
+        lab = f"{t.task_id} [{t.earliest:.0f},{t.latest:.0f}]"
+        if o.arrival is not None:
+            lab += f" @{o.arrival:.1f}"
+        ax.annotate(lab, (x, y), fontsize=6, xytext=(3, 3), textcoords="offset points")
+    ax.set_title(f"ACO trajectory, scenario {sc.index}: {sc.n_tasks} tasks, "
+                 f"{run.served} served in window (red), length {run.length:.1f} m")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.legend(loc="upper right", fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def route_length(prep: Prepared, routes: Sequence[Sequence[int]]) -> float:
+    """Path length of instance routes on the roadmap (sum of the leg lengths)."""
+    L = next(iter(prep.tab.by_kin.values())).length
+    total = 0.0
+    for v, r in enumerate(routes):
+        prev = prep.nodes[v]
+        for j in r:
+            total += float(L[prev, prep.nodes[j]])
+            prev = prep.nodes[j]
+    return total
+
+
+Curve = list[tuple[int, int, float]]
+
+
+def convergence(sc: Scenario, iterations: int, seed: int) -> dict[str, Curve]:
+    """(evaluations so far, served, path length) of the incumbent after each iteration."""
+    prep = prepare(sc.problem)
+    assert prep.inst is not None
+    inst = prep.inst
+    curves: dict[str, list[tuple[int, int, float]]] = {"ACO": [], "GA": [], "PSO": []}
+
+    def on_aco(info: Any) -> None:
+        curves["ACO"].append((aco_evaluations(info.iteration), info.best.served,
+                              route_length(prep, info.best.routes)))
+
+    api.plan(sc.problem, MaxIterations(iterations), seed,
+             AcoConfig(n_ants=N_ANTS, max_iterations=iterations), on_iteration=on_aco)
+    budget = aco_evaluations(iterations)
+    for name, fn, k in (("GA", solve_ga, 1), ("PSO", solve_pso, 2)):
+        res = fn(inst, budget, np.random.default_rng([seed, k]))
+        curves[name] = [(h.evaluations, -h.key[0], route_length(prep, h.routes))
+                        for h in res.history]
+    return curves
+
+
+def fig2(curves: dict[str, list[tuple[int, int, float]]], n_tasks: int, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    for name, pts in curves.items():
+        if not pts:
+            continue
+        it = [p[0] / N_ANTS for p in pts]
+        a1.step(it, [p[1] for p in pts], where="post", label=name)
+        a2.step(it, [p[2] for p in pts], where="post", label=name)
+    a1.set_ylabel(f"tasks served in window (of {n_tasks})")
+    a2.set_ylabel("path length of the best solution (m)")
+    a2.set_xlabel(f"iteration = {N_ANTS} evaluated solutions (ACO: one colony of "
+                  f"{N_ANTS} ants; GA/PSO: evaluations / {N_ANTS})")
+    a1.legend()
+    a1.set_title("Incumbent per iteration (best = most served, then least F)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def warm_up(ctx: Context) -> None:
+    """Compile the ACO's numba kernels before anything is timed."""
+    sc = make_scenario(ctx, 10_000, 0, (5, 5))
+    api.plan(sc.problem, MaxIterations(2), 0, AcoConfig(n_ants=2))
+
+
+def run_benchmark(out: Path, runs: int = 50, tasks: tuple[int, int] = (5, 20), seed: int = 0,
+                  iterations: int = TABLE_ITERATIONS, fig2_iterations: int = FIG2_ITERATIONS,
+                  exact_max: int = EXACT_MAX,
+                  progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Run the whole benchmark and write the tables and figures into `out`."""
+    out.mkdir(parents=True, exist_ok=True)
+    say = progress or (lambda s: None)
+    ctx = make_context()
+    warm_up(ctx)
+    all_runs: list[MethodRun] = []
+    scenarios = [make_scenario(ctx, i, seed, tasks) for i in range(runs)]
+    t0 = time.perf_counter()
+    fig1_pick: tuple[Scenario, MethodRun] | None = None
+    for i, sc in enumerate(scenarios):
+        rs = run_scenario(ctx, sc, seed, iterations, exact_max)
+        all_runs += rs
+        aco = next(r for r in rs if r.method == "ACO")
+        if fig1_pick is None or sc.n_tasks > fig1_pick[0].n_tasks:
+            fig1_pick = (sc, aco)
+        el = time.perf_counter() - t0
+        say(f"[{'#' * int(30 * (i + 1) / runs):<30}] {i + 1}/{runs} runs "
+            f"(n={sc.n_tasks}, {el:.0f} s elapsed, ~{el / (i + 1) * (runs - i - 1):.0f} s left)")
+    t1, t2 = summarise(all_runs)
+    _write_csv(out / "table1.csv", t1)
+    _write_csv(out / "table2.csv", t2)
+    (out / "table1.md").write_text(table1_md(t1))
+    (out / "table2.md").write_text(table2_md(t2))
+    _write_csv(out / "runs.csv", [
+        {k: v for k, v in r.__dict__.items() if k not in ("path", "outcomes")}
+        for r in all_runs])
+    assert fig1_pick is not None
+    fig1(ctx, fig1_pick[0], fig1_pick[1], out / "fig1.png")
+    say(f"fig2: ACO, GA, PSO for {fig2_iterations} iterations on a {tasks[1]}-task scenario")
+    sc2 = make_scenario(ctx, 20_000, seed, (tasks[1], tasks[1]))
+    curves = convergence(sc2, fig2_iterations, seed)
+    fig2(curves, sc2.n_tasks, out / "fig2.png")
+    return {"table1": t1, "table2": t2, "runs": all_runs, "seconds": time.perf_counter() - t0}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    import argparse
+
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--runs", type=int, default=50)
+    p.add_argument("--tasks", default="5-20")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default="bench-paper")
+    p.add_argument("--iterations", type=int, default=TABLE_ITERATIONS)
+    p.add_argument("--fig2-iterations", type=int, default=FIG2_ITERATIONS)
+    a = p.parse_args(argv)
+    lo, hi = parse_range(a.tasks)
+    res = run_benchmark(Path(a.out), a.runs, (lo, hi), a.seed, a.iterations,
+                        a.fig2_iterations, progress=lambda s: print(s, file=sys.stderr))
+    print(table1_md(res["table1"]))
+    print(table2_md(res["table2"]))
+    return 0
+
+
+def parse_range(text: str) -> tuple[int, int]:
+    """'5-20' -> (5, 20); '8' -> (8, 8)."""
+    parts = text.split("-")
+    try:
+        lo, hi = (int(parts[0]), int(parts[-1])) if len(parts) in (1, 2) else (0, -1)
+    except ValueError:
+        raise ValueError(f"--tasks: expected N or LO-HI, got {text!r}") from None
+    if not 1 <= lo <= hi:
+        raise ValueError(f"--tasks: expected 1 <= LO <= HI, got {text!r}")
+    return lo, hi
+
+
+__all__ = ["main", "parse_range", "run_benchmark", "wilcoxon_signed_rank"]
+
+if __name__ == "__main__":
+    sys.exit(main())
