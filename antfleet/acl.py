@@ -18,8 +18,8 @@ The policy (Zenoh 1.x ACL, `default_permission: "deny"`):
 Flows are seen from the router: `ingress` = from that identity into the router,
 `egress` = from the router to it. Under default deny every step of an exchange
 must be allowed: a subscriber needs `declare_subscriber` in and `put` out, a
-publisher `put` in (and `declare_subscriber` out, so it learns there is a
-subscriber), a querier `query` in and `reply` out, a queryable
+publisher `put` in and `declare_subscriber` out (it sends only once it learns
+of a subscriber), a querier `query` in and `reply` out, a queryable
 `declare_queryable` in, `query` out and `reply` in.
 
 zenoh-ext advanced publishers (the dispatcher's cached plans) add a cache
@@ -30,6 +30,7 @@ match, so every key a role publishes or reads gets its `<key>/@adv/**` twin.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -62,13 +63,19 @@ class Step:
 
 
 # What each verb needs from the router, message by message (see the module docstring).
-PUBLISH = (Step("put", "ingress"), Step("declare_subscriber", "egress"))
+PUBLISH = (Step("put", "ingress"),)
 SUBSCRIBE = (Step("declare_subscriber", "ingress"), Step("put", "egress"))
 TOKEN = (Step("liveliness_token", "ingress"),)
 WATCH = (Step("declare_liveliness_subscriber", "ingress"), Step("liveliness_query", "ingress"),
          Step("liveliness_token", "egress"))
 SERVE = (Step("declare_queryable", "ingress"), Step("query", "egress"), Step("reply", "ingress"))
-ASK = (Step("query", "ingress"), Step("reply", "egress"), Step("declare_queryable", "egress"))
+ASK = (Step("query", "ingress"), Step("reply", "egress"))
+# Learning which key expressions are subscribed or served. A publisher only sends once it
+# knows of a matching subscriber, and the router forwards the subscriber's own expression
+# (the recorder's `antfleet/<fleet>/**`, the dispatcher's `robots/*/state`), which the
+# publisher's narrow key does not include; so every identity may see the declarations of
+# its whole fleet. This reveals key expressions, never data.
+DISCOVER = (Step("declare_subscriber", "egress"), Step("declare_queryable", "egress"))
 EVERYTHING = tuple(Step(m, f) for m in (
     "put", "delete", "declare_subscriber", "query", "reply", "declare_queryable",
     "liveliness_token", "declare_liveliness_subscriber", "liveliness_query",
@@ -87,25 +94,28 @@ class Role:
     serve: tuple[str, ...] = ()
     ask: tuple[str, ...] = ()
     everything: tuple[str, ...] = ()
+    discover: tuple[str, ...] = ()
 
     def grants(self) -> list[tuple[str, tuple[Step, ...], tuple[str, ...]]]:
         """(verb, steps, key expressions) with the zenoh-ext `@adv` twins added."""
         adv = _adv
         out: list[tuple[str, tuple[Step, ...], tuple[str, ...]]] = [
-            # An advanced publisher of K serves its cache and holds a token under K/@adv;
-            # the cached samples it replies with carry K itself, so `reply` on K too.
+            # An advanced publisher of K serves its cache, holds a token and sends miss-
+            # detection heartbeats under K/@adv; the cached samples it replies with
+            # carry K itself, so `reply` on K too.
             ("publish", PUBLISH + (Step("reply", "ingress"),), self.publish),
-            ("publish-cache", SERVE + TOKEN, adv(self.publish)),
-            # An advanced subscriber of K queries and watches K/@adv (history, late
-            # publishers), receives those replies on K, and may announce itself
-            # under K/@adv/sub (subscriber detection).
+            ("publish-cache", SERVE + TOKEN + PUBLISH, adv(self.publish)),
+            # An advanced subscriber of K queries, watches and subscribes to K/@adv
+            # (history, late publishers, heartbeats), receives the replies on K, and
+            # may announce itself under K/@adv/sub (subscriber detection).
             ("subscribe", SUBSCRIBE + (Step("reply", "egress"),), self.subscribe),
-            ("subscribe-history", ASK + WATCH, adv(self.subscribe)),
+            ("subscribe-history", ASK + WATCH + SUBSCRIBE, adv(self.subscribe)),
             ("subscribe-detect", TOKEN, tuple(f"{k}/{ADV}/sub/**" for k in self.subscribe)),
             ("token", TOKEN, self.tokens),
             ("watch", WATCH, self.watch),
             ("serve", SERVE, self.serve),
             ("ask", ASK, self.ask),
+            ("discover", DISCOVER, self.discover + adv(self.discover)),
             ("all", EVERYTHING, self.everything + adv(self.everything)),
         ]
         return [(verb, steps, keys) for verb, steps, keys in out if keys]
@@ -147,7 +157,8 @@ def fleet_roles(fleet: str, robot_ids: Sequence[str]) -> list[Role]:
         )
         for rid in robot_ids
     ]
-    return [dispatcher, recorder, client, router, *robots]
+    return [dataclasses.replace(r, discover=(everything,))
+            for r in (dispatcher, recorder, client, router, *robots)]
 
 
 def access_control(fleet: str, robot_ids: Sequence[str], auth: Auth = "tls") -> dict[str, object]:

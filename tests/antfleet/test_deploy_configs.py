@@ -98,7 +98,8 @@ def test_unit_command_line_parses(path: Path) -> None:
     if path.name.startswith("antfleet-agent@"):
         assert argv[:3] == ["agent", "--id", "r1"]
     parser = build_parser()
-    commands = parser._subparsers._group_actions[0].choices  # type: ignore[union-attr]
+    commands: dict[str, object] = dict(
+        parser._subparsers._group_actions[0].choices or {})  # type: ignore[union-attr, arg-type]
     if argv[0] not in commands:
         pytest.skip(f"`antfleet {argv[0]}` is not registered yet")
     args = parser.parse_args(argv)
@@ -176,8 +177,9 @@ def test_only_the_dispatcher_publishes_plans_and_status() -> None:
     puts = _allowed("f", ["r1", "r2"], "put", "ingress")
     for key in (k.robot_plan(), k.fleet_status(), k.order_status()):
         assert {who for who, keys in puts.items() if key in keys} == {"dispatcher"}
-    assert puts["robot-r1"] == {k.robot_state("r1"), k.robot_events("r1")}
-    assert puts["robot-r2"] == {k.robot_state("r2"), k.robot_events("r2")}
+    for rid in ("r1", "r2"):
+        own = {k.robot_state(rid), k.robot_events(rid)}
+        assert puts[f"robot-{rid}"] == own | {f"{key}/@adv/**" for key in own}
     assert "recorder" not in puts and "client" not in puts
     assert puts["router"] == {k.all(), f"{k.all()}/@adv/**"}
 

@@ -222,3 +222,25 @@ def test_cached_plan_and_tokens_pass_the_acl(secure_fleet: SecureFleet) -> None:
         wait_for(lambda: alive.count(KEYS.robot_alive("r1")) > 0, 10.0, "r1's alive token")
         time.sleep(0.3)
         assert alive.count(KEYS.robot_alive("r2")) == 0
+
+
+def test_real_agent_runs_under_its_robot_credentials(secure_fleet: SecureFleet,
+                                                     tmp_path: Path) -> None:
+    """`antfleet agent` with robot-r1's config: its state and alive token reach the dispatcher."""
+    config = secure_fleet.confs.parent / "fleet.toml"
+    with ExitStack() as stack:
+        dispatcher = stack.enter_context(secure_fleet.session("dispatcher"))
+        states = _subscribe(stack, dispatcher, KEYS.robot_state())
+        alive = Inbox()
+        watch = dispatcher.liveliness().declare_subscriber(KEYS.robot_alive(), alive,
+                                                           history=True)
+        stack.callback(watch.undeclare)
+        agent = spawn(["agent", "--id", "r1", "--config", str(config),
+                       "--connect", secure_fleet.endpoint,
+                       "--zenoh-config", str(secure_fleet.confs / "robot-r1.json5"),
+                       "--epoch", repr(time.time()), "--speed", "10"], tmp_path / "agent.log")
+        stack.callback(stop, agent)
+        wait_for(lambda: states.count(KEYS.robot_state("r1")) >= 3 or agent.poll() is not None,
+                 20.0, "robot-r1's agent state through the ACL")
+        assert agent.poll() is None, (tmp_path / "agent.log").read_text()
+        assert alive.count(KEYS.robot_alive("r1")) > 0
