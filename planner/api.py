@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.errors import ProblemError
+from planner.errors import ProblemError, RoadmapError
 from planner.legs import (
     Endpoint,
     LegTable,
@@ -80,7 +80,12 @@ class _Tables:
 
 def _endpoints(problem: PlanningProblem) -> list[Endpoint]:
     rm = problem.roadmap
-    eps = [endpoint_for_pose(rm, r.x, r.y, r.theta) for r in problem.robots]
+    eps = []
+    for i, r in enumerate(problem.robots):
+        try:
+            eps.append(endpoint_for_pose(rm, r.x, r.y, r.theta))
+        except RoadmapError as exc:
+            raise ProblemError(f"robots[{i}] {r.robot_id!r} start: {exc}") from None
     eps += [endpoint_for_station(rm, t.station) for t in problem.tasks]
     return eps
 

@@ -13,6 +13,7 @@ from planner.api import (
     PlanResult,
     earliest_arrival,
     plan,
+    prepare,
 )
 from planner.errors import ProblemError
 from planner.motion import rotation_time, run_time, wrap_angle
@@ -20,12 +21,13 @@ from planner.objective import evaluate_F
 from planner.paths import RobotRoute
 from planner.problem import PlanningProblem, RobotStart, TaskRequest
 from planner.roadmap import Roadmap
-from planner.seq import FirstOf, MaxIterations, MaxRuntime
+from planner.seq import MaxIterations, evaluate
 from schemas.config import Kinematics, ObjectiveWeights
 from tests.planner.test_legs import GridRoadmap
 
-# Iteration-bounded (deterministic); the runtime cap only guards a slow machine.
-STOP = FirstOf(MaxIterations(60), MaxRuntime(5.0))
+# Iteration-bounded, never clock-bounded: the same seed must give the same answer even
+# when the first call pays for compiling the solver's kernels.
+STOP = MaxIterations(60)
 
 
 def _at_dock(rm: Roadmap, robot_id: str, dock: str, ready_at: float = 0.0) -> RobotStart:
@@ -140,6 +142,31 @@ def test_arrivals_agree_with_independent_replay(paper_problem: PlanningProblem,
     for rid, route in paper_result.routes.items():
         replay = _replay(route, paper_problem.robot(rid), tasks)
         assert replay == pytest.approx([rt.arrival for rt in route.tasks], abs=1e-6)
+
+
+def test_driven_times_never_exceed_the_sequencing_schedule(
+        paper_problem: PlanningProblem, paper_result: PlanResult) -> None:
+    """The instance's travel times bound the expanded arrivals (departure turns included),
+    so a sequence feasible for the ACO stays on time when driven."""
+    prep = prepare(paper_problem)
+    assert prep.instance is not None
+    node_of = {paper_problem.tasks[k].task_id: len(paper_problem.robots) + pos
+               for pos, k in enumerate(prep.task_index)}
+    routes = [[node_of[t] for t in paper_result.routes[r.robot_id].task_ids]
+              for r in paper_problem.robots]
+    ev = evaluate(prep.instance, routes)
+    assert ev.feasible
+    for route in paper_result.routes.values():
+        for rt in route.tasks:
+            assert rt.arrival <= ev.arrival[node_of[rt.task_id]] + 1e-9
+
+
+def test_robot_far_from_roadmap_is_named(paper_problem: PlanningProblem) -> None:
+    """A start pose nowhere near the roadmap is a ProblemError naming the robot."""
+    far = RobotStart("lost", -50.0, -50.0, 0.0)
+    bad = PlanningProblem(paper_problem.roadmap, (far,), paper_problem.tasks)
+    with pytest.raises(ProblemError, match=r"robots\[0\] 'lost' start"):
+        plan(bad, STOP)
 
 
 def test_objective_is_eq8_on_final_paths(paper_result: PlanResult) -> None:
