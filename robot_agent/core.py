@@ -184,7 +184,10 @@ class AgentCore:
             # Resume only if the way stays clear for a full stop more: a robot that
             # halted at the edge of the horizon would otherwise creep forward.
             horizon += self.kin.max_speed / self.kin.max_decel
-        conflict, yielding = self._predict(t, horizon, events)
+        n = max(1, math.ceil(horizon / PREDICT_DT))
+        times = [t + k * PREDICT_DT for k in range(n + 1)]
+        near = self._near_peers(times)
+        conflict, yielding = self._predict(times, near, events)
         blocked = False
         gate: Gate = "go"
         if stall is not None:
@@ -200,7 +203,7 @@ class AgentCore:
 
         prev = self.motion
         cand, mevents = advance(prev, t, self.kin, gate)
-        unsafe = self._unsafe(prev, cand, t)
+        unsafe = self._unsafe(prev, cand, near)
         if unsafe is not None:
             cand, mevents = advance(prev, t, self.kin, "freeze")
             blocked = True
@@ -249,19 +252,38 @@ class AgentCore:
 
     # -- helpers --------------------------------------------------------------------------
 
-    def _predict(self, t: float, horizon: float,
+    def _near_peers(self, times: list[float]) -> dict[str, list[PoseT]]:
+        """Predicted poses at `times` of every peer that could come near this robot by then.
+
+        Peers farther than both robots can drive over the horizon are skipped, which
+        keeps a tick cheap in a big fleet.
+        """
+        out: dict[str, list[PoseT]] = {}
+        m = self.motion
+        span = times[-1] - times[0]
+        reach = self.kin.max_speed * span + self.robot.footprint.bounding_radius \
+            + self.agent.safety_margin_m
+        for peer in self.peers.values():
+            st = peer.state
+            if st is None:
+                continue
+            their = peer.kinematics.max_speed * (span + max(times[0] - st.stamp, 0.0)) \
+                + peer.footprint.bounding_radius
+            if math.hypot(st.pose.x - m.x, st.pose.y - m.y) > reach + their:
+                continue
+            out[peer.robot_id] = self._peer_poses(peer, times)
+        return out
+
+    def _predict(self, times: list[float], near: dict[str, list[PoseT]],
                  events: list[RobotEvent]) -> tuple[Conflict | None, bool]:
-        """Earliest predicted conflict over `horizon` and whether this robot must yield."""
-        n = max(1, math.ceil(horizon / PREDICT_DT))
-        times = [t + k * PREDICT_DT for k in range(n + 1)]
+        """Earliest predicted conflict over `times` and whether this robot must yield."""
+        t = times[0]
         mine = predict(self.motion, times, self.kin)
         found: list[Conflict] = []
         now_conflict: set[str] = set()
         if not is_static(mine):
-            for peer in self.peers.values():
-                theirs = self._peer_poses(peer, times)
-                if theirs is None:
-                    continue
+            for rid, theirs in near.items():
+                peer = self.peers[rid]
                 k = first_overlap(self.robot.footprint, mine, peer.footprint, theirs,
                                   self.agent.safety_margin_m)
                 if k is None:
@@ -284,39 +306,46 @@ class AgentCore:
         pick = min(yielding or found, key=lambda c: c.t)
         return pick, bool(yielding)
 
-    def _peer_poses(self, peer: Peer, times: list[float]) -> list[PoseT] | None:
+    def _peer_poses(self, peer: Peer, times: list[float]) -> list[PoseT]:
         st = peer.state
-        if st is None:
-            return None
+        assert st is not None
         motion = peer.motion()
         if motion is None or times[0] - st.stamp > STALE_PEER_S:
             pose = (st.pose.x, st.pose.y, st.pose.theta)
             return [pose] * len(times)
         return predict(motion, times, peer.kinematics)
 
-    def _unsafe(self, prev: MotionState, cand: MotionState, t: float) -> Conflict | None:
-        """The last safety layer: a peer that the move from `prev` to `cand` would run into."""
+    def _unsafe(self, prev: MotionState, cand: MotionState,
+                near: dict[str, list[PoseT]]) -> Conflict | None:
+        """The last safety layer: a peer that the move from `prev` to `cand` would run into.
+
+        Checked against each near peer's reported pose and its first
+        SAFETY_HORIZON_S of predicted poses (`near` starts at this tick's time).
+        """
         a: PoseT = (prev.x, prev.y, prev.theta)
         b: PoseT = (cand.x, cand.y, cand.theta)
         if a == b:
             return None
         path = swept(a, b)
+        step = _dist(a, b)
         margin = self.agent.safety_margin_m
         fp = self.robot.footprint
         k = max(1, math.ceil(SAFETY_HORIZON_S / PREDICT_DT))
-        for peer in self.peers.values():
+        for rid, poses in near.items():
+            peer = self.peers[rid]
             st = peer.state
-            if st is None:
-                continue
+            assert st is not None
             here = (st.pose.x, st.pose.y, st.pose.theta)
-            ahead = self._peer_poses(peer, [t + i * PREDICT_DT for i in range(k + 1)]) or []
-            for q in [here, *ahead]:
+            reach = fp.bounding_radius + peer.footprint.bounding_radius + margin + step
+            for q in [here, *poses[: k + 1]]:
+                if _dist(a, q) > reach:
+                    continue  # out of reach of this whole move: skip the per-pose checks
                 if not any(overlap(fp, p, peer.footprint, q, margin) for p in path):
                     continue
                 # Already too close: moving away is allowed, closing in is not.
                 if overlap(fp, a, peer.footprint, q, margin) and _dist(b, q) > _dist(a, q):
                     continue
-                return Conflict(peer.robot_id, t, (b[0] + q[0]) / 2, (b[1] + q[1]) / 2, True)
+                return Conflict(peer.robot_id, cand.t, (b[0] + q[0]) / 2, (b[1] + q[1]) / 2, True)
         return None
 
     def _peer(self, robot_id: str) -> Peer:

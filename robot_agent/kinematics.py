@@ -487,12 +487,46 @@ def _emit_services(st: MotionState, t: float, events: list[MotionEvent]) -> Moti
     return replace(st, visit=replace(visit, emitted=emitted), tasks_done=done)
 
 
+def _still_until(st: MotionState, t: float) -> bool:
+    """Whether the robot surely stands where it is until `t` (a fast path for prediction)."""
+    if st.phase == Phase.DONE:
+        return True
+    if st.phase != Phase.HOLD:
+        return False
+    if st.leg >= len(st.route.legs):
+        return True
+    depart = st.route.legs[st.leg].depart_t
+    if st.visit is not None:
+        depart = max(depart, st.visit.depart_t)
+    return depart > t
+
+
 def predict(state: MotionState, times: list[float],
             kin: Kinematics) -> list[tuple[float, float, float]]:
     """Poses at each of `times` (ascending) if nothing stops the robot."""
+    if times and _still_until(state, times[-1]):
+        return [(state.x, state.y, state.theta)] * len(times)
     out: list[tuple[float, float, float]] = []
     st = state
+    legs = st.route.legs
     for t in times:
+        # Inside a rotation or an undisturbed run the pose is a formula; only phase
+        # changes go through advance() (building states dominates the cost otherwise).
+        if t >= st.t and st.phase == Phase.RUN and st.profile is not None and not st.braking \
+                and t < st.t0 + st.profile.duration:
+            leg = legs[st.leg]
+            x, y = leg.point(st.s0 + st.profile.at(t - st.t0)[0])
+            out.append((x, y, leg.heading))
+            continue
+        if t >= st.t and st.phase == Phase.ROTATE:
+            dtheta = wrap_angle(legs[st.leg].heading - st.theta0)
+            if t < st.t0 + rotation_time(dtheta, kin):
+                out.append((st.x, st.y,
+                            st.theta0 + math.copysign(kin.rotation_rate * (t - st.t0), dtheta)))
+                continue
+        if _still_until(st, t):
+            out.append((st.x, st.y, st.theta))
+            continue
         st, _ = advance(st, t, kin)
         out.append((st.x, st.y, st.theta))
     return out

@@ -205,3 +205,42 @@ def test_safety_layer_holds_without_any_prediction() -> None:
     sim.run(10.0, dt=0.4)
     assert sim.cores["r1"].motion.x < 6.0 - 0.6
     assert sim.cores["r1"].mode == RobotMode.BLOCKED
+
+
+def test_following_in_the_same_direction_is_not_a_conflict() -> None:
+    """A robot 1.5 m behind another on the same schedule never blocks."""
+    cfg = _fleet(("r1", 0), ("r2", 0))
+    kin = cfg.robot("r1").kinematics
+    sim = Lockstep(cfg, {"r1": Pose2D(x=1.0, y=5.0), "r2": Pose2D(x=2.5, y=5.0)})
+    sim.send_plan(timed_plan("r1", [(1.0, 5.0), (10.0, 5.0)], 0.0, 1.0, kin))
+    sim.send_plan(timed_plan("r2", [(2.5, 5.0), (11.5, 5.0)], 0.0, 1.0, kin))
+    sim.run(14.0)
+    assert not [e for e in sim.events if e.kind == EventKind.CONFLICT_DETECTED]
+    assert sim.cores["r1"].motion.x == pytest.approx(10.0)
+
+
+@pytest.mark.parametrize("seed", [3, 11, 24])
+def test_random_crossing_traffic_never_overlaps(seed: int) -> None:
+    """Four robots on random routes through 8 x 8 m, no dispatcher: footprints stay apart."""
+    import random
+
+    rng = random.Random(seed)
+    cfg = _fleet(*[(f"r{i}", rng.randint(0, 2)) for i in range(4)])
+    kin = cfg.robots[0].kinematics
+    starts: list[tuple[float, float]] = []
+    while len(starts) < 4:
+        p = (rng.uniform(1, 9), rng.uniform(1, 9))
+        if all(math.hypot(p[0] - q[0], p[1] - q[1]) > 1.2 for q in starts):
+            starts.append(p)
+    plans = []
+    poses = {}
+    for i, a in enumerate(starts):
+        route = [a] + [(rng.uniform(1, 9), rng.uniform(1, 9)) for _ in range(3)]
+        theta = math.atan2(route[1][1] - a[1], route[1][0] - a[0])
+        poses[f"r{i}"] = Pose2D(x=a[0], y=a[1], theta=theta)
+        plans.append(timed_plan(f"r{i}", route, theta, 1.0, kin))
+    sim = Lockstep(cfg, poses)
+    for plan in plans:
+        sim.send_plan(plan)
+    sim.run(40.0, dt=0.2)  # check_apart runs after every tick
+    assert any(s.mode == RobotMode.MOVING for s in sim.states)

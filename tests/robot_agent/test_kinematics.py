@@ -168,3 +168,20 @@ def test_prediction_from_a_report_matches_the_robot() -> None:
         times = [t_report + 0.1 * k for k in range(21)]
         for p, q in zip(predict(rebuilt, times, KIN), predict(at, times, KIN), strict=True):
             assert math.hypot(p[0] - q[0], p[1] - q[1]) < 0.05, (t_report, p, q)
+
+
+def test_predict_fast_path_matches_advance() -> None:
+    """predict() (formulas inside phases) gives the poses advance() gives, holds and turns too."""
+    plan = timed_plan("r1", ROUTE, 0.0, 1.0, KIN, holds={2: 1.5}, tasks=[(3, 0.0, 1.0)])
+    st = MotionState.adopt(plan, MotionState.idle(1.0, 1.0, 0.0, 0.0), 0.0, KIN)
+    for start in (0.0, 2.3, 5.05, 8.7):
+        base, _ = advance(st, start, KIN)
+        times = [start + 0.1 * k for k in range(31)]
+        slow = []
+        cur = base
+        for t in times:
+            cur, _ = advance(cur, t, KIN)
+            slow.append((cur.x, cur.y, cur.theta))
+        fast = predict(base, times, KIN)
+        for p, q in zip(fast, slow, strict=True):
+            assert p == pytest.approx(q, abs=1e-9), (start, p, q)
