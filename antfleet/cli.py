@@ -17,6 +17,7 @@ from antfleet import __version__
 COMMAND_MODULES = [
     "antfleet.cmd_schemas",
     "antfleet.cmd_router",
+    "antfleet.cmd_dispatcher",
     "antfleet.cmd_record",
     "antfleet.cmd_log",
     "antfleet.cmd_analyze",

@@ -1,0 +1,48 @@
+"""`antfleet dispatcher`: order intake, ACO planning and plans for the fleet, over Zenoh."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from antfleet.cli import CliError
+from antfleet.common_args import add_bus_args, session_settings
+from antfleet.signals import stop_event
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser("dispatcher", help="run the dispatcher (orders in, plans out)")
+    p.add_argument("--config", metavar="fleet.toml", default=None,
+                   help="fleet config (default: the built-in fleet, the paper's map, 4 robots)")
+    add_bus_args(p)
+    p.add_argument("--journal", metavar="PATH", default=None,
+                   help="SQLite journal to resume from and write to (default: none, in memory)")
+    p.add_argument("--epoch", type=float, default=None, metavar="UNIX_SECONDS",
+                   help="fleet epoch (default: the journal's, else now)")
+    p.add_argument("--speed", type=float, default=None,
+                   help="fleet speed factor (default: the journal's, else the config's)")
+    p.add_argument("--seed", type=int, default=0, help="planner seed (default 0)")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from dispatcher.journal import JournalError
+    from dispatcher.service import DispatcherOptions, run_dispatcher
+    from schemas.config import default_fleet, load_fleet_config
+    from schemas.keys import check_id
+
+    config = load_fleet_config(args.config) if args.config else default_fleet()
+    if args.fleet:
+        config = config.model_copy(update={"fleet": check_id(args.fleet, "--fleet")})
+    if args.speed is not None and not 0 < args.speed <= 1000:
+        raise CliError(f"--speed must be in (0, 1000] (got {args.speed:g})")
+    if args.epoch is not None and not args.epoch > 0:
+        raise CliError(f"--epoch must be a positive unix time (got {args.epoch:g})")
+    opts = DispatcherOptions(
+        config=config, settings=session_settings(args, config.endpoint), journal=args.journal,
+        epoch=args.epoch, speed=args.speed,
+        base_dir=Path(args.config).parent if args.config else None, seed=args.seed)
+    try:
+        return run_dispatcher(opts, stop_event())
+    except JournalError as exc:
+        raise CliError(str(exc)) from None

@@ -1,0 +1,353 @@
+"""The dispatcher's thin shell: bus callbacks enqueue, one loop thread runs the core.
+
+Bus callbacks (queryables, subscribers, liveliness) only put raw inputs on a
+queue. The loop thread stamps them with fleet time, hands them to
+`DispatcherCore.handle` and carries out the commands: journal writes are
+committed before the replies and publications that follow them, queries are
+answered from the loop thread (zenoh-python allows replying from any thread
+while the query object is kept), plans go out through cached publishers so a
+late-joining agent gets its current plan. The ACO runs on a worker thread
+(`ThreadPlanner`) so intake replies never wait for it.
+"""
+
+from __future__ import annotations
+
+import queue
+import sys
+import threading
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+from dispatcher.bus import Bus, IncomingQuery
+from dispatcher.core import (
+    CancelRequested,
+    Command,
+    DispatcherCore,
+    Event,
+    OrderSubmitted,
+    Persist,
+    PlanFailed,
+    PlanReady,
+    PublishFleetStatus,
+    PublishPlan,
+    PublishStatus,
+    Reply,
+    RobotAppeared,
+    RobotEventReceived,
+    RobotLost,
+    RobotStateReceived,
+    StartPlanning,
+    Tick,
+)
+from dispatcher.journal import Journal
+from dispatcher.scheduler import PlanningRequest, solve
+from planner.errors import PlannerError
+from planner.problem import RoadmapLike
+from schemas.fleet import FleetClock
+from schemas.keys import FleetKeys, parse_key
+from schemas.orders import OrderRejected, RejectCode
+
+
+class PlannerRunner(Protocol):
+    def submit(self, request: PlanningRequest, done: Callable[[Event], None]) -> None: ...
+
+    def close(self) -> None: ...
+
+
+class InlinePlanner:
+    """Plans synchronously on the loop thread (unit tests: deterministic order)."""
+
+    def __init__(self, roadmap: RoadmapLike) -> None:
+        self.roadmap = roadmap
+
+    def submit(self, request: PlanningRequest, done: Callable[[Event], None]) -> None:
+        done(_run_plan(request, self.roadmap))
+
+    def close(self) -> None:
+        pass
+
+
+class ThreadPlanner:
+    """One worker thread running `scheduler.solve`; results go back through `done`."""
+
+    def __init__(self, roadmap: RoadmapLike) -> None:
+        self.roadmap = roadmap
+        self._jobs: queue.Queue[tuple[PlanningRequest, Callable[[Event], None]] | None] = \
+            queue.Queue()
+        self._thread = threading.Thread(target=self._work, name="planner", daemon=True)
+        self._thread.start()
+
+    def submit(self, request: PlanningRequest, done: Callable[[Event], None]) -> None:
+        self._jobs.put((request, done))
+
+    def _work(self) -> None:
+        while True:
+            job = self._jobs.get()
+            if job is None:
+                return
+            request, done = job
+            done(_run_plan(request, self.roadmap))
+
+    def close(self) -> None:
+        self._jobs.put(None)
+        self._thread.join(timeout=5)
+
+
+def _run_plan(request: PlanningRequest, roadmap: RoadmapLike) -> Event:
+    try:
+        return PlanReady(request.now, solve(request, roadmap))
+    except PlannerError as exc:
+        _log(f"planning failed: {exc}")
+        return PlanFailed(request.now, str(exc))
+
+
+def _log(msg: str) -> None:
+    print(f"dispatcher: {msg}", file=sys.stderr, flush=True)
+
+
+@dataclass
+class ServiceStats:
+    events: int = 0
+    replies: int = 0
+    plans: int = 0
+    internal_errors: int = 0
+    plan_latency: list[float] = field(default_factory=list)
+
+
+class DispatcherService:
+    """Wires a `DispatcherCore` to a `Bus`; `run` until stopped, or `pump` from tests."""
+
+    def __init__(self, bus: Bus, core: DispatcherCore, keys: FleetKeys, clock: FleetClock,
+                 journal: Journal | None, planner: PlannerRunner,
+                 map_payload: bytes | None = None, tick_s: float = 0.2) -> None:
+        self.bus = bus
+        self.core = core
+        self.keys = keys
+        self.clock = clock
+        self.journal = journal
+        self.planner = planner
+        self.map_payload = map_payload
+        self.tick_s = tick_s
+        self.stats = ServiceStats()
+        self._inbox: queue.Queue[tuple[str, Any]] = queue.Queue()
+        self._queries: dict[int, IncomingQuery] = {}
+        self._qid = 0
+        self._qlock = threading.Lock()
+        self._next_tick = 0.0
+
+    # --- set-up ----------------------------------------------------------------------------
+
+    def start(self, fresh: bool) -> None:
+        """Declare everything on the bus; `fresh` when the journal was empty."""
+        if self.journal is not None and fresh:
+            self.journal.write(self.core.initial_ops())
+        k = self.keys
+        self.bus.serve(k.orders_submit(), lambda q: self._enqueue_query("submit", q))
+        self.bus.serve(k.orders_cancel(), lambda q: self._enqueue_query("cancel", q))
+        if self.map_payload is not None:
+            payload = self.map_payload
+            self.bus.serve(k.map(), lambda q: q.reply_ok(payload))  # immutable: no loop needed
+        self.bus.subscribe(k.robot_state("*"), lambda key, p: self._inbox.put(("state", (key, p))))
+        self.bus.subscribe(k.robot_events("*"),
+                           lambda key, p: self._inbox.put(("event", (key, p))))
+        self.bus.watch_liveliness(k.robot_alive("*"),
+                                  lambda key, alive: self._inbox.put(("alive", (key, alive))))
+        self.bus.declare_token(k.dispatcher_alive())
+        if self.map_payload is not None:
+            self.bus.publish(k.map(), self.map_payload)
+        for plan in self.core.current_plans():
+            self.bus.publish_cached(k.robot_plan(plan.robot_id), plan.to_bytes())
+        self._next_tick = time.monotonic()
+
+    def _enqueue_query(self, kind: str, q: IncomingQuery) -> None:
+        with self._qlock:
+            self._qid += 1
+            qid = self._qid
+            self._queries[qid] = q
+        self._inbox.put((kind, (qid, q.payload, time.monotonic())))
+
+    # --- loop ------------------------------------------------------------------------------
+
+    def run(self, stop: threading.Event) -> None:
+        while not stop.is_set():
+            self.pump(max(0.0, self._next_tick - time.monotonic()))
+
+    def pump(self, timeout: float = 0.0) -> int:
+        """Handle queued inputs (waiting up to `timeout` for the first), then a due tick."""
+        n = 0
+        try:
+            item = self._inbox.get(timeout=timeout) if timeout > 0 else self._inbox.get_nowait()
+            while True:
+                self._dispatch(item)
+                n += 1
+                item = self._inbox.get_nowait()
+        except queue.Empty:
+            pass
+        if time.monotonic() >= self._next_tick:
+            self._next_tick = time.monotonic() + self.tick_s
+            self._handle(Tick(self.clock.now()))
+        return n
+
+    def tick_now(self) -> None:
+        """Run a tick at once (tests)."""
+        self._handle(Tick(self.clock.now()))
+
+    def _dispatch(self, item: tuple[str, Any]) -> None:
+        kind, data = item
+        now = self.clock.now()
+        ev: Event | None = None
+        if kind == "submit":
+            qid, payload, _ = data
+            ev = OrderSubmitted(now, qid, payload)
+        elif kind == "cancel":
+            qid, payload, _ = data
+            ev = CancelRequested(now, qid, payload)
+        elif kind in ("state", "event"):
+            key, payload = data
+            parsed = parse_key(key)
+            if parsed is None or parsed.entity is None:
+                return
+            cls = RobotStateReceived if kind == "state" else RobotEventReceived
+            ev = cls(now, parsed.entity, payload)
+        elif kind == "alive":
+            key, alive = data
+            parsed = parse_key(key)
+            if parsed is None or parsed.kind != "robot_alive" or parsed.entity is None:
+                return
+            ev = (RobotAppeared if alive else RobotLost)(now, parsed.entity)
+        elif kind == "planned":
+            ev = data
+        if ev is not None:
+            self._handle(ev)
+
+    def _handle(self, ev: Event) -> None:
+        self.stats.events += 1
+        try:
+            cmds = self.core.handle(ev)
+        except Exception:  # noqa: BLE001 - logged with its traceback; the service must go on
+            self.stats.internal_errors += 1
+            _log(f"internal error handling {type(ev).__name__}:\n{traceback.format_exc()}")
+            if isinstance(ev, (OrderSubmitted, CancelRequested)):
+                self._reply(ev.query, False, OrderRejected(
+                    code=RejectCode.INTERNAL, message="internal error; see dispatcher log",
+                    stamp=min(max(ev.now, 0.0), 1e9)).to_bytes())
+            return
+        self.execute(cmds)
+
+    def execute(self, cmds: list[Command]) -> None:
+        k = self.keys
+        for c in cmds:
+            if isinstance(c, Persist):
+                if self.journal is not None:
+                    self.journal.write(c.ops)
+            elif isinstance(c, Reply):
+                self._reply(c.query, c.ok, c.payload)
+            elif isinstance(c, PublishStatus):
+                self.bus.publish(k.order_status(c.status.order_id), c.status.to_bytes())
+            elif isinstance(c, PublishPlan):
+                self.bus.publish_cached(k.robot_plan(c.plan.robot_id), c.plan.to_bytes())
+                self.stats.plans += 1
+            elif isinstance(c, PublishFleetStatus):
+                self.bus.publish(k.fleet_status(), c.status.to_bytes())
+            elif isinstance(c, StartPlanning):
+                self.planner.submit(c.request, lambda ev: self._inbox.put(("planned", ev)))
+
+    def _reply(self, qid: int, ok: bool, payload: bytes) -> None:
+        with self._qlock:
+            q = self._queries.pop(qid, None)
+        if q is None:
+            return
+        if ok:
+            q.reply_ok(payload)
+        else:
+            q.reply_err(payload)
+        self.stats.replies += 1
+
+    def close(self) -> None:
+        """Answer what is still queued as refused, stop the planner, close the journal."""
+        with self._qlock:
+            left = list(self._queries.items())
+            self._queries.clear()
+        for _, q in left:
+            q.reply_err(OrderRejected(code=RejectCode.INTERNAL,
+                                      message="dispatcher shutting down").to_bytes())
+        self.planner.close()
+        if self.journal is not None:
+            self.journal.close()
+
+
+__all__ = ["DispatcherService", "InlinePlanner", "PlannerRunner", "ServiceStats",
+           "ThreadPlanner"]
+
+
+# --- the process ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class DispatcherOptions:
+    config: Any  # schemas.config.FleetConfig
+    settings: Any  # schemas.transport.SessionSettings
+    journal: str | None = None
+    epoch: float | None = None
+    speed: float | None = None
+    base_dir: Any = None  # pathlib.Path of the config file, for relative map paths
+    seed: int = 0
+
+
+def robot_starts(config: Any, roadmap: Any) -> dict[str, Any]:
+    """Each robot's configured start pose (a station name becomes its node, heading 0)."""
+    from schemas.robot import Pose2D
+
+    out = {}
+    for r in config.robots:
+        if isinstance(r.start, Pose2D):
+            out[r.robot_id] = r.start
+        else:
+            x, y = roadmap.station_xy(r.start)
+            out[r.robot_id] = Pose2D(x=x, y=y, theta=0.0)
+    return out
+
+
+def run_dispatcher(opts: DispatcherOptions, stop: threading.Event) -> int:
+    """Load the map, resume the journal, serve the bus until `stop` is set."""
+    from dispatcher.bus import ZenohBus
+    from planner.mapmsg import to_map_message
+    from planner.maps import load_map
+    from planner.roadmap import build_roadmap
+    from schemas.transport import open_session
+
+    cfg = opts.config
+    grid = load_map(cfg.map, opts.base_dir)
+    footprints = [r.footprint for r in cfg.robots]
+    widest = max(footprints, key=lambda f: f.bounding_radius)
+    roadmap = build_roadmap(grid, widest, cfg.roadmap)
+    journal = Journal(opts.journal) if opts.journal else None
+    snapshot = journal.load() if journal is not None else None
+    fresh = snapshot is None or (not snapshot.orders and snapshot.epoch is None)
+    journal_speed = snapshot.meta.get("speed") if snapshot is not None else None
+    epoch = opts.epoch or (snapshot.epoch if snapshot is not None else None) or time.time()
+    speed = opts.speed or (float(journal_speed) if journal_speed else None) or cfg.speed
+    clock = FleetClock(epoch=epoch, speed=speed)
+    core = DispatcherCore(cfg, clock, roadmap, robot_starts(cfg, roadmap), snapshot,
+                          seed=opts.seed)
+    map_payload = to_map_message(grid, roadmap, stamp=max(clock.now(), 0.0)).to_bytes()
+    keys = FleetKeys(cfg.fleet)
+    with open_session(opts.settings) as session:
+        bus = ZenohBus(session)
+        service = DispatcherService(bus, core, keys, clock, journal, ThreadPlanner(roadmap),
+                                    map_payload, cfg.dispatcher.planning_tick_s)
+        try:
+            service.start(fresh)
+            resumed = len(snapshot.orders) if snapshot is not None else 0
+            print(f"antfleet dispatcher: fleet {cfg.fleet!r}, {len(cfg.robots)} robots, "
+                  f"map {grid.width_m:g} x {grid.height_m:g} m, {roadmap.node_count} nodes, "
+                  f"epoch {epoch:.3f}, speed x{speed:g}, {resumed} orders resumed",
+                  flush=True)
+            service.run(stop)
+        finally:
+            service.close()
+            bus.close()
+    print("antfleet dispatcher stopped", file=sys.stderr, flush=True)
+    return 0
