@@ -89,15 +89,16 @@ def load_run(path: str | os.PathLike[str]) -> RunData:
     events: list[RobotEvent] = []
     map_msg: MapMessage | None = None
     invalid = 0
+    kinds: dict[str, str] = {}  # topic -> key kind ("" outside the contract), parsed once
     with RunReader(path) as reader:
-        for e in reader.entries():
+        for e in reader.entries(log_time_order=False):  # sorted by stamp below
             tally.add(e)
-            if e.is_raw:
+            kind = kinds.get(e.topic)
+            if kind is None:
+                parsed = parse_key(e.topic)
+                kind = kinds[e.topic] = parsed.kind if parsed else ""
+            if not kind or e.is_raw:
                 continue
-            parsed = parse_key(e.topic)
-            if parsed is None:
-                continue
-            kind = parsed.kind
             try:
                 if kind == "robot_state":
                     s = json.loads(e.data)

@@ -247,9 +247,13 @@ class RunReader:
         topics: str | Iterable[str] | None = None,
         start_ns: int | None = None,
         end_ns: int | None = None,
+        log_time_order: bool = True,
     ) -> Iterator[LogEntry]:
-        """Messages whose topic matches any glob in `topics` (all if None), in log-time order
-        for an indexed file and in file order for a scanned one."""
+        """Messages whose topic matches any glob in `topics` (all if None).
+
+        An indexed file yields them in log-time order, or in file order with
+        `log_time_order=False` (about twice as fast: mcap's ordering heap dominates, and
+        the recorder writes in receive order anyway). A scanned file is in file order."""
         if isinstance(topics, str):
             topics = [topics]
         regexes = [glob_regex(t) for t in topics] if topics is not None else None
@@ -264,7 +268,8 @@ class RunReader:
             with open_run(self.path) as f:
                 for schema, channel, msg in self._seeking(f).iter_messages(
                         topics=chosen if regexes is not None else None,
-                        starting_at=start_ns, ending_before=end_ns):
+                        starting_at=start_ns, ending_before=end_ns,
+                        log_time_order=log_time_order):
                     yield LogEntry(channel.topic, msg.log_time, msg.publish_time, msg.data,
                                    channel.message_encoding, schema.name if schema else None)
             return
@@ -329,7 +334,7 @@ class RunReader:
     def info(self) -> RunInfo:
         """Topics, counts, rates and time range (one pass over the messages, no decoding)."""
         tally = TopicTally()
-        for e in self.entries():
+        for e in self.entries(log_time_order=False):
             tally.add(e)
         return self.info_from(tally)
 

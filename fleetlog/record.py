@@ -29,9 +29,10 @@ from __future__ import annotations
 import json
 import time
 from collections import Counter
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import IO, Any
+from functools import partial
+from typing import IO, Any, Literal
 
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
@@ -43,7 +44,7 @@ from fleetlog.foxglove import FoxgloveDeriver, schema_bytes
 from schemas.common import FleetSeconds, StrictModel
 from schemas.config import FleetConfig
 from schemas.fleet import FleetClock
-from schemas.keys import parse_key
+from schemas.keys import ParsedKey, parse_key
 from schemas.registry import model_for_key
 
 PROFILE = ""  # no ROS profile: plain JSON messages
@@ -97,6 +98,7 @@ class RunWriter:
         self._writer.start(profile=PROFILE, library=LIBRARY)
         self._schemas: dict[str, int] = {}
         self._channels: dict[tuple[str, str], int] = {}
+        self._kinds: dict[str, ParsedKey | Literal[False]] = {}
         self._clock = clock
         footprints = {r.robot_id: r.footprint for r in config.robots} if config else {}
         self._deriver = FoxgloveDeriver(footprints) if foxglove else None
@@ -127,21 +129,25 @@ class RunWriter:
         return sid
 
     def _channel(self, topic: str, encoding: str, schema: str | None = None,
-                 schema_data: bytes = b"", meta: Mapping[str, str] | None = None) -> int:
-        key = (topic, encoding)
-        cid = self._channels.get(key)
+                 schema_data: Callable[[], bytes] | None = None,
+                 meta: Mapping[str, str] | None = None) -> int:
+        # Looked up per message: schema data is only built when a channel is new.
+        cid = self._channels.get((topic, encoding))
         if cid is None:
-            sid = self._schema_id(schema, schema_data) if schema else 0
+            sid = self._schema_id(schema, schema_data() if schema_data else b"") if schema else 0
             cid = self._writer.register_channel(topic, encoding, sid, dict(meta or {}))
-            self._channels[key] = cid
+            self._channels[(topic, encoding)] = cid
         return cid
 
     def _typed_channel(self, topic: str) -> int:
+        cid = self._channels.get((topic, MessageEncoding.JSON))
+        if cid is not None:
+            return cid
         model = model_for_key(topic)
         if model is None:
             return self._channel(topic, MessageEncoding.JSON)
         return self._channel(topic, MessageEncoding.JSON, schema_name(model),
-                             json.dumps(model.model_json_schema()).encode(),
+                             lambda: json.dumps(model.model_json_schema()).encode(),
                              {"model": model.__name__})
 
     # -- writing ----------------------------------------------------------------
@@ -169,15 +175,17 @@ class RunWriter:
                 publish = int(round(st * 1e9))
         self._writer.add_message(self._typed_channel(key), log_time_ns, payload, publish)
         self.stats.messages[key] += 1
-        parsed = parse_key(key)
+        parsed = self._kinds.get(key)
         if parsed is None:
+            parsed = self._kinds[key] = parse_key(key) or False
+        if parsed is False:
             return
         if parsed.kind == "fleet_status" and self._clock is None and isinstance(body, dict):
             self._learn_clock(body)
         if self._deriver is not None:
             for d in self._deriver.derive(parsed.kind, body, log_time_ns):
                 cid = self._channel(d.topic, MessageEncoding.JSON, d.schema,
-                                    schema_bytes(d.schema))
+                                    partial(schema_bytes, d.schema))
                 self._writer.add_message(cid, log_time_ns, json.dumps(d.body).encode(),
                                          log_time_ns)
                 self.stats.derived += 1
@@ -189,9 +197,10 @@ class RunWriter:
         if self._clock is not None:
             fleet_t = max(0.0, (log_time_ns / 1e9 - self._clock.epoch) * self._clock.speed)
         msg = LivelinessChange(alive=alive, stamp=fleet_t)
-        cid = self._channel(key, MessageEncoding.JSON, LIVELINESS_SCHEMA,
-                            json.dumps(LivelinessChange.model_json_schema()).encode(),
-                            {"model": LivelinessChange.__name__})
+        cid = self._channel(
+            key, MessageEncoding.JSON, LIVELINESS_SCHEMA,
+            lambda: json.dumps(LivelinessChange.model_json_schema()).encode(),
+            {"model": LivelinessChange.__name__})
         publish = int(round(fleet_t * 1e9)) if fleet_t is not None else log_time_ns
         self._writer.add_message(cid, log_time_ns, msg.model_dump_json().encode(), publish)
         self.stats.messages[key] += 1
