@@ -217,12 +217,17 @@ def tls_block(root_ca: str, certificate: str, private_key: str, *,
 
 
 def router_config(fleet: str, robot_ids: Sequence[str], listen: Sequence[str], *,
-                  auth: Auth = "tls", cert_dir: str = "certs",
+                  peers: Sequence[str] = (), auth: Auth = "tls", cert_dir: str = "certs",
                   credentials_file: str = "credentials.txt") -> dict[str, object]:
-    """A whole router config: router mode, explicit endpoints, TLS or user/password, ACL."""
+    """A whole router config: router mode, explicit endpoints, TLS or user/password, ACL.
+
+    `peers` are other sites' routers to link with; they authenticate with the router
+    certificate (identity `router`), which the ACL lets pass the whole fleet.
+    """
     conf: dict[str, object] = {
         "mode": "router",
         "listen": {"endpoints": list(listen)},
+        "connect": {"endpoints": list(peers)},
         "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
         "timestamping": {"enabled": True},
         "access_control": access_control(fleet, robot_ids, auth),

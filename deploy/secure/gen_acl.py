@@ -1,7 +1,8 @@
-"""Write the secure Zenoh configs of a fleet: a router with mTLS + access control, one client each.
+r"""Write the secure Zenoh configs of a fleet: a router with mTLS + access control, one client each.
 
     .venv/bin/python deploy/secure/gen_acl.py deploy/fleet.toml --certs CERT_DIR --out OUT_DIR \
-        [--listen tls/0.0.0.0:7447] [--connect tls/127.0.0.1:7447] [--auth tls|usrpwd]
+        [--listen tls/0.0.0.0:7447] [--connect tls/127.0.0.1:7447] [--auth tls|usrpwd] \
+        [--peer-router tls/site-a.example:7447]
     .venv/bin/python deploy/secure/gen_acl.py --list-robots deploy/fleet.toml
 
 OUT_DIR gets `router.json5` (per-robot rules built by `antfleet.acl`) and one
@@ -41,6 +42,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="router endpoint, repeatable (default tls/0.0.0.0:7447)")
     p.add_argument("--connect", action="append", default=None,
                    help="endpoint the clients dial, repeatable (default tls/127.0.0.1:7447)")
+    p.add_argument("--peer-router", action="append", default=[], metavar="ENDPOINT",
+                   help="another site's router to link with, repeatable (multi-site)")
     p.add_argument("--auth", choices=["tls", "usrpwd"], default="tls",
                    help="identify peers by certificate CN (default) or by user name")
     args = p.parse_args(argv)
@@ -74,7 +77,8 @@ def main(argv: list[str] | None = None) -> int:
         credentials.chmod(0o600)
 
     _write(out / "router.json5",
-           acl.router_config(cfg.fleet, robot_ids, listen, auth=args.auth, cert_dir=certs,
+           acl.router_config(cfg.fleet, robot_ids, listen, peers=args.peer_router,
+                             auth=args.auth, cert_dir=certs,
                              credentials_file=str(credentials.resolve())), header)
     for who in acl.identities(robot_ids):
         _write(out / f"{who}.json5",
