@@ -22,6 +22,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     paper.add_argument("--iterations", type=int, default=None,
                        help="ACO iterations per run (GA/PSO get the same evaluations)")
     paper.add_argument("--fig2-iterations", type=int, default=None)
+    paper.add_argument("--max-speed", type=float, default=1.0, metavar="M_S",
+                       help="robot speed, reached in 1 s (default 1.0 m/s, the fleet default)")
+    paper.add_argument("--rotation-rate", type=float, default=1.5707963267948966,
+                       metavar="RAD_S", help="rotation in place (default pi/2 rad/s)")
     paper.set_defaults(func=_paper)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
 
@@ -52,11 +56,15 @@ def _paper(args: argparse.Namespace) -> int:
         raise CliError(str(exc)) from None
     if args.runs < 1:
         raise CliError(f"--runs: must be >= 1 (got {args.runs})")
-    kw = {}
+    kw: dict[str, object] = {}
     if args.iterations is not None:
         kw["iterations"] = args.iterations
     if args.fig2_iterations is not None:
         kw["fig2_iterations"] = args.fig2_iterations
+    try:
+        kw["kin"] = bp.kinematics(args.max_speed, args.rotation_rate)
+    except ValueError as exc:  # pydantic: names the field and the bound
+        raise CliError(f"--max-speed/--rotation-rate: {exc}") from None
     out = Path(args.out)
     res = bp.run_benchmark(out, args.runs, tasks, args.seed,
                            progress=lambda s: print(s, file=sys.stderr, flush=True), **kw)

@@ -63,6 +63,7 @@ from planner.objective import Normalisers, objective_F
 from planner.problem import PlanningProblem, RobotStart, TaskRequest
 from planner.roadmap import Roadmap, build_roadmap
 from planner.seq import MaxIterations, SeqInstance
+from planner.seq.exact import MAX_EXACT_TASKS, solve_exact
 from schemas.config import AcoConfig, Footprint, Kinematics, ObjectiveWeights
 from schemas.mapspec import WarehouseMapSpec
 
@@ -75,7 +76,7 @@ FOOTPRINT = Footprint()
 N_ANTS = 20
 TABLE_ITERATIONS = 200  # ACO iterations per table run (GA/PSO: the same evaluations)
 FIG2_ITERATIONS = 1000  # the paper's Fig. 2
-EXACT_MAX = 14  # tasks in the instance (reachable in their window) for the exact DP
+EXACT_MAX = min(14, MAX_EXACT_TASKS)  # instance tasks (reachable in their window) for the DP
 
 METHODS = ["A*", "GA", "PSO", "RRT*", "RRT*+shortcut", "Hybrid A*", "EDF (roadmap)", "ACO",
            "optimal"]
@@ -141,7 +142,8 @@ def draw_window(rng: np.random.Generator) -> tuple[float, float]:
             return float(a), float(b)
 
 
-def make_scenario(ctx: Context, index: int, seed: int, tasks: tuple[int, int]) -> Scenario:
+def make_scenario(ctx: Context, index: int, seed: int, tasks: tuple[int, int],
+                  kin: Kinematics = KIN) -> Scenario:
     rng = np.random.default_rng([seed, index])
     n = int(rng.integers(tasks[0], tasks[1] + 1))
     shelf = sorted(s for s in ctx.roadmap.stations if not s.startswith("dock"))
@@ -153,7 +155,7 @@ def make_scenario(ctx: Context, index: int, seed: int, tasks: tuple[int, int]) -
         a, b = draw_window(rng)
         reqs.append(TaskRequest(f"t{k + 1:02d}", "paper", str(picks[k]), a, b, SERVICE))
     dock = ctx.roadmap.positions[ctx.roadmap.stations["dock1"]]
-    robot = RobotStart("r1", float(dock[0]), float(dock[1]), math.pi / 2, 0.0, KIN, FOOTPRINT)
+    robot = RobotStart("r1", float(dock[0]), float(dock[1]), math.pi / 2, 0.0, kin, FOOTPRINT)
     problem = PlanningProblem(ctx.roadmap, (robot,), tuple(reqs),
                               ObjectiveWeights(), TURN_THRESHOLD)
     pts = tuple(tuple(float(v) for v in ctx.roadmap.positions[ctx.roadmap.stations[t.station]])
@@ -166,55 +168,34 @@ def make_scenario(ctx: Context, index: int, seed: int, tasks: tuple[int, int]) -
 
 @dataclass
 class Prepared:
-    """The plan() prelude (leg tables, set-aside tasks, normalisers, instance), timed once."""
+    """planner.api.prepare's output (leg tables, set-aside tasks, normalisers, instance),
+    and the wall time it took from a cold leg cache."""
 
-    tab: Any
-    keep: list[int]
-    unserved: dict[str, str]
-    norm: Normalisers
-    inst: SeqInstance | None
-    nodes: list[int]
+    api: api.Prepared
     seconds: float
+
+    @property
+    def inst(self) -> SeqInstance | None:
+        return self.api.instance
+
+    @property
+    def norm(self) -> Normalisers:
+        return self.api.normalisers
 
 
 def prepare(problem: PlanningProblem) -> Prepared:
-    """The same steps as planner.api.plan before the ACO runs (see its source)."""
     clear_cache()  # the leg searches are cached per roadmap; time them from scratch
     t0 = time.perf_counter()
-    tab = api._tables(problem)
-    m, tasks = tab.m, problem.tasks
-    arrive = api._earliest_arrivals(problem, tab)
-    unserved: dict[str, str] = {}
-    keep: list[int] = []
-    for k, task in enumerate(tasks):
-        if not math.isfinite(arrive[k]):
-            unserved[task.task_id] = api.REASON_UNREACHABLE
-        elif arrive[k] > task.latest + 1e-9:
-            unserved[task.task_id] = "infeasible window"
-        else:
-            keep.append(k)
-    first_done = np.asarray([max(arrive[k], t.earliest) + t.service_time
-                             for k, t in enumerate(tasks)])
-    first = next(iter(tab.by_kin.values()))
-    from planner.objective import reference_normalisers
-    norm = reference_normalisers(first.length, first.turns, first.f4,
-                                 np.where(np.isfinite(arrive), first_done, np.inf),
-                                 problem.start_time, np.arange(m, m + len(tasks)))
-    inst, nodes = (api._seq_instance(problem, tab, keep, norm) if keep else (None, []))
-    return Prepared(tab, keep, unserved, norm, inst, nodes, time.perf_counter() - t0)
+    prep = api.prepare(problem)
+    return Prepared(prep, time.perf_counter() - t0)
 
 
 def assemble(problem: PlanningProblem, prep: Prepared,
              routes: Sequence[Sequence[int]]) -> api.PlanResult:
-    m = prep.tab.m
-    routes_idx = [[prep.nodes[j] - m for j in r] for r in routes] if prep.inst is not None \
+    m = prep.api.tables.m
+    idx = api.routes_from_solution(prep.api, routes) if prep.inst is not None \
         else [[] for _ in range(m)]
-    unserved = dict(prep.unserved)
-    done = {k for r in routes_idx for k in r}
-    for k in prep.keep:
-        if k not in done:
-            unserved[problem.tasks[k].task_id] = api.REASON_CONFLICT
-    return api._assemble(problem, prep.tab, routes_idx, unserved, prep.norm, (), 0, 0.0)
+    return api.result_from_routes(problem, prep.api, idx)
 
 
 def _from_plan(method: str, sc: Scenario, res: api.PlanResult, seconds: float,
@@ -273,87 +254,12 @@ def run_order(method: str, sc: Scenario, prep: Prepared, budget: int,
     elif method == "EDF (roadmap)":
         routes = edf_routes(prep.inst)
     elif method == "optimal":
-        routes = exact_routes(prep.inst)
+        routes = solve_exact(prep.inst).routes
     else:
         raise ValueError(f"run_order: unknown method {method!r}")
     res = assemble(sc.problem, prep, routes)
     secs = prep.seconds + (time.perf_counter() - t0)
     return _from_plan(method, sc, res, secs, out.evaluations if out else 0), out
-
-
-# ---------------------------------------------------------------- exact reference
-
-
-def exact_routes(inst: SeqInstance) -> list[list[int]]:
-    """The optimum of a one-vehicle instance: most tasks served, then least cost.
-
-    Uses planner.seq.exact when present; otherwise a label-setting DP over
-    (visited set, last task) keeping (departure time, arc cost) labels that no
-    other label beats on both (waiting is free, so an earlier departure never hurts).
-    """
-    try:
-        from planner.seq import exact  # type: ignore[attr-defined]
-        sol = exact.solve_exact(inst)  # type: ignore[attr-defined]
-        return [list(r) for r in sol.routes]
-    except (ImportError, AttributeError):
-        pass
-    if inst.n_vehicles != 1:
-        raise ValueError("exact_routes: the fallback DP handles one vehicle")
-    tasks = [int(t) for t in inst.tasks]
-    n = len(tasks)
-    s0 = int(inst.starts[0])
-    T, C, E, L, S = inst.travel, inst.cost, inst.earliest, inst.latest, inst.service
-    dep0 = max(float(inst.ready[0]), float(E[s0])) + float(S[s0])
-    # labels[(mask, k)] = list of (depart, cost, parent_label_ref)
-    labels: dict[tuple[int, int], list[tuple[float, float, Any]]] = {}
-    frontier: list[tuple[int, int]] = []
-    for k, j in enumerate(tasks):
-        arr = dep0 + float(T[s0, j])
-        if arr <= L[j] + 1e-9:
-            key = (1 << k, k)
-            labels[key] = [(max(arr, float(E[j])) + float(S[j]), float(C[s0, j]), None)]
-            frontier.append(key)
-    by_size: dict[int, list[tuple[int, int]]] = {1: frontier}
-    for size in range(1, n):
-        nxt: dict[tuple[int, int], list[tuple[float, float, Any]]] = {}
-        for mask, k in by_size.get(size, []):
-            i = tasks[k]
-            for lab in labels[(mask, k)]:
-                dep, cost, _ = lab
-                for k2, j in enumerate(tasks):
-                    if mask >> k2 & 1:
-                        continue
-                    arr = dep + float(T[i, j])
-                    if arr > L[j] + 1e-9:
-                        continue
-                    new = (max(arr, float(E[j])) + float(S[j]), cost + float(C[i, j]),
-                           ((mask, k), lab))
-                    bucket = nxt.setdefault((mask | 1 << k2, k2), [])
-                    if any(d <= new[0] + 1e-12 and c <= new[1] + 1e-12 for d, c, _ in bucket):
-                        continue
-                    bucket[:] = [b for b in bucket if not (new[0] <= b[0] and new[1] <= b[1])]
-                    bucket.append(new)
-        labels.update(nxt)
-        by_size[size + 1] = list(nxt)
-    best: tuple[tuple[int, float], tuple[int, int] | None, Any] = ((0, float(inst.makespan_weight)
-                                                                    * float(inst.ready[0])),
-                                                                   None, None)
-    for (mask, k), labs in labels.items():
-        served = bin(mask).count("1")
-        for lab in labs:
-            total = lab[1] + float(inst.makespan_weight) * lab[0]
-            if (-served, total) < (-best[0][0], best[0][1]):
-                best = ((served, total), (mask, k), lab)
-    route: list[int] = []
-    state, lab = best[1], best[2]
-    while state is not None:
-        route.append(tasks[state[1]])
-        parent = lab[2]
-        if parent is None:
-            break
-        state, lab = parent
-    route.reverse()
-    return [route]
 
 
 # ---------------------------------------------------------------- grid path planners
@@ -370,6 +276,7 @@ def run_path_planner(method: str, sc: Scenario, ctx: Context, seed: int,
     shortcut variant smooths the legs RRT* kept and times them on its own clock.
     """
     robot = sc.problem.robots[0]
+    kin = robot.kinematics
     rng = np.random.default_rng([seed, 3])
     t0 = time.perf_counter()
     here = (robot.x, robot.y)
@@ -382,7 +289,7 @@ def run_path_planner(method: str, sc: Scenario, ctx: Context, seed: int,
         goal = sc.points[int(k)]
         # No path is shorter than the straight line and no run of it faster than the
         # rest-to-rest trapezoid: a task this bound already makes late is skipped unplanned.
-        if now + run_time(math.hypot(goal[0] - here[0], goal[1] - here[1]), KIN) \
+        if now + run_time(math.hypot(goal[0] - here[0], goal[1] - here[1]), kin) \
                 > task.latest + 1e-6:
             continue
         try:
@@ -400,10 +307,10 @@ def run_path_planner(method: str, sc: Scenario, ctx: Context, seed: int,
             continue
         xy = res.xy
         if method == "Hybrid A*":
-            arrive = now + run_time(res.length, KIN)
+            arrive = now + run_time(res.length, kin)
             end_theta = res.end_heading if res.end_heading is not None else theta
         else:
-            tp = time_path(xy, theta, now, KIN)
+            tp = time_path(xy, theta, now, kin)
             arrive, end_theta = tp[-1].t, tp[-1].theta
         if arrive <= task.latest + 1e-6:
             done = max(arrive, task.earliest) + task.service_time
@@ -422,7 +329,7 @@ def run_path_planner(method: str, sc: Scenario, ctx: Context, seed: int,
         theta, now = robot.theta, robot.ready_at
         got: dict[str, TaskOutcome] = {}
         for task, xy in smooth:
-            tp = time_path(xy, theta, now, KIN)
+            tp = time_path(xy, theta, now, kin)
             arrive, theta = tp[-1].t, tp[-1].theta
             now = max(arrive, task.earliest) + task.service_time
             got[task.task_id] = TaskOutcome(task.task_id, task.earliest, task.latest, arrive, now)
@@ -630,13 +537,16 @@ def fig1(ctx: Context, sc: Scenario, run: MethodRun, path: Path) -> None:
 
 def route_length(prep: Prepared, routes: Sequence[Sequence[int]]) -> float:
     """Path length of instance routes on the roadmap (sum of the leg lengths)."""
-    L = next(iter(prep.tab.by_kin.values())).length
+    tab = prep.api.tables
+    L = next(iter(tab.by_kin.values())).length
+    m = tab.m
     total = 0.0
     for v, r in enumerate(routes):
-        prev = prep.nodes[v]
+        prev = v  # leg-table endpoint: robots 0..m-1, then problem task k at m + k
         for j in r:
-            total += float(L[prev, prep.nodes[j]])
-            prev = prep.nodes[j]
+            here = m + prep.api.task_index[j - m]
+            total += float(L[prev, here])
+            prev = here
     return total
 
 
@@ -696,7 +606,7 @@ def warm_up(ctx: Context) -> None:
 
 def run_benchmark(out: Path, runs: int = 50, tasks: tuple[int, int] = (5, 20), seed: int = 0,
                   iterations: int = TABLE_ITERATIONS, fig2_iterations: int = FIG2_ITERATIONS,
-                  exact_max: int = EXACT_MAX,
+                  exact_max: int = EXACT_MAX, kin: Kinematics = KIN,
                   progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Run the whole benchmark and write the tables and figures into `out`."""
     out.mkdir(parents=True, exist_ok=True)
@@ -704,7 +614,15 @@ def run_benchmark(out: Path, runs: int = 50, tasks: tuple[int, int] = (5, 20), s
     ctx = make_context()
     warm_up(ctx)
     all_runs: list[MethodRun] = []
-    scenarios = [make_scenario(ctx, i, seed, tasks) for i in range(runs)]
+    scenarios = [make_scenario(ctx, i, seed, tasks, kin) for i in range(runs)]
+    (out / "setup.txt").write_text(
+        f"runs={runs} tasks={tasks[0]}-{tasks[1]} seed={seed} iterations={iterations} "
+        f"ants={N_ANTS} evaluations/run={aco_evaluations(iterations)} "
+        f"fig2_iterations={fig2_iterations}\n"
+        f"max_speed={kin.max_speed} m/s accel={kin.max_accel} decel={kin.max_decel} m/s^2 "
+        f"rotation_rate={kin.rotation_rate:.4f} rad/s footprint={FOOTPRINT.length}x"
+        f"{FOOTPRINT.width} m\nwindows: sorted pair of U[{WINDOW[0]:g}, {WINDOW[1]:g}] s, "
+        f"width >= {MIN_WIDTH:g} s; service {SERVICE:g} s\n")
     t0 = time.perf_counter()
     fig1_pick: tuple[Scenario, MethodRun] | None = None
     for i, sc in enumerate(scenarios):
@@ -727,7 +645,7 @@ def run_benchmark(out: Path, runs: int = 50, tasks: tuple[int, int] = (5, 20), s
     assert fig1_pick is not None
     fig1(ctx, fig1_pick[0], fig1_pick[1], out / "fig1.png")
     say(f"fig2: ACO, GA, PSO for {fig2_iterations} iterations on a {tasks[1]}-task scenario")
-    sc2 = make_scenario(ctx, 20_000, seed, (tasks[1], tasks[1]))
+    sc2 = make_scenario(ctx, 20_000, seed, (tasks[1], tasks[1]), kin)
     curves = convergence(sc2, fig2_iterations, seed)
     fig2(curves, sc2.n_tasks, out / "fig2.png")
     return {"table1": t1, "table2": t2, "runs": all_runs, "seconds": time.perf_counter() - t0}
@@ -743,13 +661,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--out", default="bench-paper")
     p.add_argument("--iterations", type=int, default=TABLE_ITERATIONS)
     p.add_argument("--fig2-iterations", type=int, default=FIG2_ITERATIONS)
+    p.add_argument("--max-speed", type=float, default=KIN.max_speed)
+    p.add_argument("--rotation-rate", type=float, default=KIN.rotation_rate)
     a = p.parse_args(argv)
     lo, hi = parse_range(a.tasks)
     res = run_benchmark(Path(a.out), a.runs, (lo, hi), a.seed, a.iterations,
-                        a.fig2_iterations, progress=lambda s: print(s, file=sys.stderr))
+                        a.fig2_iterations, kin=kinematics(a.max_speed, a.rotation_rate),
+                        progress=lambda s: print(s, file=sys.stderr))
     print(table1_md(res["table1"]))
     print(table2_md(res["table2"]))
     return 0
+
+
+def kinematics(max_speed: float, rotation_rate: float) -> Kinematics:
+    """The robot: `max_speed` m/s reached in one second (accel = decel = max_speed)."""
+    return Kinematics(max_speed=max_speed, max_accel=max_speed, max_decel=max_speed,
+                      rotation_rate=rotation_rate)
 
 
 def parse_range(text: str) -> tuple[int, int]:
@@ -764,7 +691,7 @@ def parse_range(text: str) -> tuple[int, int]:
     return lo, hi
 
 
-__all__ = ["main", "parse_range", "run_benchmark", "wilcoxon_signed_rank"]
+__all__ = ["kinematics", "main", "parse_range", "run_benchmark", "wilcoxon_signed_rank"]
 
 if __name__ == "__main__":
     sys.exit(main())

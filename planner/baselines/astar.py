@@ -38,8 +38,8 @@ def astar_grid(
     reachable or the expansion budget runs out, StartBlockedError when either end
     is inside the inflated obstacles.
     """
-    sr, sc = frame.require_free(start[0], start[1], "start")
-    gr, gc = frame.require_free(goal[0], goal[1], "goal")
+    sr, sc = frame.attach(start[0], start[1], "start")
+    gr, gc = frame.attach(goal[0], goal[1], "goal")
     rows, cols = frame.shape
     blocked = frame.blocked
     n = rows * cols
@@ -96,9 +96,9 @@ def _attach_ends(
     """Put the exact endpoints on the path; drop the end cell centres when the segment that
     bypasses them is free (no stub, no spurious turn)."""
     pts = [np.asarray(start, dtype=float), *xy, np.asarray(goal, dtype=float)]
-    if len(pts) >= 3 and frame.segment_free(pts[0], pts[2]):
+    if len(pts) >= 3 and frame.segment_clear(pts[0], pts[2]):
         del pts[1]
-    if len(pts) >= 3 and frame.segment_free(pts[-3], pts[-1]):
+    if len(pts) >= 3 and frame.segment_clear(pts[-3], pts[-1]):
         del pts[-2]
     return np.array(pts)
 

@@ -16,6 +16,11 @@ import numpy as np
 from planner.baselines.result import StartBlockedError
 
 
+# The exact segment check costs samples x nearby occupied cells; it is meant for the
+# short stubs at stations, so longer segments are left to the inflated grid alone.
+EXACT_MAX_M = 2.0
+
+
 class GridLike(Protocol):
     occupied: np.ndarray
     resolution: float
@@ -87,14 +92,64 @@ class GridFrame:
             return False
         return not bool(self.blocked[rr, cc].any())
 
-    def require_free(self, x: float, y: float, what: str) -> tuple[int, int]:
+    def clearance(self, pts: np.ndarray) -> float:
+        """Exact smallest distance from the points (k, 2) to an occupied cell (or the map edge)."""
+        pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+        rows, cols = self.occupied.shape
+        res = self.resolution
+        edge = float(min((pts[:, 0] - self.x0).min(), (self.x0 + cols * res - pts[:, 0]).min(),
+                         (pts[:, 1] - self.y0).min(), (self.y0 + rows * res - pts[:, 1]).min()))
+        reach = self.radius + res
+        r0, c0 = self.cell(float(pts[:, 0].min()) - reach, float(pts[:, 1].min()) - reach)
+        r1, c1 = self.cell(float(pts[:, 0].max()) + reach, float(pts[:, 1].max()) + reach)
+        r0, c0, r1, c1 = max(r0, 0), max(c0, 0), min(r1, rows - 1), min(c1, cols - 1)
+        rr, cc = np.nonzero(self.occupied[r0: r1 + 1, c0: c1 + 1])
+        if rr.size == 0:
+            return edge
+        lx = self.x0 + (cc + c0) * res
+        ly = self.y0 + (rr + r0) * res
+        px, py = pts[:, 0:1], pts[:, 1:2]
+        dx = np.maximum(np.maximum(lx - px, px - (lx + res)), 0.0)
+        dy = np.maximum(np.maximum(ly - py, py - (ly + res)), 0.0)
+        return min(edge, float(np.hypot(dx, dy).min()))
+
+    def segment_clear(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """segment_free, or else (for segments up to EXACT_MAX_M) an exact check: samples a
+        hundredth of a metre apart keep `radius` plus that spacing from every occupied cell."""
+        if self.segment_free(a, b):
+            return True
+        d = float(math.hypot(b[0] - a[0], b[1] - a[1]))
+        if d > EXACT_MAX_M:
+            return False
+        step = 0.01
+        n = max(2, int(math.ceil(d / step)) + 1)
+        t = np.linspace(0.0, 1.0, n)[:, None]
+        pts = np.asarray(a, dtype=float) + t * (np.asarray(b, dtype=float) - np.asarray(a))
+        return self.clearance(pts) >= self.radius + step / 2
+
+    def attach(self, x: float, y: float, what: str) -> tuple[int, int]:
+        """The free cell a path from/to (x, y) starts/ends in.
+
+        Its own cell when that is free; else the nearest free cell (within half a metre)
+        whose centre is reached from (x, y) by an exactly clear straight segment: a
+        station may lie closer to a shelf than the conservative inflation allows while
+        the robot there is still clear. StartBlockedError when there is none.
+        """
         r, c = self.cell(x, y)
-        if not self.free_cell(r, c):
-            raise StartBlockedError(
-                f"{what} ({x:.2f}, {y:.2f}) is within {self.radius:.2f} m of an obstacle "
-                f"or outside the map"
-            )
-        return r, c
+        if self.free_cell(r, c):
+            return r, c
+        p = np.array([x, y])
+        if self.clearance(p) >= self.radius:
+            k = int(math.ceil(0.5 / self.resolution))
+            cand = [(math.hypot(dr, dc), r + dr, c + dc)
+                    for dr in range(-k, k + 1) for dc in range(-k, k + 1)]
+            for _, rr, cc in sorted(cand):
+                if self.free_cell(rr, cc) and self.segment_clear(p, np.array(self.center(rr, cc))):
+                    return rr, cc
+        raise StartBlockedError(
+            f"{what} ({x:.2f}, {y:.2f}) is within {self.radius:.2f} m of an obstacle "
+            f"or outside the map"
+        )
 
 
 def dilate(occupied: np.ndarray, radius_cells: float) -> np.ndarray:

@@ -1,7 +1,8 @@
 """RRT* (Karaman and Frazzoli 2011) on the inflated occupancy grid, plus shortcut smoothing.
 
 The robot is the disk of its bounding radius, as for A* (`GridFrame`), so an edge
-is valid when `GridFrame.segment_free` accepts it. The tree grows for exactly
+is valid when `GridFrame.segment_free` accepts it (edges at the two ends get the
+exact `segment_clear`). The tree grows for exactly
 `samples` samples (no early exit: RRT* improves its solution as it goes and the
 paper reports it at a fixed budget), with goal bias, steering by at most `eta`,
 choose-parent and rewiring inside the radius
@@ -47,10 +48,16 @@ def rrt_star(
     NoPathError when no tree node connected to the goal within the budget.
     """
     p = params or RrtStarParams()
-    frame.require_free(start[0], start[1], "start")
-    frame.require_free(goal[0], goal[1], "goal")
+    frame.attach(start[0], start[1], "start")  # raises when an end is not clear
+    frame.attach(goal[0], goal[1], "goal")
     s, g = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
-    if frame.segment_free(s, g):
+
+    def edge_ok(i: int, a: np.ndarray, b: np.ndarray) -> bool:
+        # Edges at the start (node 0) or the goal may begin in a cell the conservative
+        # inflation blocks; they get the exact check (GridFrame.attach explains why).
+        return frame.segment_clear(a, b) if i == 0 else frame.segment_free(a, b)
+
+    if frame.segment_clear(s, g):
         xy = np.array([s, g])
         return PathResult(xy, polyline_length(xy), 0)
     rows, cols = frame.shape
@@ -73,7 +80,7 @@ def rrt_star(
         if d < 1e-9:
             continue
         new = xy[near_i] + (q - xy[near_i]) * min(1.0, p.eta / d)
-        if not frame.free_xy(new[0], new[1]) or not frame.segment_free(xy[near_i], new):
+        if not frame.free_xy(new[0], new[1]) or not edge_ok(near_i, xy[near_i], new):
             continue
         radius = min(p.eta, gamma * math.sqrt(math.log(n + 1) / (n + 1)))
         dn = np.hypot(xy[:n, 0] - new[0], xy[:n, 1] - new[1])
@@ -84,7 +91,7 @@ def rrt_star(
             cj = cost[j] + float(dn[j])
             if cj >= c_new:
                 break
-            if frame.segment_free(xy[j], new):
+            if edge_ok(int(j), xy[j], new):
                 par, c_new = int(j), cj
                 break
         k = n
@@ -103,7 +110,7 @@ def rrt_star(
             children[k].append(j)
             _propagate(j, cj - cost[j], cost, children)
         dg = float(np.hypot(*(g - new)))
-        if dg <= p.eta and c_new + dg < best_cost and frame.segment_free(new, g):
+        if dg <= p.eta and c_new + dg < best_cost and frame.segment_clear(new, g):
             best_cost, best_node = c_new + dg, k
     # Rewiring may have lowered the cost of nodes that reach the goal; rescan them all.
     dg_all = np.hypot(xy[:n, 0] - g[0], xy[:n, 1] - g[1])
@@ -111,7 +118,7 @@ def rrt_star(
         j = int(j)
         if dg_all[j] > p.eta or cost[j] + dg_all[j] >= best_cost:
             break
-        if frame.segment_free(xy[j], g):
+        if frame.segment_clear(xy[j], g):
             best_cost, best_node = float(cost[j] + dg_all[j]), j
             break
     if best_node < 0:
@@ -143,7 +150,7 @@ def shortcut(frame: GridFrame, xy: np.ndarray) -> np.ndarray:
     i = 0
     while i < len(pts) - 1:
         j = len(pts) - 1
-        while j > i + 1 and not frame.segment_free(pts[i], pts[j]):
+        while j > i + 1 and not frame.segment_clear(pts[i], pts[j]):
             j -= 1
         out.append(pts[j])
         i = j
