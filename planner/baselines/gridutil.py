@@ -15,7 +15,6 @@ import numpy as np
 
 from planner.baselines.result import StartBlockedError
 
-
 # The exact segment check costs samples x nearby occupied cells; it is meant for the
 # short stubs at stations, so longer segments are left to the inflated grid alone.
 EXACT_MAX_M = 2.0
