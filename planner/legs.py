@@ -92,12 +92,29 @@ class _Lattice:
                 self.out[a].append(e)
 
 
+def _transitions(lat: _Lattice, kin: Kinematics) -> list[list[tuple[int, float]]]:
+    """trans[e]: (f, cost) for every edge f leaving head(e): drive f, turning first."""
+    speed, rate, stop = kin.max_speed, kin.rotation_rate, stop_penalty(kin)
+    drive = [length / speed for length in lat.length]
+    out: list[list[tuple[int, float]]] = []
+    for e in range(len(lat.head)):
+        he = lat.heading[e]
+        row = []
+        for f in lat.out[lat.head[e]]:
+            dh = _turn(he, lat.heading[f])
+            row.append((f, drive[f] + (dh / rate + stop if dh > HEADING_EPS else 0.0)))
+        out.append(row)
+    return out
+
+
 class _Search:
     """A resumable Dijkstra over directed-edge states from one source."""
 
     def __init__(self, lat: _Lattice, kin: Kinematics, source: int,
-                 start_heading: float | None, connector: float) -> None:
+                 start_heading: float | None, connector: float,
+                 trans: list[list[tuple[int, float]]]) -> None:
         self.lat = lat
+        self.trans = trans
         self.source = source
         self.speed = kin.max_speed
         self.rate = kin.rotation_rate
@@ -129,33 +146,24 @@ class _Search:
         missing = {t for t in targets if t not in self.best}
         if not missing:
             return
-        lat, dist, pred, done, best, heap = (
-            self.lat, self.dist, self.pred, self.done, self.best, self.heap)
-        head, heading, length, out = lat.head, lat.heading, lat.length, lat.out
-        speed, rate, stop = self.speed, self.rate, self.stop
+        dist, pred, done, best, heap = self.dist, self.pred, self.done, self.best, self.heap
+        head, trans = self.lat.head, self.trans
+        pop, push = heapq.heappop, heapq.heappush
         while heap and missing:
-            d, e = heapq.heappop(heap)
-            if done[e] or d > dist[e]:
+            d, e = pop(heap)
+            if done[e]:
                 continue
             done[e] = True
             v = head[e]
             if v not in best:
                 best[v] = e
                 missing.discard(v)
-            he = heading[e]
-            for f in out[v]:
-                if done[f]:
-                    continue
-                c = d + length[f] / speed
-                dh = abs(heading[f] - he)
-                if dh > math.pi:
-                    dh = TWO_PI - dh
-                if dh > HEADING_EPS:
-                    c += dh / rate + stop
-                if c < dist[f]:
-                    dist[f] = c
+            for f, c in trans[e]:
+                nd = d + c
+                if nd < dist[f]:
+                    dist[f] = nd
                     pred[f] = e
-                    heapq.heappush(heap, (c, f))
+                    push(heap, (nd, f))
 
     def node_path(self, target: int) -> list[int] | None:
         e = self.best.get(target)
@@ -177,6 +185,7 @@ class _RoadmapCache:
     def __init__(self, roadmap: RoadmapLike) -> None:
         self.lattice = _Lattice(roadmap)
         self.searches: dict[tuple[object, ...], _Search] = {}
+        self.trans: dict[Kinematics, list[list[tuple[int, float]]]] = {}
         self.legs: dict[tuple[object, ...], Leg | None] = {}
 
 
@@ -275,7 +284,10 @@ def _search(cache: _RoadmapCache, kin: Kinematics, ep: Endpoint) -> _Search:
     if s is None:
         if len(cache.searches) >= _MAX_SEARCHES:
             cache.searches.pop(next(iter(cache.searches)))
-        s = _Search(lat, kin, ep.node, h0, conn)
+        trans = cache.trans.get(kin)
+        if trans is None:
+            trans = cache.trans[kin] = _transitions(lat, kin)
+        s = _Search(lat, kin, ep.node, h0, conn, trans)
         cache.searches[key] = s
     return s
 
