@@ -48,6 +48,7 @@ PREDICT_DT = 0.1  # fleet s between predicted samples (0.1 m at 1 m/s, well unde
 SAFETY_HORIZON_S = 0.5  # fleet s of a peer's predicted motion the last safety layer keeps clear of
 RESUME_CLEAR_S = 0.3  # fleet s a blocked robot waits with a clear horizon before it moves again
 STALE_PEER_S = 1.5  # fleet s without a state after which a peer is held static at its last pose
+STALE_PERIODS = 5  # ... or this many state periods, when states come less often
 PLANS_KEPT = 4  # per peer: its state may name a revision older than the newest plan seen
 
 
@@ -89,7 +90,11 @@ class AgentCore:
     """One simulated robot's decisions."""
 
     def __init__(self, config: FleetConfig, robot_id: str, start: Pose2D, t: float,
-                 faults: Faults | None = None, seed: int | None = None) -> None:
+                 faults: Faults | None = None, seed: int | None = None,
+                 state_period: float = 0.1) -> None:
+        """`state_period` is the fleet seconds between peers' states (a wall-rate cap
+        stretches it at high speed factors); a peer silent for several periods is
+        held static where it was last seen (a crashed robot stops where it is)."""
         self.config = config
         self.robot: RobotConfig = config.robot(robot_id)
         self.robot_id = robot_id
@@ -107,6 +112,10 @@ class AgentCore:
         self._in_conflict: set[str] = set()
         self._stall: Stall | None = None
         self._mode = RobotMode.IDLE
+        self._stale_after = max(STALE_PEER_S, STALE_PERIODS * state_period)
+        # (order_id, task_id, kind) already reported: a new plan that keeps a task at the
+        # robot's stop re-arrives there, but the dispatcher hears of it once.
+        self._reported: set[tuple[str, str, EventKind]] = set()
 
     # -- inputs ---------------------------------------------------------------------------
 
@@ -128,8 +137,8 @@ class AgentCore:
         events = [self._event(EventKind.PLAN_ACCEPTED, st.t, plan_id=plan.plan_id,
                               revision=plan.revision)]
         if self.motion.visit is not None:
-            events += [self._task_event(MotionEvent("task_arrived", st.t, self.motion.route.tasks[
-                s.task])) for s in self.motion.visit.services]
+            events += self._task_events([MotionEvent("task_arrived", st.t, self.motion.route.tasks[
+                s.task]) for s in self.motion.visit.services])
         return events
 
     def on_peer_state(self, payload: bytes) -> None:
@@ -209,7 +218,7 @@ class AgentCore:
             blocked = True
             conflict = conflict or unsafe
         self.motion = cand
-        events += [self._task_event(e) for e in mevents]
+        events += self._task_events(mevents)
 
         if blocked and stall is None:
             if self._blocked_since is None:
@@ -310,7 +319,7 @@ class AgentCore:
         st = peer.state
         assert st is not None
         motion = peer.motion()
-        if motion is None or times[0] - st.stamp > STALE_PEER_S:
+        if motion is None or times[0] - st.stamp > self._stale_after:
             pose = (st.pose.x, st.pose.y, st.pose.theta)
             return [pose] * len(times)
         return predict(motion, times, peer.kinematics)
@@ -371,6 +380,15 @@ class AgentCore:
     def _event(self, kind: EventKind, t: float, **fields: object) -> RobotEvent:
         return RobotEvent(robot_id=self.robot_id, kind=kind, stamp=max(t, 0.0),
                           **fields)  # type: ignore[arg-type]
+
+    def _task_events(self, mevents: list[MotionEvent]) -> list[RobotEvent]:
+        out = []
+        for e in mevents:
+            key = (e.task.order_id, e.task.task_id, EventKind(e.kind))
+            if key not in self._reported:
+                self._reported.add(key)
+                out.append(self._task_event(e))
+        return out
 
     def _task_event(self, e: MotionEvent) -> RobotEvent:
         return self._event(EventKind(e.kind), e.t, task_id=e.task.task_id,

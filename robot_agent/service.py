@@ -136,8 +136,9 @@ def run_agent(opts: AgentOptions, stop: threading.Event) -> int:
             clock = _clock(opts, inbox, stop)
             if clock is None:
                 return 0
-            core = AgentCore(opts.config, rid, opts.start, clock.now(), opts.faults)
             period = wall_period(opts.config.agent.state_rate_hz, clock.speed)
+            core = AgentCore(opts.config, rid, opts.start, clock.now(), opts.faults,
+                             state_period=period * clock.speed)
             _log(f"antfleet agent {rid}: fleet {opts.config.fleet!r} at "
                  f"({opts.start.x:g}, {opts.start.y:g}), speed x{clock.speed:g}, "
                  f"state every {period * clock.speed:.3g} fleet s")

@@ -244,3 +244,27 @@ def test_random_crossing_traffic_never_overlaps(seed: int) -> None:
         sim.send_plan(plan)
     sim.run(40.0, dt=0.2)  # check_apart runs after every tick
     assert any(s.mode == RobotMode.MOVING for s in sim.states)
+
+
+def test_replan_during_service_reports_each_task_event_once() -> None:
+    """A new revision that keeps the task being served at wp0 does not re-report it."""
+    cfg = _fleet(("r1", 0))
+    kin = cfg.robot("r1").kinematics
+    plan = timed_plan("r1", [(0.0, 0.0), (3.0, 0.0)], 0.0, 1.0, kin, tasks=[(1, 0.0, 6.0)])
+    sim = Lockstep(cfg, {"r1": Pose2D(x=0.0, y=0.0)})
+    sim.send_plan(plan)
+    arrival = plan.waypoints[1].t
+    sim.run(arrival + 2.0)
+    core = sim.cores["r1"]
+    assert core.mode == RobotMode.SERVING
+    task = plan.tasks[0]
+    # Remaining service (4 s) at wp0, then on: as the dispatcher rebases a plan.
+    tail = timed_plan("r1", [(3.0, 0.0), (3.0, 2.0)], 0.0, sim.t + 4.0, kin)
+    rest = Plan(robot_id="r1", plan_id="p1", revision=1,
+                waypoints=[tail.waypoints[0].model_copy(update={"t": sim.t}), *tail.waypoints],
+                tasks=[task.model_copy(update={"waypoint_index": 0, "service_time": 4.0})])
+    sim.send_plan(rest)
+    sim.run(sim.t + 8.0)
+    kinds = [e.kind for e in sim.events if e.task_id == task.task_id]
+    assert kinds == [EventKind.TASK_ARRIVED, EventKind.TASK_STARTED, EventKind.TASK_DONE]
+    assert core.motion.y == pytest.approx(2.0)
