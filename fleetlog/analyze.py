@@ -202,11 +202,13 @@ class Stats:
 
 @dataclass(frozen=True)
 class Clearance:
-    """Smallest footprint separation seen (m; <= 0 means the footprints touched)."""
+    """Smallest footprint separation seen (m) and when; 0 with `overlap` when footprints
+    intersected (fcl reports no depth, so overlaps are not ranked)."""
 
     distance: float
     t: float
     robots: tuple[str, str]
+    overlap: bool = False
 
 
 @dataclass(frozen=True)
@@ -441,6 +443,8 @@ def min_clearance(trajs: Mapping[str, Trajectory], footprints: Mapping[str, Foot
         oa = footprint_object(footprints.get(a, fp_default), pa[0][k], pa[1][k], pa[2][k])
         ob = footprint_object(footprints.get(b, fp_default), pb[0][k], pb[1][k], pb[2][k])
         d = objects_distance(oa, ob)
+        if d <= 0.0:
+            return Clearance(0.0, float(grid[k]), (a, b), overlap=True)
         if best is None or d < best.distance:
             best = Clearance(d, float(grid[k]), (a, b))
     return best
@@ -474,7 +478,8 @@ def format_analysis(a: Analysis) -> str:
              "  min clearance " + ("-" if a.clearance is None else
                                    f"{a.clearance.distance:.3f} m between "
                                    f"{a.clearance.robots[0]} and {a.clearance.robots[1]} "
-                                   f"at t={a.clearance.t:.2f} s"),
+                                   f"at t={a.clearance.t:.2f} s"
+                                   + (" (FOOTPRINTS OVERLAP)" if a.clearance.overlap else "")),
              "", f"{'robot':<10} {'dist m':>9} {'f2 s':>8} {'turns':>5} {'turn rad':>8} "
              f"{'f4':>7} {'curv sd':>7} {'tasks':>5} {'done':>4} {'ontime':>6} {'late':>4} "
              f"{'unsrv':>5} {'compl%':>6} {'replan':>6} {'confl':>5}"]

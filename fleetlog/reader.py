@@ -17,6 +17,7 @@ seconds (the run's `publish_time`).
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 from collections.abc import Iterable, Iterator
@@ -298,11 +299,13 @@ class RunReader:
     @overload
     def messages(self, topics: str | Iterable[str] | None = ..., *, model: type[M],
                  start_ns: int | None = ..., end_ns: int | None = ...,
+                 fleet_start: float | None = ..., fleet_end: float | None = ...,
                  on_invalid: OnInvalid = ...) -> Iterator[tuple[LogEntry, M]]: ...
 
     @overload
     def messages(self, topics: str | Iterable[str] | None = ..., *, model: None = ...,
                  start_ns: int | None = ..., end_ns: int | None = ...,
+                 fleet_start: float | None = ..., fleet_end: float | None = ...,
                  on_invalid: OnInvalid = ...) -> Iterator[tuple[LogEntry, BaseModel]]: ...
 
     def messages(
@@ -312,16 +315,24 @@ class RunReader:
         model: type[BaseModel] | None = None,
         start_ns: int | None = None,
         end_ns: int | None = None,
+        fleet_start: float | None = None,
+        fleet_end: float | None = None,
         on_invalid: OnInvalid = "skip",
     ) -> Iterator[tuple[LogEntry, Any]]:
         """Validated models of the matching topics; topics without a model are skipped.
 
-        `model` restricts to topics carrying that model. A payload that does not validate
-        is skipped (`on_invalid="skip"`) or raises LogFormatError naming topic and time.
+        `model` restricts to topics carrying that model; `fleet_start`/`fleet_end` bound
+        the message stamp (fleet seconds, start inclusive, end exclusive). A payload that
+        does not validate is skipped (`on_invalid="skip"`) or raises LogFormatError
+        naming topic and time.
         """
+        lo = -math.inf if fleet_start is None else fleet_start
+        hi = math.inf if fleet_end is None else fleet_end
         for e in self.entries(topics, start_ns, end_ns):
             cls = _cached_model(e.topic)
             if cls is None or e.is_raw or (model is not None and cls is not model):
+                continue
+            if not lo <= e.fleet_time < hi:
                 continue
             try:
                 yield e, cls.model_validate_json(e.data)

@@ -18,7 +18,8 @@ Layout of a run file (what the reader and analysis rely on):
   (fleet seconds) in ns, i.e. FLEET time, not Unix time; a payload without a
   stamp gets `publish_time = log_time`. The fleet clock is written as metadata
   (`fleet_clock`) once known, so either time can be converted into the other.
-- Metadata `antfleet`: software version, fleet name, fleet config and map spec (JSON).
+- Metadata `antfleet`: software version, fleet name, fleet config and map spec (JSON);
+  `map`: name, size and stations of the first map message; `fleet_clock`: epoch, speed.
 - Derived Foxglove channels under `/foxglove/...` (see `fleetlog.foxglove`).
 - Small zstd chunks plus `flush()` (closes the open chunk and flushes the stream)
   bound what a crash loses to the messages since the last flush.
@@ -104,6 +105,7 @@ class RunWriter:
         self._deriver = FoxgloveDeriver(footprints) if foxglove else None
         self.stats = RecordStats()
         self._closed = False
+        self._map_noted = False
         meta = {
             "version": __version__, "fleet": fleet,
             "started_unix_ns": str(time.time_ns()),
@@ -182,6 +184,8 @@ class RunWriter:
             return
         if parsed.kind == "fleet_status" and self._clock is None and isinstance(body, dict):
             self._learn_clock(body)
+        elif parsed.kind == "map" and not self._map_noted and isinstance(body, dict):
+            self._note_map(body)
         if self._deriver is not None:
             for d in self._deriver.derive(parsed.kind, body, log_time_ns):
                 cid = self._channel(d.topic, MessageEncoding.JSON, d.schema,
@@ -212,6 +216,14 @@ class RunWriter:
             return
         self._clock = clock
         self._write_clock(clock)
+
+    def _note_map(self, body: dict[str, Any]) -> None:
+        # The grid itself is on the `map` topic; metadata says which map the run used.
+        fields = ("name", "resolution", "width", "height", "origin_x", "origin_y")
+        meta = {k: str(body[k]) for k in fields if k in body}
+        meta["stations"] = json.dumps(body.get("stations", []))
+        self._writer.add_metadata("map", meta)
+        self._map_noted = True
 
     def _write_clock(self, clock: FleetClock) -> None:
         self._writer.add_metadata("fleet_clock", {"epoch": repr(clock.epoch),

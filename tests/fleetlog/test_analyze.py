@@ -171,3 +171,14 @@ def test_plots_direct(run_file: Path, tmp_path: Path) -> None:
     run = load_run(run_file)
     paths = write_plots(run, analyze(run), tmp_path)
     assert [Path(p).name for p in paths] == ["trajectories.png", "gantt.png", "speed.png"]
+
+
+def test_overlapping_footprints_report_zero_clearance() -> None:
+    """Two robots crossing the same spot at the same time: clearance 0, flagged as overlap."""
+    from fleetlog.analyze import Trajectory, min_clearance
+
+    t = np.arange(0, 2.01, 0.1)
+    a = Trajectory("a", t, t, np.zeros_like(t), np.zeros_like(t), np.ones_like(t))
+    b = Trajectory("b", t, 2 - t, np.zeros_like(t), np.zeros_like(t), np.ones_like(t))
+    c = min_clearance({"a": a, "b": b}, {})
+    assert c is not None and c.overlap and c.distance == 0.0 and c.robots == ("a", "b")

@@ -82,6 +82,9 @@ def test_topic_glob_and_time_range(tmp_path: Path) -> None:
 
         states = list(r.messages(model=RobotState))
         assert len(states) == 1 and states[0][1].robot_id == "r1"
+        # Fleet-time bounds act on the stamps (1.0 .. 3.5 in the samples).
+        stamps = [m.stamp for _, m in r.messages("antfleet/**", fleet_start=1.5, fleet_end=3.0)]
+        assert stamps == [1.5, 2.0, 2.5]
     assert glob_regex("**").match("/foxglove/map")
 
 
@@ -129,6 +132,7 @@ def test_metadata_holds_version_and_clock(tmp_path: Path) -> None:
     with RunReader(run) as r:
         meta = r.metadata()
     assert meta["antfleet"]["fleet"] == FLEET and meta["antfleet"]["version"]
+    assert (meta["map"]["name"], meta["map"]["width"]) == ("tiny", "4")
     assert float(meta["fleet_clock"]["speed"]) == 10.0
 
 
