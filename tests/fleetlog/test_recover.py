@@ -4,6 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+
+from antfleet.cli import main
 from fleetlog.reader import RunReader
 from fleetlog.record import RunWriter
 from fleetlog.recover import recover
@@ -93,3 +96,16 @@ def test_recover_of_a_complete_file_is_a_copy(tmp_path: Path) -> None:
     assert rep.was_complete and rep.messages == 20 + 20 + 1  # + tf per state + robot entity
     with RunReader(run) as a, RunReader(tmp_path / "copy.mcap") as b:
         assert [(e.topic, e.data) for e in a.entries()] == [(e.topic, e.data) for e in b.entries()]
+
+
+def test_cli_reads_a_cut_file_and_names_a_missing_one(tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    """`analyze` and `log info` work on a file without footer; a missing file is one line, rc 1."""
+    run = tmp_path / "cut.mcap"
+    unfinished_run(run, batches=2, per_batch=10)
+    assert main(["log", "info", str(run)]) == 0
+    assert "no footer: end of file without footer" in capsys.readouterr().out
+    assert main(["analyze", str(run)]) == 0
+    assert "distance f1 0.190 m" in capsys.readouterr().out  # 20 states 0.01 m apart
+    assert main(["analyze", str(tmp_path / "missing.mcap")]) == 1
+    assert "missing.mcap: no such file" in capsys.readouterr().err
