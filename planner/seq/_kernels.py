@@ -24,7 +24,7 @@ BIG = 1e15
 EPS = 1e-9
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def cat(e1, l1, d1, c1, q1, last1, e2, l2, d2, c2, q2, first2, T, C):  # type: ignore[no-untyped-def]
     """Segment concatenation (Vidal 2013, no time warp); ok=False if a window breaks."""
     delta = d1 + T[last1, first2]
@@ -106,7 +106,7 @@ def build_route_segments(R, lens, v, T, C, E, L, S, Q, x0, FE, FL, FD, FC, FQ, B
         BE[v, p], BL[v, p], BD[v, p], BC[v, p], BQ[v, p] = e, l_, d, c, q
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def finish(x0v, e, l_, d, ok):  # type: ignore[no-untyped-def]
     """Completion time of a whole route segment started at x0v, or -1 if infeasible."""
     if not ok or x0v > l_ + EPS:
@@ -1226,3 +1226,83 @@ def solution_cost(T, C, E, L, S, Q, cap, x0, ready, trivial, mw, R, lens):  # ty
         if f > ms:
             ms = f
     return total + mw * ms, good
+
+
+@nb.njit(cache=True)
+def _lateness(seq, k, s, x0v, end, T, E, L, S):  # type: ignore[no-untyped-def]
+    """Total window violation of start -> seq[:k] -> end, the clock running on when late."""
+    t = x0v + S[s]
+    prev = s
+    late = 0.0
+    for p in range(k + 1):
+        u = end if p == k else seq[p]
+        a = t + T[prev, u]
+        if a > L[u] + EPS:
+            late += a - L[u]
+        t = a if p == k else max(a, E[u]) + S[u]
+        prev = u
+    return late
+
+
+@nb.njit(cache=True)
+def repair_route(seq, k, s, x0v, end, T, E, L, S, rand, max_kicks):  # type: ignore[no-untyped-def]
+    """Reorder seq[:k] to a route with no window violation (GVNS phase 1 of da Silva & Urrutia).
+
+    Descent on total lateness with 1-shift moves (one task moved anywhere),
+    kicked by random 1-shifts when stuck.  Returns the final lateness (0 = feasible).
+    """
+    cur = _lateness(seq, k, s, x0v, end, T, E, L, S)
+    buf = seq.copy()
+    best = cur
+    bestseq = seq.copy()
+    ri = 0
+    for kick in range(max_kicks + 1):
+        improved = True
+        while improved and cur > EPS:
+            improved = False
+            for i in range(k):
+                u = seq[i]
+                for j in range(k):
+                    if j == i:
+                        continue
+                    # buf = seq with u moved from i to j
+                    if j < i:
+                        buf[:j] = seq[:j]
+                        buf[j] = u
+                        buf[j + 1 : i + 1] = seq[j:i]
+                        buf[i + 1 : k] = seq[i + 1 : k]
+                    else:
+                        buf[:i] = seq[:i]
+                        buf[i:j] = seq[i + 1 : j + 1]
+                        buf[j] = u
+                        buf[j + 1 : k] = seq[j + 1 : k]
+                    late = _lateness(buf, k, s, x0v, end, T, E, L, S)
+                    if late < cur - EPS:
+                        seq[:k] = buf[:k]
+                        cur = late
+                        improved = True
+                        break
+                if cur <= EPS:
+                    break
+        if cur < best - EPS:
+            best = cur
+            bestseq[:k] = seq[:k]
+        if best <= EPS or kick == max_kicks:
+            break
+        # kick: from the best, move a few random tasks to random places
+        seq[:k] = bestseq[:k]
+        for _ in range(2):
+            i = int(rand[ri % rand.shape[0]] * k) % k
+            j = int(rand[(ri + 1) % rand.shape[0]] * k) % k
+            ri += 2
+            u = seq[i]
+            if j < i:
+                for t in range(i, j, -1):
+                    seq[t] = seq[t - 1]
+            else:
+                for t in range(i, j):
+                    seq[t] = seq[t + 1]
+            seq[j] = u
+        cur = _lateness(seq, k, s, x0v, end, T, E, L, S)
+    seq[:k] = bestseq[:k]
+    return best

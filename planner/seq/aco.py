@@ -195,6 +195,75 @@ def solve(
         obj, _ = K.solution_cost(*ca, R, lens)
         return R, lens, int(served), float(obj)
 
+    def ruin(R: np.ndarray, lens: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """Perturbation for the iterated local search on the incumbent: remove a string
+        of consecutive tasks (or scattered ones); local search reinserts them."""
+        R = R.copy()
+        lens = lens.copy()
+        used = np.nonzero(lens > 0)[0]
+        if used.shape[0] == 0:
+            return None
+        kmax = max(1, min(10, n_tasks // 4 + 1))
+        k = int(gen.integers(1, kmax + 1))
+        routes = from_arrays(R, lens)
+        if gen.random() < 0.7:
+            v = int(used[gen.integers(used.shape[0])])
+            i = int(gen.integers(lens[v]))
+            del routes[v][i : i + k]
+        else:
+            for _ in range(k):
+                used = [w for w in range(m) if routes[w]]
+                if not used:
+                    break
+                v = used[int(gen.integers(len(used)))]
+                del routes[v][int(gen.integers(len(routes[v])))]
+        R, lens = to_arrays(p, inst.starts, routes)
+        _, ok = K.solution_cost(*ca, R, lens)
+        return (R, lens) if ok else None
+
+    def repair(R: np.ndarray, lens: np.ndarray, kicks: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """Fit unserved tasks into one route by minimising lateness (for tight windows)."""
+        routes = from_arrays(R, lens)
+        present = {j for r in routes for j in r}
+        missing = [int(t) for t in p.tasks if int(t) not in present]
+        for v in range(m):
+            load = sum(float(p.Q[j]) for j in routes[v])
+            for group in ([missing] if len(missing) > 1 else []) + [[u] for u in missing]:
+                if load + sum(float(p.Q[j]) for j in group) > p.cap + K.EPS:
+                    continue
+                # merge by latest time, keeping the route's own order
+                extra = sorted(group, key=lambda j: float(p.L[j]))
+                seq: list[int] = []
+                a = 0
+                for j in routes[v]:
+                    while a < len(extra) and p.L[extra[a]] <= p.L[j]:
+                        seq.append(extra[a])
+                        a += 1
+                    seq.append(j)
+                seq += extra[a:]
+                arr = np.array(seq, dtype=np.int64)
+                late = K.repair_route(
+                    arr,
+                    arr.shape[0],
+                    int(inst.starts[v]),
+                    float(p.x0[v]),
+                    int(p.ends2[v]),
+                    p.T,
+                    p.E,
+                    p.L,
+                    p.S,
+                    gen.random(64),
+                    kicks,
+                )
+                if late <= K.EPS:
+                    new = [list(r) for r in routes]
+                    new[v] = [int(x) for x in arr]
+                    R2, l2 = to_arrays(p, inst.starts, new)
+                    _, ok = K.solution_cost(*ca, R2, l2)
+                    if ok:
+                        return R2, l2
+        return None
+
     # greedy ant (q0 = 1, flat trail) gives the scale for tau0 = 1 / (n * F_greedy) as in ACS
     flat = np.ones((p.T.shape[0], p.T.shape[0]))
     gR, glens, gserved, gobj = build(flat, 1.0, 1.0, np.zeros(n_rand))
@@ -215,6 +284,7 @@ def solve(
     stall_restart = max(25, params.no_improvement // 4)
     since = 0
     it = 0
+    repair_tries = 0
     while n_tasks > 0 and not stop(it, time.perf_counter() - t0, _key(best_served, best_obj)):
         it += 1
         iter_best: tuple[np.ndarray, np.ndarray, int, float] | None = None
@@ -228,7 +298,23 @@ def solve(
         improved = _key(served, obj) < _key(best_served, best_obj)
         if improved:
             best_R, best_lens, best_served, best_obj = R, lens, served, obj
-            history.append((it, time.perf_counter() - t0, served, obj))
+        # iterated local search on the incumbent (ruin and recreate); ties are taken to drift
+        pert = ruin(best_R, best_lens)
+        if pert is not None:
+            ps, po = ls(*pert)
+            if _key(ps, po) <= _key(best_served, best_obj):
+                improved = improved or _key(ps, po) < _key(best_served, best_obj)
+                best_R, best_lens, best_served, best_obj = pert[0], pert[1], ps, po
+        if best_served < n_tasks and repair_tries < 30 and (it == 1 or it % 10 == 0):
+            repair_tries += 1
+            fixed = repair(best_R, best_lens, 5 * repair_tries)
+            if fixed is not None:
+                fs, fo = ls(*fixed)
+                if _key(fs, fo) < _key(best_served, best_obj):
+                    improved = True
+                    best_R, best_lens, best_served, best_obj = fixed[0], fixed[1], fs, fo
+        if improved:
+            history.append((it, time.perf_counter() - t0, best_served, best_obj))
             since = 0
         else:
             since += 1
@@ -271,20 +357,9 @@ def _warm_arrays(
     # drop visits from the point a route stops being feasible; local search reinserts them
     for v, r in enumerate(routes):
         while r:
-            R, lens = to_arrays(p, inst.starts[v : v + 1], [r])
-            c, f, q = K.route_stats(
-                R,
-                lens,
-                0,
-                p.T,
-                p.C,
-                p.E,
-                p.L,
-                p.S,
-                p.Q,
-                p.x0[v : v + 1],
-                p.ready[v : v + 1],
-                p.trivial[v : v + 1],
+            R, lens = to_arrays(p, inst.starts, routes)
+            _, f, q = K.route_stats(
+                R, lens, v, p.T, p.C, p.E, p.L, p.S, p.Q, p.x0, p.ready, p.trivial
             )
             if f >= 0.0 and q <= p.cap + K.EPS:
                 break

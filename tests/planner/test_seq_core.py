@@ -1,0 +1,202 @@
+"""Sequencing core: independent checker, exact DP vs brute force, ACO optimality, determinism."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from planner.errors import PlannerError, ProblemError
+from planner.seq import (
+    FirstOf,
+    MaxIterations,
+    NoImprovement,
+    SeqInstance,
+    check_solution,
+    evaluate,
+    solve,
+)
+from planner.seq.exact import solve_exact
+
+
+def random_instance(
+    seed: int,
+    n_tasks: int = 5,
+    m: int = 1,
+    mw: float = 0.0,
+    open_routes: bool = False,
+    capacity: float | None = None,
+    tight: float = 15.0,
+) -> SeqInstance:
+    rng = np.random.default_rng(seed)
+    n = n_tasks + m
+    xy = rng.random((n, 2)) * 10
+    d = np.linalg.norm(xy[:, None] - xy[None], axis=2)
+    e = rng.random(n) * 20
+    ell = e + rng.random(n) * tight
+    e[:m], ell[:m] = 0.0, 200.0
+    return SeqInstance(
+        travel=d,
+        cost=d * (1.0 + rng.random((n, n)) * 0.2),  # cost differs from time on purpose
+        earliest=e,
+        latest=ell,
+        service=np.r_[np.zeros(m), np.ones(n_tasks)],
+        starts=np.arange(m),
+        ready=rng.random(m) * 3,
+        ends=np.full(m, -1) if open_routes else np.arange(m),
+        tasks=np.arange(m, n),
+        demand=None if capacity is None else np.r_[np.zeros(m), np.ones(n_tasks)],
+        capacity=capacity,
+        makespan_weight=mw,
+    )
+
+
+def brute_force(inst: SeqInstance) -> tuple[int, float]:
+    """Best (served, cost) over every assignment and order, via check_solution."""
+    tasks = [int(t) for t in inst.tasks]
+    m = inst.n_vehicles
+    best = (0, np.inf)
+    for assign in itertools.product(range(-1, m), repeat=len(tasks)):
+        groups = [[t for t, a in zip(tasks, assign, strict=True) if a == v] for v in range(m)]
+        for orders in itertools.product(*(itertools.permutations(g) for g in groups)):
+            ok, cost, served = check_solution(inst, [list(o) for o in orders])
+            if ok and (served > best[0] or (served == best[0] and cost < best[1] - 1e-9)):
+                best = (served, cost)
+    return best
+
+
+CASES = [
+    dict(seed=1),
+    dict(seed=2, tight=6.0),
+    dict(seed=3, m=2, mw=0.5),
+    dict(seed=4, m=2, open_routes=True, mw=0.2),
+    dict(seed=5, m=2, capacity=3.0),
+]
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_exact_matches_brute_force(case: dict) -> None:
+    """The DP optimum equals exhaustive enumeration scored by the independent checker."""
+    inst = random_instance(n_tasks=5, **case)
+    ex = solve_exact(inst)
+    served, cost = brute_force(inst)
+    assert ex.served == served
+    assert ex.cost == pytest.approx(cost, abs=1e-7)
+    ok, c2, s2 = check_solution(inst, ex.routes)
+    assert ok and s2 == served and c2 == pytest.approx(ex.cost)
+
+
+@pytest.mark.parametrize("case", CASES + [dict(seed=6, m=3, mw=0.3), dict(seed=7, tight=4.0)])
+def test_aco_finds_the_optimum_on_tiny_instances(case: dict) -> None:
+    """ACO reaches the exact optimum (served, cost) on tiny instances."""
+    inst = random_instance(n_tasks=7, **case)
+    ex = solve_exact(inst)
+    res = solve(inst, MaxIterations(40), 0)
+    assert res.best.feasible
+    assert res.best.served == ex.served
+    assert res.best.cost == pytest.approx(ex.cost, rel=1e-9, abs=1e-7)
+    ok, cost, served = check_solution(inst, res.best.routes)
+    assert ok and served == res.best.served and cost == pytest.approx(res.best.cost)
+    assert len(res.best.unserved) == inst.n_tasks - res.best.served
+
+
+def test_evaluate_agrees_with_independent_checker() -> None:
+    """evaluate() and check_solution() agree on cost and feasibility of random routes."""
+    rng = np.random.default_rng(0)
+    for seed in range(30):
+        inst = random_instance(
+            seed,
+            n_tasks=6,
+            m=2,
+            mw=0.3 * (seed % 2),
+            open_routes=seed % 3 == 0,
+            capacity=4.0 if seed % 4 == 0 else None,
+        )
+        perm = [int(t) for t in rng.permutation(inst.tasks)[: rng.integers(0, 7)]]
+        cut = int(rng.integers(0, len(perm) + 1))
+        routes = [perm[:cut], perm[cut:]]
+        ev = evaluate(inst, routes)
+        ok, cost, _ = check_solution(inst, routes)
+        assert ev.feasible == ok
+        assert ev.cost == pytest.approx(cost)
+
+
+def test_same_seed_same_answer() -> None:
+    """Two runs with the same seed and an iteration stop give identical results."""
+    inst = random_instance(11, n_tasks=12, m=2, mw=0.1, tight=30.0)
+    a = solve(inst, MaxIterations(15), 42)
+    b = solve(inst, MaxIterations(15), np.random.default_rng(42))
+    assert a.best == b.best
+    assert [h[2:] for h in a.history] == [h[2:] for h in b.history]
+
+
+def test_unreachable_task_is_unserved() -> None:
+    """A task whose window closes before any vehicle can reach it is reported unserved."""
+    n = 4
+    d = np.array([[0, 5, 5, 50], [5, 0, 5, 50], [5, 5, 0, 50], [50, 50, 50, 0]], float)
+    inst = SeqInstance(
+        travel=d,
+        cost=d,
+        earliest=np.zeros(n),
+        latest=np.array([1000, 100, 100, 10.0]),
+        service=np.zeros(n),
+        starts=[0],
+        ready=[0.0],
+        ends=[0],
+        tasks=[1, 2, 3],
+    )
+    res = solve(inst, MaxIterations(5), 0)
+    assert res.best.unserved == (3,)
+    assert res.best.served == 2 and res.best.feasible
+    assert solve_exact(inst).unserved == (3,)
+
+
+def test_warm_start_and_callbacks() -> None:
+    """A warm start is never lost; on_iteration sees every iteration; NoImprovement stops."""
+    inst = random_instance(8, n_tasks=7, m=2, mw=0.2)
+    ex = solve_exact(inst)
+    seen: list[int] = []
+    res = solve(
+        inst,
+        FirstOf(MaxIterations(500), NoImprovement(5)),
+        3,
+        warm_start=[list(r) for r in ex.routes],
+        on_iteration=lambda info: seen.append(info.iteration),
+    )
+    assert res.best.cost == pytest.approx(ex.cost)
+    assert seen == list(range(1, res.iterations + 1)) and res.iterations < 500
+    # a warm start with an unknown task and a duplicate is cleaned, not an error
+    res2 = solve(
+        inst, MaxIterations(0), 0, warm_start=[[99, int(inst.tasks[0])], [int(inst.tasks[0])]]
+    )
+    assert res2.best.feasible
+
+
+def test_instance_validation_names_the_field() -> None:
+    """Malformed instances raise ProblemError naming what is wrong."""
+    d = np.zeros((3, 3))
+    good = dict(
+        travel=d,
+        cost=d,
+        earliest=np.zeros(3),
+        latest=np.ones(3),
+        service=np.zeros(3),
+        starts=[0],
+        ready=[0.0],
+        ends=[0],
+        tasks=[1, 2],
+    )
+    SeqInstance(**good)  # type: ignore[arg-type]
+    for change, word in [
+        (dict(cost=np.zeros((2, 2))), "cost"),
+        (dict(latest=np.array([1.0, -1.0, 1.0])), "window"),
+        (dict(tasks=[1, 5]), "tasks"),
+        (dict(tasks=[0, 1]), "start"),
+        (dict(demand=np.ones(3)), "capacity"),
+        (dict(ends=[7]), "ends"),
+    ]:
+        with pytest.raises(ProblemError, match=word):
+            SeqInstance(**(good | change))  # type: ignore[arg-type]
+    with pytest.raises(PlannerError):
+        solve_exact(random_instance(0, n_tasks=17))
