@@ -268,7 +268,8 @@ class MotionState:
         """
         x, y, theta, v = current.x, current.y, current.theta, current.speed
         if not plan.waypoints:
-            return replace(cls.idle(x, y, theta, t), speed=0.0)
+            # An empty plan means "stop here": the robot halts (a sim can) and reports it.
+            return cls(Route.from_plan(plan), t, x, y, theta)
         w0 = plan.waypoints[0]
         prefix: list[Leg] = []
         start_running = False

@@ -155,7 +155,8 @@ def test_head_on_agents_yield_request_replan_and_never_overlap(router: str,
                      "replan requests from both robots")
             time.sleep(0.2)
         finally:
-            codes = [stop(p) for p in procs]
+            # SIGINT for one, SIGTERM for the other: both are a clean stop.
+            codes = [stop(procs[0], signal.SIGINT), stop(procs[1], signal.SIGTERM)]
         assert codes == [0, 0]
         wait_for(lambda: w.alive.get("r1") is False and w.alive.get("r2") is False, 5,
                  "tokens dropped after a clean stop")

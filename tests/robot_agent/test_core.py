@@ -268,3 +268,18 @@ def test_replan_during_service_reports_each_task_event_once() -> None:
     kinds = [e.kind for e in sim.events if e.task_id == task.task_id]
     assert kinds == [EventKind.TASK_ARRIVED, EventKind.TASK_STARTED, EventKind.TASK_DONE]
     assert core.motion.y == pytest.approx(2.0)
+
+
+def test_empty_plan_stops_the_robot_and_is_acknowledged() -> None:
+    """A plan with no waypoints is accepted: the robot stops and reports that plan."""
+    cfg = _fleet(("r1", 0))
+    kin = cfg.robot("r1").kinematics
+    core = AgentCore(cfg, "r1", Pose2D(x=0.0, y=0.0), 0.0)
+    core.on_own_plan(timed_plan("r1", [(0.0, 0.0), (8.0, 0.0)], 0.0, 0.0, kin).to_bytes())
+    core.tick(3.0)
+    stop_plan = Plan(robot_id="r1", plan_id="p1", revision=1, waypoints=[])
+    assert _kinds(core.on_own_plan(stop_plan.to_bytes())) == [EventKind.PLAN_ACCEPTED]
+    x = core.motion.x
+    out = core.tick(5.0)
+    assert out.state is not None and out.state.revision == 1
+    assert out.state.mode == RobotMode.IDLE and core.motion.x == x
