@@ -115,7 +115,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.limit:
         chosen = chosen[: args.limit]
     results = []
-    hdr = f"{'instance':34} {'n':>4} {'best':>8} | {'ours':>8} {'gap%':>6} {'feas':>4} {'s':>5} | {'pyvrp':>8} {'gap%':>6} {'s':>5}"
+    hdr = (
+        f"{'instance':34} {'n':>4} {'best':>8} | {'ours':>8} {'gap%':>6} {'feas':>4} {'s':>5} | "
+        f"{'pyvrp':>8} {'gap%':>6} {'s':>5}"
+    )
     lines = [hdr, "-" * len(hdr)]
     for k, r in enumerate(chosen, 1):
         path = DATA / r["file"]
@@ -145,8 +148,9 @@ def main(argv: list[str] | None = None) -> int:
             },
         }
         line = (
-            f"{r['set'][:12] + '/' + r['instance']:34} {n:4d} {best:8.1f} | {ours['cost']:8.1f} {gap:6.2f} "
-            f"{'yes' if ours['feasible'] else 'NO':>4} {ours['seconds']:5.2f} |"
+            f"{r['set'][:12] + '/' + r['instance']:34} {n:4d} {best:8.1f} | "
+            f"{ours['cost']:8.1f} {gap:6.2f} {'yes' if ours['feasible'] else 'NO':>4} "
+            f"{ours['seconds']:5.2f} |"
         )
         if ref is not None:
             rgap = 100.0 * (ref["cost"] - best) / best
@@ -182,8 +186,8 @@ def main(argv: list[str] | None = None) -> int:
             f"{g}: {len(rs)} inst, ours feasible {feas}/{len(rs)}, mean gap {s['mean_gap']:.2f}%, "
             f"median {s['median_gap']:.2f}%, mean {s['mean_seconds']:.2f} s"
             + (
-                f"; pyvrp mean gap {s['pyvrp_mean_gap']:.2f}%, median {s['pyvrp_median_gap']:.2f}%, "
-                f"feasible {s['pyvrp_feasible']}/{len(rs)}"
+                f"; pyvrp mean gap {s['pyvrp_mean_gap']:.2f}%, "
+                f"median {s['pyvrp_median_gap']:.2f}%, feasible {s['pyvrp_feasible']}/{len(rs)}"
                 if "pyvrp_mean_gap" in s
                 else ""
             )
