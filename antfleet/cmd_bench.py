@@ -26,6 +26,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                        help="robot speed, reached in 1 s (default 1.0 m/s, the fleet default)")
     paper.add_argument("--rotation-rate", type=float, default=1.5707963267948966,
                        metavar="RAD_S", help="rotation in place (default pi/2 rad/s)")
+    paper.add_argument("--robots", type=int, default=1,
+                       help="robots, one per dock (default 1, as the paper's Fig. 1)")
     paper.set_defaults(func=_paper)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
 
@@ -65,6 +67,9 @@ def _paper(args: argparse.Namespace) -> int:
         kw["kin"] = bp.kinematics(args.max_speed, args.rotation_rate)
     except ValueError as exc:  # pydantic: names the field and the bound
         raise CliError(f"--max-speed/--rotation-rate: {exc}") from None
+    if not 1 <= args.robots <= 4:
+        raise CliError(f"--robots: the paper map has 4 docks, expected 1..4 (got {args.robots})")
+    kw["robots"] = args.robots
     out = Path(args.out)
     res = bp.run_benchmark(out, args.runs, tasks, args.seed,
                            progress=lambda s: print(s, file=sys.stderr, flush=True), **kw)

@@ -6,6 +6,7 @@ Setup (paper sec. III, with what the paper leaves open fixed here and stated):
 - one robot (the paper's Fig. 1 shows one vehicle) at dock1, heading +y, with the
   default kinematics: 1.0 m/s, 1.0 m/s^2 acceleration and deceleration, rotation in
   place at pi/2 rad/s; footprint 0.6 m x 0.4 m (bounding radius 0.36 m).
+  `--robots N` puts N robots at dock1..dockN (the paper does not say how many).
 - per run, n tasks with n uniform in --tasks (5-20), at distinct shelf stations
   (16 on this map; beyond 16 stations repeat), service time 0 s. Each window is
   [min(a, b), max(a, b)] of two independent uniform draws a, b in [5 s, 30 s],
@@ -54,6 +55,7 @@ from planner.baselines import (
     solve_pso,
 )
 from planner.baselines.ga import OrderResult
+from planner.baselines.hybrid_astar import drive_time
 from planner.grid import OccupancyGrid
 from planner.legs import clear_cache
 from planner.mapgen import generate_warehouse
@@ -77,6 +79,7 @@ N_ANTS = 20
 TABLE_ITERATIONS = 200  # ACO iterations per table run (GA/PSO: the same evaluations)
 FIG2_ITERATIONS = 1000  # the paper's Fig. 2
 EXACT_MAX = min(14, MAX_EXACT_TASKS)  # instance tasks (reachable in their window) for the DP
+EXACT_MAX_FLEET = 9  # the same with several robots
 
 METHODS = ["A*", "GA", "PSO", "RRT*", "RRT*+shortcut", "Hybrid A*", "EDF (roadmap)", "ACO",
            "optimal"]
@@ -114,7 +117,7 @@ class MethodRun:
     served: int
     evaluations: int = 0
     failure: str = ""
-    path: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    paths: list[np.ndarray] = field(default_factory=list)  # one polyline per robot
     outcomes: tuple[TaskOutcome, ...] = ()
 
 
@@ -143,7 +146,7 @@ def draw_window(rng: np.random.Generator) -> tuple[float, float]:
 
 
 def make_scenario(ctx: Context, index: int, seed: int, tasks: tuple[int, int],
-                  kin: Kinematics = KIN) -> Scenario:
+                  kin: Kinematics = KIN, robots: int = 1) -> Scenario:
     rng = np.random.default_rng([seed, index])
     n = int(rng.integers(tasks[0], tasks[1] + 1))
     shelf = sorted(s for s in ctx.roadmap.stations if not s.startswith("dock"))
@@ -154,9 +157,16 @@ def make_scenario(ctx: Context, index: int, seed: int, tasks: tuple[int, int],
     for k in range(n):
         a, b = draw_window(rng)
         reqs.append(TaskRequest(f"t{k + 1:02d}", "paper", str(picks[k]), a, b, SERVICE))
-    dock = ctx.roadmap.positions[ctx.roadmap.stations["dock1"]]
-    robot = RobotStart("r1", float(dock[0]), float(dock[1]), math.pi / 2, 0.0, kin, FOOTPRINT)
-    problem = PlanningProblem(ctx.roadmap, (robot,), tuple(reqs),
+    docks = sorted((s for s in ctx.roadmap.stations if s.startswith("dock")),
+                   key=lambda s: int(s[4:]))
+    if not 1 <= robots <= len(docks):
+        raise ValueError(f"robots: expected 1..{len(docks)} (one per dock), got {robots}")
+    starts = []
+    for r in range(robots):
+        dock = ctx.roadmap.positions[ctx.roadmap.stations[docks[r]]]
+        starts.append(RobotStart(f"r{r + 1}", float(dock[0]), float(dock[1]), math.pi / 2, 0.0,
+                                 kin, FOOTPRINT))
+    problem = PlanningProblem(ctx.roadmap, tuple(starts), tuple(reqs),
                               ObjectiveWeights(), TURN_THRESHOLD)
     pts = tuple(tuple(float(v) for v in ctx.roadmap.positions[ctx.roadmap.stations[t.station]])
                 for t in reqs)
@@ -200,24 +210,24 @@ def assemble(problem: PlanningProblem, prep: Prepared,
 
 def _from_plan(method: str, sc: Scenario, res: api.PlanResult, seconds: float,
                evaluations: int = 0) -> MethodRun:
-    route = next(iter(res.routes.values()))
+    reached = {t.task_id: t for route in res.routes.values() for t in route.tasks}
     outcomes = []
-    reached = {t.task_id: t for t in route.tasks}
     for t in sc.problem.tasks:
         rt = reached.get(t.task_id)
         outcomes.append(TaskOutcome(t.task_id, t.earliest, t.latest,
                                     rt.arrival if rt else None, rt.end if rt else None))
-    return _run(method, sc, route.xy, outcomes, seconds, res.normalisers, evaluations)
+    paths = [res.routes[r.robot_id].xy for r in sc.problem.robots]
+    return _run(method, sc, paths, outcomes, seconds, res.normalisers, evaluations)
 
 
-def _run(method: str, sc: Scenario, xy: np.ndarray, outcomes: Sequence[TaskOutcome],
+def _run(method: str, sc: Scenario, paths: list[np.ndarray], outcomes: Sequence[TaskOutcome],
          seconds: float, norm: Normalisers, evaluations: int = 0, failure: str = "") -> MethodRun:
-    fm = fleet_metrics([xy], outcomes, TURN_THRESHOLD, start=0.0)
+    fm = fleet_metrics(paths, outcomes, TURN_THRESHOLD, start=0.0)
     return MethodRun(
         method, sc.index, sc.n_tasks, fm.length, seconds, fm.mean_turn_rad, fm.turning_rad,
         fm.curvature_std, fm.completion_pct, fm.makespan,
         objective_F(fm, sc.problem.weights, norm), fm.on_time, evaluations, failure,
-        np.asarray(xy, dtype=float), tuple(outcomes))
+        [np.asarray(p, dtype=float) for p in paths], tuple(outcomes))
 
 
 def aco_evaluations(iterations: int, n_ants: int = N_ANTS) -> int:
@@ -265,76 +275,99 @@ def run_order(method: str, sc: Scenario, prep: Prepared, budget: int,
 # ---------------------------------------------------------------- grid path planners
 
 
+@dataclass
+class _Robot:
+    """A path planner's view of one robot while it works through the EDF list."""
+
+    x: float
+    y: float
+    theta: float
+    now: float
+    kept: list[tuple[TaskRequest, np.ndarray]] = field(default_factory=list)
+
+
 def run_path_planner(method: str, sc: Scenario, ctx: Context, seed: int,
                      norm: Normalisers) -> list[MethodRun]:
     """A*, Hybrid A* or RRT* (the last also yields RRT*+shortcut) over the EDF order.
 
-    From where it stands, the robot plans to the next task by deadline; the path is
-    timed with the shared motion model (rest-to-rest runs, turns in place; Hybrid A*
-    drives its curvature-continuous path as one run per leg, as a car-like robot
-    would), and a task whose planned arrival is after its window is skipped. The
-    shortcut variant smooths the legs RRT* kept and times them on its own clock.
+    Tasks are taken by deadline. For each, the robots (one, unless --robots) plan
+    from where they stand, cheapest lower bound first, and the task goes to the robot
+    whose planned path arrives earliest inside the window; with no such robot it is
+    skipped. Paths are timed with the shared motion model (rest-to-rest runs, turns
+    in place); Hybrid A* drives its curvature-continuous path without stopping, at
+    the speed its yaw-rate limit allows on each arc (`drive_time`). The shortcut
+    variant smooths the legs RRT* kept and times them on its own clock.
     """
-    robot = sc.problem.robots[0]
-    kin = robot.kinematics
     rng = np.random.default_rng([seed, 3])
     t0 = time.perf_counter()
-    here = (robot.x, robot.y)
-    theta, now = robot.theta, robot.ready_at
-    kept: list[tuple[TaskRequest, np.ndarray]] = []
+    fleet = [_Robot(r.x, r.y, r.theta, r.ready_at) for r in sc.problem.robots]
+    kins = [r.kinematics for r in sc.problem.robots]
     outcomes: dict[str, TaskOutcome] = {}
     failures: list[str] = []
     for k in _edf_task_order(sc):
         task = sc.problem.tasks[int(k)]
         goal = sc.points[int(k)]
         # No path is shorter than the straight line and no run of it faster than the
-        # rest-to-rest trapezoid: a task this bound already makes late is skipped unplanned.
-        if now + run_time(math.hypot(goal[0] - here[0], goal[1] - here[1]), kin) \
-                > task.latest + 1e-6:
-            continue
-        try:
-            if method == "A*":
-                res = astar_grid(ctx.frame, here, goal)
-            elif method == "RRT*":
-                res = rrt_star(ctx.frame, here, goal, rng)
-            elif method == "Hybrid A*":
-                res = hybrid_astar(ctx.grid, FOOTPRINT, (here[0], here[1], theta), goal,
-                                   checker=ctx.checker)
+        # rest-to-rest trapezoid: robots this bound already makes late are not planned.
+        bounds = sorted((rb.now + run_time(math.hypot(goal[0] - rb.x, goal[1] - rb.y),
+                                           kins[i]), i) for i, rb in enumerate(fleet))
+        best: tuple[float, int, np.ndarray, float] | None = None
+        for lb, i in bounds:
+            if lb > task.latest + 1e-6 or (best is not None and lb >= best[0]):
+                break
+            rb, kin = fleet[i], kins[i]
+            try:
+                if method == "A*":
+                    res = astar_grid(ctx.frame, (rb.x, rb.y), goal)
+                elif method == "RRT*":
+                    res = rrt_star(ctx.frame, (rb.x, rb.y), goal, rng)
+                elif method == "Hybrid A*":
+                    res = hybrid_astar(ctx.grid, FOOTPRINT, (rb.x, rb.y, rb.theta), goal,
+                                       checker=ctx.checker)
+                else:
+                    raise ValueError(f"run_path_planner: unknown method {method!r}")
+            except NoPathError as exc:
+                failures.append(f"{task.task_id}/{sc.problem.robots[i].robot_id}: {exc}")
+                continue
+            if method == "Hybrid A*":
+                arrive = rb.now + drive_time(res.xy, res.theta, kin)
+                end_theta = res.end_heading if res.end_heading is not None else rb.theta
             else:
-                raise ValueError(f"run_path_planner: unknown method {method!r}")
-        except NoPathError as exc:
-            failures.append(f"{task.task_id}: {exc}")
+                tp = time_path(res.xy, rb.theta, rb.now, kin)
+                arrive, end_theta = tp[-1].t, tp[-1].theta
+            if arrive <= task.latest + 1e-6 and (best is None or arrive < best[0]):
+                best = (arrive, i, res.xy, end_theta)
+        if best is None:
             continue
-        xy = res.xy
-        if method == "Hybrid A*":
-            arrive = now + run_time(res.length, kin)
-            end_theta = res.end_heading if res.end_heading is not None else theta
-        else:
-            tp = time_path(xy, theta, now, kin)
-            arrive, end_theta = tp[-1].t, tp[-1].theta
-        if arrive <= task.latest + 1e-6:
-            done = max(arrive, task.earliest) + task.service_time
-            outcomes[task.task_id] = TaskOutcome(task.task_id, task.earliest, task.latest,
-                                                 arrive, done)
-            kept.append((task, xy))
-            now, theta, here = done, end_theta, (float(xy[-1, 0]), float(xy[-1, 1]))
+        arrive, i, xy, end_theta = best
+        rb = fleet[i]
+        done = max(arrive, task.earliest) + task.service_time
+        outcomes[task.task_id] = TaskOutcome(task.task_id, task.earliest, task.latest,
+                                             arrive, done)
+        rb.kept.append((task, xy))
+        rb.now, rb.theta, rb.x, rb.y = done, end_theta, float(xy[-1, 0]), float(xy[-1, 1])
     secs = time.perf_counter() - t0
-    path = np.vstack([np.array([[robot.x, robot.y]])] + [xy[1:] for _, xy in kept])
-    runs = [_run(method, sc, path, _outcomes(sc, outcomes), secs, norm,
+    robots = sc.problem.robots
+    paths = [np.vstack([np.array([[r.x, r.y]])] + [xy[1:] for _, xy in rb.kept])
+             for r, rb in zip(robots, fleet, strict=True)]
+    runs = [_run(method, sc, paths, _outcomes(sc, outcomes), secs, norm,
                  failure="; ".join(failures))]
     if method == "RRT*":
         ts = time.perf_counter()
-        smooth = [(task, shortcut(ctx.frame, xy)) for task, xy in kept]
+        smooth = [[(task, shortcut(ctx.frame, xy)) for task, xy in rb.kept] for rb in fleet]
         secs_sc = secs + time.perf_counter() - ts
-        theta, now = robot.theta, robot.ready_at
         got: dict[str, TaskOutcome] = {}
-        for task, xy in smooth:
-            tp = time_path(xy, theta, now, kin)
-            arrive, theta = tp[-1].t, tp[-1].theta
-            now = max(arrive, task.earliest) + task.service_time
-            got[task.task_id] = TaskOutcome(task.task_id, task.earliest, task.latest, arrive, now)
-        spath = np.vstack([np.array([[robot.x, robot.y]])] + [xy[1:] for _, xy in smooth])
-        runs.append(_run("RRT*+shortcut", sc, spath, _outcomes(sc, got), secs_sc, norm,
+        for r, legs in zip(robots, smooth, strict=True):
+            theta, now = r.theta, r.ready_at
+            for task, xy in legs:
+                tp = time_path(xy, theta, now, r.kinematics)
+                arrive, theta = tp[-1].t, tp[-1].theta
+                now = max(arrive, task.earliest) + task.service_time
+                got[task.task_id] = TaskOutcome(task.task_id, task.earliest, task.latest,
+                                                arrive, now)
+        spaths = [np.vstack([np.array([[r.x, r.y]])] + [xy[1:] for _, xy in legs])
+                  for r, legs in zip(robots, smooth, strict=True)]
+        runs.append(_run("RRT*+shortcut", sc, spaths, _outcomes(sc, got), secs_sc, norm,
                          failure="; ".join(failures)))
     return runs
 
@@ -513,9 +546,11 @@ def fig1(ctx: Context, sc: Scenario, run: MethodRun, path: Path) -> None:
     fig, ax = plt.subplots(figsize=(7, 7))
     ax.imshow(g.occupied, origin="lower", cmap="Greys", extent=(
         g.origin[0], g.origin[0] + g.width_m, g.origin[1], g.origin[1] + g.height_m))
-    ax.plot(run.path[:, 0], run.path[:, 1], "-", color="tab:blue", lw=2, label="ACO path")
-    r0 = sc.problem.robots[0]
-    ax.plot([r0.x], [r0.y], "s", color="tab:green", ms=10, label="start (dock1)")
+    colors = ["tab:blue", "tab:orange", "tab:purple", "tab:cyan", "tab:olive", "tab:brown"]
+    for k, (r, p) in enumerate(zip(sc.problem.robots, run.paths, strict=True)):
+        col = colors[k % len(colors)]
+        ax.plot(p[:, 0], p[:, 1], "-", color=col, lw=2, label=f"ACO path {r.robot_id}")
+        ax.plot([r.x], [r.y], "s", color=col, ms=10)
     outc = {o.task_id: o for o in run.outcomes}
     for t, (x, y) in zip(sc.problem.tasks, sc.points, strict=True):
         o = outc[t.task_id]
@@ -606,7 +641,7 @@ def warm_up(ctx: Context) -> None:
 
 def run_benchmark(out: Path, runs: int = 50, tasks: tuple[int, int] = (5, 20), seed: int = 0,
                   iterations: int = TABLE_ITERATIONS, fig2_iterations: int = FIG2_ITERATIONS,
-                  exact_max: int = EXACT_MAX, kin: Kinematics = KIN,
+                  exact_max: int | None = None, kin: Kinematics = KIN, robots: int = 1,
                   progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Run the whole benchmark and write the tables and figures into `out`."""
     out.mkdir(parents=True, exist_ok=True)
@@ -614,9 +649,13 @@ def run_benchmark(out: Path, runs: int = 50, tasks: tuple[int, int] = (5, 20), s
     ctx = make_context()
     warm_up(ctx)
     all_runs: list[MethodRun] = []
-    scenarios = [make_scenario(ctx, i, seed, tasks, kin) for i in range(runs)]
+    if exact_max is None:
+        # The DP combines per-vehicle subsets; with several robots it explodes sooner.
+        exact_max = EXACT_MAX if robots == 1 else EXACT_MAX_FLEET
+    scenarios = [make_scenario(ctx, i, seed, tasks, kin, robots) for i in range(runs)]
     (out / "setup.txt").write_text(
-        f"runs={runs} tasks={tasks[0]}-{tasks[1]} seed={seed} iterations={iterations} "
+        f"runs={runs} tasks={tasks[0]}-{tasks[1]} robots={robots} seed={seed} "
+        f"iterations={iterations} exact_max={exact_max} "
         f"ants={N_ANTS} evaluations/run={aco_evaluations(iterations)} "
         f"fig2_iterations={fig2_iterations}\n"
         f"max_speed={kin.max_speed} m/s accel={kin.max_accel} decel={kin.max_decel} m/s^2 "
@@ -645,7 +684,7 @@ def run_benchmark(out: Path, runs: int = 50, tasks: tuple[int, int] = (5, 20), s
     assert fig1_pick is not None
     fig1(ctx, fig1_pick[0], fig1_pick[1], out / "fig1.png")
     say(f"fig2: ACO, GA, PSO for {fig2_iterations} iterations on a {tasks[1]}-task scenario")
-    sc2 = make_scenario(ctx, 20_000, seed, (tasks[1], tasks[1]), kin)
+    sc2 = make_scenario(ctx, 20_000, seed, (tasks[1], tasks[1]), kin, robots)
     curves = convergence(sc2, fig2_iterations, seed)
     fig2(curves, sc2.n_tasks, out / "fig2.png")
     return {"table1": t1, "table2": t2, "runs": all_runs, "seconds": time.perf_counter() - t0}
@@ -663,10 +702,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--fig2-iterations", type=int, default=FIG2_ITERATIONS)
     p.add_argument("--max-speed", type=float, default=KIN.max_speed)
     p.add_argument("--rotation-rate", type=float, default=KIN.rotation_rate)
+    p.add_argument("--robots", type=int, default=1)
     a = p.parse_args(argv)
     lo, hi = parse_range(a.tasks)
     res = run_benchmark(Path(a.out), a.runs, (lo, hi), a.seed, a.iterations,
                         a.fig2_iterations, kin=kinematics(a.max_speed, a.rotation_rate),
+                        robots=a.robots,
                         progress=lambda s: print(s, file=sys.stderr))
     print(table1_md(res["table1"]))
     print(table2_md(res["table2"]))

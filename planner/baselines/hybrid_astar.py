@@ -28,7 +28,7 @@ import numpy as np
 from planner.baselines.dubins import DubinsPath, dubins_paths
 from planner.baselines.gridutil import dilate
 from planner.baselines.result import NoPathError, PathResult, StartBlockedError, polyline_length
-from schemas.config import Footprint
+from schemas.config import Footprint, Kinematics
 
 TWO_PI = 2.0 * math.pi
 SHOT_CANDIDATES = 8  # shortest Dubins words tried per analytic expansion
@@ -267,4 +267,40 @@ def _assemble(i: int, shot: DubinsPath, parent: list[int], segs: list[np.ndarray
                       np.arctan2(np.sin(poses[:, 2]), np.cos(poses[:, 2])))
 
 
-__all__ = ["FootprintChecker", "HybridAStarParams", "holonomic_heuristic", "hybrid_astar"]
+def drive_time(xy: np.ndarray, theta: np.ndarray, kin: Kinematics) -> float:
+    """Seconds to drive a Hybrid A* path from rest to rest without stopping to turn.
+
+    A differential-drive robot follows an arc of curvature k at speed v only while
+    its yaw rate v*|k| stays within `rotation_rate`, so the speed at each sample is
+    capped at min(max_speed, rotation_rate / |k|); the usual forward (acceleration)
+    and backward (deceleration) passes then give the fastest feasible profile.
+    """
+    pts = np.asarray(xy, dtype=float)
+    if len(pts) < 2:
+        return 0.0
+    ds = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    dth = np.abs((np.diff(np.asarray(theta, dtype=float)) + math.pi) % TWO_PI - math.pi)
+    kappa = np.where(ds > 1e-9, dth / np.maximum(ds, 1e-9), 0.0)
+    cap_seg = np.minimum(kin.max_speed, kin.rotation_rate / np.maximum(kappa, 1e-9))
+    n = len(pts)
+    cap = np.full(n, kin.max_speed)
+    cap[:-1] = np.minimum(cap[:-1], cap_seg)
+    cap[1:] = np.minimum(cap[1:], cap_seg)
+    cap[0] = cap[-1] = 0.0
+    v = cap.copy()
+    for i in range(1, n):
+        v[i] = min(v[i], math.sqrt(v[i - 1] ** 2 + 2 * kin.max_accel * ds[i - 1]))
+    for i in range(n - 2, -1, -1):
+        v[i] = min(v[i], math.sqrt(v[i + 1] ** 2 + 2 * kin.max_decel * ds[i]))
+    mean_v = 0.5 * (v[:-1] + v[1:])
+    moving = ds > 1e-12
+    # A segment that starts and ends at rest has mean speed 0; use the time of a
+    # triangle profile over it instead (only the very first/last sample, or a zero cap).
+    t = np.where(mean_v > 1e-9, ds / np.maximum(mean_v, 1e-9),
+                 2.0 * np.sqrt(ds / max(kin.max_accel, 1e-9)))
+    return float(t[moving].sum())
+
+
+__all__ = [
+    "FootprintChecker", "HybridAStarParams", "drive_time", "holonomic_heuristic", "hybrid_astar",
+]

@@ -247,3 +247,18 @@ def test_wilcoxon_signed_rank_exact_and_normal() -> None:
     rng = np.random.default_rng(0)
     x = rng.normal(size=80)
     assert wilcoxon_signed_rank(x + 1.0, x) < 1e-6  # normal approximation branch
+
+
+def test_hybrid_drive_time_matches_the_motion_model_on_a_straight_line() -> None:
+    """No curvature: the Hybrid A* speed profile is the rest-to-rest trapezoid; an arc is
+    slower than its length at full speed (yaw-rate limit)."""
+    from planner.baselines.hybrid_astar import drive_time
+    from planner.motion import run_time
+    from schemas.config import Kinematics
+
+    kin = Kinematics()
+    xy = np.stack([np.linspace(0, 6, 121), np.zeros(121)], axis=1)
+    assert drive_time(xy, np.zeros(121), kin) == pytest.approx(run_time(6.0, kin), rel=1e-6)
+    a = np.linspace(0, math.pi, 101)
+    arc = np.stack([0.5 * np.sin(a), 0.5 * (1 - np.cos(a))], axis=1)
+    assert drive_time(arc, a, kin) >= math.pi * 0.5 / (kin.rotation_rate * 0.5)
