@@ -431,7 +431,7 @@ class DispatcherCore:
             end = pt.waypoint_index
             while end + 1 < len(wps) and _same_xy(wps[end], wps[end + 1]):
                 end += 1
-            if reached <= end or reached < pt.waypoint_index + 1:
+            if reached < max(end, pt.waypoint_index + 1):
                 continue
             task = self.book.task(pt.order_id, pt.task_id)
             if task is None or task.state.final:

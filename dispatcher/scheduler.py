@@ -329,3 +329,24 @@ __all__ = [
     "LATENCY_MARGIN_S", "OpenTask", "PlannedTask", "PlanningOutcome", "PlanningRequest",
     "Rebased", "RobotOutcome", "RobotView", "TaskKey", "commit", "rebase", "solve",
 ]
+
+
+def warm_up(roadmap: RoadmapLike, kinematics: Kinematics, footprint: Footprint) -> float:
+    """Run one tiny plan so the planner's compiled kernels are loaded before orders come.
+
+    The first call in a process loads (or, with a cold cache, compiles) them,
+    which would otherwise delay the first plan by seconds. Returns seconds taken.
+    """
+    import time
+
+    from planner.seq.stop import MaxIterations
+
+    t0 = time.perf_counter()
+    names = sorted(roadmap.stations)
+    if not names:
+        return 0.0
+    x, y = roadmap.positions[roadmap.stations[names[0]]]
+    robot = RobotStart("warm-up", float(x), float(y), 0.0, 0.0, kinematics, footprint)
+    tasks = tuple(TaskRequest(f"w{i}", "warm-up", n, 0.0, 1e6) for i, n in enumerate(names[-2:]))
+    plan(PlanningProblem(roadmap, (robot,), tasks), MaxIterations(2), seed=0)
+    return time.perf_counter() - t0

@@ -43,7 +43,7 @@ from dispatcher.core import (
     Tick,
 )
 from dispatcher.journal import Journal
-from dispatcher.scheduler import PlanningRequest, solve
+from dispatcher.scheduler import PlanningRequest, solve, warm_up
 from planner.errors import PlannerError
 from planner.problem import RoadmapLike
 from schemas.fleet import FleetClock
@@ -334,6 +334,7 @@ def run_dispatcher(opts: DispatcherOptions, stop: threading.Event) -> int:
                           seed=opts.seed)
     map_payload = to_map_message(grid, roadmap, stamp=max(clock.now(), 0.0)).to_bytes()
     keys = FleetKeys(cfg.fleet)
+    warm = warm_up(roadmap, cfg.robots[0].kinematics, widest)
     with open_session(opts.settings) as session:
         bus = ZenohBus(session)
         service = DispatcherService(bus, core, keys, clock, journal, ThreadPlanner(roadmap),
@@ -343,7 +344,8 @@ def run_dispatcher(opts: DispatcherOptions, stop: threading.Event) -> int:
             resumed = len(snapshot.orders) if snapshot is not None else 0
             print(f"antfleet dispatcher: fleet {cfg.fleet!r}, {len(cfg.robots)} robots, "
                   f"map {grid.width_m:g} x {grid.height_m:g} m, {roadmap.node_count} nodes, "
-                  f"epoch {epoch:.3f}, speed x{speed:g}, {resumed} orders resumed",
+                  f"epoch {epoch:.3f}, speed x{speed:g}, {resumed} orders resumed, "
+                  f"planner warm-up {warm:.2f} s",
                   flush=True)
             service.run(stop)
         finally:

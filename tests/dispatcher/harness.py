@@ -26,9 +26,10 @@ from dispatcher.core import (
 )
 from dispatcher.journal import Journal, Snapshot
 from dispatcher.scheduler import solve
+from dispatcher.service import robot_starts
 from planner.mapgen import generate_warehouse
 from planner.roadmap import Roadmap, build_roadmap
-from schemas.config import FleetConfig, default_fleet
+from schemas.config import AcoConfig, FleetConfig, default_fleet
 from schemas.fleet import FleetClock, FleetStatus
 from schemas.orders import Order, OrderAccepted, OrderRejected, OrderStatus, TaskSpec, TimeWindow
 from schemas.robot import EventKind, Plan, Pose2D, RobotEvent, RobotMode, RobotState
@@ -40,15 +41,13 @@ def warehouse_roadmap(n_robots: int = 4) -> Roadmap:
     return build_roadmap(generate_warehouse(cfg.map), cfg.robots[0].footprint, cfg.roadmap)
 
 
-def starts(cfg: FleetConfig, rm: Roadmap) -> dict[str, Pose2D]:
-    out = {}
-    for r in cfg.robots:
-        if isinstance(r.start, str):
-            x, y = rm.station_xy(r.start)
-            out[r.robot_id] = Pose2D(x=x, y=y, theta=1.5707963)
-        else:
-            out[r.robot_id] = r.start
-    return out
+def fast_fleet(n_robots: int = 4, **dispatcher: object) -> FleetConfig:
+    """The default fleet with a planner cut short, so unit tests plan in ~0.1 s."""
+    cfg = default_fleet(n_robots)
+    planner = cfg.planner.model_copy(update={"aco": AcoConfig(time_limit_s=0.05,
+                                                               no_improvement=10)})
+    disp = cfg.dispatcher.model_copy(update=dispatcher)
+    return cfg.model_copy(update={"planner": planner, "dispatcher": disp})
 
 
 def order(oid: str, *tasks: tuple[str, float, float], service: float = 1.0,
@@ -74,10 +73,10 @@ class Harness:
     @classmethod
     def make(cls, cfg: FleetConfig | None = None, journal: Journal | None = None,
              snapshot: Snapshot | None = None, now: float = 0.0) -> Harness:
-        cfg = cfg or default_fleet(4)
+        cfg = cfg or fast_fleet(4)
         rm = warehouse_roadmap(len(cfg.robots))
-        core = DispatcherCore(cfg, FleetClock(epoch=1e9, speed=cfg.speed), rm, starts(cfg, rm),
-                              snapshot)
+        core = DispatcherCore(cfg, FleetClock(epoch=1e9, speed=cfg.speed), rm,
+                              robot_starts(cfg, rm), snapshot)
         return cls(core, journal, now)
 
     def feed(self, ev: Event) -> list[Command]:
