@@ -11,7 +11,13 @@ from antfleet.signals import stop_event
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    p = sub.add_parser("agent", help="run one simulated robot (plans in, state and events out)")
+    p = sub.add_parser(
+        "agent", help="run one simulated robot (plans in, state and events out)",
+        description="One simulated robot: follows its plan from robots/<id>/plan, publishes "
+                    "its state at agent.state_rate_hz of fleet time (at most 50 Hz wall), "
+                    "events, and a liveliness token; yields and asks for a replan on a "
+                    "predicted conflict. SIGINT/SIGTERM stop it cleanly (exit 0); an "
+                    "injected crash exits 3.")
     p.add_argument("--id", required=True, dest="robot_id", metavar="ROBOT",
                    help="robot id (must be in the fleet config)")
     p.add_argument("--config", metavar="fleet.toml", default=None,
