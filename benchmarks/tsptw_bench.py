@@ -82,6 +82,25 @@ def pyvrp_solve(path: Path, seconds: float, seed: int) -> dict[str, Any] | None:
     return {"cost": float(sol.distance()), "feasible": bool(sol.is_feasible()), "seconds": secs}
 
 
+def warm_up() -> None:
+    """Compile (or load from the numba cache) the kernels so no timing includes the JIT."""
+    from planner.seq import MaxIterations, SeqInstance, solve
+
+    d = np.array([[0.0, 1.0, 2.0], [1.0, 0.0, 1.0], [2.0, 1.0, 0.0]])
+    inst = SeqInstance(
+        travel=d,
+        cost=d,
+        earliest=np.zeros(3),
+        latest=np.full(3, 9.0),
+        service=np.zeros(3),
+        starts=[0],
+        ready=[0.0],
+        ends=[0],
+        tasks=[1, 2],
+    )
+    solve(inst, MaxIterations(2), 0)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -114,6 +133,7 @@ def main(argv: list[str] | None = None) -> int:
         chosen.append(r)
     if args.limit:
         chosen = chosen[: args.limit]
+    warm_up()
     results = []
     hdr = (
         f"{'instance':34} {'n':>4} {'best':>8} | {'ours':>8} {'gap%':>6} {'feas':>4} {'s':>5} | "

@@ -76,6 +76,25 @@ def pyvrp_solve(path: Path, customers: int, seconds: float, seed: int) -> dict[s
     }
 
 
+def warm_up() -> None:
+    """Compile (or load from the numba cache) the kernels so no timing includes the JIT."""
+    from planner.seq import MaxIterations, SeqInstance, solve
+
+    d = np.array([[0.0, 1.0, 2.0], [1.0, 0.0, 1.0], [2.0, 1.0, 0.0]])
+    inst = SeqInstance(
+        travel=d,
+        cost=d,
+        earliest=np.zeros(3),
+        latest=np.full(3, 9.0),
+        service=np.zeros(3),
+        starts=[0],
+        ready=[0.0],
+        ends=[0],
+        tasks=[1, 2],
+    )
+    solve(inst, MaxIterations(2), 0)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -122,6 +141,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{'feas':>4} {'s':>5} | {'veh':>3} {'pyvrp':>8} {'gap%':>6} {'s':>5}"
     )
     lines = [hdr, "-" * len(hdr)]
+    warm_up()
     results = []
     for k, r in enumerate(chosen, 1):
         cust = int(r["customers"])
