@@ -19,15 +19,18 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from planner.seq import _kernels as K
+from planner.seq import _kernels
 from planner.seq._data import Packed, empty_routes, from_arrays, pack, to_arrays
 from planner.seq.evaluate import to_solution
 from planner.seq.instance import SeqInstance, SeqSolution
 from planner.seq.stop import StoppingRule
 from schemas.config import AcoConfig
+
+K: Any = _kernels  # numba dispatchers are untyped for mypy
 
 __all__ = ["IterationInfo", "SeqResult", "solve"]
 
@@ -212,10 +215,10 @@ def solve(
             del routes[v][i : i + k]
         else:
             for _ in range(k):
-                used = [w for w in range(m) if routes[w]]
-                if not used:
+                busy = [w for w in range(m) if routes[w]]
+                if not busy:
                     break
-                v = used[int(gen.integers(len(used)))]
+                v = busy[int(gen.integers(len(busy)))]
                 del routes[v][int(gen.integers(len(routes[v])))]
         R, lens = to_arrays(p, inst.starts, routes)
         _, ok = K.solution_cost(*ca, R, lens)

@@ -24,7 +24,7 @@ __all__ = ["SeqInstance", "SeqSolution"]
 
 
 def _arr(value: object, name: str, shape: tuple[int, ...], dtype: type) -> np.ndarray:
-    out = np.ascontiguousarray(np.asarray(value, dtype=dtype))
+    out: np.ndarray = np.ascontiguousarray(np.asarray(value, dtype=dtype))
     if out.shape != shape:
         raise ProblemError(f"{name}: expected shape {shape}, got {out.shape}")
     if dtype is float and not np.all(np.isfinite(out) | (out == np.inf)):
