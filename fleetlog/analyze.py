@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 from pydantic import ValidationError
+from pydantic_core import from_json
 
 from fleetlog.errors import AnalysisError
 from fleetlog.reader import RunInfo, RunReader, TopicTally
@@ -101,7 +102,7 @@ def load_run(path: str | os.PathLike[str]) -> RunData:
                 continue
             try:
                 if kind == "robot_state":
-                    s = json.loads(e.data)
+                    s = from_json(e.data)  # pydantic-core's parser: ~2x json.loads
                     p = s["pose"]
                     rows[s["robot_id"]].append((float(s.get("stamp", e.fleet_time)),
                                                 float(p["x"]), float(p["y"]),

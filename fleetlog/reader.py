@@ -34,7 +34,7 @@ from pydantic import BaseModel, ValidationError
 
 from fleetlog.errors import LogFormatError
 from fleetlog.record import RAW_ENCODING, LivelinessChange
-from fleetlog.scan import ScanReport, has_footer, open_run, scan_records
+from fleetlog.scan import ScanReport, chunk_items, has_footer, open_run, scan_records
 from schemas.keys import parse_key
 from schemas.registry import model_for_key
 
@@ -263,16 +263,21 @@ class RunReader:
             return regexes is None or any(r.match(topic) for r in regexes)
 
         if self._summary is not None:
-            chosen = sorted({c.topic for c in self._summary.channels.values() if wanted(c.topic)})
+            summary = self._summary
+            chosen = {c.id for c in summary.channels.values() if wanted(c.topic)}
             if not chosen:
                 return
-            with open_run(self.path) as f:
-                for schema, channel, msg in self._seeking(f).iter_messages(
-                        topics=chosen if regexes is not None else None,
-                        starting_at=start_ns, ending_before=end_ns,
-                        log_time_order=log_time_order):
-                    yield LogEntry(channel.topic, msg.log_time, msg.publish_time, msg.data,
-                                   channel.message_encoding, schema.name if schema else None)
+            if log_time_order:
+                with open_run(self.path) as f:
+                    topics_list = sorted({summary.channels[c].topic for c in chosen})
+                    for schema, channel, msg in self._seeking(f).iter_messages(
+                            topics=topics_list if regexes is not None else None,
+                            starting_at=start_ns, ending_before=end_ns):
+                        yield LogEntry(channel.topic, msg.log_time, msg.publish_time,
+                                       msg.data, channel.message_encoding,
+                                       schema.name if schema else None)
+            else:
+                yield from self._indexed_file_order(summary, chosen, start_ns, end_ns)
             return
         schemas: dict[int, Schema] = {}
         channels: dict[int, Channel] = {}
@@ -295,6 +300,36 @@ class RunReader:
                 keep[rec.id] = wanted(rec.topic)
             elif isinstance(rec, Schema):
                 schemas[rec.id] = rec
+
+    def _indexed_file_order(self, summary: Summary, chosen: set[int], start_ns: int | None,
+                            end_ns: int | None) -> Iterator[LogEntry]:
+        """Chunks in file order through the chunk index, parsed by `chunk_items`; chunks
+        whose message index shows none of the wanted channels are not even read."""
+        meta = {}
+        for cid in chosen:
+            ch = summary.channels[cid]
+            sc = summary.schemas.get(ch.schema_id)
+            meta[cid] = (ch.topic, ch.message_encoding, sc.name if sc else None)
+        lo = -1 if start_ns is None else start_ns
+        hi = 1 << 64 if end_ns is None else end_ns
+        with open_run(self.path) as f:
+            for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+                if ci.message_end_time < lo or ci.message_start_time >= hi:
+                    continue
+                if ci.message_index_offsets and chosen.isdisjoint(ci.message_index_offsets):
+                    continue
+                f.seek(ci.chunk_start_offset + 9)  # skip opcode and record length
+                body = f.read(ci.chunk_length - 9)
+                try:
+                    items = chunk_items(body, validate_crc=False)
+                except ValueError as exc:
+                    raise LogFormatError(f"{self.path}: chunk at byte "
+                                         f"{ci.chunk_start_offset}: {exc}") from None
+                for it in items:
+                    if isinstance(it, tuple):
+                        m = meta.get(it[0])
+                        if m is not None and lo <= it[2] < hi:
+                            yield LogEntry(m[0], it[2], it[3], it[4], m[1], m[2])
 
     @overload
     def messages(self, topics: str | Iterable[str] | None = ..., *, model: type[M],

@@ -11,6 +11,7 @@ from __future__ import annotations
 import io
 import os
 import struct
+import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import IO
@@ -19,13 +20,15 @@ import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
-from mcap.records import Attachment, Channel, Chunk, McapRecord, Message, Metadata, Schema
-from mcap.stream_reader import breakup_chunk
+from mcap.records import Attachment, Channel, McapRecord, Message, Metadata, Schema
 
 from fleetlog.errors import LogFormatError
 
 MAGIC = bytes([137, 77, 67, 65, 80, 48, 13, 10])
 _HEADER = struct.Struct("<BQ")
+_CHUNK_HEAD = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, compression len
+_MSG_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+_U64 = struct.Struct("<Q")
 
 
 @dataclass
@@ -96,15 +99,75 @@ def scan_records(stream: IO[bytes], report: ScanReport | None = None,
         yield from _records(opcode, body, length, rep)
 
 
+MessageTuple = tuple[int, int, int, int, bytes]  # channel id, sequence, log, publish, data
+
+
+def chunk_records(body: bytes, validate_crc: bool = True) -> list[McapRecord]:
+    """The Schema, Channel and Message records inside one chunk record's body.
+
+    Same result as mcap's `breakup_chunk(Chunk.read(...))`; raises ValueError for a
+    damaged chunk.
+    """
+    return [Message(channel_id=r[0], sequence=r[1], log_time=r[2], publish_time=r[3],
+                    data=r[4]) if isinstance(r, tuple) else r
+            for r in chunk_items(body, validate_crc)]
+
+
+def chunk_items(body: bytes, validate_crc: bool = True) -> list[McapRecord | MessageTuple]:
+    """Like `chunk_records` but messages as plain tuples (cid, seq, log, publish, data).
+
+    Parsed with `struct` straight from the decompressed buffer: mcap's field-by-field
+    stream reads and record objects were most of the read time of a 100k-message run.
+    """
+    try:
+        _, _, usize, crc, clen = _CHUNK_HEAD.unpack_from(body, 0)
+        off = _CHUNK_HEAD.size
+        compression = body[off:off + clen].decode()
+        off += clen
+        (dlen,) = _U64.unpack_from(body, off)
+        raw = body[off + 8: off + 8 + dlen]
+        if compression == "zstd":
+            buf = zstandard.ZstdDecompressor().decompress(raw, max_output_size=usize)
+        elif compression == "lz4":
+            import lz4.frame
+
+            buf = lz4.frame.decompress(raw)
+        elif compression == "":
+            buf = raw
+        else:
+            raise ValueError(f"unsupported chunk compression {compression!r}")
+    except (struct.error, UnicodeDecodeError, zstandard.ZstdError, RuntimeError) as exc:
+        raise ValueError(f"damaged chunk: {exc}") from None
+    if validate_crc and crc and zlib.crc32(buf) != crc:
+        raise ValueError("chunk CRC mismatch")
+    out: list[McapRecord | MessageTuple] = []
+    pos, end = 0, len(buf)
+    unpack_msg, unpack_len = _MSG_HEAD.unpack_from, _U64.unpack_from
+    try:
+        while pos < end:
+            opcode = buf[pos]
+            (length,) = unpack_len(buf, pos + 1)
+            start = pos + 9
+            pos = start + length
+            if opcode == Opcode.MESSAGE:
+                out.append((*unpack_msg(buf, start), buf[start + 22:pos]))
+            elif opcode == Opcode.CHANNEL:
+                out.append(Channel.read(ReadDataStream(io.BytesIO(buf[start:pos]))))
+            elif opcode == Opcode.SCHEMA:
+                out.append(Schema.read(ReadDataStream(io.BytesIO(buf[start:pos]))))
+    except (struct.error, IndexError, McapError) as exc:
+        raise ValueError(f"damaged chunk: {exc}") from None
+    return out
+
+
 def _records(opcode: int, body: bytes, length: int, rep: ScanReport) -> Iterator[McapRecord]:
     data = ReadDataStream(io.BytesIO(body))
     if opcode == Opcode.CHUNK:
         rep.chunks += 1
         try:
-            records = breakup_chunk(Chunk.read(data), validate_crc=True)
-        except (McapError, ValueError, struct.error, zstandard.ZstdError):
-            # ValueError covers mcap's CRCValidationError: a damaged chunk is skipped whole.
-            rep.bad_chunks += 1
+            records = chunk_records(body)
+        except ValueError:
+            rep.bad_chunks += 1  # a damaged chunk is skipped whole; the next one may be fine
             return
         yield from records
     elif opcode == Opcode.SCHEMA:
@@ -128,4 +191,5 @@ def open_run(path: str | os.PathLike[str]) -> IO[bytes]:
         raise LogFormatError(f"{os.fspath(path)}: no such file") from None
 
 
-__all__ = ["MAGIC", "ScanReport", "file_size", "has_footer", "open_run", "scan_records"]
+__all__ = ["MAGIC", "MessageTuple", "ScanReport", "chunk_items", "chunk_records", "file_size",
+           "has_footer", "open_run", "scan_records"]
