@@ -58,8 +58,21 @@ from schemas.mapspec import RoadmapSpec, WarehouseMapSpec  # noqa: E402
 # (tasks, robots). The exact DP handles one robot up to 16 tasks and fleets up to 12 in
 # about a second here; the 20-task rows (the paper's largest) have no exact optimum and
 # are compared with a reference: the best of REF_RUNS longer ACO runs (REF_LIMIT s each).
-SIZES = [(5, 1), (8, 1), (10, 1), (12, 1), (16, 1), (5, 2), (8, 2), (10, 2), (12, 2),
-         (9, 3), (12, 3), (20, 2), (20, 3)]
+SIZES = [
+    (5, 1),
+    (8, 1),
+    (10, 1),
+    (12, 1),
+    (16, 1),
+    (5, 2),
+    (8, 2),
+    (10, 2),
+    (12, 2),
+    (9, 3),
+    (12, 3),
+    (20, 2),
+    (20, 3),
+]
 EXACT_MAX = {1: 16, 2: 12, 3: 12}
 REF_RUNS, REF_LIMIT = 2, 3.0
 SERVICE_S = 1.0
@@ -77,8 +90,12 @@ def _tour_arrivals(inst: SeqInstance, rng: np.random.Generator) -> np.ndarray:
     m, tasks = inst.n_vehicles, rng.permutation(inst.tasks)
     cuts: list[int] = []
     if m > 1 and len(tasks) > 1:
-        cuts = sorted(int(c) for c in rng.choice(np.arange(1, len(tasks)),
-                                                 size=min(m - 1, len(tasks) - 1), replace=False))
+        cuts = sorted(
+            int(c)
+            for c in rng.choice(
+                np.arange(1, len(tasks)), size=min(m - 1, len(tasks) - 1), replace=False
+            )
+        )
     arrival = np.full(inst.n_nodes, np.nan)
     for v, chunk in enumerate(np.split(tasks, cuts)):
         t, prev = float(inst.ready[v]), int(inst.starts[v])
@@ -95,12 +112,22 @@ def scenario(rm: Roadmap, n: int, m: int, seed: int) -> PlanningProblem:
     rng = np.random.default_rng(seed)
     docks = sorted(s for s in rm.stations if s.startswith("dock"))[:m]
     shelf = sorted(s for s in rm.stations if not s.startswith("dock"))
-    robots = tuple(RobotStart(f"r{i + 1}", float(rm.positions[rm.stations[d]][0]),
-                              float(rm.positions[rm.stations[d]][1]), math.pi / 2, 0.0, KIN)
-                   for i, d in enumerate(docks))
+    robots = tuple(
+        RobotStart(
+            f"r{i + 1}",
+            float(rm.positions[rm.stations[d]][0]),
+            float(rm.positions[rm.stations[d]][1]),
+            math.pi / 2,
+            0.0,
+            KIN,
+        )
+        for i, d in enumerate(docks)
+    )
     stations = list(rng.choice(shelf, size=n, replace=n > len(shelf)))
-    loose = tuple(TaskRequest(f"t{k + 1}", "bench", str(s), 0.0, 1e6, SERVICE_S)
-                  for k, s in enumerate(stations))
+    loose = tuple(
+        TaskRequest(f"t{k + 1}", "bench", str(s), 0.0, 1e6, SERVICE_S)
+        for k, s in enumerate(stations)
+    )
     draft = prepare(PlanningProblem(rm, robots, loose))
     assert draft.instance is not None
     arrival = _tour_arrivals(draft.instance, rng)
@@ -109,8 +136,11 @@ def scenario(rm: Roadmap, n: int, m: int, seed: int) -> PlanningProblem:
         a = float(arrival[m + k])
         w = float(rng.uniform(*WIDTH_S))
         u = float(rng.uniform())
-        tasks.append(TaskRequest(t.task_id, t.order_id, t.station, max(0.0, a - u * w),
-                                 a + (1 - u) * w, SERVICE_S))
+        tasks.append(
+            TaskRequest(
+                t.task_id, t.order_id, t.station, max(0.0, a - u * w), a + (1 - u) * w, SERVICE_S
+            )
+        )
     return PlanningProblem(rm, robots, tuple(tasks))
 
 
@@ -141,8 +171,10 @@ def run(scenarios: int, seeds: int, limit: float, sizes: list[tuple[int, int]]) 
             if n <= EXACT_MAX.get(m, 0):
                 opt, reference = solve_exact(inst), "exact"
             else:
-                refs = [solve(inst, MaxRuntime(REF_LIMIT), 1000 + r, params).best
-                        for r in range(REF_RUNS)]
+                refs = [
+                    solve(inst, MaxRuntime(REF_LIMIT), 1000 + r, params).best
+                    for r in range(REF_RUNS)
+                ]
                 opt = min(refs, key=lambda b: b.key())
                 reference = f"best of {REF_RUNS} ACO x {REF_LIMIT:g} s"
             exact_s = time.perf_counter() - t0
@@ -154,32 +186,51 @@ def run(scenarios: int, seeds: int, limit: float, sizes: list[tuple[int, int]]) 
                 pr = plan(problem, MaxRuntime(limit), seed=seed, params=params)
                 plan_s = time.perf_counter() - t0
                 # Gap only where the same number of tasks is served (lexicographic).
-                gap = (100.0 * (best.cost - opt.cost) / opt.cost
-                       if best.served == opt.served and opt.cost > 0 else math.nan)
-                per.append({
-                    "tasks": n, "robots": m, "scenario": s, "seed": seed,
-                    "reference": reference,
-                    "opt_served": opt.served, "opt_cost": opt.cost,
-                    "aco_served": best.served, "aco_cost": best.cost,
-                    "optimal": _same(best.served, best.cost, opt.served, opt.cost),
-                    "gap_pct": gap, "aco_t_best_s": t_best, "aco_iterations": res.iterations,
-                    "exact_s": exact_s, "legs_s": legs_s, "plan_s": plan_s,
-                    "plan_on_time": pr.on_time,
-                })
+                gap = (
+                    100.0 * (best.cost - opt.cost) / opt.cost
+                    if best.served == opt.served and opt.cost > 0
+                    else math.nan
+                )
+                per.append(
+                    {
+                        "tasks": n,
+                        "robots": m,
+                        "scenario": s,
+                        "seed": seed,
+                        "reference": reference,
+                        "opt_served": opt.served,
+                        "opt_cost": opt.cost,
+                        "aco_served": best.served,
+                        "aco_cost": best.cost,
+                        "optimal": _same(best.served, best.cost, opt.served, opt.cost),
+                        "gap_pct": gap,
+                        "aco_t_best_s": t_best,
+                        "aco_iterations": res.iterations,
+                        "exact_s": exact_s,
+                        "legs_s": legs_s,
+                        "plan_s": plan_s,
+                        "plan_on_time": pr.on_time,
+                    }
+                )
         gaps = [r["gap_pct"] for r in per if not math.isnan(r["gap_pct"])]
-        rows.append({
-            "tasks": n, "robots": m, "runs": len(per), "reference": per[0]["reference"],
-            "optimal_pct": 100.0 * sum(r["optimal"] for r in per) / len(per),
-            "all_served_pct": 100.0 * sum(r["aco_served"] == n for r in per) / len(per),
-            "mean_gap_pct": statistics.fmean(gaps) if gaps else math.nan,
-            "max_gap_pct": max(gaps) if gaps else math.nan,
-            "t_best_med_s": statistics.median(r["aco_t_best_s"] for r in per),
-            "t_best_max_s": max(r["aco_t_best_s"] for r in per),
-            "ref_med_s": statistics.median(r["exact_s"] for r in per),
-            "legs_med_s": statistics.median(r["legs_s"] for r in per),
-            "plan_med_s": statistics.median(r["plan_s"] for r in per),
-            "plan_on_time_pct": 100.0 * sum(r["plan_on_time"] for r in per) / (n * len(per)),
-        })
+        rows.append(
+            {
+                "tasks": n,
+                "robots": m,
+                "runs": len(per),
+                "reference": per[0]["reference"],
+                "optimal_pct": 100.0 * sum(r["optimal"] for r in per) / len(per),
+                "all_served_pct": 100.0 * sum(r["aco_served"] == n for r in per) / len(per),
+                "mean_gap_pct": statistics.fmean(gaps) if gaps else math.nan,
+                "max_gap_pct": max(gaps) if gaps else math.nan,
+                "t_best_med_s": statistics.median(r["aco_t_best_s"] for r in per),
+                "t_best_max_s": max(r["aco_t_best_s"] for r in per),
+                "ref_med_s": statistics.median(r["exact_s"] for r in per),
+                "legs_med_s": statistics.median(r["legs_s"] for r in per),
+                "plan_med_s": statistics.median(r["plan_s"] for r in per),
+                "plan_on_time_pct": 100.0 * sum(r["plan_on_time"] for r in per) / (n * len(per)),
+            }
+        )
         runs.extend(per)
         print(f"  {n} tasks x {m} robots: done", file=sys.stderr)
     return {
@@ -191,7 +242,8 @@ def run(scenarios: int, seeds: int, limit: float, sizes: list[tuple[int, int]]) 
             "window_width_s": list(WIDTH_S),
             "windows": "width U[5,30] s placed around a random feasible tour's arrival",
             "aco_stop": f"MaxRuntime({limit})",
-            "scenarios": scenarios, "seeds": seeds,
+            "scenarios": scenarios,
+            "seeds": seeds,
         },
         "rows": rows,
         "runs": runs,
@@ -209,9 +261,25 @@ def main(argv: list[str] | None = None) -> int:
     if args.quick:
         args.scenarios, args.seeds, sizes = 3, 1, [(5, 1), (8, 1), (8, 2)]
     out = run(args.scenarios, args.seeds, args.limit, sizes)
-    print_table(out["rows"], ["tasks", "robots", "reference", "runs", "optimal_pct",
-                              "all_served_pct", "mean_gap_pct", "max_gap_pct", "t_best_med_s", "t_best_max_s",
-                              "ref_med_s", "legs_med_s", "plan_med_s", "plan_on_time_pct"])
+    print_table(
+        out["rows"],
+        [
+            "tasks",
+            "robots",
+            "reference",
+            "runs",
+            "optimal_pct",
+            "all_served_pct",
+            "mean_gap_pct",
+            "max_gap_pct",
+            "t_best_med_s",
+            "t_best_max_s",
+            "ref_med_s",
+            "legs_med_s",
+            "plan_med_s",
+            "plan_on_time_pct",
+        ],
+    )
     path = write_json("paper_sizes", out)
     print(f"wrote {path}")
     return 0
