@@ -13,8 +13,12 @@ the robot may move ("go"), must slow to a halt ("brake": conflict yield), or
 stops dead ("freeze": e-stop, stall). A run interrupted by a halt resumes with
 a fresh rest-to-rest profile to its end.
 
-`MotionState.waypoint_index` is the highest waypoint index the robot has
-reached (a hold's later duplicates count once the hold is over).
+`MotionState.waypoint_index` (reported in RobotState) is the highest waypoint
+index the robot has reached: points inside a run as it passes them; at a stop
+its first index on arrival, then each duplicate whose `t` has come, except the
+stop's final index, which counts only when the robot leaves (so a dispatcher
+comparing `t` of the next waypoint with the clock sees a planned hold as on
+time, and a late service as late).
 """
 
 from __future__ import annotations
@@ -133,6 +137,7 @@ class Visit:
     """The robot standing at a plan stop: when it came, what it serves, when it may leave."""
 
     arrive_t: float
+    first_index: int
     last_index: int
     services: tuple[Service, ...]
     depart_t: float
@@ -189,7 +194,7 @@ class Route:
                 services.append(Service(k, start, start + task.service_time))
                 free = start + task.service_time
         depart = max(self.plan.waypoints[last].t, free)
-        return Visit(arrive_t, last, tuple(services), depart)
+        return Visit(arrive_t, index, last, tuple(services), depart)
 
 
 def _same(x0: float, y0: float, x1: float, y1: float) -> bool:
@@ -389,7 +394,8 @@ def advance(state: MotionState, t: float, kin: Kinematics,
             if st.visit is not None:
                 depart = max(depart, st.visit.depart_t)
             if t < depart or gate != "go":
-                return replace(st, t=t, speed=0.0), events
+                return replace(st, t=t, speed=0.0,
+                               waypoint_index=_holding_index(st, t)), events
             td = max(depart, st.t)
             wpi = st.visit.last_index if st.visit is not None else st.waypoint_index
             if st.leg >= len(st.route.legs):
@@ -439,6 +445,20 @@ def advance(state: MotionState, t: float, kin: Kinematics,
                            waypoint_index=_passed(leg, s_end, st.waypoint_index)), events
         st = _arrive(st, leg, t_end, events)
     raise AssertionError("advance did not converge")  # pragma: no cover
+
+
+def _holding_index(st: MotionState, t: float) -> int:
+    """Waypoint index while standing at a stop: the last one whose `t` has come,
+    short of the stop's final index (reached on leaving, after any late service)."""
+    visit, plan = st.visit, st.plan
+    if visit is None or plan is None:
+        return st.waypoint_index
+    wps = plan.waypoints
+    best = st.waypoint_index
+    for k in range(visit.first_index, visit.last_index):
+        if wps[k].t <= t:
+            best = max(best, k)
+    return best
 
 
 def _run_position(st: MotionState) -> tuple[float, float]:

@@ -185,3 +185,21 @@ def test_predict_fast_path_matches_advance() -> None:
         fast = predict(base, times, KIN)
         for p, q in zip(fast, slow, strict=True):
             assert p == pytest.approx(q, abs=1e-9), (start, p, q)
+
+
+def test_waypoint_index_during_a_hold_follows_the_schedule() -> None:
+    """Holding at [j..b], the index is the last duplicate whose t has come, b only on leaving."""
+    plan = timed_plan("r1", [(0.0, 0.0), (2.0, 0.0), (4.0, 0.0)], 0.0, 0.0, KIN,
+                      holds={1: 2.0}, tasks=[(1, 0.0, 1.0)])
+    # Waypoints: 0 start, 1 arrival (task), 2 service end, 3 hold end, 4 goal.
+    wps = plan.waypoints
+    assert len(wps) == 5
+    st = MotionState.adopt(plan, MotionState.idle(0.0, 0.0, 0.0, 0.0), 0.0, KIN)
+    at, _ = advance(st, wps[1].t + 0.01, KIN)
+    assert at.waypoint_index == 1
+    at, _ = advance(at, wps[2].t + 0.01, KIN)
+    assert at.waypoint_index == 2
+    at, _ = advance(at, wps[3].t - 0.01, KIN)
+    assert at.waypoint_index == 2
+    at, _ = advance(at, wps[3].t + 0.01, KIN)
+    assert at.waypoint_index == 3 and at.phase != Phase.HOLD
