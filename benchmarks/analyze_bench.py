@@ -50,8 +50,13 @@ def generate(path: Path, n_messages: int, n_robots: int, seed: int = 7) -> dict[
     """Write a synthetic run of about `n_messages` bus messages; returns counts by kind."""
     rng = np.random.default_rng(seed)
     keys = FleetKeys(FLEET)
-    cfg = FleetConfig(fleet=FLEET, robots=[
-        RobotConfig(robot_id=f"r{i}", start=Pose2D(x=1.0 + 2 * i, y=1.0)) for i in range(n_robots)])
+    cfg = FleetConfig(
+        fleet=FLEET,
+        robots=[
+            RobotConfig(robot_id=f"r{i}", start=Pose2D(x=1.0 + 2 * i, y=1.0))
+            for i in range(n_robots)
+        ],
+    )
     # Budget: ~88% states, the rest orders/plans/events/status (a busy fleet's mix).
     n_states = int(n_messages * 0.88) // n_robots
     duration = n_states * 0.1
@@ -72,8 +77,13 @@ def generate(path: Path, n_messages: int, n_robots: int, seed: int = 7) -> dict[
                 nx, ny = x, y
             x, y, th = nx, ny, heading
             leg_left -= step
-            s = RobotState(stamp=t, robot_id=rid, pose=Pose2D(x=x, y=y, theta=th), speed=1.0,
-                           mode=RobotMode.MOVING)
+            s = RobotState(
+                stamp=t,
+                robot_id=rid,
+                pose=Pose2D(x=x, y=y, theta=th),
+                speed=1.0,
+                mode=RobotMode.MOVING,
+            )
             events.append((t, keys.robot_state(rid), s.to_bytes()))
             counts["state"] += 1
             t += 0.1
@@ -92,24 +102,53 @@ def generate(path: Path, n_messages: int, n_robots: int, seed: int = 7) -> dict[
         done = arrive + 2.0
         on_time = arrive <= win.latest
         pend = [TaskStatus(task_id="t", station="s", window=win, state=TaskState.PENDING)]
-        fin = [TaskStatus(task_id="t", station="s", window=win, robot_id=rid, arrived_at=arrive,
-                          done_at=done, state=TaskState.DONE if on_time else TaskState.LATE)]
+        fin = [
+            TaskStatus(
+                task_id="t",
+                station="s",
+                window=win,
+                robot_id=rid,
+                arrived_at=arrive,
+                done_at=done,
+                state=TaskState.DONE if on_time else TaskState.LATE,
+            )
+        ]
         final = OrderState.COMPLETED if on_time else OrderState.LATE
-        steps = [(t0, OrderState.ACCEPTED, pend), (t0 + 0.2, OrderState.PLANNED, pend),
-                 (done, final, fin)]
+        steps = [
+            (t0, OrderState.ACCEPTED, pend),
+            (t0 + 0.2, OrderState.PLANNED, pend),
+            (done, final, fin),
+        ]
         for ts, state, tasks in steps:
             os_ = OrderStatus(stamp=ts, order_id=oid, state=state, tasks=tasks)
             events.append((ts, keys.order_status(oid), os_.to_bytes()))
-        wps = [Waypoint(x=1.0, y=1.0, theta=0.0, t=t0 + 0.2),
-               Waypoint(x=5.0, y=1.0, theta=0.0, t=arrive)]
-        plan = Plan(stamp=t0 + 0.2, robot_id=rid, plan_id=f"p{o}", revision=0, waypoints=wps,
-                    tasks=[PlanTask(task_id="t", order_id=oid, waypoint_index=1, window=win)])
+        wps = [
+            Waypoint(x=1.0, y=1.0, theta=0.0, t=t0 + 0.2),
+            Waypoint(x=5.0, y=1.0, theta=0.0, t=arrive),
+        ]
+        plan = Plan(
+            stamp=t0 + 0.2,
+            robot_id=rid,
+            plan_id=f"p{o}",
+            revision=0,
+            waypoints=wps,
+            tasks=[PlanTask(task_id="t", order_id=oid, waypoint_index=1, window=win)],
+        )
         events.append((t0 + 0.2, keys.robot_plan(rid), plan.to_bytes()))
-        for ts, kind in ((arrive, EventKind.TASK_ARRIVED), (done, EventKind.TASK_DONE),
-                         (arrive - 1.0, EventKind.CONFLICT_DETECTED)):
-            events.append((ts, keys.robot_events(rid), RobotEvent(
-                stamp=max(ts, 0.0), robot_id=rid, kind=kind, task_id="t",
-                order_id=oid).to_bytes()))
+        for ts, kind in (
+            (arrive, EventKind.TASK_ARRIVED),
+            (done, EventKind.TASK_DONE),
+            (arrive - 1.0, EventKind.CONFLICT_DETECTED),
+        ):
+            events.append(
+                (
+                    ts,
+                    keys.robot_events(rid),
+                    RobotEvent(
+                        stamp=max(ts, 0.0), robot_id=rid, kind=kind, task_id="t", order_id=oid
+                    ).to_bytes(),
+                )
+            )
         counts["order_status"] += 3
         counts["plan"] += 1
         counts["event"] += 3
@@ -140,6 +179,10 @@ def main() -> None:
 
         def raw_pass() -> int:
             with RunReader(path) as r:
+                return sum(1 for _ in r.entries(log_time_order=False))
+
+        def ordered_pass() -> int:
+            with RunReader(path) as r:
                 return sum(1 for _ in r.entries())
 
         def typed_pass() -> int:
@@ -147,32 +190,45 @@ def main() -> None:
                 return sum(1 for _ in r.messages())
 
         t_raw, _ = median_seconds(raw_pass, args.repeat)
+        t_ordered, _ = median_seconds(ordered_pass, args.repeat)
         t_typed, _ = median_seconds(typed_pass, args.repeat)
         t_load, _ = median_seconds(lambda: load_run(path), args.repeat)
         run = load_run(path)
         t_an, _ = median_seconds(lambda: analyze(run), args.repeat)
         a = analyze(run)
-    records = raw_pass_count = a.info.messages
+    records = a.info.messages
     rows = [
         {"step": "generate+write (RunWriter, foxglove on)", "seconds": t_write},
-        {"step": "read all records, no decoding", "seconds": t_raw},
+        {"step": "read all records, file order, no decoding", "seconds": t_raw},
+        {"step": "read all records, log-time order (mcap heap)", "seconds": t_ordered},
         {"step": "read all, pydantic-validate every message", "seconds": t_typed},
         {"step": "load_run (json states, models for the rest)", "seconds": t_load},
         {"step": "analyze (metrics, tasks, clearance)", "seconds": t_an},
         {"step": "read + analyze (antfleet analyze)", "seconds": t_load + t_an},
     ]
-    print(f"bus messages {counts['total']}, records in file {records} (with derived "
-          f"Foxglove channels), {args.robots} robots, file {size / 1e6:.2f} MB")
+    print(
+        f"bus messages {counts['total']}, records in file {records} (with derived "
+        f"Foxglove channels), {args.robots} robots, file {size / 1e6:.2f} MB"
+    )
     print_table(rows, ["step", "seconds"])
-    print(f"fleet: distance {a.fleet.distance_m:.1f} m, tasks {a.fleet.tasks}, "
-          f"completion {a.fleet.completion_pct:.1f} %, min clearance "
-          f"{a.clearance.distance if a.clearance else float('nan'):.3f} m")
-    out = write_json("analyze_bench", {
-        "bus_messages": counts, "records_in_file": raw_pass_count, "robots": args.robots,
-        "file_bytes": size, "bytes_per_bus_message": size / counts["total"],
-        "seconds": {r["step"]: r["seconds"] for r in rows}, "repeat": args.repeat,
-        "note": "median of repeats on a shared 2-core machine; noisy",
-    })
+    print(
+        f"fleet: distance {a.fleet.distance_m:.1f} m, tasks {a.fleet.tasks}, "
+        f"completion {a.fleet.completion_pct:.1f} %, min clearance "
+        f"{a.clearance.distance if a.clearance else float('nan'):.3f} m"
+    )
+    out = write_json(
+        "analyze_bench",
+        {
+            "bus_messages": counts,
+            "records_in_file": records,
+            "robots": args.robots,
+            "file_bytes": size,
+            "bytes_per_bus_message": size / counts["total"],
+            "seconds": {r["step"]: r["seconds"] for r in rows},
+            "repeat": args.repeat,
+            "note": "median of repeats on a shared 2-core machine; noisy",
+        },
+    )
     print(f"wrote {out}")
 
 
