@@ -262,3 +262,13 @@ def test_shared_station_tasks_get_their_own_waypoints() -> None:
     assert second.end == pytest.approx(first.end + tasks[[t.task_id for t in tasks].index(
         second.task_id)].service_time)
     assert route.waypoints[second.waypoint_index].t == pytest.approx(second.arrival)
+
+
+def test_progress_callback_and_fixed_normalisers(paper_problem: PlanningProblem,
+                                                 paper_result: PlanResult) -> None:
+    """on_iteration sees every iteration; the normalisers depend on the problem only."""
+    seen: list[int] = []
+    other = plan(paper_problem, MaxIterations(5), seed=11,
+                 on_iteration=lambda info: seen.append(info.iteration))
+    assert seen == [1, 2, 3, 4, 5] and other.iterations == 5
+    assert other.normalisers == paper_result.normalisers
