@@ -244,3 +244,36 @@ def test_real_agent_runs_under_its_robot_credentials(secure_fleet: SecureFleet,
                  20.0, "robot-r1's agent state through the ACL")
         assert agent.poll() is None, (tmp_path / "agent.log").read_text()
         assert alive.count(KEYS.robot_alive("r1")) > 0
+
+
+def test_linked_site_router_enforces_the_same_rules(secure_fleet: SecureFleet,
+                                                    tmp_path: Path) -> None:
+    """Site B's router links to A's over mTLS: r1 at B reaches A's recorder, forgeries don't."""
+    port = free_port()
+    endpoint_b = f"tls/127.0.0.1:{port}"
+    certs = secure_fleet.confs.parent / "certs"
+    subprocess.run([sys.executable, str(REPO / "deploy/secure/gen_acl.py"),
+                    str(secure_fleet.confs.parent / "fleet.toml"), "--certs", str(certs),
+                    "--out", str(tmp_path / "site-b"), "--listen", endpoint_b,
+                    "--connect", endpoint_b, "--peer-router", secure_fleet.endpoint],
+                   check=True, cwd=REPO, capture_output=True, timeout=60)
+    router_b = spawn(["router", "--listen", endpoint_b, "--zenoh-config",
+                      str(tmp_path / "site-b" / "router.json5")], tmp_path / "router-b.log")
+    with ExitStack() as stack:
+        stack.callback(stop, router_b)
+        wait_port(port)
+        site_b = SecureFleet(endpoint_b, tmp_path / "site-b")
+        recorder = stack.enter_context(secure_fleet.session("recorder"))
+        seen = _subscribe(stack, recorder, KEYS.all())
+        r1 = stack.enter_context(site_b.session("robot-r1"))
+
+        _until_received(r1.put, [seen], KEYS.robot_state("r1"), b"from-site-b",
+                        "r1's state from site B at site A")
+        for _ in range(NEGATIVE_ROUNDS):
+            r1.put(KEYS.robot_plan("r2"), b"forged")
+            r1.put(KEYS.robot_state("r2"), b"forged")
+            time.sleep(ROUND_S)
+        _until_received(r1.put, [seen], KEYS.robot_state("r1"), b"from-site-b-after",
+                        "r1's state from site B after the forgeries")
+        time.sleep(0.2)
+        assert seen.count(payload=b"forged") == 0
