@@ -100,3 +100,77 @@ def test_sigkilled_recorder_file_recovers(router: str, tmp_path: Path) -> None:
         assert r.indexed
         assert [m for _, m in r.messages(model=RobotState)] == states
     assert main(["log", "info", str(fixed)]) == 0
+
+
+def test_recorder_beside_real_agents_matches_a_live_subscriber_and_analyses(
+        router: str, tmp_path: Path) -> None:
+    """Two real agents; r1 drives an L plan. The file holds exactly what a live subscriber
+    saw on every data key, and its analysis gives the L's length and single turn."""
+    import math
+
+    import zenoh.ext
+
+    from fleetlog.analyze import analyze_file
+    from schemas.config import FleetConfig, RobotConfig
+    from schemas.fleet import FleetClock
+    from tests.robot_agent.helpers import timed_plan
+
+    speed = 10.0
+    cfg = FleetConfig(fleet=FLEET, speed=speed, robots=[
+        RobotConfig(robot_id="r1", start=Pose2D(x=2.0, y=5.0)),
+        RobotConfig(robot_id="r2", start=Pose2D(x=14.0, y=5.0, theta=math.pi))])
+    cfg_path = tmp_path / "fleet.json"
+    cfg_path.write_text(cfg.model_dump_json())
+    epoch = time.time()
+    clock_args = ["--epoch", repr(epoch), "--speed", repr(speed)]
+    out, log = tmp_path / "run.mcap", tmp_path / "recorder.log"
+    rec = spawn(["record", "--out", str(out), "--connect", router, "--config", str(cfg_path),
+                 *clock_args], log)
+    seen: Counter[str] = Counter()
+    last: dict[str, RobotState] = {}
+
+    def on_sample(s: zenoh.Sample) -> None:
+        seen[str(s.key_expr)] += 1
+        if str(s.key_expr).endswith("/state"):
+            st = RobotState.from_bytes(s.payload.to_bytes())
+            last[st.robot_id] = st
+
+    agents = []
+    try:
+        wait_for(lambda: "recording antfleet/" in log.read_text(errors="replace"), 15,
+                 "the recorder to subscribe")
+        with open_session(SessionSettings(connect=(router,))) as s:
+            sub = s.declare_subscriber(KEYS.all(), on_sample)
+            time.sleep(0.3)  # our subscription and the recorder's reach the router first
+            agents = [spawn(["agent", "--id", r, "--config", str(cfg_path), "--connect", router,
+                             *clock_args], tmp_path / f"agent-{r}.log") for r in ("r1", "r2")]
+            wait_for(lambda: {"r1", "r2"} <= set(last), 30, "both agents' states")
+            plan = timed_plan("r1", [(2.0, 5.0), (6.0, 5.0), (6.0, 8.0)], 0.0,
+                              FleetClock(epoch=epoch, speed=speed).now() + 2.0,
+                              cfg.robot("r1").kinematics)
+            pub = zenoh.ext.declare_advanced_publisher(
+                s, KEYS.robot_plan("r1"), cache=zenoh.ext.CacheConfig(max_samples=1))
+            pub.put(plan.to_bytes())
+            wait_for(lambda: last["r1"].pose.y > 7.99 and last["r1"].speed == 0.0, 30,
+                     "r1 to finish the L")
+            for a in agents:
+                assert stop(a, signal.SIGINT) == 0
+            time.sleep(0.5)
+            pub.undeclare()
+            sub.undeclare()
+            counted = Counter(seen)
+    finally:
+        for a in agents:
+            stop(a, signal.SIGKILL)
+        assert stop(rec, signal.SIGTERM) == 0, log.read_text()
+    with RunReader(out) as r:
+        recorded = Counter(e.topic for e in r.entries("antfleet/**")
+                           if not e.topic.endswith("/alive"))
+        alive = Counter(e.topic for e in r.entries("robots/*/alive"))
+    assert recorded == counted and counted[KEYS.robot_state("r1")] > 20
+    assert alive == {KEYS.robot_alive("r1"): 2, KEYS.robot_alive("r2"): 2}  # up, then down
+    a = analyze_file(out)
+    assert a.robots["r1"].distance_m == pytest.approx(7.0, abs=0.02)
+    assert a.robots["r1"].turns == 1 and a.robots["r2"].distance_m < 0.01
+    assert a.robots["r1"].plans == 1
+    assert a.clearance is not None and a.clearance.distance > 4.0
