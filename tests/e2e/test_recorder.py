@@ -34,7 +34,8 @@ def publishers(session: zenoh.Session, keys: list[str]) -> dict[str, zenoh.Publi
     pubs = {k: session.declare_publisher(k, congestion_control=zenoh.CongestionControl.BLOCK)
             for k in keys}
     # Publish only once the recorder's subscription has reached each publisher.
-    wait_for(lambda: all(p.matching_status.matching for p in pubs.values()), 10,
+    wait_for(lambda: all(p.matching_status.matching  # type: ignore[attr-defined]
+                         for p in pubs.values()), 10,
              "publishers to match the recorder's subscriber")
     return pubs
 
@@ -68,7 +69,7 @@ def test_recorder_records_every_published_message(router: str, tmp_path: Path) -
         recorded = Counter(e.topic for e in r.entries("antfleet/**"))
         typed = [(e.topic, m) for e, m in r.messages()]
         raw = [e.data for e in r.entries(unknown) if e.encoding == RAW_ENCODING]
-        alive = [m for _, m in r.messages("robots/r9/alive")]
+        alive = [m for _, m in r.messages("robots/r9/alive", model=LivelinessChange)]
     published[KEYS.robot_alive("r9")] = 2
     assert recorded == published
     assert all(pair in typed for pair in msgs)
@@ -169,8 +170,8 @@ def test_recorder_beside_real_agents_matches_a_live_subscriber_and_analyses(
         alive = Counter(e.topic for e in r.entries("robots/*/alive"))
     assert recorded == counted and counted[KEYS.robot_state("r1")] > 20
     assert alive == {KEYS.robot_alive("r1"): 2, KEYS.robot_alive("r2"): 2}  # up, then down
-    a = analyze_file(out)
-    assert a.robots["r1"].distance_m == pytest.approx(7.0, abs=0.02)
-    assert a.robots["r1"].turns == 1 and a.robots["r2"].distance_m < 0.01
-    assert a.robots["r1"].plans == 1
-    assert a.clearance is not None and a.clearance.distance > 4.0
+    result = analyze_file(out)
+    assert result.robots["r1"].distance_m == pytest.approx(7.0, abs=0.02)
+    assert result.robots["r1"].turns == 1 and result.robots["r2"].distance_m < 0.01
+    assert result.robots["r1"].plans == 1
+    assert result.clearance is not None and result.clearance.distance > 4.0

@@ -12,6 +12,7 @@ from mcap.reader import make_reader
 from fleetlog.errors import LogFormatError
 from fleetlog.reader import RunReader, glob_regex
 from fleetlog.record import RAW_ENCODING, LivelinessChange, RunWriter
+from schemas.common import Message
 from schemas.registry import MODEL_BY_KIND
 from tests.fleetlog.samples import FLEET, KEYS, every_message
 
@@ -44,6 +45,7 @@ def test_every_message_type_round_trips(tmp_path: Path) -> None:
         got = list(r.messages(["antfleet/**"]))
     assert [(e.topic, m) for e, m in got] == msgs
     for i, (e, m) in enumerate(got):
+        assert isinstance(m, Message)
         assert e.log_time == T0 + i * 1_000_000
         assert e.publish_time == round(m.stamp * 1e9)  # fleet time, from the stamp
         assert e.schema == f"antfleet.{type(m).__name__}"
@@ -83,7 +85,8 @@ def test_topic_glob_and_time_range(tmp_path: Path) -> None:
         states = list(r.messages(model=RobotState))
         assert len(states) == 1 and states[0][1].robot_id == "r1"
         # Fleet-time bounds act on the stamps (1.0 .. 3.5 in the samples).
-        stamps = [m.stamp for _, m in r.messages("antfleet/**", fleet_start=1.5, fleet_end=3.0)]
+        stamps = [e.fleet_time for e, _ in r.messages("antfleet/**", fleet_start=1.5,
+                                                        fleet_end=3.0)]
         assert stamps == [1.5, 2.0, 2.5]
     assert glob_regex("**").match("/foxglove/map")
 
