@@ -19,6 +19,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 MIN_STEP = 1e-6  # m; consecutive points closer than this are one point (waits, repeats)
+# Recorded trajectories are sampled in time: near a stop the samples are millimetres apart,
+# and a turning angle over such a step is sensor noise, not path shape. Analysis of logs
+# resamples with this spacing before computing angles and curvature.
+TRAJECTORY_STEP = 0.05  # m
 
 
 @dataclass(frozen=True)
@@ -34,19 +38,32 @@ class PathMetrics:
     n_points: int
 
 
-def dedupe(xy: ArrayLike) -> np.ndarray:
-    """Drop consecutive repeated points (a wait is not a segment)."""
+def dedupe(xy: ArrayLike, min_step: float = MIN_STEP) -> np.ndarray:
+    """Drop points closer than `min_step` to the last kept one (a wait is not a segment).
+
+    The last point is always kept so the path still ends where it ended.
+    """
     pts = np.asarray(xy, dtype=float).reshape(-1, 2)
     if len(pts) < 2:
         return pts
-    keep = np.ones(len(pts), dtype=bool)
-    keep[1:] = np.linalg.norm(np.diff(pts, axis=0), axis=1) > MIN_STEP
-    return pts[keep]
+    if min_step <= MIN_STEP:
+        keep = np.ones(len(pts), dtype=bool)
+        keep[1:] = np.linalg.norm(np.diff(pts, axis=0), axis=1) > MIN_STEP
+        return pts[keep]
+    kept = [0]
+    last = pts[0]
+    for i in range(1, len(pts)):
+        if float(np.hypot(*(pts[i] - last))) >= min_step:
+            kept.append(i)
+            last = pts[i]
+    if kept[-1] != len(pts) - 1 and float(np.hypot(*(pts[-1] - pts[kept[-1]]))) > MIN_STEP:
+        kept.append(len(pts) - 1)
+    return pts[kept]
 
 
-def turning_angles(xy: ArrayLike) -> np.ndarray:
+def turning_angles(xy: ArrayLike, min_step: float = MIN_STEP) -> np.ndarray:
     """Signed turning angle at each interior vertex of a polyline (rad, in (-pi, pi])."""
-    pts = dedupe(xy)
+    pts = dedupe(xy, min_step)
     if len(pts) < 3:
         return np.zeros(0)
     d = np.diff(pts, axis=0)
@@ -55,9 +72,14 @@ def turning_angles(xy: ArrayLike) -> np.ndarray:
     return (dh + np.pi) % (2 * np.pi) - np.pi
 
 
-def path_metrics(xy: ArrayLike, turn_threshold: float) -> PathMetrics:
-    """Metrics of the polyline `xy` (N, 2); `turn_threshold` in rad for f3."""
-    pts = dedupe(xy)
+def path_metrics(xy: ArrayLike, turn_threshold: float, min_step: float = MIN_STEP) -> PathMetrics:
+    """Metrics of the polyline `xy` (N, 2); `turn_threshold` in rad for f3.
+
+    `min_step` > 0 resamples a recorded trajectory first (see TRAJECTORY_STEP);
+    the length is always that of the raw polyline.
+    """
+    raw = dedupe(xy)
+    pts = dedupe(raw, min_step)
     if len(pts) < 2:
         return PathMetrics(0.0, 0, 0.0, 0.0, 0.0, 0.0, len(pts))
     seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
@@ -72,7 +94,7 @@ def path_metrics(xy: ArrayLike, turn_threshold: float) -> PathMetrics:
     else:
         curv_std = 0.0
     return PathMetrics(
-        length=float(seg.sum()),
+        length=float(np.linalg.norm(np.diff(raw, axis=0), axis=1).sum()),
         turns=int(np.count_nonzero(absang > turn_threshold)),
         turning_rad=float(absang.sum()),
         mean_turn_rad=float(turning.mean()) if len(turning) else 0.0,
@@ -125,14 +147,18 @@ def fleet_metrics(
     outcomes: Iterable[TaskOutcome],
     turn_threshold: float,
     start: float = 0.0,
+    min_step: float = MIN_STEP,
 ) -> FleetMetrics:
-    """Combine per-robot paths and task outcomes into the paper's fleet metrics."""
+    """Combine per-robot paths and task outcomes into the paper's fleet metrics.
+
+    `min_step`: pass TRAJECTORY_STEP for trajectories sampled from a log.
+    """
     paths = [np.asarray(p, dtype=float).reshape(-1, 2) for p in paths]
-    per = [path_metrics(p, turn_threshold) for p in paths]
+    per = [path_metrics(p, turn_threshold, min_step) for p in paths]
     kappas: list[np.ndarray] = []
     turning: list[np.ndarray] = []
     for p in paths:
-        pts = dedupe(p)
+        pts = dedupe(dedupe(p), min_step)
         ang = turning_angles(pts)
         if len(ang):
             seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
@@ -165,6 +191,6 @@ def angle_between(a: float, b: float) -> float:
 
 
 __all__ = [
-    "FleetMetrics", "PathMetrics", "TaskOutcome", "angle_between", "dedupe", "fleet_metrics",
-    "path_metrics", "turning_angles",
+    "TRAJECTORY_STEP", "FleetMetrics", "PathMetrics", "TaskOutcome", "angle_between", "dedupe",
+    "fleet_metrics", "path_metrics", "turning_angles",
 ]

@@ -84,6 +84,8 @@ class RobotState(Message):
     speed: NonNegative
     plan_id: Id | None = None
     revision: Annotated[int, Field(ge=0)] | None = None
+    # Highest plan waypoint reached: while holding at a stop it advances through the
+    # duplicate (hold) waypoints whose `t` has come; the stop's last one counts on leaving.
     waypoint_index: Annotated[int, Field(ge=0)] = 0
     mode: RobotMode
     task_id: Id | None = None
