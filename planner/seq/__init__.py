@@ -1,6 +1,6 @@
 """Sequencing core: multi-vehicle task sequencing under hard time windows (ACO + local search)."""
 
-from planner.seq.aco import IterationInfo, SeqResult, solve
+from planner.seq.aco import IterationInfo, SeqResult, solve, warm_up
 from planner.seq.evaluate import Evaluation, check_solution, evaluate, to_solution
 from planner.seq.instance import SeqInstance, SeqSolution
 from planner.seq.stop import FirstOf, MaxIterations, MaxRuntime, NoImprovement, StoppingRule
@@ -11,6 +11,7 @@ __all__ = [
     "SeqResult",
     "IterationInfo",
     "solve",
+    "warm_up",
     "Evaluation",
     "evaluate",
     "check_solution",

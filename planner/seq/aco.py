@@ -32,7 +32,7 @@ from schemas.config import AcoConfig
 
 K: Any = _kernels  # numba dispatchers are untyped for mypy
 
-__all__ = ["IterationInfo", "SeqResult", "solve"]
+__all__ = ["IterationInfo", "SeqResult", "solve", "warm_up"]
 
 
 @dataclass(frozen=True)
@@ -368,3 +368,29 @@ def _warm_arrays(
                 break
             r.pop()
     return to_arrays(p, inst.starts, routes)
+
+
+def warm_up() -> None:
+    """Load (or compile, the first time after install) the numba kernels.
+
+    The first solve in a process otherwise pays ~0.5 s of cache loading, or tens
+    of seconds of compilation on a fresh install; services call this at start.
+    """
+    d = np.array([[0.0, 1.0, 2.0], [1.0, 0.0, 1.0], [2.0, 1.0, 0.0]])
+    inst = SeqInstance(
+        travel=d,
+        cost=d,
+        earliest=np.zeros(3),
+        latest=np.full(3, 9.0),
+        service=np.zeros(3),
+        starts=np.array([0]),
+        ready=np.array([0.0]),
+        ends=np.array([0]),
+        tasks=np.array([1, 2]),
+        demand=np.ones(3),
+        capacity=5.0,
+        makespan_weight=0.1,
+    )
+    from planner.seq.stop import MaxIterations
+
+    solve(inst, MaxIterations(2), 0)
