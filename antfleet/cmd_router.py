@@ -17,4 +17,6 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 
 def _run(args: argparse.Namespace) -> int:
-    return run_router(tuple(args.listen or [DEFAULT_ENDPOINT]), args.zenoh_config)
+    # With a config file and no --listen, the file's endpoints (e.g. tls/...) stand.
+    listen = args.listen or ([] if args.zenoh_config else [DEFAULT_ENDPOINT])
+    return run_router(tuple(listen), args.zenoh_config)

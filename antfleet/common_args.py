@@ -19,5 +19,15 @@ def add_bus_args(parser: argparse.ArgumentParser) -> None:
 
 def session_settings(args: argparse.Namespace, default_endpoint: str = DEFAULT_ENDPOINT,
                      mode: Mode = "client") -> SessionSettings:
-    endpoint = args.connect or default_endpoint
-    return SessionSettings(mode=mode, connect=(endpoint,), config_file=args.zenoh_config)
+    """Settings from `--connect` / `--zenoh-config`.
+
+    An explicit `--connect` always wins; with only a config file, the file's own
+    endpoints (e.g. `tls/...`) are kept; with neither, the default endpoint.
+    """
+    if args.connect:
+        connect: tuple[str, ...] = (args.connect,)
+    elif args.zenoh_config:
+        connect = ()
+    else:
+        connect = (default_endpoint,)
+    return SessionSettings(mode=mode, connect=connect, config_file=args.zenoh_config)

@@ -12,7 +12,8 @@ def run_router(listen: tuple[str, ...], config_file: str | None = None) -> int:
     stop = stop_event()
     settings = SessionSettings(mode="router", listen=listen, config_file=config_file)
     with open_session(settings):
-        print(f"antfleet router listening on {', '.join(listen)}", flush=True)
+        where = ", ".join(listen) if listen else f"the endpoints of {config_file}"
+        print(f"antfleet router listening on {where}", flush=True)
         stop.wait()
     print("antfleet router stopped", file=sys.stderr, flush=True)
     return 0

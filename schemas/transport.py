@@ -33,8 +33,9 @@ class SessionSettings:
         ]
         if self.connect:
             out.append(("connect/endpoints", json.dumps(list(self.connect))))
-            # Keep retrying so a restarted router is found again.
-            out.append(("connect/timeout_ms", "-1" if self.mode == "client" else "0"))
+            if not self.config_file:
+                # Keep retrying so a restarted router is found again (a file decides itself).
+                out.append(("connect/timeout_ms", "-1" if self.mode == "client" else "0"))
         if self.listen:
             out.append(("listen/endpoints", json.dumps(list(self.listen))))
         for path, value in self.extra.items():
