@@ -32,7 +32,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="use this existing router instead of starting the embedded one")
     p.add_argument("--listen", default=None, metavar="ENDPOINT",
                    help="embedded router endpoint (default: the config's endpoint)")
-    p.add_argument("--zenoh-config", default=None, metavar="FILE")
+    p.add_argument("--zenoh-config", default=None, metavar="FILE",
+                   help="one Zenoh config for every child")
+    p.add_argument("--zenoh-config-dir", default=None, metavar="DIR",
+                   help="per-identity configs from deploy/secure/gen_acl.py (TLS + ACL)")
     p.add_argument("--run-dir", default=None, metavar="DIR",
                    help="where child logs, the journal and the effective config go")
     p.add_argument("--quiet", action="store_true", help="no live status view")
@@ -48,7 +51,8 @@ def _run(args: argparse.Namespace) -> int:
         config=cfg, config_path=write_config(cfg, run_dir), run_dir=run_dir,
         endpoint=args.connect or args.listen or cfg.endpoint,
         embedded_router=args.connect is None,
-        record=Path(args.record) if args.record else None, zenoh_config=args.zenoh_config)
+        record=Path(args.record) if args.record else None, zenoh_config=args.zenoh_config,
+        zenoh_config_dir=Path(args.zenoh_config_dir) if args.zenoh_config_dir else None)
     stop = stop_event()
     fleet = FleetProcesses(plan)
     print(f"antfleet up: {len(cfg.robots)} robots, speed x{cfg.speed:g}, bus {plan.endpoint}, "
@@ -84,7 +88,8 @@ def _watch(fleet: FleetProcesses, plan: LaunchPlan, stop: threading.Event,
     box: queue.Queue[bytes] = queue.Queue(maxsize=16)
     reported: set[str] = set()
     tty = sys.stdout.isatty()
-    settings = SessionSettings(connect=(plan.endpoint,), config_file=plan.zenoh_config)
+    conf = fleet.zenoh_config_for("client")
+    settings = SessionSettings(connect=(plan.endpoint,), config_file=conf)
     with open_session(settings) as session:
         sub = session.declare_subscriber(
             FleetKeys(plan.config.fleet).fleet_status(),

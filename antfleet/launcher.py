@@ -50,6 +50,10 @@ class LaunchPlan:
     record: Path | None = None
     epoch: float = field(default_factory=time.time)
     zenoh_config: str | None = None
+    # A directory of per-identity configs as deploy/secure/gen_acl.py writes them
+    # (router.json5, dispatcher.json5, recorder.json5, robot-<id>.json5): each child
+    # then connects with its own credentials.
+    zenoh_config_dir: Path | None = None
     agent_faults: dict[str, str] = field(default_factory=dict)
 
 
@@ -87,10 +91,20 @@ class FleetProcesses:
         self.plan = plan
         self.children: list[Child] = []
 
-    def _bus(self) -> list[str]:
+    def zenoh_config_for(self, identity: str) -> str | None:
+        """The config file a child with `identity` uses (a per-identity file wins)."""
+        if self.plan.zenoh_config_dir is not None:
+            path = self.plan.zenoh_config_dir / f"{identity}.json5"
+            if not path.exists():
+                raise LaunchError(f"--zenoh-config-dir: {path} is missing")
+            return str(path)
+        return self.plan.zenoh_config
+
+    def _bus(self, identity: str) -> list[str]:
         out = ["--connect", self.plan.endpoint]
-        if self.plan.zenoh_config:
-            out += ["--zenoh-config", self.plan.zenoh_config]
+        conf = self.zenoh_config_for(identity)
+        if conf:
+            out += ["--zenoh-config", conf]
         return out
 
     def _clock(self) -> list[str]:
@@ -100,15 +114,19 @@ class FleetProcesses:
         p, cfg, logs = self.plan, str(self.plan.config_path), self.plan.run_dir
         out: list[Child] = []
         if p.embedded_router:
-            out.append(Child("router", ["router", "--listen", p.endpoint], logs / "router.log"))
+            router = ["router", "--listen", p.endpoint]
+            conf = self.zenoh_config_for("router")
+            out.append(Child("router", router + (["--zenoh-config", conf] if conf else []),
+                             logs / "router.log"))
         if p.record is not None:
             out.append(Child("recorder", ["record", "--out", str(p.record), "--config", cfg,
-                                          *self._bus()], logs / "recorder.log"))
+                                          *self._bus("recorder")], logs / "recorder.log"))
         out.append(Child("dispatcher", ["dispatcher", "--config", cfg, "--journal",
-                                        str(logs / "journal.db"), *self._bus(), *self._clock()],
-                         logs / "dispatcher.log"))
+                                        str(logs / "journal.db"), *self._bus("dispatcher"),
+                                        *self._clock()], logs / "dispatcher.log"))
         for r in p.config.robots:
-            args = ["agent", "--id", r.robot_id, "--config", cfg, *self._bus(), *self._clock()]
+            args = ["agent", "--id", r.robot_id, "--config", cfg,
+                    *self._bus(f"robot-{r.robot_id}"), *self._clock()]
             if r.robot_id in p.agent_faults:
                 args += ["--faults", p.agent_faults[r.robot_id]]
             out.append(Child(r.robot_id, args, logs / f"agent-{r.robot_id}.log"))

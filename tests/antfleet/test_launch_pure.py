@@ -49,3 +49,27 @@ def test_demo_orders_are_seeded_and_valid() -> None:
     for item in a:
         for t in item.order.tasks:
             assert 5.0 <= t.window.earliest <= 30.0 < t.window.latest
+
+
+def test_per_identity_zenoh_configs(tmp_path: Path) -> None:
+    """With --zenoh-config-dir each child connects with its own identity's file."""
+    import pytest
+
+    from antfleet.launcher import LaunchError
+
+    cfg = effective_config(None, 1, 10.0)
+    conf = tmp_path / "conf"
+    conf.mkdir()
+    for name in ("router", "dispatcher", "recorder", "robot-r1", "client"):
+        (conf / f"{name}.json5").write_text("{}")
+    plan = LaunchPlan(config=cfg, config_path=tmp_path / "f.json", run_dir=tmp_path,
+                      endpoint="tls/127.0.0.1:1", embedded_router=True,
+                      record=tmp_path / "r.mcap", zenoh_config_dir=conf)
+    by_name = {c.name: c.args for c in FleetProcesses(plan).specs()}
+    for name, ident in (("router", "router"), ("dispatcher", "dispatcher"),
+                        ("recorder", "recorder"), ("r1", "robot-r1")):
+        args = by_name[name]
+        assert args[args.index("--zenoh-config") + 1] == str(conf / f"{ident}.json5")
+    (conf / "robot-r1.json5").unlink()
+    with pytest.raises(LaunchError, match="robot-r1.json5 is missing"):
+        FleetProcesses(plan).specs()
