@@ -284,31 +284,38 @@ def rebase(out: RobotOutcome, state: RobotState | None, now: float,
     tasks = list(out.tasks)
     cut = 0
     moving = False
-    if state is not None and out.base_revision is not None and state.revision == out.base_revision:
-        cut = state.waypoint_index - out.base_index
+    on_plan = (state is not None and out.base_revision is not None
+               and state.revision == out.base_revision)
+    if on_plan:
+        assert state is not None
+        cut = max(state.waypoint_index - out.base_index, 0)
         moving = state.speed > 0.01
-        if cut < 0:
-            cut = 0
     if cut >= len(wps):
         return None
-    if cut > 0 and moving and cut + 1 >= len(wps):
-        return None
-    # A robot standing at a stop keeps the whole stop (its tasks there are served from it).
-    while cut > 0 and _same(wps[cut - 1], wps[cut]) and not moving:
-        cut -= 1
     first: list[Waypoint] = []
-    if moving and state is not None and cut + 1 < len(wps):
-        a, b = wps[cut], wps[cut + 1]
+    at_point = state is None or math.hypot(state.pose.x - wps[cut].x,
+                                           state.pose.y - wps[cut].y) <= 0.05
+    if on_plan and (moving or not at_point):
+        assert state is not None
+        # Between waypoints cut and cut+1: start at (or a little ahead of) the robot.
+        nxt = cut + 1
+        while nxt < len(wps) and _same(wps[nxt], wps[cut]):
+            nxt += 1
+        if nxt >= len(wps):
+            return None
+        a, b = wps[nxt - 1], wps[nxt]
         seg = math.hypot(b.x - a.x, b.y - a.y)
-        if seg > SAME_EPS:
-            s = ((state.pose.x - a.x) * (b.x - a.x) + (state.pose.y - a.y) * (b.y - a.y)) / seg
-            s = min(max(s, 0.0), seg)
-            lead = s + LEAD_M
-            if lead < seg - 0.05:
-                f = lead / seg
-                first = [Waypoint(x=a.x + f * (b.x - a.x), y=a.y + f * (b.y - a.y),
-                                  theta=b.theta, t=min(max(a.t + f * (b.t - a.t), 0.0), 1e9))]
-            cut += 1
+        s = ((state.pose.x - a.x) * (b.x - a.x) + (state.pose.y - a.y) * (b.y - a.y)) / seg
+        s = min(max(s, 0.0), seg) + (LEAD_M if moving else 0.0)
+        if s < seg - 0.05:
+            f = s / seg
+            first = [Waypoint(x=a.x + f * (b.x - a.x), y=a.y + f * (b.y - a.y),
+                              theta=b.theta, t=min(max(a.t + f * (b.t - a.t), 0.0), 1e9))]
+        cut = nxt
+    else:
+        # Standing at a stop: keep the whole stop (its tasks are served from there).
+        while cut > 0 and _same(wps[cut - 1], wps[cut]):
+            cut -= 1
     kept = first + wps[cut:]
     shift = len(first) - cut
     plan_tasks: list[PlanTask] = []

@@ -1,0 +1,299 @@
+"""The dispatcher as a real process with real agents over a real router.
+
+Windows met, replanning on request and on a stalled robot, an agent killed
+mid-task, a dispatcher SIGKILLed and restarted on its journal, and garbage
+intake. The fleet runs at SPEED x real time so each scenario takes seconds.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import threading
+import time
+from collections import Counter
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from dispatcher.client import FleetClient, NoDispatcher, Refused
+from schemas.config import AcoConfig, DispatcherConfig, FleetConfig, PlannerConfig, RobotConfig
+from schemas.keys import FleetKeys
+from schemas.orders import Order, OrderState, OrderStatus, RejectCode, TaskSpec, TimeWindow
+from schemas.robot import EventKind, Plan, RobotEvent
+from schemas.transport import SessionSettings, open_session
+from tests.procs import spawn, stop, wait_for
+
+pytestmark = pytest.mark.e2e
+
+SPEED = 10.0
+FLEET = "dispe2e"
+KEYS = FleetKeys(FLEET)
+
+
+def _config(tmp_path: Path, n_robots: int) -> Path:
+    cfg = FleetConfig(
+        fleet=FLEET, speed=SPEED,
+        robots=[RobotConfig(robot_id=f"r{i + 1}", start=f"dock{i + 1}") for i in range(n_robots)],
+        planner=PlannerConfig(aco=AcoConfig(time_limit_s=0.1, no_improvement=50)),
+        dispatcher=DispatcherConfig(planning_tick_s=0.1, behind_threshold_s=4.0))
+    path = tmp_path / "fleet.json"
+    path.write_text(cfg.model_dump_json())
+    return path
+
+
+@dataclass
+class Watch:
+    """Test-side subscriber: order statuses, plans and robot events as they pass the router."""
+
+    statuses: list[OrderStatus] = field(default_factory=list)
+    plans: list[Plan] = field(default_factory=list)
+    events: list[RobotEvent] = field(default_factory=list)
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def attach(self, session: Any) -> list[Any]:
+        def add(kind: type, box: list[Any]) -> Any:
+            def cb(s: Any) -> None:
+                msg = kind.from_bytes(s.payload.to_bytes())
+                with self.lock:
+                    box.append(msg)
+            return cb
+
+        return [session.declare_subscriber(KEYS.order_status("*"), add(OrderStatus, self.statuses)),
+                session.declare_subscriber(KEYS.robot_plan("*"), add(Plan, self.plans)),
+                session.declare_subscriber(KEYS.robot_events("*"), add(RobotEvent, self.events))]
+
+    def last(self, order_id: str) -> OrderStatus | None:
+        with self.lock:
+            mine = [s for s in self.statuses if s.order_id == order_id]
+        return mine[-1] if mine else None
+
+    def final(self, order_ids: list[str]) -> bool:
+        return all((s := self.last(o)) is not None and s.state.final for o in order_ids)
+
+    def done_counts(self) -> Counter[tuple[str, str]]:
+        with self.lock:
+            return Counter((e.order_id or "", e.task_id or "") for e in self.events
+                           if e.kind == EventKind.TASK_DONE)
+
+    def revisions(self, robot_id: str) -> list[int]:
+        with self.lock:
+            return [p.revision for p in self.plans if p.robot_id == robot_id]
+
+
+@dataclass
+class Fleet:
+    router: str
+    config: Path
+    tmp: Path
+    epoch: float
+    journal: Path
+    client: FleetClient
+    watch: Watch
+    agents: dict[str, subprocess.Popen[bytes]] = field(default_factory=dict)
+    dispatcher: subprocess.Popen[bytes] | None = None
+    starts: int = 0
+
+    def start_dispatcher(self) -> None:
+        self.starts += 1
+        self.dispatcher = spawn(
+            ["dispatcher", "--config", str(self.config), "--connect", self.router,
+             "--journal", str(self.journal), "--epoch", repr(self.epoch)],
+            self.tmp / f"dispatcher-{self.starts}.log")
+
+    def start_agent(self, rid: str, *extra: str) -> None:
+        self.agents[rid] = spawn(
+            ["agent", "--id", rid, "--config", str(self.config), "--connect", self.router,
+             "--epoch", repr(self.epoch), *extra], self.tmp / f"agent-{rid}.log")
+
+    def wait_alive(self, robots: list[str], timeout: float = 30.0) -> None:
+        def all_alive() -> bool:
+            try:
+                fs = self.client.fleet_status(timeout=3.0)
+            except NoDispatcher:
+                return False  # still starting
+            return {r.robot_id for r in fs.robots if r.alive} >= set(robots)
+        wait_for(all_alive, timeout, f"dispatcher to see robots {robots} alive", period=0.2)
+
+    def submit(self, order: Order) -> None:
+        self.client.submit(order)
+
+    def wait_final(self, order_ids: list[str], timeout: float) -> list[OrderStatus]:
+        wait_for(lambda: self.watch.final(order_ids), timeout, f"orders {order_ids} final")
+        out = [self.watch.last(o) for o in order_ids]
+        assert all(s is not None for s in out)
+        return out  # type: ignore[return-value]
+
+    def log(self) -> str:
+        return "\n".join(p.read_text(errors="replace")[-3000:]
+                         for p in sorted(self.tmp.glob("*.log")))
+
+
+@contextmanager
+def fleet(tmp_path: Path, router: str, n_robots: int, agent_faults: dict[str, str] | None = None,
+          late: tuple[str, ...] = ()) -> Iterator[Fleet]:
+    """Router given; dispatcher and one agent per robot (except `late` ones) started here."""
+    cfg = _config(tmp_path, n_robots)
+    with open_session(SessionSettings(connect=(router,))) as session:
+        watch = Watch()
+        subs = watch.attach(session)
+        client = FleetClient(SessionSettings(connect=(router,)), fleet=FLEET, timeout=20.0)
+        f = Fleet(router, cfg, tmp_path, time.time(), tmp_path / "journal.db", client, watch)
+        try:
+            f.start_dispatcher()
+            for i in range(n_robots):
+                rid = f"r{i + 1}"
+                if rid in late:
+                    continue
+                faults = (agent_faults or {}).get(rid)
+                f.start_agent(rid, *(("--faults", faults) if faults else ()))
+            f.wait_alive([f"r{i + 1}" for i in range(n_robots) if f"r{i + 1}" not in late])
+            yield f
+        except BaseException:
+            print(f.log())
+            raise
+        finally:
+            for p in f.agents.values():
+                stop(p)
+            if f.dispatcher is not None:
+                stop(f.dispatcher)
+            client.close()
+            for s in subs:
+                s.undeclare()
+
+
+def _order(oid: str, *tasks: tuple[str, float, float], service: float = 2.0) -> Order:
+    return Order(order_id=oid, tasks=[
+        TaskSpec(task_id=f"t{i}", station=s, window=TimeWindow(earliest=e, latest=lt),
+                 service_time=service) for i, (s, e, lt) in enumerate(tasks)])
+
+
+def test_orders_are_completed_inside_their_windows(tmp_path: Path, router: str) -> None:
+    """Orders with windows spread over three robots are all completed inside their windows."""
+    with fleet(tmp_path, router, 3) as f:
+        orders = [_order("a", ("s01", 0, 60), ("s06", 10, 90)),
+                  _order("b", ("s11", 0, 60), ("s16", 20, 120)),
+                  _order("c", ("s03", 5, 70), ("s13", 0, 100))]
+        for o in orders:
+            f.submit(o)
+        final = f.wait_final([o.order_id for o in orders], timeout=40)
+        for st in final:
+            assert st.state == OrderState.COMPLETED, st
+            for t in st.tasks:
+                assert t.arrived_at is not None and t.done_at is not None
+                assert t.arrived_at <= t.window.latest + 0.25, t
+                assert t.done_at >= t.window.earliest, t
+        assert max(f.watch.done_counts().values()) == 1
+
+
+def test_replan_request_and_a_stalled_robot_get_new_revisions(tmp_path: Path,
+                                                               router: str) -> None:
+    """A replan request, and a robot stalled behind its plan, each lead to a new revision."""
+    # Both agents stall from fleet t=40 (about when plans start) for 80 s; whichever robot
+    # drives the order falls behind its plan.
+    stall = {"r1": "stall=40:80", "r2": "stall=40:80"}
+    with fleet(tmp_path, router, 2, agent_faults=stall) as f:
+        f.submit(_order("a", ("s02", 0, 400), ("s04", 0, 400)))
+
+        def busy() -> str | None:
+            with f.watch.lock:
+                return next((p.robot_id for p in f.watch.plans if p.tasks), None)
+        wait_for(lambda: busy() is not None, 20, "a plan with tasks")
+        rid = busy()
+        assert rid is not None
+        rev = f.watch.revisions(rid)[-1]
+        # The agent's own voice on its events key, as its blocked-replan rule would send it.
+        with open_session(SessionSettings(connect=(router,))) as s:
+            s.put(KEYS.robot_events(rid), RobotEvent(
+                robot_id=rid, kind=EventKind.REPLAN_REQUESTED, plan_id=rid, revision=rev,
+                reason="test").to_bytes())
+            wait_for(lambda: f.watch.revisions(rid)[-1] > rev, 10, f"a new plan for {rid}")
+        rev = f.watch.revisions(rid)[-1]
+        wait_for(lambda: f.watch.revisions(rid)[-1] > rev, 30,
+                 f"a new plan for the stalled {rid}")
+        f.wait_final(["a"], timeout=40)
+
+
+def test_killed_agent_has_its_tasks_finished_by_another(tmp_path: Path, router: str) -> None:
+    """SIGKILL an agent between two of its tasks: another robot serves the rest.
+
+    r1 runs alone, so it holds every task; when it has done its first, it is killed
+    and r2 comes up. (Killed *during* a service, the dead robot's last pose would stay
+    on the station for the other agents, which hold a silent peer static, so that
+    one task could not be served by anybody; see the report.)
+    """
+    with fleet(tmp_path, router, 2, late=("r2",)) as f:
+        f.submit(_order("a", ("s01", 0, 600), ("s05", 0, 600), ("s09", 0, 600)))
+
+        def first_done() -> RobotEvent | None:
+            with f.watch.lock:
+                return next((e for e in f.watch.events if e.kind == EventKind.TASK_DONE), None)
+        wait_for(lambda: first_done() is not None, 30, "r1 to finish its first task")
+        ev = first_done()
+        assert ev is not None and ev.robot_id == "r1"
+        f.agents["r1"].send_signal(signal.SIGKILL)
+        f.agents["r1"].wait(5)
+        f.start_agent("r2")
+        (st,) = f.wait_final(["a"], timeout=60)
+        assert st.state in (OrderState.COMPLETED, OrderState.LATE), st
+        by = {t.task_id: t.robot_id for t in st.tasks}
+        assert by[ev.task_id] == "r1"
+        assert sorted(r for t, r in by.items() if t != ev.task_id) == ["r2", "r2"], by
+        assert max(f.watch.done_counts().values()) == 1
+
+
+def test_dispatcher_sigkill_restart_finishes_every_order_once(tmp_path: Path,
+                                                               router: str) -> None:
+    """Kill -9 the dispatcher mid-run, restart it on its journal: every order done, once."""
+    with fleet(tmp_path, router, 2) as f:
+        orders = [_order(f"o{i}", (st, 0, 400)) for i, st in
+                  enumerate(["s01", "s16", "s05", "s12", "s09"])]
+        for o in orders[:3]:
+            f.submit(o)
+        wait_for(lambda: sum(f.watch.done_counts().values()) >= 1, 40, "a first task done")
+        for o in orders[3:]:
+            f.submit(o)
+        assert f.dispatcher is not None
+        f.dispatcher.send_signal(signal.SIGKILL)
+        f.dispatcher.wait(5)
+        time.sleep(0.5)
+        f.start_dispatcher()
+        final = f.wait_final([o.order_id for o in orders], timeout=60)
+        assert all(s.state == OrderState.COMPLETED for s in final), final
+        counts = f.watch.done_counts()
+        assert {k: v for k, v in counts.items() if v != 1} == {}
+        assert set(counts) == {(o.order_id, "t0") for o in orders}
+        with f.watch.lock:
+            plans = list(f.watch.plans)
+        # The restarted dispatcher republishes the current plans as they were, then goes on
+        # with higher revisions: a revision never names two different plans.
+        by_rev: dict[int, Plan] = {}
+        for p in plans:
+            assert by_rev.setdefault(p.revision, p) == p
+        firsts = list(dict.fromkeys(p.revision for p in plans))
+        assert firsts == sorted(firsts)
+
+
+def test_malformed_submissions_get_errors_then_a_good_order_is_accepted(
+        tmp_path: Path, router: str) -> None:
+    """200 malformed submissions each get an error reply; then a good order is accepted."""
+    with fleet(tmp_path, router, 1) as f:
+        bad = [b"", b"{", b"\xff\xfe", b"[]", b'{"order_id": 1}', b'{"order_id": "a b"}',
+               json.dumps({"order_id": "x", "tasks": [{"task_id": "t", "station": "s01",
+                                                       "window": {"earliest": "no"}}]}).encode(),
+               b"{" + b"[" * 5000, b"{}" * 200_000]
+        codes: Counter[str] = Counter()
+        for i in range(200):
+            with pytest.raises(Refused) as exc:
+                f.client.submit_raw(bad[i % len(bad)])
+            codes[exc.value.rejection.code.value] += 1
+        assert sum(codes.values()) == 200
+        assert set(codes) <= {RejectCode.MALFORMED.value, RejectCode.TOO_LARGE.value}
+        acc = f.client.submit(_order("good", ("s01", 0, 300)))
+        assert acc.order_id == "good" and not acc.duplicate
+        f.wait_final(["good"], timeout=30)
