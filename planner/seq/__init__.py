@@ -1,7 +1,13 @@
 """Sequencing core: multi-vehicle task sequencing under hard time windows (ACO + local search)."""
 
 from planner.seq.aco import IterationInfo, SeqResult, solve, warm_up
-from planner.seq.evaluate import Evaluation, check_solution, evaluate, to_solution
+from planner.seq.evaluate import (
+    Evaluation,
+    check_solution,
+    evaluate,
+    to_solution,
+    unserved_reasons,
+)
 from planner.seq.instance import SeqInstance, SeqSolution
 from planner.seq.stop import FirstOf, MaxIterations, MaxRuntime, NoImprovement, StoppingRule
 
@@ -16,6 +22,7 @@ __all__ = [
     "evaluate",
     "check_solution",
     "to_solution",
+    "unserved_reasons",
     "MaxRuntime",
     "MaxIterations",
     "NoImprovement",

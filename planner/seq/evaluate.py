@@ -14,7 +14,7 @@ import numpy as np
 
 from planner.seq.instance import SeqInstance, SeqSolution
 
-__all__ = ["Evaluation", "evaluate", "check_solution", "to_solution"]
+__all__ = ["Evaluation", "evaluate", "check_solution", "to_solution", "unserved_reasons"]
 
 
 @dataclass(frozen=True)
@@ -149,3 +149,47 @@ def check_solution(inst: SeqInstance, routes: Sequence[Sequence[int]]) -> tuple[
         finish.append(float(t_done))
     total += inst.makespan_weight * max(finish)
     return ok, float(total), len(flat) if ok else -1
+
+
+def unserved_reasons(inst: SeqInstance, solution: SeqSolution) -> dict[int, str]:
+    """Why each unserved task is left out, in words a dispatcher can show.
+
+    A task is ``unreachable`` when every vehicle's travel time to it is infinite,
+    ``window`` when even a vehicle driving straight from its start arrives after
+    the window closes (or cannot get back to its end in time), ``capacity`` when
+    its demand alone exceeds a vehicle, else it ``conflicts`` with the served
+    tasks: no feasible place in the plan without dropping more of them.
+    """
+    out: dict[int, str] = {}
+    for j in solution.unserved:
+        direct_ok = False
+        reachable = False
+        for v in range(inst.n_vehicles):
+            s, e = int(inst.starts[v]), int(inst.ends[v])
+            t = max(float(inst.ready[v]), float(inst.earliest[s])) + float(inst.service[s])
+            if not np.isfinite(inst.travel[s, j]):
+                continue
+            reachable = True
+            arr = t + float(inst.travel[s, j])
+            done = max(arr, float(inst.earliest[j])) + float(inst.service[j])
+            back = e < 0 or done + float(inst.travel[j, e]) <= inst.latest[e]
+            if arr <= inst.latest[j] and back:
+                direct_ok = True
+        demand_ok = (
+            inst.demand is None or inst.capacity is None or inst.demand[j] <= inst.capacity + 1e-9
+        )
+        if not reachable:
+            out[j] = f"unreachable: no vehicle can travel to node {j}"
+        elif not demand_ok:
+            assert inst.demand is not None
+            out[j] = (
+                f"capacity: demand {inst.demand[j]:g} exceeds vehicle capacity {inst.capacity:g}"
+            )
+        elif not direct_ok:
+            out[j] = (
+                f"window: no vehicle can reach node {j} by {inst.latest[j]:g} "
+                f"(and still reach its end in time), even going there first"
+            )
+        else:
+            out[j] = f"conflicts: node {j} does not fit in the plan without dropping served tasks"
+    return out

@@ -16,6 +16,7 @@ from planner.seq import (
     check_solution,
     evaluate,
     solve,
+    unserved_reasons,
 )
 from planner.seq.exact import solve_exact
 
@@ -150,6 +151,23 @@ def test_unreachable_task_is_unserved() -> None:
     assert res.best.unserved == (3,)
     assert res.best.served == 2 and res.best.feasible
     assert solve_exact(inst).unserved == (3,)
+    assert unserved_reasons(inst, res.best)[3].startswith("window")
+    d2 = d.copy()
+    d2[:, 3] = np.inf
+    inst2 = SeqInstance(
+        travel=d2,
+        cost=d2,
+        earliest=np.zeros(n),
+        latest=np.array([1000, 100, 100, 1000.0]),
+        service=np.zeros(n),
+        starts=[0],
+        ready=[0.0],
+        ends=[0],
+        tasks=[1, 2, 3],
+    )
+    res2 = solve(inst2, MaxIterations(3), 0)
+    assert res2.best.unserved == (3,) and res2.best.feasible
+    assert unserved_reasons(inst2, res2.best)[3].startswith("unreachable")
 
 
 def test_warm_start_and_callbacks() -> None:
