@@ -279,11 +279,16 @@ def _assemble(problem: PlanningProblem, tab: _Tables, routes_idx: list[list[int]
         ends = [m + k for k in routes_idx[r]]
         prev = ([r] + ends)[: len(ends)]
         legs = []
+        heading = robot.theta
         for a, b in zip(prev, ends, strict=True):
-            leg = legs_tab.legs[a][b]
+            # From a station, take the leg for the heading the robot really stands with
+            # there (the one the schedule's travel time bounds).
+            leg = legs_tab.legs[a][b] if a == r else legs_tab.leg_after(a, b, heading)
             if leg is None:
                 raise ProblemError(f"robot {robot.robot_id!r}: no leg {a} -> {b} in the plan")
             legs.append(leg)
+            if leg.arrive_heading is not None:
+                heading = leg.arrive_heading
         route = expand_route(robot, seq, legs, problem.turn_threshold)
         routes[robot.robot_id] = route
         for rt in route.tasks:

@@ -14,18 +14,24 @@ trapezoid (planner/motion.run_time) loses against cruising at v: a run of length
 takes L/v + v/(2a) + v/(2d) once it reaches cruise speed, and less when it is short
 (the triangle profile lies below that tangent), so the search cost is an upper bound
 of the true time of the same polyline. The search only ranks paths; every leg's
-`time` is then recomputed exactly with `planner.motion.time_path` on its polyline.
+`time` is then recomputed exactly on its polyline (`polyline_time`, the duration
+`planner.motion.time_path` gives).
 
-Legs that start at a task station leave with a free heading (the heading the robot
-arrives with depends on the previous leg, which the table cannot know). The turn at
-the station is bounded instead: `depart_bound[i, j]` is the largest rotation from any
-heading the robot can arrive at station i with (over all legs of the table) to the
-first heading of leg i -> j, so `time + depart_bound` never underestimates the real
-leg time and a schedule built on it stays inside its windows when driven.
+Legs that start at a task station depend on the heading the robot stands there
+with, which depends on the previous leg; the sequencing instance cannot know it. So
+stations use backward searches: one cost-to-go search per target node answers "the
+fastest way to j when standing at i facing h" for every station i and heading h.
+The headings a robot can stand at a station with are collected to a fixpoint (the
+arrival of robot legs, then of every station leg leaving with a known heading), and
+the schedule's `travel[i, j]` is the slowest of those heading-specific legs. Path
+expansion drives the leg for the heading the robot really has (`leg_after`), so a
+schedule built on `travel` never underestimates the driven time and stays inside
+its windows. The free-heading leg (`legs`, `time`, ...) gives the objective's terms.
 
-Searches are cached per (roadmap, kinematics, source) and resumable: a replan that
-needs more targets continues the heap where the last search stopped, so the
-dispatcher's frequent replans pay only for robot poses that moved.
+Searches are cached per (roadmap, kinematics, source pose or target station) and
+resumable: a replan that needs more states continues the heap where the last search
+stopped, so the dispatcher's frequent replans pay only for robot poses that moved
+(measured on the paper map: ~1 s cold for 20 tasks and 3 robots, ~10 ms warm).
 """
 
 from __future__ import annotations
@@ -77,6 +83,7 @@ class _Lattice:
         self.heading: list[float] = []
         self.length: list[float] = []
         self.out: dict[int, list[int]] = {n: [] for n in self.pos}
+        self.inn: dict[int, list[int]] = {n: [] for n in self.pos}
         for u, v, data in g.edges(data=True):
             u, v = int(u), int(v)
             (xu, yu), (xv, yv) = self.pos[u], self.pos[v]
@@ -90,6 +97,7 @@ class _Lattice:
                 self.heading.append(math.atan2(yb - ya, xb - xa))
                 self.length.append(float(length))
                 self.out[a].append(e)
+                self.inn[b].append(e)
 
 
 def _transitions(lat: _Lattice, kin: Kinematics) -> list[list[tuple[int, float]]]:
@@ -179,6 +187,79 @@ class _Search:
         return path
 
 
+class _Backward:
+    """Resumable cost-to-go to one target node over directed-edge states.
+
+    G[e] is the search cost from standing at head(e) facing heading(e) (just after
+    driving e) to arriving at the target, so one search per target answers "how do I
+    get there from station i when I arrived at i with heading h" for every i and h.
+    """
+
+    def __init__(self, lat: _Lattice, target: int,
+                 rtrans: list[list[tuple[int, float]]]) -> None:
+        self.lat = lat
+        self.target = target
+        self.rtrans = rtrans
+        n_states = len(lat.head)
+        self.G = [math.inf] * n_states
+        self.succ = [-1] * n_states
+        self.done = [False] * n_states
+        self.heap: list[tuple[float, int]] = []
+        for e in lat.inn[target]:
+            self.G[e] = 0.0
+            self.heap.append((0.0, e))
+        heapq.heapify(self.heap)
+
+    def settle(self, states: set[int]) -> None:
+        """Run until every state in `states` has its final cost-to-go (or the heap is empty)."""
+        missing = {e for e in states if not self.done[e]}
+        G, succ, done, heap, rtrans = self.G, self.succ, self.done, self.heap, self.rtrans
+        pop, push = heapq.heappop, heapq.heappush
+        while heap and missing:
+            g, f = pop(heap)
+            if done[f]:
+                continue
+            done[f] = True
+            missing.discard(f)
+            for e, c in rtrans[f]:
+                ng = g + c
+                if ng < G[e]:
+                    G[e] = ng
+                    succ[e] = f
+                    push(heap, (ng, e))
+
+    def path_from(self, node: int, heading: float | None, kin: Kinematics) -> list[int] | None:
+        """Node path from `node` (at rest, facing `heading`; None = free) to the target."""
+        lat = self.lat
+        if node == self.target:
+            return [node]
+        self.settle(set(lat.out[node]))
+        best, first = math.inf, -1
+        for f in lat.out[node]:
+            c = lat.length[f] / kin.max_speed + self.G[f]
+            if heading is not None:
+                dh = _turn(heading, lat.heading[f])
+                if dh > HEADING_EPS:
+                    c += dh / kin.rotation_rate
+            if c < best:
+                best, first = c, f
+        if first < 0 or not math.isfinite(best):
+            return None
+        path, e = [node, lat.head[first]], first
+        while lat.head[e] != self.target:
+            e = self.succ[e]
+            path.append(lat.head[e])
+        return path
+
+
+def _reverse(trans: list[list[tuple[int, float]]]) -> list[list[tuple[int, float]]]:
+    rev: list[list[tuple[int, float]]] = [[] for _ in trans]
+    for e, row in enumerate(trans):
+        for f, c in row:
+            rev[f].append((e, c))
+    return rev
+
+
 class _RoadmapCache:
     """Lattice arrays and searches of one roadmap."""
 
@@ -186,6 +267,8 @@ class _RoadmapCache:
         self.lattice = _Lattice(roadmap)
         self.searches: dict[tuple[object, ...], _Search] = {}
         self.trans: dict[Kinematics, list[list[tuple[int, float]]]] = {}
+        self.rtrans: dict[Kinematics, list[list[tuple[int, float]]]] = {}
+        self.backward: dict[tuple[Kinematics, int], _Backward] = {}
         self.legs: dict[tuple[object, ...], Leg | None] = {}
 
 
@@ -265,6 +348,25 @@ def endpoint_for_station(roadmap: RoadmapLike, name: str) -> Endpoint:
     return Endpoint(node, float(p[0]), float(p[1]), None)
 
 
+def _trans(cache: _RoadmapCache, kin: Kinematics) -> list[list[tuple[int, float]]]:
+    trans = cache.trans.get(kin)
+    if trans is None:
+        trans = cache.trans[kin] = _transitions(cache.lattice, kin)
+    return trans
+
+
+def _backward(cache: _RoadmapCache, kin: Kinematics, target: int) -> _Backward:
+    b = cache.backward.get((kin, target))
+    if b is None:
+        rtrans = cache.rtrans.get(kin)
+        if rtrans is None:
+            rtrans = cache.rtrans[kin] = _reverse(_trans(cache, kin))
+        if len(cache.backward) >= _MAX_SEARCHES:
+            cache.backward.pop(next(iter(cache.backward)))
+        b = cache.backward[(kin, target)] = _Backward(cache.lattice, target, rtrans)
+    return b
+
+
 def _search(cache: _RoadmapCache, kin: Kinematics, ep: Endpoint) -> _Search:
     lat = cache.lattice
     if ep.node not in lat.pos:
@@ -284,10 +386,7 @@ def _search(cache: _RoadmapCache, kin: Kinematics, ep: Endpoint) -> _Search:
     if s is None:
         if len(cache.searches) >= _MAX_SEARCHES:
             cache.searches.pop(next(iter(cache.searches)))
-        trans = cache.trans.get(kin)
-        if trans is None:
-            trans = cache.trans[kin] = _transitions(lat, kin)
-        s = _Search(lat, kin, ep.node, h0, conn, trans)
+        s = _Search(lat, kin, ep.node, h0, conn, _trans(cache, kin))
         cache.searches[key] = s
     return s
 
@@ -375,13 +474,35 @@ def compute_legs(roadmap: RoadmapLike, sources: Sequence[Endpoint],
     return out
 
 
+def _hkey(h: float) -> int:
+    return round(h * 1e6)
+
+
+def _station_leg(cache: _RoadmapCache, kin: Kinematics, src: Endpoint, heading: float | None,
+                 target: int, threshold: float) -> Leg | None:
+    """Fastest leg from station `src` standing with `heading` (None: free) to `target`."""
+    key = ("after", kin, src.node, None if heading is None else _hkey(heading), target,
+           threshold)
+    if key not in cache.legs:
+        if len(cache.legs) >= 64 * _MAX_SEARCHES:
+            cache.legs.pop(next(iter(cache.legs)))
+        path = _backward(cache, kin, target).path_from(src.node, heading, kin)
+        start = Endpoint(src.node, src.x, src.y, heading)
+        cache.legs[key] = (None if path is None
+                           else _make_leg(cache.lattice, start, path, kin, threshold))
+    return cache.legs[key]
+
+
 @dataclass(frozen=True)
 class LegTable:
     """Legs between every pair of endpoints (robot starts first, then tasks).
 
     Arrays are (n, n) with n = len(endpoints); unreachable legs have inf time and
     length. Rows of robot starts are only meaningful towards tasks (nothing drives
-    back to a start).
+    back to a start). `legs`/`time`/`length`/... describe the leg from a station with
+    a free heading (the objective's arc terms); `travel` is the schedule's bound: the
+    slowest, over every heading a robot can stand at station i with, of the fastest
+    leg from i to j given that heading (`leg_after`).
     """
 
     endpoints: tuple[Endpoint, ...]
@@ -391,25 +512,104 @@ class LegTable:
     turns: np.ndarray
     turned: np.ndarray
     f4: np.ndarray
-    depart_bound: np.ndarray  # s; worst turn at a station before the leg (0 for poses)
+    travel: np.ndarray  # s; never less than the driven time of leg_after(i, j, h)
+    after: dict[tuple[int, int, int], Leg]  # (i, j, heading key) -> leg
+    roadmap: RoadmapLike
+    kinematics: Kinematics
+    turn_threshold: float
 
     @property
     def reachable(self) -> np.ndarray:
         return np.isfinite(self.time)
 
     @property
-    def travel(self) -> np.ndarray:
-        """Leg time plus the departure-turn bound: never less than the driven time."""
-        return self.time + self.depart_bound
+    def depart_bound(self) -> np.ndarray:
+        """What the schedule adds to the free-heading leg time for the turn at a station."""
+        return self.travel - self.time
+
+    def leg_after(self, i: int, j: int, heading: float) -> Leg | None:
+        """The leg from endpoint i to j for a robot standing at i facing `heading`."""
+        src = self.endpoints[i]
+        if src.is_pose:
+            return self.legs[i][j]
+        leg = self.after.get((i, j, _hkey(heading)))
+        if leg is not None:
+            return leg
+        # A heading the table did not foresee (cannot happen on roadmap legs; kept so a
+        # caller with an odd pose still gets the fastest leg).
+        with _lock:
+            return _station_leg(_cache_for(self.roadmap), self.kinematics, src, heading,
+                                self.endpoints[j].node, self.turn_threshold)
 
 
 def build_leg_table(roadmap: RoadmapLike, endpoints: Sequence[Endpoint], kin: Kinematics,
                     turn_threshold: float) -> LegTable:
-    """All legs between `endpoints` for one robot kinematics."""
+    """All legs between `endpoints` for one robot kinematics.
+
+    Robot poses search forwards (one search per pose); stations use one backward
+    cost-to-go search per target node, which gives the leg from every station for
+    every heading the robot may stand there with (the arrival headings of the legs
+    that can end there).
+    """
     eps = tuple(endpoints)
     n = len(eps)
-    # Task endpoints that share a node share a row; poses need their own searches.
-    legs = compute_legs(roadmap, eps, eps, kin, turn_threshold)
+    for t in eps:
+        if t.node not in _cache_for(roadmap).lattice.pos:
+            raise RoadmapError(f"node {t.node}: not a node of the roadmap")
+    poses = [i for i in range(n) if eps[i].is_pose]
+    pose_rows = compute_legs(roadmap, [eps[i] for i in poses], eps, kin, turn_threshold)
+    legs: list[list[Leg | None]] = [[None] * n for _ in range(n)]
+    for i, row in zip(poses, pose_rows, strict=True):
+        legs[i] = row
+    cache = _cache_for(roadmap)
+    stations = [i for i in range(n) if not eps[i].is_pose]
+    # Headings a robot can stand at each station node with: the arrival of a robot's
+    # first leg, then, to a fixpoint, the arrival of every leg leaving a station with
+    # a heading already known there (one backward search per target answers all of
+    # them, so the fixpoint costs path extractions, not searches).
+    heads: dict[int, dict[int, float]] = {eps[i].node: {} for i in stations}
+    work: list[tuple[int, float]] = []
+
+    def arrive(node: int, h: float) -> None:
+        if node in heads and _hkey(h) not in heads[node]:
+            heads[node][_hkey(h)] = h
+            work.append((node, h))
+
+    for i in poses:
+        for j in stations:
+            leg = legs[i][j]
+            if leg is not None:
+                h = leg.arrive_heading
+                arrive(eps[j].node, h if h is not None else float(eps[i].theta or 0.0))
+    rep = {eps[i].node: i for i in stations}  # one endpoint per station node
+    with _lock:
+        while work:
+            node, h = work.pop()
+            src = eps[rep[node]]
+            for j in stations:
+                leg = _station_leg(cache, kin, src, h, eps[j].node, turn_threshold)
+                if leg is not None and leg.arrive_heading is not None:
+                    arrive(eps[j].node, leg.arrive_heading)
+        travel = np.full((n, n), np.inf)
+        after: dict[tuple[int, int, int], Leg] = {}
+        for i in poses:
+            for j in range(n):
+                leg = legs[i][j]
+                travel[i, j] = leg.time if leg is not None else np.inf
+        for i in stations:
+            for j in range(n):
+                target = eps[j].node
+                free = _station_leg(cache, kin, eps[i], None, target, turn_threshold)
+                legs[i][j] = free
+                if free is None:
+                    continue
+                worst = free.time
+                for hk, h in heads[eps[i].node].items():
+                    leg = _station_leg(cache, kin, eps[i], h, target, turn_threshold)
+                    if leg is not None:
+                        after[(i, j, hk)] = leg
+                        worst = max(worst, leg.time)
+                travel[i, j] = worst
     length = np.full((n, n), np.inf)
     time = np.full((n, n), np.inf)
     turns = np.zeros((n, n))
@@ -424,31 +624,8 @@ def build_leg_table(roadmap: RoadmapLike, endpoints: Sequence[Endpoint], kin: Ki
                 turns[i, j] = leg.turns
                 turned[i, j] = leg.turned
                 f4[i, j] = leg.f4
-    # Headings a robot can have when it stands at each node (arrival of any leg, or
-    # the start heading of a robot that starts there without moving).
-    arrive: dict[int, list[float]] = {}
-    for i in range(n):
-        for j in range(n):
-            leg = legs[i][j]
-            if leg is None or i == j:
-                continue
-            h = leg.arrive_heading if leg.arrive_heading is not None else (
-                eps[i].theta if eps[i].is_pose else None)
-            if h is not None:
-                arrive.setdefault(eps[j].node, []).append(h)
-    bound = np.zeros((n, n))
-    for i in range(n):
-        if eps[i].is_pose:
-            continue
-        hs = np.asarray(arrive.get(eps[i].node, []), dtype=float)
-        for j in range(n):
-            leg = legs[i][j]
-            if leg is None or leg.depart_heading is None or not len(hs):
-                continue
-            d = np.abs((leg.depart_heading - hs + math.pi) % TWO_PI - math.pi)
-            worst = float(d.max())
-            bound[i, j] = rotation_time(worst, kin) if worst > HEADING_EPS else 0.0
-    return LegTable(eps, tuple(tuple(r) for r in legs), length, time, turns, turned, f4, bound)
+    return LegTable(eps, tuple(tuple(r) for r in legs), length, time, turns, turned, f4,
+                    travel, after, roadmap, kin, turn_threshold)
 
 
 __all__ = [

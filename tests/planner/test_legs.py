@@ -169,22 +169,55 @@ def test_leg_time_bounded_by_search_cost() -> None:
 def test_table_on_paper_map(paper_roadmap: Roadmap) -> None:
     """Every station pair of the paper map has a leg; travel covers the departure turn."""
     names = sorted(paper_roadmap.stations)[:8]
-    eps = [endpoint_for_station(paper_roadmap, s) for s in names]
-    tab = build_leg_table(paper_roadmap, eps, Kinematics(), THRESHOLD)
+    robot = endpoint_for_pose(paper_roadmap, 2.75, 0.75, math.pi / 2)
+    eps = [robot] + [endpoint_for_station(paper_roadmap, s) for s in names]
+    kin = Kinematics()
+    tab = build_leg_table(paper_roadmap, eps, kin, THRESHOLD)
     assert np.all(np.isfinite(tab.time))
-    assert np.all(np.diag(tab.time) == 0)
+    assert np.all(np.diag(tab.time)[1:] == 0)
     assert np.all(tab.travel >= tab.time)
-    assert np.all(tab.depart_bound <= rotation_time(math.pi, Kinematics()) + 1e-9)
+    # The schedule's bound is the slowest departure over the headings a robot can
+    # really stand at a station with, each leaving its best way: on average less than
+    # a blind half-turn on top of the free-heading leg.
+    bound = tab.depart_bound[1:, 1:]
+    assert 0.0 < float(bound.mean()) < rotation_time(math.pi, kin)
     for i, row in enumerate(tab.legs):
         for j, leg in enumerate(row):
             assert leg is not None
             assert leg.nodes[0] == eps[i].node and leg.nodes[-1] == eps[j].node
             for a, b in zip(leg.nodes[:-1], leg.nodes[1:], strict=True):
                 assert paper_roadmap.graph.has_edge(a, b)
+    # Every heading-specific leg is within the bound the schedule uses.
+    for (i, j, _), leg in tab.after.items():
+        assert leg.time <= tab.travel[i, j] + 1e-9
+        assert leg.nodes[0] == eps[i].node and leg.nodes[-1] == eps[j].node
     # The turn-aware length is never shorter than the plain shortest path.
-    a, b = eps[0].node, eps[-1].node
+    a, b = eps[1].node, eps[-1].node
     plain = nx.shortest_path_length(paper_roadmap.graph, a, b, weight="length")
-    assert tab.length[0, -1] >= plain - 1e-9
+    assert tab.length[1, -1] >= plain - 1e-9
+
+
+def test_leg_after_pays_the_standing_heading() -> None:
+    """Leaving a station facing away from the best free-heading path costs the turn."""
+    rm = GridRoadmap(5, 1)
+    kin = Kinematics()
+    eps = [endpoint_for_pose(rm, 0.0, 0.0, 0.0), endpoint_for_station(rm, "c2_0"),
+           endpoint_for_station(rm, "c4_0")]
+    tab = build_leg_table(rm, eps, kin, THRESHOLD)
+    east = tab.leg_after(1, 2, 0.0)
+    west = tab.leg_after(1, 2, math.pi)
+    assert east is not None and west is not None
+    assert east.time == pytest.approx(run_time(2.0, kin))
+    assert west.time == pytest.approx(run_time(2.0, kin) + rotation_time(math.pi, kin))
+    # At c4_0 a robot only ever stands facing east (every way there is eastwards), so
+    # going back to c2_0 always costs the half-turn; at c2_0 it may face east (from the
+    # start) or west (back from c4_0), so the schedule's c2_0 -> c4_0 bound pays the
+    # half-turn too, while the free-heading leg does not.
+    assert tab.time[1, 2] == pytest.approx(run_time(2.0, kin))
+    half = run_time(2.0, kin) + rotation_time(math.pi, kin)
+    assert tab.travel[1, 2] == pytest.approx(half)
+    assert tab.travel[2, 1] == pytest.approx(half)
+    assert set(h for (i, _, h) in tab.after if i == 2) == {0}  # east only at c4_0
 
 
 def test_searches_are_cached(paper_roadmap: Roadmap) -> None:
