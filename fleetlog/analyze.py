@@ -18,6 +18,7 @@ Definitions (fleet seconds throughout):
   status), from the stamps of the order's status transitions.
 - replans: plans a robot received beyond its first (distinct plan_id/revision).
 - conflicts: `conflict_detected` events; replan requests: `replan_requested` events.
+- trajectories are reduced to turning points first (`simplify`, 1 cm), see SIMPLIFY_TOL_M.
 - clearance: the smallest footprint-to-footprint distance (python-fcl, footprints
   from the recorded fleet config, default `Footprint()`) over every pair of robots,
   at common times spaced by the median state period, poses interpolated linearly.
@@ -40,7 +41,7 @@ from pydantic_core import from_json
 from fleetlog.errors import AnalysisError
 from fleetlog.reader import RunInfo, RunReader, TopicTally
 from planner.footprint import footprint_object, objects_distance
-from planner.metrics import TaskOutcome, fleet_metrics
+from planner.metrics import TaskOutcome, dedupe, fleet_metrics
 from schemas.config import FleetConfig, Footprint, PlannerConfig
 from schemas.fleet import MapMessage
 from schemas.keys import parse_key
@@ -48,6 +49,12 @@ from schemas.orders import OrderState, OrderStatus, TaskState
 from schemas.robot import EventKind, Plan, RobotEvent
 
 MAX_GAP_S = 2.0  # fleet s; no clearance is computed across a longer hole in a robot's states
+SIMPLIFY_TOL_M = 0.01
+"""Driven trajectories are reduced to their turning points (Ramer-Douglas-Peucker with
+point-to-segment distance, 1 cm) before the metrics: at 10 Hz a robot braking into a
+corner leaves sub-millimetre steps whose headings are noise, and the discrete curvature
+(angle / step length) of those steps dominated curvature std on real runs (8000 rad/m).
+The paper computes its metrics on waypoint polylines; this is their analogue."""
 
 
 @dataclass
@@ -304,13 +311,57 @@ def analyze_file(path: str | os.PathLike[str]) -> Analysis:
     return analyze(load_run(path))
 
 
+def simplify(xy: np.ndarray, tol: float = SIMPLIFY_TOL_M) -> np.ndarray:
+    """The polyline's turning points, by Ramer-Douglas-Peucker with two tests per chord.
+
+    A stretch is replaced by its chord only if every point is within `tol` of the chord
+    segment AND the driven length exceeds the chord by at most `tol`; the second test
+    keeps a robot that reverses along a line (its reversal lies on the chord). Such a
+    stretch is split at the reversal's tip.
+    """
+    pts = dedupe(xy)
+    n = len(pts)
+    if n < 3:
+        return pts
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    keep = np.zeros(n, dtype=bool)
+    keep[0] = keep[-1] = True
+    stack = [(0, n - 1)]
+    while stack:
+        i, j = stack.pop()
+        if j <= i + 1:
+            continue
+        a, d = pts[i], pts[j] - pts[i]
+        rel = pts[i + 1:j] - a
+        dd = float(d @ d)
+        u = np.clip(rel @ d / dd, 0.0, 1.0) if dd > 0 else np.zeros(len(rel))
+        dist = np.hypot(rel[:, 0] - u * d[0], rel[:, 1] - u * d[1])
+        k = int(np.argmax(dist))
+        if dist[k] <= tol:
+            if arc[j] - arc[i] - math.sqrt(dd) <= tol:
+                continue
+            # Driven farther than the chord while staying on it: a reversal inside the
+            # chord's extent. Split at the tip: where progress along the chord first
+            # falls back by more than `tol` from its running maximum.
+            along = rel @ d / math.sqrt(dd) if dd > 0 else np.hypot(rel[:, 0], rel[:, 1])
+            back = np.flatnonzero(np.maximum.accumulate(along) - along > tol)
+            if not len(back):
+                continue
+            k = int(np.argmax(along[:back[0]])) if back[0] > 0 else 0
+        m = i + 1 + k
+        keep[m] = True
+        stack += [(i, m), (m, j)]
+    return pts[keep]
+
+
 def _outcome(t: TaskRow) -> TaskOutcome:
     return TaskOutcome(f"{t.order_id}/{t.task_id}", t.earliest, t.latest, t.arrival, t.done)
 
 
 def _kpis(trajs: list[Trajectory], tasks: list[TaskRow], plans: Mapping[str, list[Plan]],
           events: list[RobotEvent], threshold: float, start: float) -> Kpis:
-    fm = fleet_metrics([tr.xy for tr in trajs], [_outcome(t) for t in tasks], threshold, start)
+    fm = fleet_metrics([simplify(tr.xy) for tr in trajs], [_outcome(t) for t in tasks],
+                       threshold, start)
     speeds = np.concatenate([tr.speed for tr in trajs]) if trajs else np.zeros(0)
     n_plans = replans = 0
     for ps in plans.values():
@@ -546,4 +597,4 @@ def to_json(a: Analysis) -> str:
 
 __all__ = ["Analysis", "Clearance", "Kpis", "OrderRow", "RunData", "Stats", "TaskRow",
            "Trajectory", "analyze", "analyze_file", "format_analysis", "load_run",
-           "min_clearance", "to_json", "write_csv"]
+           "min_clearance", "simplify", "to_json", "write_csv"]

@@ -104,16 +104,16 @@ def run_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_l_path_geometry_is_known(run_file: Path) -> None:
-    """Length 7 m, one 90-degree turn, and the metrics are planner.metrics' on the same path."""
+    """Length 7 m, one 90-degree turn: planner.metrics on the L's three corner points."""
     a = analyze(load_run(run_file))
     r1, r2 = a.robots["r1"], a.robots["r2"]
     assert r1.distance_m == pytest.approx(7.0, abs=1e-9)
     assert r1.turns == 1
     assert r1.turning_rad == pytest.approx(math.pi / 2, abs=1e-9)
-    expected = path_metrics(np.array([(x, y) for _, x, y, _, _ in l_path()]),
-                            a.turn_threshold_rad)
-    assert r1.curvature_std == pytest.approx(expected.curvature_std)
-    assert r1.f4_rad == pytest.approx(expected.f4)
+    expected = path_metrics(np.array([(0.0, 0.0), (4.0, 0.0), (4.0, 3.0)]), a.turn_threshold_rad)
+    assert r1.curvature_std == pytest.approx(expected.curvature_std, abs=1e-9)
+    assert r1.f4_rad == pytest.approx(expected.f4, abs=1e-9)
+    assert r1.mean_turn_rad == pytest.approx(math.pi / 2, abs=1e-9)
     assert (r2.distance_m, r2.turns) == (0.0, 0)
     assert a.fleet.distance_m == pytest.approx(7.0, abs=1e-9)
     assert r1.max_speed == 1.0 and r1.states == 81
@@ -182,3 +182,20 @@ def test_overlapping_footprints_report_zero_clearance() -> None:
     b = Trajectory("b", t, 2 - t, np.zeros_like(t), np.zeros_like(t), np.ones_like(t))
     c = min_clearance({"a": a, "b": b}, {})
     assert c is not None and c.overlap and c.distance == 0.0 and c.robots == ("a", "b")
+
+
+def test_simplify_keeps_corners_and_reversals() -> None:
+    """Collinear samples and sub-tolerance jitter go; corners and a reversal stay."""
+    from fleetlog.analyze import simplify
+
+    line = [(x / 10, 0.0) for x in range(51)] + [(5.0, y / 10) for y in range(1, 31)]
+    assert simplify(np.array(line)).tolist() == [[0.0, 0.0], [5.0, 0.0], [5.0, 3.0]]
+    back = np.array([(0.0, 0.0), (5.0, 0.0), (2.0, 0.0)])
+    assert simplify(back).tolist() == back.tolist()  # 0 -> 5 -> 2 is 8 m, not 2
+    # Reversals inside the chord's extent (as a replanned robot drives them), densely sampled.
+    xs = np.concatenate([np.linspace(13, 11.98, 30), np.linspace(11.98, 12.75, 20),
+                         np.linspace(12.75, 10.29, 50)])
+    rev = simplify(np.stack([xs, np.full_like(xs, 12.75)], axis=1))
+    assert rev[:, 0].tolist() == [13.0, 11.98, 12.75, 10.29]
+    jitter = np.array([(0.0, 0.0), (1.0, 0.004), (2.0, -0.003), (3.0, 0.0)])
+    assert simplify(jitter).tolist() == [[0.0, 0.0], [3.0, 0.0]]
