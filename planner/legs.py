@@ -274,7 +274,7 @@ class _RoadmapCache:
 
 _MAX_SEARCHES = 512  # per roadmap; robot poses change every replan, stations do not
 _MAX_ROADMAPS = 8
-_lock = threading.Lock()
+_lock = threading.RLock()  # re-entrant: leg_after may need the cache while holding it
 # id(roadmap) -> (a way back to the roadmap, its cache). A weak reference where the
 # roadmap allows one, so a dropped roadmap frees its searches; the identity check
 # guards against a recycled id.

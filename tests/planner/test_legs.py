@@ -237,3 +237,15 @@ def test_unreachable_leg_is_none() -> None:
     tab = build_leg_table(rm, eps, Kinematics(), THRESHOLD)
     assert tab.legs[0][1] is None
     assert not tab.reachable[0, 1] and tab.reachable[0, 0]
+
+
+def test_leg_after_unforeseen_heading() -> None:
+    """A heading the table never saw still yields the fastest leg (computed on demand)."""
+    rm = GridRoadmap(5, 1)
+    kin = Kinematics()
+    eps = [endpoint_for_pose(rm, 0.0, 0.0, 0.0), endpoint_for_station(rm, "c2_0"),
+           endpoint_for_station(rm, "c4_0")]
+    tab = build_leg_table(rm, eps, kin, THRESHOLD)
+    leg = tab.leg_after(1, 2, math.pi / 2)
+    assert leg is not None
+    assert leg.time == pytest.approx(rotation_time(math.pi / 2, kin) + run_time(2.0, kin))
