@@ -108,6 +108,8 @@ class SeqInstance:
             )
         if self.turn_penalty is not None:
             put(self, "turn_penalty", _arr(self.turn_penalty, "turn_penalty", (n, n), float))
+            if np.any(self.turn_penalty < 0):
+                raise ProblemError("turn_penalty: must be >= 0")
 
     @property
     def n_nodes(self) -> int:
