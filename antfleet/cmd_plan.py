@@ -105,6 +105,7 @@ def result_json(result: Any) -> dict[str, Any]:
         "unserved": result.unserved,
         "iterations": result.iterations,
         "seconds": result.seconds,
+        "total_seconds": result.total_seconds,
     }
 
 
@@ -123,5 +124,6 @@ def summary(result: Any) -> str:
         f"on time {m.on_time}/{m.tasks} ({m.completion_pct:.0f}%), F={result.objective:.4f}, "
         f"length {m.length:.1f} m, makespan {m.makespan:.1f} s, turns {m.turns}, "
         f"turning {m.turning_rad:.2f} rad, smoothness {m.curvature_std:.3f}; "
-        f"{result.iterations} iterations in {result.seconds:.3f} s")
+        f"{result.iterations} iterations in {result.seconds:.3f} s "
+        f"(plan {result.total_seconds:.3f} s)")
     return "\n".join(lines)

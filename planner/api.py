@@ -14,8 +14,9 @@ own legs from its start pose and its expanded path use its own kinematics.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -58,7 +59,8 @@ class PlanResult:
     normalisers: Normalisers
     history: tuple[tuple[int, float, int, float], ...]  # (iteration, s, served, cost)
     iterations: int
-    seconds: float
+    seconds: float  # the sequencing solver's wall time
+    total_seconds: float = 0.0  # plan() end to end: leg tables, solver, expansion
 
     def assignment(self) -> dict[str, list[str]]:
         """{robot_id: [task_id, ...]}: the sequences, e.g. as the next warm start."""
@@ -231,6 +233,7 @@ def plan(
     on_iteration: Callable[[IterationInfo], None] | None = None,
 ) -> PlanResult:
     """Plan `problem`: routes serving the most tasks on time, then the least F."""
+    t0 = time.perf_counter()
     params = params if params is not None else AcoConfig()
     prep = prepare(problem)
     m = prep.tables.m
@@ -244,7 +247,8 @@ def plan(
                     on_iteration=on_iteration)
         history, iterations, seconds = res.history, res.iterations, res.seconds
         routes_idx = routes_from_solution(prep, res.best.routes)
-    return result_from_routes(problem, prep, routes_idx, history, iterations, seconds)
+    res_plan = result_from_routes(problem, prep, routes_idx, history, iterations, seconds)
+    return replace(res_plan, total_seconds=time.perf_counter() - t0)
 
 
 def routes_from_solution(prep: Prepared, routes: Sequence[Sequence[int]]) -> list[list[int]]:
