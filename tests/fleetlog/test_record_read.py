@@ -145,3 +145,42 @@ def test_not_mcap_is_a_named_error(tmp_path: Path) -> None:
     bad.write_bytes(b"hello world, not an mcap file")
     with pytest.raises(LogFormatError, match="bad.mcap: not an MCAP file"):
         RunReader(bad)
+
+
+def test_file_order_and_log_time_order_reads_agree(tmp_path: Path) -> None:
+    """The fast file-order path yields the same entries as mcap's ordered reader."""
+    run = tmp_path / "run.mcap"
+    msgs = every_message() * 30
+    write_run(run, msgs, flush_every=7)
+    with RunReader(run) as r:
+        fast = list(r.entries(log_time_order=False))
+        ordered = list(r.entries())
+        assert fast == ordered  # written in log-time order, so even the order matches
+        window = dict(start_ns=T0 + 50_000_000, end_ns=T0 + 90_000_000)
+        assert list(r.entries("robots/**", log_time_order=False, **window)) == list(
+            r.entries("robots/**", **window))
+
+
+def test_chunk_parser_matches_mcap(tmp_path: Path) -> None:
+    """scan.chunk_records parses every chunk exactly as mcap's breakup_chunk does."""
+    import struct
+
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Chunk
+    from mcap.stream_reader import breakup_chunk
+
+    from fleetlog.scan import chunk_records
+
+    run = tmp_path / "run.mcap"
+    write_run(run, every_message() * 10, flush_every=5)
+    data = run.read_bytes()
+    pos, chunks = 8, 0
+    while pos < len(data) - 8:
+        op, length = struct.unpack_from("<BQ", data, pos)
+        body = data[pos + 9: pos + 9 + length]
+        if op == 0x06:
+            ref = breakup_chunk(Chunk.read(ReadDataStream(io.BytesIO(body))), validate_crc=True)
+            assert chunk_records(body) == ref
+            chunks += 1
+        pos += 9 + length
+    assert chunks >= 16
