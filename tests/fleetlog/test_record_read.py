@@ -156,9 +156,9 @@ def test_file_order_and_log_time_order_reads_agree(tmp_path: Path) -> None:
         fast = list(r.entries(log_time_order=False))
         ordered = list(r.entries())
         assert fast == ordered  # written in log-time order, so even the order matches
-        window = dict(start_ns=T0 + 50_000_000, end_ns=T0 + 90_000_000)
-        assert list(r.entries("robots/**", log_time_order=False, **window)) == list(
-            r.entries("robots/**", **window))
+        lo, hi = T0 + 50_000_000, T0 + 90_000_000
+        assert list(r.entries("robots/**", lo, hi, log_time_order=False)) == list(
+            r.entries("robots/**", lo, hi))
 
 
 def test_chunk_parser_matches_mcap(tmp_path: Path) -> None:
