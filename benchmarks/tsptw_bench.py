@@ -114,6 +114,7 @@ def main(argv: list[str] | None = None) -> int:
         "--time-limit", type=float, default=0.0, help="seconds (default 2 for n<=60, 5 above)"
     )
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--pick", default="", help="only instances numbered so, e.g. 001,002")
     ap.add_argument("--no-pyvrp", action="store_true")
     ap.add_argument("--out", default=str(ROOT / "bench-out" / "tsptw.json"))
     args = ap.parse_args(argv)
@@ -129,6 +130,10 @@ def main(argv: list[str] | None = None) -> int:
         if r["set"] not in sets or not (args.min_n <= int(r["n_nodes"]) - 1 <= args.max_n):
             continue
         if args.subset == "quick" and key not in QUICK:
+            continue
+        if args.pick and not any(
+            r["instance"].removesuffix(".txt").endswith("." + p) for p in args.pick.split(",")
+        ):
             continue
         chosen.append(r)
     if args.limit:
