@@ -52,13 +52,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    from antfleet.launcher import LaunchError
     from dispatcher.client import ClientError
+    from fleetlog.errors import FleetLogError
     from planner.errors import PlannerError
     from schemas.errors import SchemaError
 
     try:
         return int(args.func(args))
-    except (CliError, SchemaError, PlannerError, ClientError, OSError) as exc:
+    except (CliError, SchemaError, PlannerError, ClientError, FleetLogError, LaunchError,
+            OSError) as exc:
         print(f"antfleet {args.command}: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

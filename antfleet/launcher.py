@@ -120,7 +120,8 @@ class FleetProcesses:
                              logs / "router.log"))
         if p.record is not None:
             out.append(Child("recorder", ["record", "--out", str(p.record), "--config", cfg,
-                                          *self._bus("recorder")], logs / "recorder.log"))
+                                          *self._bus("recorder"), *self._clock()],
+                             logs / "recorder.log"))
         out.append(Child("dispatcher", ["dispatcher", "--config", cfg, "--journal",
                                         str(logs / "journal.db"), *self._bus("dispatcher"),
                                         *self._clock()], logs / "dispatcher.log"))

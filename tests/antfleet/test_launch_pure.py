@@ -35,9 +35,10 @@ def test_children_and_stop_order(tmp_path: Path) -> None:
                       record=tmp_path / "r.mcap", epoch=1000.0)
     names = [c.name for c in FleetProcesses(plan).specs()]
     assert names == ["router", "recorder", "dispatcher", "r1", "r2"]
-    agent = FleetProcesses(plan).specs()[-1].args
-    assert agent[agent.index("--epoch") + 1] == "1000.0"
-    assert agent[agent.index("--speed") + 1] == "10.0"
+    for child in FleetProcesses(plan).specs()[1:]:
+        args = child.args
+        assert args[args.index("--epoch") + 1] == "1000.0", child.name
+        assert args[args.index("--speed") + 1] == "10.0", child.name
 
 
 def test_demo_orders_are_seeded_and_valid() -> None:
