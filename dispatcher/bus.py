@@ -212,7 +212,6 @@ class ZenohBus:
         self._session = session
         self._entities: list[Any] = []
         self._cached: dict[str, Any] = {}
-        self._plain: dict[str, Any] = {}
         self._lock = threading.Lock()
 
     def serve(self, key: str, handler: QueryHandler) -> None:
@@ -236,11 +235,8 @@ class ZenohBus:
         self._entities.append(self._session.liveliness().declare_token(key))
 
     def publish(self, key: str, payload: bytes) -> None:
-        with self._lock:
-            pub = self._plain.get(key)
-            if pub is None:
-                pub = self._plain[key] = self._session.declare_publisher(key)
-        pub.put(payload)
+        # A plain put: order status keys are one per order, so declared publishers would pile up.
+        self._session.put(key, payload)
 
     def publish_cached(self, key: str, payload: bytes) -> None:
         import zenoh.ext
@@ -255,10 +251,9 @@ class ZenohBus:
 
     def close(self) -> None:
         with self._lock:
-            entities = [*self._entities, *self._cached.values(), *self._plain.values()]
+            entities = [*self._entities, *self._cached.values()]
             self._entities.clear()
             self._cached.clear()
-            self._plain.clear()
         for e in reversed(entities):
             e.undeclare()
 

@@ -4,9 +4,11 @@ Holds every accepted order (its raw bytes and state), its tasks (state, robot,
 times), every plan revision sent, task_done events and the fleet clock. The
 service commits the journal writes a batch of core commands carries *before*
 it sends any reply or publication of that batch, so an accepted order is on
-disk before its accept reply leaves. `synchronous=FULL` makes each commit
-durable against power loss too, not only against a killed process (WAL with
-NORMAL would already survive SIGKILL); a commit costs about one fsync.
+disk before its accept reply leaves. With WAL, `synchronous=NORMAL` (the
+default) makes a commit durable against a killed process (SIGKILL: the WAL
+is in the OS's hands) but not against power loss or a kernel crash; FULL
+adds one fsync per commit (measured 5-12 ms here, which would eat the 50 ms
+intake budget when several writes queue up).
 
 On restart `load()` gives back everything the core needs to resume: orders
 and tasks as they were (tasks done stay done), the last plan of each robot and
@@ -114,7 +116,7 @@ class Snapshot:
 class Journal:
     """One SQLite file; use from one thread (the service's loop thread)."""
 
-    def __init__(self, path: str | Path, synchronous: str = "FULL") -> None:
+    def __init__(self, path: str | Path, synchronous: str = "NORMAL") -> None:
         self.path = str(path)
         try:
             self._db = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False)

@@ -96,6 +96,62 @@ class ThreadPlanner:
         self._thread.join(timeout=5)
 
 
+class ProcessPlanner:
+    """Plans in a worker process, so the ACO never holds the loop thread's GIL.
+
+    The planner's compiled kernels keep the GIL while they run (tens of
+    milliseconds at a time), which delayed intake replies on a planner thread;
+    a process keeps intake replies in the low milliseconds. The roadmap goes to
+    the worker once, at start, and the worker warms the planner up there.
+    """
+
+    def __init__(self, roadmap: RoadmapLike, kinematics: Any, footprint: Any) -> None:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        # spawn, not fork: the parent holds zenoh and sqlite threads and handles.
+        self._pool = ProcessPoolExecutor(
+            max_workers=1, mp_context=multiprocessing.get_context("spawn"),
+            initializer=_worker_init, initargs=(roadmap, kinematics, footprint))
+        self.warm_up_s = float(self._pool.submit(_worker_ready).result(timeout=300))
+
+    def submit(self, request: PlanningRequest, done: Callable[[Event], None]) -> None:
+        fut = self._pool.submit(_worker_plan, request)
+
+        def finished(f: Any) -> None:
+            exc = f.exception()
+            if exc is not None:
+                _log(f"planning failed: {exc!r}")
+                done(PlanFailed(request.now, repr(exc)))
+            else:
+                done(f.result())
+
+        fut.add_done_callback(finished)
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _worker_init(roadmap: RoadmapLike, kinematics: Any, footprint: Any) -> None:
+    import signal
+
+    # The parent handles SIGINT/SIGTERM and shuts the pool down itself.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _WORKER["roadmap"] = roadmap
+    _WORKER["warm"] = warm_up(roadmap, kinematics, footprint)
+
+
+def _worker_ready() -> float:
+    return float(_WORKER["warm"])
+
+
+def _worker_plan(request: PlanningRequest) -> Event:
+    return _run_plan(request, _WORKER["roadmap"])
+
+
 def _run_plan(request: PlanningRequest, roadmap: RoadmapLike) -> Event:
     try:
         return PlanReady(request.now, solve(request, roadmap))
@@ -279,8 +335,8 @@ class DispatcherService:
             self.journal.close()
 
 
-__all__ = ["DispatcherService", "InlinePlanner", "PlannerRunner", "ServiceStats",
-           "ThreadPlanner"]
+__all__ = ["DispatcherOptions", "DispatcherService", "InlinePlanner", "PlannerRunner",
+           "ProcessPlanner", "ServiceStats", "ThreadPlanner", "robot_starts", "run_dispatcher"]
 
 
 # --- the process ---------------------------------------------------------------------------
@@ -334,10 +390,11 @@ def run_dispatcher(opts: DispatcherOptions, stop: threading.Event) -> int:
                           seed=opts.seed)
     map_payload = to_map_message(grid, roadmap, stamp=max(clock.now(), 0.0)).to_bytes()
     keys = FleetKeys(cfg.fleet)
-    warm = warm_up(roadmap, cfg.robots[0].kinematics, widest)
+    planner = ProcessPlanner(roadmap, cfg.robots[0].kinematics, widest)
+    warm = planner.warm_up_s
     with open_session(opts.settings) as session:
         bus = ZenohBus(session)
-        service = DispatcherService(bus, core, keys, clock, journal, ThreadPlanner(roadmap),
+        service = DispatcherService(bus, core, keys, clock, journal, planner,
                                     map_payload, cfg.dispatcher.planning_tick_s)
         try:
             service.start(fresh)

@@ -1,0 +1,98 @@
+"""The service shell over the in-memory bus: queues, replies, cached plans, liveliness, map."""
+
+from __future__ import annotations
+
+import time
+
+from dispatcher.bus import MemoryBus, key_matches
+from dispatcher.core import DispatcherCore
+from dispatcher.journal import Journal
+from dispatcher.service import DispatcherService, InlinePlanner, robot_starts
+from schemas.fleet import FleetClock, FleetStatus
+from schemas.keys import FleetKeys
+from schemas.orders import OrderAccepted, OrderRejected, OrderState, OrderStatus, RejectCode
+from schemas.robot import Plan
+from tests.dispatcher.harness import fast_fleet, order, warehouse_roadmap
+
+KEYS = FleetKeys()
+
+
+def _service(journal: Journal | None = None) -> tuple[DispatcherService, MemoryBus]:
+    cfg = fast_fleet(2)
+    rm = warehouse_roadmap(2)
+    clock = FleetClock(epoch=time.time(), speed=10.0)
+    core = DispatcherCore(cfg, clock, rm, robot_starts(cfg, rm))
+    bus = MemoryBus()
+    svc = DispatcherService(bus, core, KEYS, clock, journal, InlinePlanner(rm), b"{map}", 0.05)
+    svc.start(fresh=True)
+    return svc, bus
+
+
+def test_key_matching() -> None:
+    """`*` is one chunk, `**` any number of chunks (as zenoh)."""
+    assert key_matches("a/*/c", "a/b/c") and not key_matches("a/*/c", "a/b/x/c")
+    assert key_matches("a/**", "a") and key_matches("a/**", "a/b/c")
+    assert key_matches("a/**/c", "a/c") and not key_matches("a/*", "a")
+
+
+def test_query_is_answered_from_the_loop_not_the_callback() -> None:
+    """A submission waits in the queue until the loop runs, then gets its reply."""
+    svc, bus = _service()
+    q = bus.query(KEYS.orders_submit(), order("o1", ("s01", 0, 300)).to_bytes())
+    assert q.replies == []  # the callback only enqueued
+    svc.pump()
+    assert len(q.replies) == 1 and q.replies[0].ok
+    assert OrderAccepted.from_bytes(q.replies[0].payload).order_id == "o1"
+    statuses = [OrderStatus.from_bytes(p) for p in bus.published_on(KEYS.order_status("o1"))]
+    assert statuses[0].state == OrderState.ACCEPTED
+
+
+def test_plans_go_through_the_cache_and_map_is_served() -> None:
+    """Plans are published cached per robot key; the map queryable answers at once."""
+    svc, bus = _service()
+    bus.set_alive(KEYS.robot_alive("r1"), True)
+    bus.query(KEYS.orders_submit(), order("o1", ("s01", 0, 300)).to_bytes())
+    for _ in range(5):
+        svc.pump(0.06)
+    cached = Plan.from_bytes(bus.cached[KEYS.robot_plan("r1")])
+    assert cached.robot_id == "r1" and [t.task_id for t in cached.tasks] == ["t0"]
+    m = bus.query(KEYS.map(), b"")
+    assert m.replies[0].payload == b"{map}"
+    assert bus.published_on(KEYS.map()) == [b"{map}"]
+    assert KEYS.dispatcher_alive() in bus.tokens
+    fs = [FleetStatus.from_bytes(p) for p in bus.published_on(KEYS.fleet_status())]
+    assert fs and fs[-1].robots[0].alive
+
+
+def test_lost_token_replans_onto_the_other_robot() -> None:
+    """A robot's token going away moves its task to the other live robot."""
+    svc, bus = _service()
+    bus.set_alive(KEYS.robot_alive("r1"), True)
+    bus.query(KEYS.orders_submit(), order("o1", ("s01", 0, 300)).to_bytes())
+    for _ in range(3):
+        svc.pump(0.06)
+    bus.set_alive(KEYS.robot_alive("r2"), True)
+    bus.set_alive(KEYS.robot_alive("r1"), False)
+    for _ in range(3):
+        svc.pump(0.06)
+    assert Plan.from_bytes(bus.cached[KEYS.robot_plan("r1")]).tasks == []
+    assert [t.task_id for t in Plan.from_bytes(bus.cached[KEYS.robot_plan("r2")]).tasks] == ["t0"]
+
+
+def test_garbage_on_robot_keys_is_ignored() -> None:
+    """Undecodable states and events are counted, never raised."""
+    svc, bus = _service()
+    bus.put(KEYS.robot_state("r1"), b"\x00garbage")
+    bus.put(KEYS.robot_events("r9"), b"{}")
+    svc.pump()
+    assert svc.core.stats["bad_states"] == 1 and svc.core.stats["bad_events"] == 1
+    assert svc.stats.internal_errors == 0
+
+
+def test_close_refuses_what_is_still_queued(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """Shutting down answers queued queries with `internal` and closes the journal."""
+    svc, bus = _service(Journal(tmp_path / "j.db"))
+    q = bus.query(KEYS.orders_submit(), order("o1", ("s01", 0, 300)).to_bytes())
+    svc.close()
+    rej = OrderRejected.from_bytes(q.replies[0].payload)
+    assert not q.replies[0].ok and rej.code == RejectCode.INTERNAL
