@@ -1,0 +1,65 @@
+"""`antfleet up` as a user runs it: orders in over Zenoh (CLI and Python client), MCAP out."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from dispatcher.client import FleetClient
+from schemas.orders import Order, TaskSpec, TimeWindow
+from schemas.transport import SessionSettings
+from tests.procs import REPO, endpoint, free_port, spawn, stop, wait_for
+
+pytestmark = pytest.mark.e2e
+
+
+def _cli(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "antfleet", *args], cwd=REPO,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def test_up_serves_orders_from_cli_and_client_and_records(tmp_path: Path) -> None:
+    """Two orders (CLI --wait and FleetClient) complete; Ctrl-C finalises an analysable MCAP."""
+    ep = endpoint(free_port())
+    mcap = tmp_path / "run.mcap"
+    up = spawn(["up", "--robots", "2", "--speed", "20", "--listen", ep, "--record", str(mcap),
+                "--run-dir", str(tmp_path / "run"), "--quiet"], tmp_path / "up.log")
+    try:
+        with FleetClient(SessionSettings(connect=(ep,)), timeout=10.0) as client:
+            def ready() -> bool:
+                try:
+                    st = client.fleet_status(timeout=1.0)
+                except Exception:  # noqa: BLE001 - dispatcher still starting
+                    return False
+                return sum(r.alive for r in st.robots) == 2
+
+            wait_for(ready, 60.0, "dispatcher to report 2 live robots")
+            stations = sorted(s.name for s in client.fleet_map().stations)
+            cli = _cli("submit", "--task", stations[0], "--window", "0", "400",
+                       "--service", "1", "--order-id", "cli-1", "--wait", "--timeout", "60",
+                       "--connect", ep)
+            assert cli.returncode == 0, cli.stdout + cli.stderr
+            assert "accepted cli-1" in cli.stdout and "cli-1: completed" in cli.stdout
+            order = Order(order_id="py-1", tasks=[
+                TaskSpec(task_id="a", station=stations[-1],
+                         window=TimeWindow(earliest=0, latest=400), service_time=1.0)])
+            final = client.submit_and_wait(order, timeout=60.0)
+            assert final.state == "completed", final
+            bad = _cli("submit", "--task", "no-such-station", "--window", "0", "10",
+                       "--connect", ep)
+            assert bad.returncode == 2 and "unknown_station" in bad.stdout, bad.stdout
+    finally:
+        code = stop(up, signal.SIGINT, timeout=40.0)
+    log = (tmp_path / "up.log").read_text()
+    assert code == 0, log
+    res = _cli("analyze", str(mcap), "--json")
+    assert res.returncode == 0, res.stderr
+    report = json.loads(res.stdout)
+    assert report["fleet"]["completed"] == 2
+    assert report["fleet"]["completion_pct"] == pytest.approx(100.0)
+    assert report["clearance"] is None or report["clearance"]["distance"] > 0
