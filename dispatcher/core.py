@@ -71,6 +71,7 @@ MALFORMED_ORDER_ID = "_malformed"
 """Status key chunk for submissions that carry no usable order id."""
 PLANS_KEPT = 8  # sent plans remembered per robot, to read states that refer to older ones
 SETTLE_TICKS = 10  # after a restart, ticks to wait for robot states before planning anyway
+DELIVERY_S = 0.05  # wall seconds from handling a plan result to the agent having the plan
 
 
 # --- events -------------------------------------------------------------------------------
@@ -186,6 +187,7 @@ class RobotTrack:
     state: RobotState | None = None
     plan: Plan | None = None  # the last plan sent
     sent: dict[int, Plan] = field(default_factory=dict)
+    refused: set[int] = field(default_factory=set)
     triggered: bool = False
     trigger_at: float = -math.inf
     lag: float = 0.0
@@ -199,10 +201,18 @@ class RobotTrack:
         return self.state.pose if self.state is not None else self.start
 
     def driving(self) -> tuple[Plan | None, int]:
-        """The plan the robot reports it follows and the highest waypoint reached on it."""
+        """The plan the robot follows (or is about to) and the highest waypoint reached on it.
+
+        A plan sent but not yet in the robot's reports (and not refused) counts as
+        adopted at its start: agents take a new plan within milliseconds.
+        """
         st = self.state
+        latest = self.plan
+        if latest is not None and latest.revision not in self.refused and (
+                st is None or st.revision != latest.revision):
+            return latest, 0
         if st is None or st.revision is None:
-            return (self.plan, -1) if self.plan is not None and st is None else (None, -1)
+            return None, -1
         p = self.sent.get(st.revision)
         if p is None:
             return None, -1
@@ -493,6 +503,8 @@ class DispatcherCore:
             for rid in ([e.robot_id] + (list(e.conflict.robots) if e.conflict else [])):
                 self._trigger(rid, ev.now)
         elif kind == EventKind.PLAN_REJECTED:
+            if e.revision is not None:
+                track.refused.add(e.revision)
             if track.plan is not None and e.revision == track.plan.revision:
                 self._trigger(e.robot_id, ev.now, force=True)
 
@@ -529,6 +541,7 @@ class DispatcherCore:
         track.sent[plan.revision] = plan
         while len(track.sent) > PLANS_KEPT:
             track.sent.pop(min(track.sent))
+        track.refused &= set(track.sent)
         out.ops.append(SavePlan(plan))
         out.cmds.append(PublishPlan(plan))
         self.stats["plans"] += 1
@@ -601,7 +614,8 @@ class DispatcherCore:
                 continue
             ro_live = type(ro)(ro.robot_id, ro.waypoints, tuple(live), ro.changed,
                                ro.base_revision, ro.base_index)
-            rb = rebase(ro_live, track.state, ev.now, in_service)
+            rb = rebase(ro_live, track.state, ev.now, in_service,
+                        delivery=DELIVERY_S * self.clock.speed)
             if rb is None or not rb.waypoints:
                 self._trigger(rid, ev.now, force=True)
                 # Keep what the robot drives now assigned to it.

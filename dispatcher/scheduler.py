@@ -20,16 +20,18 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from planner.api import PlanResult, plan
-from planner.motion import TimedPoint
+from planner.motion import TimedPoint, wrap_angle
 from planner.problem import PlanningProblem, RoadmapLike, RobotStart, TaskRequest
 from planner.reservations import PathTask, RobotPath, Unresolved, resolve
 from planner.seq.stop import FirstOf, MaxRuntime, NoImprovement
 from schemas.config import AcoConfig, Footprint, Kinematics, PlannerConfig
 from schemas.orders import TimeWindow
-from schemas.robot import Plan, PlanTask, Pose2D, RobotState, Waypoint
+from schemas.robot import Plan, PlanTask, Pose2D, RobotMode, RobotState, Waypoint
 
 LATENCY_MARGIN_S = 0.15  # wall seconds on top of the planner's limit until a plan is out
-LEAD_M = 0.35  # a moving robot's new plan starts this far ahead of it on its path
+LEAD_M = 0.4  # a moving robot's new plan starts this far ahead of where it is thought to be
+# (agents accept a plan starting within 0.75 m of them, ahead or behind)
+MAX_EXTRAPOLATE_M = 0.3  # how far on from its last report a moving robot is assumed to be
 AT_RISK_LATEST = 1e9  # at-risk tasks are planned with an open window (served as soon as can be)
 SAME_EPS = 1e-3
 
@@ -271,14 +273,16 @@ class Rebased:
 
 
 def rebase(out: RobotOutcome, state: RobotState | None, now: float,
-           in_service: Mapping[TaskKey, float]) -> Rebased | None:
+           in_service: Mapping[TaskKey, float], delivery: float = 0.0) -> Rebased | None:
     """Trim a computed plan to where its robot is now; None when it has gone past it.
 
     Waypoints the robot has passed since the plan was requested are dropped. A
     moving robot gets a lead point `LEAD_M` ahead of it on its path as the first
     waypoint (agents accept a plan only if it starts near them). A task being
     served keeps its remaining service time (`in_service`: key -> service end),
-    so the agent does not serve it again in full.
+    so the agent does not serve it again in full. A robot standing at a stop it
+    leaves within `delivery` fleet seconds (about when the plan reaches it) is
+    treated as moving on.
     """
     wps = list(out.waypoints)
     tasks = list(out.tasks)
@@ -286,12 +290,23 @@ def rebase(out: RobotOutcome, state: RobotState | None, now: float,
     moving = False
     on_plan = (state is not None and out.base_revision is not None
                and state.revision == out.base_revision)
+    if (out.base_revision is not None and state is not None and state.revision is not None
+            and state.revision > out.base_revision):
+        # The robot has moved on to a later plan than the one this was cut from: its
+        # indices say nothing here. Better a fresh plan than one starting where it was.
+        return None
     if on_plan:
         assert state is not None
         cut = max(state.waypoint_index - out.base_index, 0)
-        moving = state.speed > 0.01
+        moving = state.speed > 0.01 or state.mode == RobotMode.MOVING
     if cut >= len(wps):
         return None
+    if on_plan and not moving:
+        last = cut
+        while last + 1 < len(wps) and _same(wps[last + 1], wps[cut]):
+            last += 1
+        moving = last + 1 < len(wps) and wps[last].t <= now + delivery and not any(
+            cut <= t.waypoint_index <= last for t in tasks)
     first: list[Waypoint] = []
     at_point = state is None or math.hypot(state.pose.x - wps[cut].x,
                                            state.pose.y - wps[cut].y) <= 0.05
@@ -306,9 +321,21 @@ def rebase(out: RobotOutcome, state: RobotState | None, now: float,
         a, b = wps[nxt - 1], wps[nxt]
         seg = math.hypot(b.x - a.x, b.y - a.y)
         s = ((state.pose.x - a.x) * (b.x - a.x) + (state.pose.y - a.y) * (b.y - a.y)) / seg
-        s = min(max(s, 0.0), seg) + (LEAD_M if moving else 0.0)
+        s = min(max(s, 0.0), seg)
+        if moving:
+            # Where it will be when the plan arrives: on from its (older) report, plus the lead.
+            s += min(state.speed * max(0.0, now - state.stamp), MAX_EXTRAPOLATE_M) + LEAD_M
+        tasks_at = {t.waypoint_index for t in tasks}
+        # Walk on along the straight run while the lead is past the segment's end.
+        while s >= seg - 0.05 and nxt + 1 < len(wps) and nxt not in tasks_at \
+                and not _same(wps[nxt + 1], b) \
+                and abs(wrap_angle(wps[nxt + 1].theta - b.theta)) < 1e-3:
+            s -= seg
+            nxt += 1
+            a, b = wps[nxt - 1], wps[nxt]
+            seg = math.hypot(b.x - a.x, b.y - a.y)
         if s < seg - 0.05:
-            f = s / seg
+            f = max(s, 0.0) / seg
             first = [Waypoint(x=a.x + f * (b.x - a.x), y=a.y + f * (b.y - a.y),
                               theta=b.theta, t=min(max(a.t + f * (b.t - a.t), 0.0), 1e9))]
         cut = nxt
