@@ -51,6 +51,7 @@ from dispatcher.scheduler import (
     TaskKey,
     rebase,
 )
+from planner.errors import RoadmapError
 from planner.problem import RoadmapLike
 from schemas.config import FleetConfig, RobotConfig
 from schemas.errors import SchemaError
@@ -318,8 +319,11 @@ class DispatcherCore:
             if t.alive is False:
                 continue
             pose = t.pose
-            out.append(RobotAvailability(t.robot_id, self.roadmap.nearest_node(pose.x, pose.y),
-                                         now, t.config.kinematics))
+            try:
+                node = self.roadmap.nearest_node(pose.x, pose.y)
+            except RoadmapError:
+                continue  # a robot reported off the roadmap cannot serve anything now
+            out.append(RobotAvailability(t.robot_id, node, now, t.config.kinematics))
         return out
 
     def _submit(self, ev: OrderSubmitted, out: _Out) -> None:

@@ -6,8 +6,8 @@ queue. The loop thread stamps them with fleet time, hands them to
 committed before the replies and publications that follow them, queries are
 answered from the loop thread (zenoh-python allows replying from any thread
 while the query object is kept), plans go out through cached publishers so a
-late-joining agent gets its current plan. The ACO runs on a worker thread
-(`ThreadPlanner`) so intake replies never wait for it.
+late-joining agent gets its current plan. The ACO runs in a worker process
+(`ProcessPlanner`) so intake replies never wait for it.
 """
 
 from __future__ import annotations
@@ -70,32 +70,6 @@ class InlinePlanner:
         pass
 
 
-class ThreadPlanner:
-    """One worker thread running `scheduler.solve`; results go back through `done`."""
-
-    def __init__(self, roadmap: RoadmapLike) -> None:
-        self.roadmap = roadmap
-        self._jobs: queue.Queue[tuple[PlanningRequest, Callable[[Event], None]] | None] = \
-            queue.Queue()
-        self._thread = threading.Thread(target=self._work, name="planner", daemon=True)
-        self._thread.start()
-
-    def submit(self, request: PlanningRequest, done: Callable[[Event], None]) -> None:
-        self._jobs.put((request, done))
-
-    def _work(self) -> None:
-        while True:
-            job = self._jobs.get()
-            if job is None:
-                return
-            request, done = job
-            done(_run_plan(request, self.roadmap))
-
-    def close(self) -> None:
-        self._jobs.put(None)
-        self._thread.join(timeout=5)
-
-
 class ProcessPlanner:
     """Plans in a worker process, so the ACO never holds the loop thread's GIL.
 
@@ -136,10 +110,20 @@ _WORKER: dict[str, Any] = {}
 
 
 def _worker_init(roadmap: RoadmapLike, kinematics: Any, footprint: Any) -> None:
+    import os
     import signal
 
     # The parent handles SIGINT/SIGTERM and shuts the pool down itself.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = os.getppid()
+
+    def watch_parent() -> None:
+        # A SIGKILLed dispatcher cannot shut its pool down: do not outlive it.
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(0)
+
+    threading.Thread(target=watch_parent, name="parent-watch", daemon=True).start()
     _WORKER["roadmap"] = roadmap
     _WORKER["warm"] = warm_up(roadmap, kinematics, footprint)
 
@@ -276,6 +260,10 @@ class DispatcherService:
             ev = (RobotAppeared if alive else RobotLost)(now, parsed.entity)
         elif kind == "planned":
             ev = data
+            if isinstance(ev, PlanReady) and ev.outcome.unresolved:
+                _log("reservations left unresolved: " + "; ".join(
+                    f"{u.robot_id} vs {u.other} at t={u.t:.1f} ({u.x:.2f}, {u.y:.2f}): {u.reason}"
+                    for u in ev.outcome.unresolved[:4]))
         if ev is not None:
             self._handle(ev)
 
@@ -336,7 +324,7 @@ class DispatcherService:
 
 
 __all__ = ["DispatcherOptions", "DispatcherService", "InlinePlanner", "PlannerRunner",
-           "ProcessPlanner", "ServiceStats", "ThreadPlanner", "robot_starts", "run_dispatcher"]
+           "ProcessPlanner", "ServiceStats", "robot_starts", "run_dispatcher"]
 
 
 # --- the process ---------------------------------------------------------------------------
