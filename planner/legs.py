@@ -42,11 +42,12 @@ import threading
 import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
 from planner.errors import RoadmapError
-from planner.metrics import path_metrics
+from planner.metrics import PathMetrics, path_metrics
 from planner.motion import HEADING_EPS, rotation_time, run_time
 from planner.problem import RoadmapLike
 from schemas.config import Kinematics
@@ -322,20 +323,46 @@ class Endpoint:
         return self.theta is not None
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Leg:
-    """The fastest path between two endpoints and what it costs."""
+    """The fastest path between two endpoints and what it costs.
+
+    The geometric terms (planner.metrics.path_metrics of the polyline) are computed
+    on first use: the table builds many heading-specific legs whose time is all the
+    schedule needs.
+    """
 
     nodes: tuple[int, ...]  # roadmap nodes, first to last
     xy: np.ndarray  # (k, 2) polyline, starting at the robot's pose for robot legs
-    length: float  # m
-    time: float  # s, exact (motion.time_path) from the leg's start heading
-    turns: int  # f3 inside the leg (vertices over the threshold)
-    turned: float  # rad, total |turn| at the leg's interior vertices
-    f4: float  # eq. (4) inside the leg (planner.metrics)
+    time: float  # s, exact (the duration motion.time_path gives) from start_theta
     start_theta: float  # heading the robot has when the leg starts
     depart_heading: float | None  # heading of the first segment (None: zero length)
     arrive_heading: float | None  # heading of the last segment (None: zero length)
+    turn_threshold: float  # rad, for f3
+
+    @cached_property
+    def metrics(self) -> PathMetrics:
+        return path_metrics(self.xy, self.turn_threshold)
+
+    @property
+    def length(self) -> float:
+        """f1 of the leg, m."""
+        return self.metrics.length
+
+    @property
+    def turns(self) -> int:
+        """f3 inside the leg (vertices over the threshold)."""
+        return self.metrics.turns
+
+    @property
+    def turned(self) -> float:
+        """Total |turn| at the leg's interior vertices, rad."""
+        return self.metrics.turning_rad
+
+    @property
+    def f4(self) -> float:
+        """Eq. (4) inside the leg, rad."""
+        return self.metrics.f4
 
 
 def endpoint_for_pose(roadmap: RoadmapLike, x: float, y: float, theta: float) -> Endpoint:
@@ -431,18 +458,16 @@ def _make_leg(lat: _Lattice, src: Endpoint, nodes: list[int], kin: Kinematics,
     pts = [lat.pos[n] for n in nodes]
     if src.is_pose and math.hypot(pts[0][0] - src.x, pts[0][1] - src.y) > SNAP_EPS:
         pts.insert(0, (src.x, src.y))
-    xy = np.asarray(pts, dtype=float).reshape(-1, 2)
-    m = path_metrics(xy, threshold)
-    d = np.diff(xy, axis=0)
-    moving = d[np.linalg.norm(d, axis=1) > SNAP_EPS] if len(d) else d
-    dep = math.atan2(moving[0, 1], moving[0, 0]) if len(moving) else None
-    arr = math.atan2(moving[-1, 1], moving[-1, 0]) if len(moving) else None
+    steps = [(b[0] - a[0], b[1] - a[1]) for a, b in zip(pts[:-1], pts[1:], strict=True)]
+    moving = [d for d in steps if math.hypot(d[0], d[1]) > SNAP_EPS]
+    dep = math.atan2(moving[0][1], moving[0][0]) if moving else None
+    arr = math.atan2(moving[-1][1], moving[-1][0]) if moving else None
     if src.theta is not None:
         theta0 = src.theta
     else:
         theta0 = dep if dep is not None else 0.0
-    return Leg(tuple(nodes), xy, m.length, polyline_time(xy, theta0, kin), m.turns,
-               m.turning_rad, m.f4, theta0, dep, arr)
+    xy = np.asarray(pts, dtype=float).reshape(-1, 2)
+    return Leg(tuple(nodes), xy, polyline_time(xy, theta0, kin), theta0, dep, arr, threshold)
 
 
 def compute_legs(roadmap: RoadmapLike, sources: Sequence[Endpoint],
