@@ -11,12 +11,14 @@ from planner.errors import PlannerError, ProblemError
 from planner.seq import (
     FirstOf,
     MaxIterations,
+    MaxRuntime,
     NoImprovement,
     SeqInstance,
     check_solution,
     evaluate,
     solve,
     unserved_reasons,
+    warm_up,
 )
 from planner.seq.exact import solve_exact
 
@@ -218,3 +220,16 @@ def test_instance_validation_names_the_field() -> None:
             SeqInstance(**(good | change))  # type: ignore[arg-type]
     with pytest.raises(PlannerError):
         solve_exact(random_instance(0, n_tasks=17))
+
+
+def test_stopping_rules() -> None:
+    """MaxRuntime(0) stops before the first iteration; NoImprovement counts stale iterations."""
+    inst = random_instance(9, n_tasks=6)
+    res = solve(inst, MaxRuntime(0.0), 0)
+    assert res.iterations == 0 and res.best.feasible
+    rule = NoImprovement(2)
+    assert [rule(i, 0.0, (-3, 10.0)) for i in range(4)] == [False, False, True, True]
+    assert rule(0, 0.0, (-3, 10.0)) is False  # iteration 0 starts a new run
+    both = FirstOf(MaxIterations(5), MaxRuntime(1e9))
+    assert not both(4, 0.0, (0, 0.0)) and both(5, 0.0, (0, 0.0))
+    warm_up()
