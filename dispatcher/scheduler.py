@@ -321,7 +321,8 @@ def rebase(out: RobotOutcome, state: RobotState | None, now: float,
         a, b = wps[nxt - 1], wps[nxt]
         seg = math.hypot(b.x - a.x, b.y - a.y)
         s = ((state.pose.x - a.x) * (b.x - a.x) + (state.pose.y - a.y) * (b.y - a.y)) / seg
-        s = min(max(s, 0.0), seg)
+        # Not clamped at 0: a report from just before `a` still measures the lead from it.
+        s = min(s, seg)
         if moving:
             # Where it will be when the plan arrives: on from its (older) report, plus the lead.
             s += min(state.speed * max(0.0, now - state.stamp), MAX_EXTRAPOLATE_M) + LEAD_M

@@ -125,7 +125,11 @@ def _worker_init(roadmap: RoadmapLike, kinematics: Any, footprint: Any) -> None:
 
     threading.Thread(target=watch_parent, name="parent-watch", daemon=True).start()
     _WORKER["roadmap"] = roadmap
-    _WORKER["warm"] = warm_up(roadmap, kinematics, footprint)
+    try:
+        _WORKER["warm"] = warm_up(roadmap, kinematics, footprint)
+    except Exception:  # noqa: BLE001 - logged; each plan then fails visibly as PlanFailed
+        _log(f"planner warm-up failed:\n{traceback.format_exc()}")
+        _WORKER["warm"] = float("nan")
 
 
 def _worker_ready() -> float:
