@@ -17,7 +17,6 @@ the highest revision, so new revisions keep increasing.
 
 from __future__ import annotations
 
-import json
 import sqlite3
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -227,10 +226,6 @@ class Journal:
             "SELECT order_id, task_id, COUNT(*) FROM events WHERE kind='task_done' "
             "GROUP BY order_id, task_id").fetchall()
         return {(o, t): int(n) for o, t, n in rows}
-
-
-def plan_json(plan: Plan) -> str:
-    return json.dumps(plan.model_dump(mode="json"))
 
 
 __all__ = [

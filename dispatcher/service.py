@@ -19,6 +19,7 @@ import time
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Protocol
 
 from dispatcher.bus import Bus, IncomingQuery
@@ -46,9 +47,13 @@ from dispatcher.journal import Journal
 from dispatcher.scheduler import PlanningRequest, solve, warm_up
 from planner.errors import PlannerError
 from planner.problem import RoadmapLike
+from planner.roadmap import Roadmap
+from schemas.config import FleetConfig
 from schemas.fleet import FleetClock
 from schemas.keys import FleetKeys, parse_key
 from schemas.orders import OrderRejected, RejectCode
+from schemas.robot import Pose2D
+from schemas.transport import SessionSettings
 
 
 class PlannerRunner(Protocol):
@@ -335,19 +340,17 @@ __all__ = ["DispatcherOptions", "DispatcherService", "InlinePlanner", "PlannerRu
 
 @dataclass(frozen=True)
 class DispatcherOptions:
-    config: Any  # schemas.config.FleetConfig
-    settings: Any  # schemas.transport.SessionSettings
+    config: FleetConfig
+    settings: SessionSettings
     journal: str | None = None
     epoch: float | None = None
     speed: float | None = None
-    base_dir: Any = None  # pathlib.Path of the config file, for relative map paths
+    base_dir: Path | None = None  # the config file's folder, for relative map paths
     seed: int = 0
 
 
-def robot_starts(config: Any, roadmap: Any) -> dict[str, Any]:
+def robot_starts(config: FleetConfig, roadmap: Roadmap) -> dict[str, Pose2D]:
     """Each robot's configured start pose (a station name becomes its node, heading 0)."""
-    from schemas.robot import Pose2D
-
     out = {}
     for r in config.robots:
         if isinstance(r.start, Pose2D):

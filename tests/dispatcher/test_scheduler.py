@@ -1,0 +1,100 @@
+"""Committed legs and rebasing: new plans continue what a robot is doing, near where it is."""
+
+from __future__ import annotations
+
+import math
+
+from dispatcher.scheduler import OpenTask, PlannedTask, RobotOutcome, RobotView, commit, rebase
+from schemas.config import Footprint, Kinematics
+from schemas.orders import TimeWindow
+from schemas.robot import Plan, PlanTask, Pose2D, RobotMode, RobotState, Waypoint
+
+W = TimeWindow(earliest=0.0, latest=100.0)
+
+
+def _line_plan() -> Plan:
+    """Straight east along y=1 from x=0 to 4 (one waypoint a metre), a task at x=4."""
+    wps = [Waypoint(x=float(i), y=1.0, theta=0.0, t=float(i)) for i in range(5)]
+    wps.append(Waypoint(x=4.0, y=1.0, theta=0.0, t=6.0))  # the 2 s service hold
+    return Plan(robot_id="r1", plan_id="r1", revision=7, waypoints=wps, tasks=[
+        PlanTask(task_id="t", order_id="o", waypoint_index=4, window=W, service_time=2.0)])
+
+
+def _view(plan: Plan | None, reached: int, lag: float = 0.0) -> RobotView:
+    return RobotView("r1", Kinematics(), Footprint(), Pose2D(x=0.0, y=1.0), plan, reached, lag)
+
+
+def _open() -> dict[tuple[str, str], OpenTask]:
+    return {("o", "t"): OpenTask("o", "t", "s01", W, 2.0, "r1")}
+
+
+def test_commit_keeps_the_plan_up_to_the_latency_horizon() -> None:
+    """The planner starts the robot at the first waypoint planned after now + latency."""
+    c = commit(_view(_line_plan(), reached=1), _open(), now=1.0, latency=1.5)
+    assert [w.x for w in c.prefix] == [1.0, 2.0, 3.0]
+    assert (c.start.x, c.start.ready_at) == (3.0, 3.0) and c.later == [("o", "t")]
+
+
+def test_commit_takes_the_hold_with_a_task_on_it() -> None:
+    """A commit point at a task keeps the task and its hold on the robot."""
+    c = commit(_view(_line_plan(), reached=2), _open(), now=2.0, latency=2.0)
+    assert [w.t for w in c.prefix] == [2.0, 3.0, 4.0, 6.0]
+    assert [(t.task_id, i) for t, i in c.prefix_tasks] == [("t", 2)] and c.later == []
+    assert c.start.ready_at == 6.0
+
+
+def test_commit_shifts_a_robot_that_is_behind() -> None:
+    """A lagging robot's committed times move by its lag."""
+    c = commit(_view(_line_plan(), reached=1, lag=3.0), _open(), now=1.0, latency=0.5)
+    assert c.prefix[0].t == 4.0
+
+
+def test_idle_robot_starts_where_it_stands() -> None:
+    """No plan: start at the pose once the plan can reach the robot."""
+    c = commit(_view(None, -1), _open(), now=5.0, latency=2.0)
+    assert c.prefix == [] and (c.start.x, c.start.ready_at) == (0.0, 7.0)
+
+
+def _outcome(plan: Plan) -> RobotOutcome:
+    return RobotOutcome("r1", tuple(plan.waypoints), (PlannedTask("o", "t", 4, W, 2.0, 4.0),),
+                        True, plan.revision, 0)
+
+
+def _state(x: float, index: int, speed: float, stamp: float,
+           mode: RobotMode = RobotMode.MOVING) -> RobotState:
+    return RobotState(stamp=stamp, robot_id="r1", pose=Pose2D(x=x, y=1.0), speed=speed,
+                      plan_id="r1", revision=7, waypoint_index=index, mode=mode)
+
+
+def test_rebase_moving_robot_starts_a_lead_ahead() -> None:
+    """A moving robot's plan starts a little ahead of it on its run, never behind it."""
+    plan = _line_plan()
+    rb = rebase(_outcome(plan), _state(1.3, 1, 1.0, stamp=1.3), now=1.3, in_service={})
+    assert rb is not None
+    first = rb.waypoints[0]
+    assert first.y == 1.0 and 1.3 < first.x <= 1.3 + 0.75
+    assert rb.tasks[0].waypoint_index == next(
+        i for i, w in enumerate(rb.waypoints) if math.isclose(w.x, 4.0))
+
+
+def test_rebase_extrapolates_an_old_report() -> None:
+    """A report older than the plan is projected on by speed x age (capped)."""
+    plan = _line_plan()
+    rb = rebase(_outcome(plan), _state(1.3, 1, 1.0, stamp=1.0), now=1.3, in_service={})
+    assert rb is not None and rb.waypoints[0].x > 1.3 + 0.4
+
+
+def test_rebase_standing_at_the_task_keeps_remaining_service() -> None:
+    """Serving at the stop: the plan starts at the stop with only the service left."""
+    plan = _line_plan()
+    st = _state(4.0, 4, 0.0, stamp=5.0, mode=RobotMode.SERVING)
+    rb = rebase(_outcome(plan), st, now=5.0, in_service={("o", "t"): 6.0})
+    assert rb is not None and (rb.waypoints[0].x, rb.waypoints[0].y) == (4.0, 1.0)
+    assert rb.tasks[0].waypoint_index == 0 and rb.tasks[0].service_time == 1.0
+
+
+def test_rebase_gives_up_when_the_robot_is_on_a_later_plan() -> None:
+    """A robot already on a later revision cannot be placed on this plan: None."""
+    plan = _line_plan()
+    st = _state(1.0, 1, 1.0, stamp=1.0).model_copy(update={"revision": 9})
+    assert rebase(_outcome(plan), st, now=1.0, in_service={}) is None
