@@ -27,7 +27,7 @@ from dispatcher.core import (
 from dispatcher.journal import Journal, Snapshot
 from dispatcher.scheduler import solve
 from dispatcher.service import robot_starts
-from planner.mapgen import generate_warehouse
+from planner.maps import load_map
 from planner.roadmap import Roadmap, build_roadmap
 from schemas.config import AcoConfig, FleetConfig, default_fleet
 from schemas.fleet import FleetClock, FleetStatus
@@ -38,7 +38,7 @@ from schemas.robot import EventKind, Plan, Pose2D, RobotEvent, RobotMode, RobotS
 @functools.lru_cache(maxsize=4)
 def warehouse_roadmap(n_robots: int = 4) -> Roadmap:
     cfg = default_fleet(n_robots)
-    return build_roadmap(generate_warehouse(cfg.map), cfg.robots[0].footprint, cfg.roadmap)
+    return build_roadmap(load_map(cfg.map), cfg.robots[0].footprint, cfg.roadmap)
 
 
 def fast_fleet(n_robots: int = 4, **dispatcher: object) -> FleetConfig:
