@@ -81,12 +81,24 @@ FIG2_ITERATIONS = 1000  # the paper's Fig. 2
 EXACT_MAX = min(14, MAX_EXACT_TASKS)  # instance tasks (reachable in their window) for the DP
 EXACT_MAX_FLEET = 9  # the same with several robots
 
-METHODS = ["A*", "GA", "PSO", "RRT*", "RRT*+shortcut", "Hybrid A*", "EDF (roadmap)", "ACO",
-           "optimal"]
+METHODS = [
+    "A*",
+    "GA",
+    "PSO",
+    "RRT*",
+    "RRT*+shortcut",
+    "Hybrid A*",
+    "EDF (roadmap)",
+    "ACO",
+    "optimal",
+]
 PAPER_TABLE1 = {  # Length (m), Time (s), Turning (rad), Smoothness (rad)
-    "A*": (1349, 0.12, 0.4014, 0.2269), "GA": (1455, 3.78, 0.3665, 0.2967),
-    "PSO": (1734, 2.37, 0.5934, 0.1571), "RRT*": (1627, 4.61, 0.4887, 0.2094),
-    "Hybrid A*": (1264, 0.75, 0.3316, 0.192), "ACO": (1201, 0.64, 0.2793, 0.1222),
+    "A*": (1349, 0.12, 0.4014, 0.2269),
+    "GA": (1455, 3.78, 0.3665, 0.2967),
+    "PSO": (1734, 2.37, 0.5934, 0.1571),
+    "RRT*": (1627, 4.61, 0.4887, 0.2094),
+    "Hybrid A*": (1264, 0.75, 0.3316, 0.192),
+    "ACO": (1201, 0.64, 0.2793, 0.1222),
 }
 PAPER_TABLE2 = {"PSO": (75, 3.37), "GA": (73, 4.61), "ACO": (91, 3.64)}
 
@@ -145,8 +157,14 @@ def draw_window(rng: np.random.Generator) -> tuple[float, float]:
             return float(a), float(b)
 
 
-def make_scenario(ctx: Context, index: int, seed: int, tasks: tuple[int, int],
-                  kin: Kinematics = KIN, robots: int = 1) -> Scenario:
+def make_scenario(
+    ctx: Context,
+    index: int,
+    seed: int,
+    tasks: tuple[int, int],
+    kin: Kinematics = KIN,
+    robots: int = 1,
+) -> Scenario:
     rng = np.random.default_rng([seed, index])
     n = int(rng.integers(tasks[0], tasks[1] + 1))
     shelf = sorted(s for s in ctx.roadmap.stations if not s.startswith("dock"))
@@ -157,19 +175,26 @@ def make_scenario(ctx: Context, index: int, seed: int, tasks: tuple[int, int],
     for k in range(n):
         a, b = draw_window(rng)
         reqs.append(TaskRequest(f"t{k + 1:02d}", "paper", str(picks[k]), a, b, SERVICE))
-    docks = sorted((s for s in ctx.roadmap.stations if s.startswith("dock")),
-                   key=lambda s: int(s[4:]))
+    docks = sorted(
+        (s for s in ctx.roadmap.stations if s.startswith("dock")), key=lambda s: int(s[4:])
+    )
     if not 1 <= robots <= len(docks):
         raise ValueError(f"robots: expected 1..{len(docks)} (one per dock), got {robots}")
     starts = []
     for r in range(robots):
         dock = ctx.roadmap.positions[ctx.roadmap.stations[docks[r]]]
-        starts.append(RobotStart(f"r{r + 1}", float(dock[0]), float(dock[1]), math.pi / 2, 0.0,
-                                 kin, FOOTPRINT))
-    problem = PlanningProblem(ctx.roadmap, tuple(starts), tuple(reqs),
-                              ObjectiveWeights(), TURN_THRESHOLD)
-    pts = tuple(tuple(float(v) for v in ctx.roadmap.positions[ctx.roadmap.stations[t.station]])
-                for t in reqs)
+        starts.append(
+            RobotStart(
+                f"r{r + 1}", float(dock[0]), float(dock[1]), math.pi / 2, 0.0, kin, FOOTPRINT
+            )
+        )
+    problem = PlanningProblem(
+        ctx.roadmap, tuple(starts), tuple(reqs), ObjectiveWeights(), TURN_THRESHOLD
+    )
+    pts = tuple(
+        tuple(float(v) for v in ctx.roadmap.positions[ctx.roadmap.stations[t.station]])
+        for t in reqs
+    )
     return Scenario(index, n, problem, pts)  # type: ignore[arg-type]
 
 
@@ -200,34 +225,63 @@ def prepare(problem: PlanningProblem) -> Prepared:
     return Prepared(prep, time.perf_counter() - t0)
 
 
-def assemble(problem: PlanningProblem, prep: Prepared,
-             routes: Sequence[Sequence[int]]) -> api.PlanResult:
+def assemble(
+    problem: PlanningProblem, prep: Prepared, routes: Sequence[Sequence[int]]
+) -> api.PlanResult:
     m = prep.api.tables.m
-    idx = api.routes_from_solution(prep.api, routes) if prep.inst is not None \
+    idx = (
+        api.routes_from_solution(prep.api, routes)
+        if prep.inst is not None
         else [[] for _ in range(m)]
+    )
     return api.result_from_routes(problem, prep.api, idx)
 
 
-def _from_plan(method: str, sc: Scenario, res: api.PlanResult, seconds: float,
-               evaluations: int = 0) -> MethodRun:
+def _from_plan(
+    method: str, sc: Scenario, res: api.PlanResult, seconds: float, evaluations: int = 0
+) -> MethodRun:
     reached = {t.task_id: t for route in res.routes.values() for t in route.tasks}
     outcomes = []
     for t in sc.problem.tasks:
         rt = reached.get(t.task_id)
-        outcomes.append(TaskOutcome(t.task_id, t.earliest, t.latest,
-                                    rt.arrival if rt else None, rt.end if rt else None))
+        outcomes.append(
+            TaskOutcome(
+                t.task_id, t.earliest, t.latest, rt.arrival if rt else None, rt.end if rt else None
+            )
+        )
     paths = [res.routes[r.robot_id].xy for r in sc.problem.robots]
     return _run(method, sc, paths, outcomes, seconds, res.normalisers, evaluations)
 
 
-def _run(method: str, sc: Scenario, paths: list[np.ndarray], outcomes: Sequence[TaskOutcome],
-         seconds: float, norm: Normalisers, evaluations: int = 0, failure: str = "") -> MethodRun:
+def _run(
+    method: str,
+    sc: Scenario,
+    paths: list[np.ndarray],
+    outcomes: Sequence[TaskOutcome],
+    seconds: float,
+    norm: Normalisers,
+    evaluations: int = 0,
+    failure: str = "",
+) -> MethodRun:
     fm = fleet_metrics(paths, outcomes, TURN_THRESHOLD, start=0.0)
     return MethodRun(
-        method, sc.index, sc.n_tasks, fm.length, seconds, fm.mean_turn_rad, fm.turning_rad,
-        fm.curvature_std, fm.completion_pct, fm.makespan,
-        objective_F(fm, sc.problem.weights, norm), fm.on_time, evaluations, failure,
-        [np.asarray(p, dtype=float) for p in paths], tuple(outcomes))
+        method,
+        sc.index,
+        sc.n_tasks,
+        fm.length,
+        seconds,
+        fm.mean_turn_rad,
+        fm.turning_rad,
+        fm.curvature_std,
+        fm.completion_pct,
+        fm.makespan,
+        objective_F(fm, sc.problem.weights, norm),
+        fm.on_time,
+        evaluations,
+        failure,
+        [np.asarray(p, dtype=float) for p in paths],
+        tuple(outcomes),
+    )
 
 
 def aco_evaluations(iterations: int, n_ants: int = N_ANTS) -> int:
@@ -239,18 +293,23 @@ def aco_evaluations(iterations: int, n_ants: int = N_ANTS) -> int:
     return 1 + n_ants * iterations
 
 
-def run_aco(sc: Scenario, prep: Prepared, iterations: int, seed: int,
-            on_iteration: Callable[[Any], None] | None = None) -> tuple[MethodRun, api.PlanResult]:
+def run_aco(
+    sc: Scenario,
+    prep: Prepared,
+    iterations: int,
+    seed: int,
+    on_iteration: Callable[[Any], None] | None = None,
+) -> tuple[MethodRun, api.PlanResult]:
     params = AcoConfig(n_ants=N_ANTS, max_iterations=max(iterations, 1))
     t0 = time.perf_counter()
-    res = api.plan(sc.problem, MaxIterations(iterations), seed, params,
-                   on_iteration=on_iteration)
+    res = api.plan(sc.problem, MaxIterations(iterations), seed, params, on_iteration=on_iteration)
     secs = prep.seconds + (time.perf_counter() - t0)
     return _from_plan("ACO", sc, res, secs, aco_evaluations(res.iterations)), res
 
 
-def run_order(method: str, sc: Scenario, prep: Prepared, budget: int,
-              seed: int) -> tuple[MethodRun, OrderResult | None]:
+def run_order(
+    method: str, sc: Scenario, prep: Prepared, budget: int, seed: int
+) -> tuple[MethodRun, OrderResult | None]:
     t0 = time.perf_counter()
     out: OrderResult | None = None
     if prep.inst is None:
@@ -286,8 +345,9 @@ class _Robot:
     kept: list[tuple[TaskRequest, np.ndarray]] = field(default_factory=list)
 
 
-def run_path_planner(method: str, sc: Scenario, ctx: Context, seed: int,
-                     norm: Normalisers) -> list[MethodRun]:
+def run_path_planner(
+    method: str, sc: Scenario, ctx: Context, seed: int, norm: Normalisers
+) -> list[MethodRun]:
     """A*, Hybrid A* or RRT* (the last also yields RRT*+shortcut) over the EDF order.
 
     Tasks are taken by deadline. For each, the robots (one, unless --robots) plan
@@ -309,8 +369,10 @@ def run_path_planner(method: str, sc: Scenario, ctx: Context, seed: int,
         goal = sc.points[int(k)]
         # No path is shorter than the straight line and no run of it faster than the
         # rest-to-rest trapezoid: robots this bound already makes late are not planned.
-        bounds = sorted((rb.now + run_time(math.hypot(goal[0] - rb.x, goal[1] - rb.y),
-                                           kins[i]), i) for i, rb in enumerate(fleet))
+        bounds = sorted(
+            (rb.now + run_time(math.hypot(goal[0] - rb.x, goal[1] - rb.y), kins[i]), i)
+            for i, rb in enumerate(fleet)
+        )
         best: tuple[float, int, np.ndarray, float] | None = None
         for lb, i in bounds:
             if lb > task.latest + 1e-6 or (best is not None and lb >= best[0]):
@@ -322,8 +384,9 @@ def run_path_planner(method: str, sc: Scenario, ctx: Context, seed: int,
                 elif method == "RRT*":
                     res = rrt_star(ctx.frame, (rb.x, rb.y), goal, rng)
                 elif method == "Hybrid A*":
-                    res = hybrid_astar(ctx.grid, FOOTPRINT, (rb.x, rb.y, rb.theta), goal,
-                                       checker=ctx.checker)
+                    res = hybrid_astar(
+                        ctx.grid, FOOTPRINT, (rb.x, rb.y, rb.theta), goal, checker=ctx.checker
+                    )
                 else:
                     raise ValueError(f"run_path_planner: unknown method {method!r}")
             except NoPathError as exc:
@@ -342,16 +405,18 @@ def run_path_planner(method: str, sc: Scenario, ctx: Context, seed: int,
         arrive, i, xy, end_theta = best
         rb = fleet[i]
         done = max(arrive, task.earliest) + task.service_time
-        outcomes[task.task_id] = TaskOutcome(task.task_id, task.earliest, task.latest,
-                                             arrive, done)
+        outcomes[task.task_id] = TaskOutcome(task.task_id, task.earliest, task.latest, arrive, done)
         rb.kept.append((task, xy))
         rb.now, rb.theta, rb.x, rb.y = done, end_theta, float(xy[-1, 0]), float(xy[-1, 1])
     secs = time.perf_counter() - t0
     robots = sc.problem.robots
-    paths = [np.vstack([np.array([[r.x, r.y]])] + [xy[1:] for _, xy in rb.kept])
-             for r, rb in zip(robots, fleet, strict=True)]
-    runs = [_run(method, sc, paths, _outcomes(sc, outcomes), secs, norm,
-                 failure="; ".join(failures))]
+    paths = [
+        np.vstack([np.array([[r.x, r.y]])] + [xy[1:] for _, xy in rb.kept])
+        for r, rb in zip(robots, fleet, strict=True)
+    ]
+    runs = [
+        _run(method, sc, paths, _outcomes(sc, outcomes), secs, norm, failure="; ".join(failures))
+    ]
     if method == "RRT*":
         ts = time.perf_counter()
         smooth = [[(task, shortcut(ctx.frame, xy)) for task, xy in rb.kept] for rb in fleet]
@@ -363,12 +428,24 @@ def run_path_planner(method: str, sc: Scenario, ctx: Context, seed: int,
                 tp = time_path(xy, theta, now, r.kinematics)
                 arrive, theta = tp[-1].t, tp[-1].theta
                 now = max(arrive, task.earliest) + task.service_time
-                got[task.task_id] = TaskOutcome(task.task_id, task.earliest, task.latest,
-                                                arrive, now)
-        spaths = [np.vstack([np.array([[r.x, r.y]])] + [xy[1:] for _, xy in legs])
-                  for r, legs in zip(robots, smooth, strict=True)]
-        runs.append(_run("RRT*+shortcut", sc, spaths, _outcomes(sc, got), secs_sc, norm,
-                         failure="; ".join(failures)))
+                got[task.task_id] = TaskOutcome(
+                    task.task_id, task.earliest, task.latest, arrive, now
+                )
+        spaths = [
+            np.vstack([np.array([[r.x, r.y]])] + [xy[1:] for _, xy in legs])
+            for r, legs in zip(robots, smooth, strict=True)
+        ]
+        runs.append(
+            _run(
+                "RRT*+shortcut",
+                sc,
+                spaths,
+                _outcomes(sc, got),
+                secs_sc,
+                norm,
+                failure="; ".join(failures),
+            )
+        )
     return runs
 
 
@@ -380,8 +457,10 @@ def _edf_task_order(sc: Scenario) -> np.ndarray:
 
 
 def _outcomes(sc: Scenario, got: dict[str, TaskOutcome]) -> list[TaskOutcome]:
-    return [got.get(t.task_id, TaskOutcome(t.task_id, t.earliest, t.latest, None, None))
-            for t in sc.problem.tasks]
+    return [
+        got.get(t.task_id, TaskOutcome(t.task_id, t.earliest, t.latest, None, None))
+        for t in sc.problem.tasks
+    ]
 
 
 # ---------------------------------------------------------------- statistics
@@ -408,7 +487,7 @@ def wilcoxon_signed_rank(x: Sequence[float], y: Sequence[float]) -> float:
         j = i
         while j + 1 < n and math.isclose(sa[j + 1], sa[i], rel_tol=1e-9, abs_tol=1e-12):
             j += 1
-        ranks[order[i: j + 1]] = (i + j) / 2.0 + 1.0
+        ranks[order[i : j + 1]] = (i + j) / 2.0 + 1.0
         i = j + 1
     w_plus = float(ranks[d > 0].sum())
     if n <= 60:
@@ -425,7 +504,7 @@ def wilcoxon_signed_rank(x: Sequence[float], y: Sequence[float]) -> float:
         return min(1.0, 2.0 * min(lo, hi))
     mean = n * (n + 1) / 4.0
     _, counts = np.unique(ranks, return_counts=True)
-    var = n * (n + 1) * (2 * n + 1) / 24.0 - float((counts ** 3 - counts).sum()) / 48.0
+    var = n * (n + 1) * (2 * n + 1) / 24.0 - float((counts**3 - counts).sum()) / 48.0
     z = (abs(w_plus - mean) - 0.5) / math.sqrt(var)
     return min(1.0, math.erfc(z / math.sqrt(2.0)))
 
@@ -433,8 +512,9 @@ def wilcoxon_signed_rank(x: Sequence[float], y: Sequence[float]) -> float:
 # ---------------------------------------------------------------- the benchmark
 
 
-def run_scenario(ctx: Context, sc: Scenario, seed: int, iterations: int,
-                 exact_max: int) -> list[MethodRun]:
+def run_scenario(
+    ctx: Context, sc: Scenario, seed: int, iterations: int, exact_max: int
+) -> list[MethodRun]:
     prep = prepare(sc.problem)
     runs: list[MethodRun] = []
     runs += run_path_planner("A*", sc, ctx, seed, prep.norm)
@@ -470,23 +550,34 @@ def summarise(runs: list[MethodRun]) -> tuple[list[dict[str, Any]], list[dict[st
             continue
         base = {"method": m, "runs": len(rs)}
         row1 = dict(base)
-        for name, attr in (("length_m", "length"), ("time_s", "seconds"),
-                           ("turning_rad", "mean_turn"), ("total_turn_rad", "total_turn"),
-                           ("smoothness", "smoothness")):
+        for name, attr in (
+            ("length_m", "length"),
+            ("time_s", "seconds"),
+            ("turning_rad", "mean_turn"),
+            ("total_turn_rad", "total_turn"),
+            ("smoothness", "smoothness"),
+        ):
             row1[name], row1[name + "_std"] = _ms([getattr(r, attr) for r in rs])
         row2 = dict(base)
-        for name, attr in (("completion_pct", "completion"), ("makespan_s", "makespan"),
-                           ("time_s", "seconds"), ("F", "objective")):
+        for name, attr in (
+            ("completion_pct", "completion"),
+            ("makespan_s", "makespan"),
+            ("time_s", "seconds"),
+            ("F", "objective"),
+        ):
             row2[name], row2[name + "_std"] = _ms([getattr(r, attr) for r in rs])
         row2["failures"] = sum(1 for r in rs if r.failure)
         if m != "ACO" and aco:
             common = sorted(set(aco) & set(by[m]))
-            for row, attrs in ((row1, ("length", "mean_turn", "smoothness", "seconds")),
-                               (row2, ("completion", "objective"))):
+            for row, attrs in (
+                (row1, ("length", "mean_turn", "smoothness", "seconds")),
+                (row2, ("completion", "objective")),
+            ):
                 for attr in attrs:
                     row[f"p_{attr}"] = wilcoxon_signed_rank(
                         [getattr(aco[s], attr) for s in common],
-                        [getattr(by[m][s], attr) for s in common])
+                        [getattr(by[m][s], attr) for s in common],
+                    )
         t1.append(row1)
         t2.append(row2)
     return t1, t2
@@ -513,26 +604,34 @@ def _p(row: dict[str, Any], key: str) -> str:
 
 
 def table1_md(rows: list[dict[str, Any]]) -> str:
-    out = ["| Method | runs | Length (m) | Time (s) | Turning (rad) | Total turn (rad) | "
-           "Smoothness (rad) | p length | p turning | p smooth | p time |",
-           "|---|---|---|---|---|---|---|---|---|---|---|"]
+    out = [
+        "| Method | runs | Length (m) | Time (s) | Turning (rad) | Total turn (rad) | "
+        "Smoothness (rad) | p length | p turning | p smooth | p time |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
-        out.append(f"| {r['method']} | {r['runs']} | {_pm(r, 'length_m', 2)} | "
-                   f"{_pm(r, 'time_s', 3)} | {_pm(r, 'turning_rad', 4)} | "
-                   f"{_pm(r, 'total_turn_rad', 2)} | {_pm(r, 'smoothness', 4)} | "
-                   f"{_p(r, 'p_length')} | {_p(r, 'p_mean_turn')} | {_p(r, 'p_smoothness')} | "
-                   f"{_p(r, 'p_seconds')} |")
+        out.append(
+            f"| {r['method']} | {r['runs']} | {_pm(r, 'length_m', 2)} | "
+            f"{_pm(r, 'time_s', 3)} | {_pm(r, 'turning_rad', 4)} | "
+            f"{_pm(r, 'total_turn_rad', 2)} | {_pm(r, 'smoothness', 4)} | "
+            f"{_p(r, 'p_length')} | {_p(r, 'p_mean_turn')} | {_p(r, 'p_smoothness')} | "
+            f"{_p(r, 'p_seconds')} |"
+        )
     return "\n".join(out) + "\n"
 
 
 def table2_md(rows: list[dict[str, Any]]) -> str:
-    out = ["| Method | runs | Task completion (%) | Makespan (s) | Time (s) | F (eq. 8) | "
-           "p completion | p F |",
-           "|---|---|---|---|---|---|---|---|"]
+    out = [
+        "| Method | runs | Task completion (%) | Makespan (s) | Time (s) | F (eq. 8) | "
+        "p completion | p F |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
-        out.append(f"| {r['method']} | {r['runs']} | {_pm(r, 'completion_pct', 1)} | "
-                   f"{_pm(r, 'makespan_s', 2)} | {_pm(r, 'time_s', 3)} | {_pm(r, 'F', 3)} | "
-                   f"{_p(r, 'p_completion')} | {_p(r, 'p_objective')} |")
+        out.append(
+            f"| {r['method']} | {r['runs']} | {_pm(r, 'completion_pct', 1)} | "
+            f"{_pm(r, 'makespan_s', 2)} | {_pm(r, 'time_s', 3)} | {_pm(r, 'F', 3)} | "
+            f"{_p(r, 'p_completion')} | {_p(r, 'p_objective')} |"
+        )
     return "\n".join(out) + "\n"
 
 
@@ -544,24 +643,33 @@ def fig1(ctx: Context, sc: Scenario, run: MethodRun, path: Path) -> None:
 
     g = ctx.grid
     fig, ax = plt.subplots(figsize=(7, 7))
-    ax.imshow(g.occupied, origin="lower", cmap="Greys", extent=(
-        g.origin[0], g.origin[0] + g.width_m, g.origin[1], g.origin[1] + g.height_m))
+    ax.imshow(
+        g.occupied,
+        origin="lower",
+        cmap="Greys",
+        extent=(g.origin[0], g.origin[0] + g.width_m, g.origin[1], g.origin[1] + g.height_m),
+    )
     colors = ["tab:blue", "tab:orange", "tab:purple", "tab:cyan", "tab:olive", "tab:brown"]
     for k, (r, p) in enumerate(zip(sc.problem.robots, run.paths, strict=True)):
         col = colors[k % len(colors)]
         ax.plot(p[:, 0], p[:, 1], "-", color=col, lw=2, label=f"ACO path {r.robot_id}")
         ax.plot([r.x], [r.y], "s", color=col, ms=10)
     outc = {o.task_id: o for o in run.outcomes}
+    stacked: dict[tuple[float, float], int] = {}  # tasks at one station: labels one above another
     for t, (x, y) in zip(sc.problem.tasks, sc.points, strict=True):
+        level = stacked.get((x, y), 0)
+        stacked[(x, y)] = level + 1
         o = outc[t.task_id]
         ok = o.on_time
         ax.plot([x], [y], "o", color="tab:red" if ok else "0.6", ms=8)
         lab = f"{t.task_id} [{t.earliest:.0f},{t.latest:.0f}]"
         if o.arrival is not None:
             lab += f" @{o.arrival:.1f}"
-        ax.annotate(lab, (x, y), fontsize=6, xytext=(3, 3), textcoords="offset points")
-    ax.set_title(f"ACO trajectory, scenario {sc.index}: {sc.n_tasks} tasks, "
-                 f"{run.served} served in window (red), length {run.length:.1f} m")
+        ax.annotate(lab, (x, y), fontsize=6, xytext=(3, 3 + 7 * level), textcoords="offset points")
+    ax.set_title(
+        f"ACO trajectory, scenario {sc.index}: {sc.n_tasks} tasks, "
+        f"{run.served} served in window (red), length {run.length:.1f} m"
+    )
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.legend(loc="upper right", fontsize=7)
@@ -596,16 +704,27 @@ def convergence(sc: Scenario, iterations: int, seed: int) -> dict[str, Curve]:
     curves: dict[str, list[tuple[int, int, float]]] = {"ACO": [], "GA": [], "PSO": []}
 
     def on_aco(info: Any) -> None:
-        curves["ACO"].append((aco_evaluations(info.iteration), info.best.served,
-                              route_length(prep, info.best.routes)))
+        curves["ACO"].append(
+            (
+                aco_evaluations(info.iteration),
+                info.best.served,
+                route_length(prep, info.best.routes),
+            )
+        )
 
-    api.plan(sc.problem, MaxIterations(iterations), seed,
-             AcoConfig(n_ants=N_ANTS, max_iterations=iterations), on_iteration=on_aco)
+    api.plan(
+        sc.problem,
+        MaxIterations(iterations),
+        seed,
+        AcoConfig(n_ants=N_ANTS, max_iterations=iterations),
+        on_iteration=on_aco,
+    )
     budget = aco_evaluations(iterations)
     for name, fn, k in (("GA", solve_ga, 1), ("PSO", solve_pso, 2)):
         res = fn(inst, budget, np.random.default_rng([seed, k]))
-        curves[name] = [(h.evaluations, -h.key[0], route_length(prep, h.routes))
-                        for h in res.history]
+        curves[name] = [
+            (h.evaluations, -h.key[0], route_length(prep, h.routes)) for h in res.history
+        ]
     return curves
 
 
@@ -622,10 +741,14 @@ def fig2(curves: dict[str, list[tuple[int, int, float]]], n_tasks: int, path: Pa
         it = [p[0] / N_ANTS for p in pts]
         a1.step(it, [p[1] for p in pts], where="post", label=name)
         a2.step(it, [p[2] for p in pts], where="post", label=name)
+    # Log x: with 20 solutions per iteration most of the progress happens early.
+    a2.set_xscale("log")
     a1.set_ylabel(f"tasks served in window (of {n_tasks})")
     a2.set_ylabel("path length of the best solution (m)")
-    a2.set_xlabel(f"iteration = {N_ANTS} evaluated solutions (ACO: one colony of "
-                  f"{N_ANTS} ants; GA/PSO: evaluations / {N_ANTS})")
+    a2.set_xlabel(
+        f"iteration = {N_ANTS} evaluated solutions (ACO: one colony of "
+        f"{N_ANTS} ants; GA/PSO: evaluations / {N_ANTS})"
+    )
     a1.legend()
     a1.set_title("Incumbent per iteration (best = most served, then least F)")
     fig.tight_layout()
@@ -639,10 +762,18 @@ def warm_up(ctx: Context) -> None:
     api.plan(sc.problem, MaxIterations(2), 0, AcoConfig(n_ants=2))
 
 
-def run_benchmark(out: Path, runs: int = 50, tasks: tuple[int, int] = (5, 20), seed: int = 0,
-                  iterations: int = TABLE_ITERATIONS, fig2_iterations: int = FIG2_ITERATIONS,
-                  exact_max: int | None = None, kin: Kinematics = KIN, robots: int = 1,
-                  progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+def run_benchmark(
+    out: Path,
+    runs: int = 50,
+    tasks: tuple[int, int] = (5, 20),
+    seed: int = 0,
+    iterations: int = TABLE_ITERATIONS,
+    fig2_iterations: int = FIG2_ITERATIONS,
+    exact_max: int | None = None,
+    kin: Kinematics = KIN,
+    robots: int = 1,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
     """Run the whole benchmark and write the tables and figures into `out`."""
     out.mkdir(parents=True, exist_ok=True)
     say = progress or (lambda s: None)
@@ -661,7 +792,8 @@ def run_benchmark(out: Path, runs: int = 50, tasks: tuple[int, int] = (5, 20), s
         f"max_speed={kin.max_speed} m/s accel={kin.max_accel} decel={kin.max_decel} m/s^2 "
         f"rotation_rate={kin.rotation_rate:.4f} rad/s footprint={FOOTPRINT.length}x"
         f"{FOOTPRINT.width} m\nwindows: sorted pair of U[{WINDOW[0]:g}, {WINDOW[1]:g}] s, "
-        f"width >= {MIN_WIDTH:g} s; service {SERVICE:g} s\n")
+        f"width >= {MIN_WIDTH:g} s; service {SERVICE:g} s\n"
+    )
     t0 = time.perf_counter()
     fig1_pick: tuple[Scenario, MethodRun] | None = None
     for i, sc in enumerate(scenarios):
@@ -671,16 +803,19 @@ def run_benchmark(out: Path, runs: int = 50, tasks: tuple[int, int] = (5, 20), s
         if fig1_pick is None or sc.n_tasks > fig1_pick[0].n_tasks:
             fig1_pick = (sc, aco)
         el = time.perf_counter() - t0
-        say(f"[{'#' * int(30 * (i + 1) / runs):<30}] {i + 1}/{runs} runs "
-            f"(n={sc.n_tasks}, {el:.0f} s elapsed, ~{el / (i + 1) * (runs - i - 1):.0f} s left)")
+        say(
+            f"[{'#' * int(30 * (i + 1) / runs):<30}] {i + 1}/{runs} runs "
+            f"(n={sc.n_tasks}, {el:.0f} s elapsed, ~{el / (i + 1) * (runs - i - 1):.0f} s left)"
+        )
     t1, t2 = summarise(all_runs)
     _write_csv(out / "table1.csv", t1)
     _write_csv(out / "table2.csv", t2)
     (out / "table1.md").write_text(table1_md(t1))
     (out / "table2.md").write_text(table2_md(t2))
-    _write_csv(out / "runs.csv", [
-        {k: v for k, v in r.__dict__.items() if k not in ("path", "outcomes")}
-        for r in all_runs])
+    _write_csv(
+        out / "runs.csv",
+        [{k: v for k, v in r.__dict__.items() if k not in ("path", "outcomes")} for r in all_runs],
+    )
     assert fig1_pick is not None
     fig1(ctx, fig1_pick[0], fig1_pick[1], out / "fig1.png")
     say(f"fig2: ACO, GA, PSO for {fig2_iterations} iterations on a {tasks[1]}-task scenario")
@@ -705,10 +840,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--robots", type=int, default=1)
     a = p.parse_args(argv)
     lo, hi = parse_range(a.tasks)
-    res = run_benchmark(Path(a.out), a.runs, (lo, hi), a.seed, a.iterations,
-                        a.fig2_iterations, kin=kinematics(a.max_speed, a.rotation_rate),
-                        robots=a.robots,
-                        progress=lambda s: print(s, file=sys.stderr))
+    res = run_benchmark(
+        Path(a.out),
+        a.runs,
+        (lo, hi),
+        a.seed,
+        a.iterations,
+        a.fig2_iterations,
+        kin=kinematics(a.max_speed, a.rotation_rate),
+        robots=a.robots,
+        progress=lambda s: print(s, file=sys.stderr),
+    )
     print(table1_md(res["table1"]))
     print(table2_md(res["table2"]))
     return 0
@@ -716,8 +858,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def kinematics(max_speed: float, rotation_rate: float) -> Kinematics:
     """The robot: `max_speed` m/s reached in one second (accel = decel = max_speed)."""
-    return Kinematics(max_speed=max_speed, max_accel=max_speed, max_decel=max_speed,
-                      rotation_rate=rotation_rate)
+    return Kinematics(
+        max_speed=max_speed, max_accel=max_speed, max_decel=max_speed, rotation_rate=rotation_rate
+    )
 
 
 def parse_range(text: str) -> tuple[int, int]:

@@ -9,7 +9,8 @@ not Reeds-Shepp). Heuristic: max(Euclidean distance, holonomic distance with
 obstacles from a Dijkstra on a coarse grid), the two heuristics of the paper. Every
 `shot_every` expansions the search tries Dubins curves to the goal (which has no
 prescribed heading: `goal_headings` candidates, shortest first) and stops at the
-first collision-free one.
+first collision-free one whose final heading leaves a free forward arc (without
+reverse, arriving nose-first at a shelf would strand the robot for the next leg).
 
 Collision checks use the robot's rectangular footprint: points every `check_step`
 metres on its outline, at poses every `check_step` metres along the path, looked up
@@ -32,6 +33,7 @@ from schemas.config import Footprint, Kinematics
 
 TWO_PI = 2.0 * math.pi
 SHOT_CANDIDATES = 8  # shortest Dubins words tried per analytic expansion
+DEPART_M = 1.0  # a goal pose must leave this much forward arc free (no reverse gear)
 
 
 @dataclass(frozen=True)
@@ -248,9 +250,19 @@ def _analytic(chk: FootprintChecker, pose: tuple[float, float, float], goal: tup
     cands.sort(key=lambda d: d.length)
     for d in cands[:SHOT_CANDIDATES]:
         # A coarse pass first: most shots through a shelf fail within a few samples.
-        if chk.poses_free(d.sample(0.25)) and chk.poses_free(d.sample(p.check_step)):
+        if chk.poses_free(d.sample(0.25)) and chk.poses_free(d.sample(p.check_step)) \
+                and _departable(chk, d.pose_at(d.length), p):
             return d
     return None
+
+
+def _departable(chk: FootprintChecker, pose: tuple[float, float, float],
+                p: HybridAStarParams) -> bool:
+    """Can a forward-only robot leave `pose` (one free arc of DEPART_M)? Without reverse,
+    a goal heading that faces a shelf is a dead end for the next leg."""
+    s = np.linspace(0.0, DEPART_M, int(math.ceil(DEPART_M / p.check_step)) + 1)
+    k = 1.0 / p.min_turn_radius
+    return any(chk.poses_free(_arc(pose[0], pose[1], pose[2], kap, s)) for kap in (0.0, k, -k))
 
 
 def _assemble(i: int, shot: DubinsPath, parent: list[int], segs: list[np.ndarray],
