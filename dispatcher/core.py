@@ -554,6 +554,13 @@ class DispatcherCore:
 
     def _tick(self, ev: Tick, out: _Out) -> None:
         self.ticks += 1
+        if self.restored and self.ticks == SETTLE_TICKS + 1:
+            # Robots that held tasks before the restart but never showed up since died
+            # while we were down: their tasks go back to the pool like any lost robot's.
+            for t in self.robots.values():
+                if t.alive is None and (t.plan is not None and t.plan.tasks or any(
+                        task.robot_id == t.robot_id for task in self.book.open_tasks())):
+                    self._lost(RobotLost(ev.now, t.robot_id), out)
         for task in self.book.expire(ev.now):
             out.ops.append(SaveTask(task))
             self._order_changed(task.order_id, ev.now, out)

@@ -66,3 +66,26 @@ def test_accept_is_journaled_before_the_reply(tmp_path: Path) -> None:
     cmds = h.core.handle(OrderSubmitted(0.0, 1, order("o1", ("s01", 0, 300)).to_bytes()))
     kinds = [type(c) for c in cmds]
     assert kinds.index(Persist) < kinds.index(Reply)
+
+
+def test_robot_that_died_during_the_restart_loses_its_tasks(tmp_path: Path) -> None:
+    """After a restart, a robot with tasks that never shows up again is treated as lost."""
+    cfg = fast_fleet(2)
+    j = Journal(tmp_path / "j.db")
+    h = Harness.make(cfg, journal=j)
+    h.all_alive()
+    h.submit(order("o1", ("s01", 0, 300)))
+    h.tick(0.2)
+    rid = next(t.robot_id for t in h.last_status("o1").tasks)
+    other = "r2" if rid == "r1" else "r1"
+    j.close()
+    j2 = Journal(tmp_path / "j.db")
+    h2 = Harness.make(cfg, journal=j2, snapshot=j2.load(), now=10.0)
+    from dispatcher.core import RobotAppeared
+
+    h2.feed(RobotAppeared(h2.now, other))  # only the other robot is still there
+    for _ in range(14):
+        h2.tick(0.2)
+    assert [t.task_id for t in h2.last_plan(other).tasks] == ["t0"]
+    assert h2.last_plan(rid).tasks == []
+    j2.close()
