@@ -66,7 +66,7 @@ from schemas.orders import (
     RejectCode,
     TaskState,
 )
-from schemas.robot import EventKind, Plan, Pose2D, RobotEvent, RobotState, Waypoint
+from schemas.robot import EventKind, Plan, PlanTask, Pose2D, RobotEvent, RobotState, Waypoint
 
 MALFORMED_ORDER_ID = "_malformed"
 """Status key chunk for submissions that carry no usable order id."""
@@ -189,6 +189,7 @@ class RobotTrack:
     plan: Plan | None = None  # the last plan sent
     sent: dict[int, Plan] = field(default_factory=dict)
     refused: set[int] = field(default_factory=set)
+    hold_ends: dict[int, list[tuple[int, PlanTask]]] = field(default_factory=dict)
     triggered: bool = False
     trigger_at: float = -math.inf
     lag: float = 0.0
@@ -440,18 +441,17 @@ class DispatcherCore:
     def _infer_done(self, track: RobotTrack, plan: Plan, reached: int, now: float,
                     out: _Out) -> None:
         """Tasks whose hold the robot has left are done, even if their task_done was lost."""
-        wps = plan.waypoints
-        for pt in plan.tasks:
-            end = pt.waypoint_index
-            while end + 1 < len(wps) and _same_xy(wps[end], wps[end + 1]):
-                end += 1
-            if reached < max(end, pt.waypoint_index + 1):
-                continue
+        ends = track.hold_ends.get(plan.revision)
+        if ends is None:
+            ends = track.hold_ends[plan.revision] = _hold_ends(plan)
+        for end, pt in ends:
+            if end > reached:
+                break  # sorted by end: nothing further is passed yet
             task = self.book.task(pt.order_id, pt.task_id)
             if task is None or task.state.final:
                 continue
             if task.arrived_at is None:
-                task.arrived_at = wps[pt.waypoint_index].t + track.lag
+                task.arrived_at = plan.waypoints[pt.waypoint_index].t + track.lag
             self._finish(task, track.robot_id, now, out, inferred=True)
 
     def _finish(self, task: TaskRecord, robot_id: str, now: float, out: _Out,
@@ -546,6 +546,7 @@ class DispatcherCore:
         while len(track.sent) > PLANS_KEPT:
             track.sent.pop(min(track.sent))
         track.refused &= set(track.sent)
+        track.hold_ends = {r: e for r, e in track.hold_ends.items() if r in track.sent}
         out.ops.append(SavePlan(plan))
         out.cmds.append(PublishPlan(plan))
         self.stats["plans"] += 1
@@ -669,6 +670,21 @@ class DispatcherCore:
                 revision=t.plan.revision if t.plan else None))
         return FleetStatus(stamp=_stamp(now), fleet=self.config.fleet, clock=self.clock,
                            robots=robots, orders_by_state=self.book.counts_by_state())
+
+
+def _hold_ends(plan: Plan) -> list[tuple[int, PlanTask]]:
+    """(index of the last waypoint of its hold, task) for each task, sorted by that index.
+
+    The robot has left the hold (the task is over) once it reports that index reached.
+    """
+    wps = plan.waypoints
+    out = []
+    for pt in plan.tasks:
+        end = pt.waypoint_index
+        while end + 1 < len(wps) and _same_xy(wps[end], wps[end + 1]):
+            end += 1
+        out.append((max(end, pt.waypoint_index + 1), pt))
+    return sorted(out, key=lambda e: e[0])
 
 
 def _open(task: TaskRecord | None) -> bool:
