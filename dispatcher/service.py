@@ -163,7 +163,16 @@ class ServiceStats:
     replies: int = 0
     plans: int = 0
     internal_errors: int = 0
-    plan_latency: list[float] = field(default_factory=list)
+    handle_s: dict[str, tuple[int, float, float]] = field(default_factory=dict)
+    """Per event kind: (count, total seconds, slowest seconds) spent in the loop."""
+
+    def timed(self, kind: str, seconds: float) -> None:
+        n, total, worst = self.handle_s.get(kind, (0, 0.0, 0.0))
+        self.handle_s[kind] = (n + 1, total + seconds, max(worst, seconds))
+
+    def summary(self) -> str:
+        return ", ".join(f"{k} n={n} mean={1e3 * t / n:.2f}ms max={1e3 * w:.1f}ms"
+                         for k, (n, t, w) in sorted(self.handle_s.items()))
 
 
 class DispatcherService:
@@ -278,6 +287,13 @@ class DispatcherService:
 
     def _handle(self, ev: Event) -> None:
         self.stats.events += 1
+        t0 = time.perf_counter()
+        try:
+            self._handle_inner(ev)
+        finally:
+            self.stats.timed(type(ev).__name__, time.perf_counter() - t0)
+
+    def _handle_inner(self, ev: Event) -> None:
         try:
             cmds = self.core.handle(ev)
         except Exception:  # noqa: BLE001 - logged with its traceback; the service must go on
@@ -403,5 +419,6 @@ def run_dispatcher(opts: DispatcherOptions, stop: threading.Event) -> int:
         finally:
             service.close()
             bus.close()
+            _log(f"loop time per event: {service.stats.summary()}")
     print("antfleet dispatcher stopped", file=sys.stderr, flush=True)
     return 0
