@@ -14,6 +14,10 @@ import numpy as np
 
 from planner.seq.instance import SeqInstance, SeqSolution
 
+# Times are sums of floats (e.g. Solomon distances in tenths): a window met exactly
+# must not fail on rounding.  Looser than the solver's 1e-9 so whatever it accepts passes.
+TOL = 1e-6
+
 __all__ = ["Evaluation", "evaluate", "check_solution", "to_solution", "unserved_reasons"]
 
 
@@ -61,7 +65,7 @@ def evaluate(inst: SeqInstance, routes: Sequence[Sequence[int]]) -> Evaluation:
             arc_cost += float(inst.cost[prev, j])
             arrival[j] = arr
             start[j] = max(arr, float(inst.earliest[j]))
-            if arr > inst.latest[j]:
+            if arr > inst.latest[j] + TOL:
                 violations.append(
                     f"vehicle {v}: task {j} reached at {arr:g} > latest {inst.latest[j]:g}"
                 )
@@ -71,7 +75,7 @@ def evaluate(inst: SeqInstance, routes: Sequence[Sequence[int]]) -> Evaluation:
                 load += float(inst.demand[j])
             depart = start[j] + float(inst.service[j])
             prev = j
-        if inst.capacity is not None and inst.demand is not None and load > inst.capacity + 1e-9:
+        if inst.capacity is not None and inst.demand is not None and load > inst.capacity + TOL:
             violations.append(f"vehicle {v}: load {load:g} > capacity {inst.capacity:g}")
         if e >= 0:
             if prev == s and s == e:
@@ -79,7 +83,7 @@ def evaluate(inst: SeqInstance, routes: Sequence[Sequence[int]]) -> Evaluation:
             else:
                 arr = depart + float(inst.travel[prev, e])
                 arc_cost += float(inst.cost[prev, e])
-                if arr > inst.latest[e]:
+                if arr > inst.latest[e] + TOL:
                     violations.append(
                         f"vehicle {v}: end {e} reached at {arr:g} > latest {inst.latest[e]:g}"
                     )
@@ -135,7 +139,7 @@ def check_solution(inst: SeqInstance, routes: Sequence[Sequence[int]]) -> tuple[
         for a, b in zip(nodes[:-1], nodes[1:], strict=True):
             total += inst.cost[a][b]
             arrive = t + inst.service[a] + inst.travel[a][b]
-            if arrive > inst.latest[b]:
+            if arrive > inst.latest[b] + TOL:
                 ok = False
             t = max(arrive, inst.earliest[b])
             t_done = (
@@ -144,7 +148,7 @@ def check_solution(inst: SeqInstance, routes: Sequence[Sequence[int]]) -> tuple[
                 else t + inst.service[b]
             )
         if inst.demand is not None and inst.capacity is not None:
-            if sum(inst.demand[j] for j in routes[v]) > inst.capacity + 1e-9:
+            if sum(inst.demand[j] for j in routes[v]) > inst.capacity + TOL:
                 ok = False
         finish.append(float(t_done))
     total += inst.makespan_weight * max(finish)
