@@ -12,6 +12,7 @@ late-joining agent gets its current plan. The ACO runs in a worker process
 
 from __future__ import annotations
 
+import gc
 import queue
 import sys
 import threading
@@ -408,6 +409,9 @@ def run_dispatcher(opts: DispatcherOptions, stop: threading.Event) -> int:
         service = DispatcherService(bus, core, keys, clock, journal, planner,
                                     map_payload, cfg.dispatcher.planning_tick_s)
         try:
+            # Startup objects (map, roadmap, tables) never die: keep them out of the cyclic
+            # collector's scans, which otherwise stall the loop for tens of ms at times.
+            gc.freeze()
             service.start(fresh)
             resumed = len(snapshot.orders) if snapshot is not None else 0
             print(f"antfleet dispatcher: fleet {cfg.fleet!r}, {len(cfg.robots)} robots, "
