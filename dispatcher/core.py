@@ -19,6 +19,7 @@ one planning run.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
@@ -249,6 +250,7 @@ class DispatcherCore:
         self.planning = False
         self.seed = seed
         self.rounds = 0
+        self.latency = 0.0  # fleet seconds from planning request to result, smoothed
         self.last_status: float = -math.inf
         self.ticks = 0
         self.restored = False
@@ -604,11 +606,13 @@ class DispatcherCore:
             for task in self.book.open_tasks())
         self.rounds += 1
         return PlanningRequest(now, tuple(views), tasks, self.config.planner, self.clock.speed,
-                               seed=self.seed + self.rounds)
+                               seed=self.seed + self.rounds, observed_latency=self.latency)
 
     def _plan_ready(self, ev: PlanReady, out: _Out) -> None:
         self.planning = False
         outcome = ev.outcome
+        took = max(0.0, ev.now - outcome.now)
+        self.latency = took if self.latency == 0.0 else 0.7 * self.latency + 0.3 * took
         in_service: dict[TaskKey, float] = {}
         for task in self.book.open_tasks():
             if task.state == TaskState.IN_SERVICE and task.started_at is not None:
@@ -624,8 +628,7 @@ class DispatcherCore:
                 for pt in live:
                     placed[pt.key] = (rid, pt.eta)
                 continue
-            ro_live = type(ro)(ro.robot_id, ro.waypoints, tuple(live), ro.changed,
-                               ro.base_revision, ro.base_index)
+            ro_live = dataclasses.replace(ro, tasks=tuple(live))
             rb = rebase(ro_live, track.state, ev.now, in_service,
                         delivery=DELIVERY_S * self.clock.speed)
             if rb is None or not rb.waypoints:

@@ -80,11 +80,14 @@ class PlanningRequest:
     speed: float
     seed: int = 0
     margin: float = 0.1
+    observed_latency: float = 0.0
+    """Fleet seconds recent planning runs took from request to result (the core tracks it)."""
 
     @property
     def latency(self) -> float:
         """Fleet seconds until a plan computed now reaches the robots."""
-        return (self.planner.aco.time_limit_s + LATENCY_MARGIN_S) * self.speed
+        configured = (self.planner.aco.time_limit_s + LATENCY_MARGIN_S) * self.speed
+        return max(configured, 1.25 * self.observed_latency)
 
 
 @dataclass(frozen=True)
@@ -111,6 +114,8 @@ class RobotOutcome:
     """Revision of the plan the committed prefix was cut from (None: no plan)."""
     base_index: int
     """Waypoint of that plan the new waypoint 0 is (the robot's `reached` then)."""
+    commit_index: int = 0
+    """Last waypoint of the committed stretch (the part copied from that plan)."""
 
 
 @dataclass(frozen=True)
@@ -250,7 +255,8 @@ def solve(req: PlanningRequest, roadmap: RoadmapLike) -> PlanningOutcome:
         view = views[rid]
         outcomes[rid] = RobotOutcome(
             rid, waypoints, planned, changed or rp.waits > 0,
-            view.plan.revision if view.plan is not None else None, commits[rid].base_index)
+            view.plan.revision if view.plan is not None else None, commits[rid].base_index,
+            max(len(commits[rid].prefix) - 1, 0))
     unserved = {back[tid]: reason for tid, reason in result.unserved.items()}
     return PlanningOutcome(req.now, outcomes, unserved, result.seconds, res.waits,
                            res.unresolved)
@@ -298,6 +304,10 @@ def rebase(out: RobotOutcome, state: RobotState | None, now: float,
     if on_plan:
         assert state is not None
         cut = max(state.waypoint_index - out.base_index, 0)
+        if out.base_revision is not None and cut > out.commit_index:
+            # Planning took longer than the commit horizon: the robot drove past the
+            # commit point on its old plan, where the new route no longer matches it.
+            return None
         moving = state.speed > 0.01 or state.mode == RobotMode.MOVING
     if cut >= len(wps):
         return None

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 from dispatcher.scheduler import OpenTask, PlannedTask, RobotOutcome, RobotView, commit, rebase
@@ -57,7 +58,7 @@ def test_idle_robot_starts_where_it_stands() -> None:
 
 def _outcome(plan: Plan) -> RobotOutcome:
     return RobotOutcome("r1", tuple(plan.waypoints), (PlannedTask("o", "t", 4, W, 2.0, 4.0),),
-                        True, plan.revision, 0)
+                        True, plan.revision, 0, commit_index=len(plan.waypoints) - 1)
 
 
 def _state(x: float, index: int, speed: float, stamp: float,
@@ -98,3 +99,11 @@ def test_rebase_gives_up_when_the_robot_is_on_a_later_plan() -> None:
     plan = _line_plan()
     st = _state(1.0, 1, 1.0, stamp=1.0).model_copy(update={"revision": 9})
     assert rebase(_outcome(plan), st, now=1.0, in_service={}) is None
+
+
+def test_rebase_gives_up_when_the_robot_passed_the_commit_point() -> None:
+    """Planning slower than the commit horizon: past the commit point, no plan (replan)."""
+    plan = _line_plan()
+    out = dataclasses.replace(_outcome(plan), commit_index=2)
+    assert rebase(out, _state(3.5, 3, 1.0, stamp=3.5), now=3.5, in_service={}) is None
+    assert rebase(out, _state(1.5, 1, 1.0, stamp=1.5), now=1.5, in_service={}) is not None
