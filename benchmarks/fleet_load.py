@@ -504,33 +504,47 @@ def _loss(mcap: Path, counts_path: Path, simulated: list[str]) -> dict[str, Any]
 
 def planning_curve(roadmap: Any, tasks: Sequence[int], robots: Sequence[int],
                    seed: int = 0) -> list[dict[str, Any]]:
-    """`planner.api.plan` with the dispatcher's default ACO settings, n tasks x m robots."""
+    """`planner.api.plan` with the dispatcher's default ACO settings, n tasks x m robots.
+
+    Leg searches are cached per source pose (planner.legs), so each size is planned
+    twice: `cold_s` with robot poses never seen before (as after robots have moved; the
+    station-to-station legs are warm from a first plan over every station) and `warm_s`
+    the same problem again (robots standing still since the last replan).
+    """
     from dispatcher.scheduler import warm_up
     from planner.api import plan
     from planner.problem import PlanningProblem, RobotStart, TaskRequest
-    from planner.seq.stop import FirstOf, MaxRuntime, NoImprovement
+    from planner.seq.stop import FirstOf, MaxIterations, MaxRuntime, NoImprovement
     from schemas.config import Kinematics
 
     warm_up(roadmap, Kinematics(), Footprint())
+    stations = sorted(roadmap.stations)
+    x0, y0 = spread_starts(roadmap, 1)[0]
+    every = tuple(TaskRequest(f"w{j}", "w", st, 0.0, 1e6) for j, st in enumerate(stations))
+    plan(PlanningProblem(roadmap, (RobotStart("w", x0, y0, 0.0),), every), MaxIterations(2))
     aco = AcoConfig()
     rng = random.Random(seed)
-    stations = sorted(roadmap.stations)
     rows = []
     for m in robots:
-        starts = spread_starts(roadmap, m)
-        rs = tuple(RobotStart(f"r{i}", x, y, 0.0) for i, (x, y) in enumerate(starts))
+        nodes = spread_starts(roadmap, m)
         for n in tasks:
+            rs = tuple(RobotStart(f"r{i}", x + rng.uniform(-0.1, 0.1), y + rng.uniform(-0.1, 0.1),
+                                  rng.uniform(-math.pi, math.pi))
+                       for i, (x, y) in enumerate(nodes))
             ts = tuple(TaskRequest(f"t{j}", f"o{j}", rng.choice(stations), 0.0, 3600.0, 2.0)
                        for j in range(n))
             problem = PlanningProblem(roadmap, rs, ts)
-            stop = FirstOf(MaxRuntime(aco.time_limit_s), NoImprovement(aco.no_improvement))
-            res = plan(problem, stop, seed=seed, params=aco)
-            rows.append({"tasks": n, "robots": m, "total_s": res.total_seconds,
-                         "solver_s": res.seconds, "iterations": res.iterations,
-                         "served": res.served})
-            print(f"  plan {n:3d} tasks x {m:3d} robots: {res.total_seconds:.3f} s "
-                  f"(solver {res.seconds:.3f} s, {res.iterations} iterations, "
-                  f"{res.served} served)", flush=True)
+            runs = []
+            for _ in range(2):
+                stop = FirstOf(MaxRuntime(aco.time_limit_s), NoImprovement(aco.no_improvement))
+                runs.append(plan(problem, stop, seed=seed, params=aco))
+            cold, warm = runs
+            rows.append({"tasks": n, "robots": m, "cold_s": cold.total_seconds,
+                         "warm_s": warm.total_seconds, "solver_s": warm.seconds,
+                         "iterations": warm.iterations, "served": warm.served})
+            print(f"  plan {n:3d} tasks x {m:3d} robots: {cold.total_seconds:.3f} s with new "
+                  f"robot poses, {warm.total_seconds:.3f} s again (solver {warm.seconds:.3f} s, "
+                  f"{warm.iterations} iterations, {warm.served} served)", flush=True)
     return rows
 
 
@@ -543,11 +557,14 @@ def plot_curve(rows: list[dict[str, Any]], path: Path) -> None:
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     for m in sorted({r["robots"] for r in rows}):
         mine = [r for r in rows if r["robots"] == m]
-        ax.plot([r["tasks"] for r in mine], [r["total_s"] for r in mine], marker="o",
-                label=f"{m} robots")
+        line, = ax.plot([r["tasks"] for r in mine], [r["cold_s"] for r in mine], marker="o",
+                        label=f"{m} robots")
+        ax.plot([r["tasks"] for r in mine], [r["warm_s"] for r in mine], marker=".",
+                linestyle=":", color=line.get_color())
     ax.set_xlabel("tasks")
     ax.set_ylabel("planning time, plan() end to end (s)")
-    ax.set_title("planner.api.plan on the paper map (ACO limit 0.5 s)")
+    ax.set_title("planner.api.plan, paper map, ACO limit 0.5 s\n"
+                 "solid: new robot poses; dotted: same problem again", fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend()
     fig.tight_layout()
@@ -611,7 +628,7 @@ LEVEL_COLS = ["robots", "real_agents", "simulated", "orders", "reply_p50_ms", "r
               "replan_max_ms", "published", "recorded", "lost", "state_hz"]
 RATE_COLS = ["robots", "rate_per_s", "orders", "reply_p50_ms", "reply_p99_ms", "plan_p50_ms",
              "plan_p99_ms", "unplanned"]
-PLAN_COLS = ["tasks", "robots", "total_s", "solver_s", "iterations", "served"]
+PLAN_COLS = ["tasks", "robots", "cold_s", "warm_s", "solver_s", "iterations", "served"]
 
 
 def main(argv: list[str] | None = None) -> int:
