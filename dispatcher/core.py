@@ -46,8 +46,10 @@ from dispatcher.journal import (
 from dispatcher.orders import OrderBook, OrderRecord, TaskRecord
 from dispatcher.scheduler import (
     OpenTask,
+    PlannedTask,
     PlanningOutcome,
     PlanningRequest,
+    Rebased,
     RobotView,
     TaskKey,
     rebase,
@@ -619,6 +621,8 @@ class DispatcherCore:
                 in_service[task.key] = task.started_at + task.service_time
         placed: dict[TaskKey, tuple[str, float]] = {}
         sent_to: set[str] = set()
+        staged: list[tuple[str, list[PlannedTask], Rebased]] = []
+        held: set[TaskKey] = set()
         for rid, ro in outcome.robots.items():
             track = self.robots[rid]
             if not track.alive:
@@ -628,20 +632,29 @@ class DispatcherCore:
                 for pt in live:
                     placed[pt.key] = (rid, pt.eta)
                 continue
-            ro_live = dataclasses.replace(ro, tasks=tuple(live))
-            rb = rebase(ro_live, track.state, ev.now, in_service,
-                        delivery=DELIVERY_S * self.clock.speed)
+            rb = rebase(dataclasses.replace(ro, tasks=tuple(live)), track.state, ev.now,
+                        in_service, delivery=DELIVERY_S * self.clock.speed)
             if rb is None or not rb.waypoints:
                 self._trigger(rid, ev.now, force=True)
-                # Keep what the robot drives now assigned to it.
+                # It keeps driving its current plan: those tasks stay its own this round.
+                driven, _ = track.driving()
+                if driven is not None:
+                    held |= {(t.order_id, t.task_id) for t in driven.tasks}
+                continue
+            staged.append((rid, live, rb))
+        for rid, live, rb in staged:
+            keys = {(t.order_id, t.task_id) for t in rb.tasks}
+            if keys & held:
+                # It would take a task from a robot that did not get its new plan: both
+                # might serve it. Wait for the next round.
+                self._trigger(rid, ev.now, force=True)
                 continue
             plan = Plan(stamp=_stamp(ev.now), robot_id=rid, plan_id=rid,
                         revision=self.revision + 1, waypoints=rb.waypoints, tasks=rb.tasks)
-            self._send(track, plan, out)
+            self._send(self.robots[rid], plan, out)
             sent_to.add(rid)
             etas = {p.key: p.eta for p in live}
-            for sent in rb.tasks:
-                key = (sent.order_id, sent.task_id)
+            for key in keys:
                 placed[key] = (rid, etas.get(key, math.nan))
         touched: set[str] = set()
         for task in list(self.book.open_tasks()):
