@@ -77,6 +77,7 @@ def test_robot_that_died_during_the_restart_loses_its_tasks(tmp_path: Path) -> N
     h.submit(order("o1", ("s01", 0, 300)))
     h.tick(0.2)
     rid = next(t.robot_id for t in h.last_status("o1").tasks)
+    assert rid is not None
     other = "r2" if rid == "r1" else "r1"
     j.close()
     j2 = Journal(tmp_path / "j.db")
