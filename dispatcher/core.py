@@ -599,7 +599,8 @@ class DispatcherCore:
             views.append(RobotView(
                 robot_id=t.robot_id, kinematics=t.config.kinematics,
                 footprint=t.config.footprint, pose=t.pose, plan=plan, reached=reached,
-                lag=t.lag, priority=t.config.priority, triggered=t.triggered))
+                lag=t.lag, priority=t.config.priority, triggered=t.triggered,
+                home=(t.start.x, t.start.y)))
         if not views:
             return None
         tasks = tuple(

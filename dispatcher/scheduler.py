@@ -19,8 +19,12 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+import networkx as nx
+import numpy as np
+
 from planner.api import PlanResult, plan
-from planner.motion import TimedPoint, wrap_angle
+from planner.errors import PlannerError
+from planner.motion import TimedPoint, time_path, wrap_angle
 from planner.problem import PlanningProblem, RoadmapLike, RobotStart, TaskRequest
 from planner.reservations import PathTask, RobotPath, Unresolved, resolve
 from planner.seq.stop import FirstOf, MaxRuntime, NoImprovement
@@ -54,6 +58,8 @@ class RobotView:
     priority: int = 0
     triggered: bool = False
     """The robot must get a new plan (it asked, or fell behind)."""
+    home: tuple[float, float] | None = None
+    """Where the robot parks when its tasks are done (its start), off the stations."""
 
 
 @dataclass(frozen=True)
@@ -215,6 +221,8 @@ def solve(req: PlanningRequest, roadmap: RoadmapLike) -> PlanningOutcome:
             for rt in route.tasks:
                 tasks.append((open_tasks[back[rt.task_id]], rt.waypoint_index + offset))
         view = views[rid]
+        if view.home is not None:
+            wps += home_leg(roadmap, wps[-1], view.home, view.kinematics)
         old = _old_sequence(view, open_tasks)
         new = [ot.key for ot, _ in tasks]
         changed = view.triggered or new != old
@@ -260,6 +268,29 @@ def solve(req: PlanningRequest, roadmap: RoadmapLike) -> PlanningOutcome:
     unserved = {back[tid]: reason for tid, reason in result.unserved.items()}
     return PlanningOutcome(req.now, outcomes, unserved, result.seconds, res.waits,
                            res.unresolved)
+
+
+def home_leg(roadmap: RoadmapLike, last: TimedPoint, home: tuple[float, float],
+             kin: Kinematics) -> list[TimedPoint]:
+    """The timed drive from `last` back to `home` over the roadmap ([] if there already).
+
+    Robots park at home rather than on the station of their last task, where they
+    would stand in the way of the next robot sent there (the reservation table
+    cannot move a parked robot, and agents hold a standing peer static).
+    """
+    try:
+        a = roadmap.nearest_node(last.x, last.y)
+        b = roadmap.nearest_node(*home)
+        nodes = nx.shortest_path(roadmap.graph, a, b, weight="length")
+    except (PlannerError, nx.NetworkXNoPath):
+        return []
+    xy = np.asarray(roadmap.positions)[np.asarray(nodes, dtype=np.int64)].reshape(-1, 2)
+    if math.hypot(xy[-1, 0] - last.x, xy[-1, 1] - last.y) <= SAME_EPS:
+        return []
+    if math.hypot(xy[0, 0] - last.x, xy[0, 1] - last.y) <= SAME_EPS:
+        xy = xy[1:]
+    pts = np.vstack([[last.x, last.y], xy])
+    return time_path(pts, last.theta, last.t, kin)[1:]
 
 
 def _old_sequence(view: RobotView, open_tasks: Mapping[TaskKey, OpenTask]) -> list[TaskKey]:

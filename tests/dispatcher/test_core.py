@@ -215,3 +215,15 @@ def test_fleet_status_on_tick() -> None:
     assert all(r.alive for r in fs.robots)
     h.tick(2.0)
     assert h.fleet[-1].orders_by_state == {"planned": 1}
+
+
+def test_plans_end_back_at_home() -> None:
+    """After its last task a robot drives back to its start, clearing the station."""
+    h = _planned()
+    rid = _task_robot(h)
+    plan = h.last_plan(rid)
+    home = h.core.robots[rid].start
+    last = plan.waypoints[-1]
+    assert (last.x, last.y) == (home.x, home.y)
+    k = plan.tasks[0].waypoint_index
+    assert plan.waypoints[k].x != home.x or plan.waypoints[k].y != home.y
