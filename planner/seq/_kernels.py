@@ -482,6 +482,195 @@ def local_search(  # type: ignore[no-untyped-def]
         for v in range(m):
             if comp[v] > ms_all:
                 ms_all = comp[v]
+        # --- replace: an unserved task takes a served one's place when that is cheaper
+        # (same number served, so lexicographically a pure cost move; w becomes unserved
+        # and gets its own chance to be inserted next round)
+        for k in range(n_unserved):
+            u = unserved[k]
+            bv = -1
+            for v in range(m):
+                if bv >= 0:
+                    break
+                n_v = lens[v]
+                for qq in range(1, n_v + 1):
+                    if bv >= 0:
+                        break
+                    w = R[v, qq]
+                    if FQ[v, n_v + 1] - Q[w] + Q[u] > cap + EPS:
+                        continue
+                    # u goes before w's old place: pre[p] + u + mid(p+1..qq-1) + suf[qq+1]
+                    mfirst = -1
+                    mlast = -1
+                    me, ml, md, mc, mq = 0.0, 0.0, 0.0, 0.0, 0.0
+                    for p in range(qq - 1, -1, -1):
+                        if p < qq - 1:
+                            x = R[v, p + 1]
+                            if mfirst < 0:
+                                me, ml, md, mc, mq = E[x], L[x], S[x], 0.0, Q[x]
+                                mfirst = x
+                                mlast = x
+                                ok = True
+                            else:
+                                me, ml, md, mc, mq, ok = cat(
+                                    E[x], L[x], S[x], 0.0, Q[x], x, me, ml, md, mc, mq, mfirst, T, C
+                                )
+                                mfirst = x
+                            if not ok:
+                                break
+                        e, l_, d, c, q, ok1 = cat(
+                            FE[v, p],
+                            FL[v, p],
+                            FD[v, p],
+                            FC[v, p],
+                            FQ[v, p],
+                            R[v, p],
+                            E[u],
+                            L[u],
+                            S[u],
+                            0.0,
+                            Q[u],
+                            u,
+                            T,
+                            C,
+                        )
+                        if not ok1:
+                            continue
+                        lastn = u
+                        ok2 = True
+                        if mfirst >= 0:
+                            e, l_, d, c, q, ok2 = cat(
+                                e, l_, d, c, q, u, me, ml, md, mc, mq, mfirst, T, C
+                            )
+                            lastn = mlast
+                        e, l_, d, c, q, ok3 = cat(
+                            e,
+                            l_,
+                            d,
+                            c,
+                            q,
+                            lastn,
+                            BE[v, qq + 1],
+                            BL[v, qq + 1],
+                            BD[v, qq + 1],
+                            BC[v, qq + 1],
+                            BQ[v, qq + 1],
+                            R[v, qq + 1],
+                            T,
+                            C,
+                        )
+                        f = finish(x0[v], e, l_, d, ok2 and ok3)
+                        if f < 0.0:
+                            continue
+                        delta = c - cost[v]
+                        if mw > 0.0:
+                            delta += mw * (max(makespan_without(comp, v, v), f) - ms_all)
+                        if delta < -1e-7:
+                            for t in range(qq - 1, p, -1):
+                                R[v, t + 1] = R[v, t]
+                            R[v, p + 1] = u
+                            unserved[k] = w
+                            bv = v
+                            break
+                    if bv >= 0:
+                        break
+                    # u goes after: pre[qq-1] + mid(qq+1..p) + u + suf[p+1]
+                    mfirst = -1
+                    for p in range(qq + 1, n_v + 1):
+                        x = R[v, p]
+                        if mfirst < 0:
+                            me, ml, md, mc, mq = E[x], L[x], S[x], 0.0, Q[x]
+                            mfirst = x
+                            mlast = x
+                            ok = True
+                        else:
+                            me, ml, md, mc, mq, ok = cat(
+                                me, ml, md, mc, mq, mlast, E[x], L[x], S[x], 0.0, Q[x], x, T, C
+                            )
+                            mlast = x
+                        if not ok:
+                            break
+                        e, l_, d, c, q, ok1 = cat(
+                            FE[v, qq - 1],
+                            FL[v, qq - 1],
+                            FD[v, qq - 1],
+                            FC[v, qq - 1],
+                            FQ[v, qq - 1],
+                            R[v, qq - 1],
+                            me,
+                            ml,
+                            md,
+                            mc,
+                            mq,
+                            mfirst,
+                            T,
+                            C,
+                        )
+                        if not ok1:
+                            break
+                        e, l_, d, c, q, ok2 = cat(
+                            e, l_, d, c, q, mlast, E[u], L[u], S[u], 0.0, Q[u], u, T, C
+                        )
+                        e, l_, d, c, q, ok3 = cat(
+                            e,
+                            l_,
+                            d,
+                            c,
+                            q,
+                            u,
+                            BE[v, p + 1],
+                            BL[v, p + 1],
+                            BD[v, p + 1],
+                            BC[v, p + 1],
+                            BQ[v, p + 1],
+                            R[v, p + 1],
+                            T,
+                            C,
+                        )
+                        f = finish(x0[v], e, l_, d, ok2 and ok3)
+                        if f < 0.0:
+                            continue
+                        delta = c - cost[v]
+                        if mw > 0.0:
+                            delta += mw * (max(makespan_without(comp, v, v), f) - ms_all)
+                        if delta < -1e-7:
+                            for t in range(qq, p):
+                                R[v, t] = R[v, t + 1]
+                            R[v, p] = u
+                            unserved[k] = w
+                            bv = v
+                            break
+            if bv >= 0:
+                _refresh(
+                    R,
+                    lens,
+                    bv,
+                    T,
+                    C,
+                    E,
+                    L,
+                    S,
+                    Q,
+                    x0,
+                    ready,
+                    trivial,
+                    FE,
+                    FL,
+                    FD,
+                    FC,
+                    FQ,
+                    BE,
+                    BL,
+                    BD,
+                    BC,
+                    BQ,
+                    cost,
+                    comp,
+                )
+                ms_all = 0.0
+                for v in range(m):
+                    if comp[v] > ms_all:
+                        ms_all = comp[v]
+                improved = True
         # --- intra-route: or-opt (segments of 1..3, also reversed) and 2-opt
         for v in range(m):
             i = 1

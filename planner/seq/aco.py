@@ -137,12 +137,17 @@ def solve(
     )
     n_rand = 2 * n_tasks + 4
 
-    def ls(R: np.ndarray, lens: np.ndarray) -> tuple[int, float]:
-        """Local search in place, returns (served, objective)."""
+    def ls(R: np.ndarray, lens: np.ndarray, shuffle: bool = False) -> tuple[int, float]:
+        """Local search in place, returns (served, objective).
+
+        ``shuffle`` randomises the order unserved tasks are reinserted in, so the
+        perturbation also tries giving previously unserved tasks the first place."""
         present = np.zeros(p.T.shape[0], dtype=bool)
         for v in range(m):
             present[R[v, 1 : lens[v] + 1]] = True
         uns = np.array([t for t in p.tasks if not present[t]], dtype=np.int64)
+        if shuffle:
+            gen.shuffle(uns)
         left = K.local_search(
             p.T,
             p.C,
@@ -291,8 +296,10 @@ def solve(
     while n_tasks > 0 and not stop(it, time.perf_counter() - t0, _key(best_served, best_obj)):
         it += 1
         iter_best: tuple[np.ndarray, np.ndarray, int, float] | None = None
-        for _ in range(params.n_ants):
-            ant = build(colony.tau, params.q0, colony.tau0, gen.random(n_rand))
+        for a in range(params.n_ants):
+            # every fourth ant explores with the plain random-proportional rule (q0 = 0)
+            q0 = params.q0 if a % 4 else 0.0
+            ant = build(colony.tau, q0, colony.tau0, gen.random(n_rand))
             if iter_best is None or _key(ant[2], ant[3]) < _key(iter_best[2], iter_best[3]):
                 iter_best = ant
         assert iter_best is not None
@@ -304,7 +311,7 @@ def solve(
         # iterated local search on the incumbent (ruin and recreate); ties are taken to drift
         pert = ruin(best_R, best_lens)
         if pert is not None:
-            ps, po = ls(*pert)
+            ps, po = ls(*pert, shuffle=True)
             if _key(ps, po) <= _key(best_served, best_obj):
                 improved = improved or _key(ps, po) < _key(best_served, best_obj)
                 best_R, best_lens, best_served, best_obj = pert[0], pert[1], ps, po

@@ -4,8 +4,9 @@ Per vehicle, a Held-Karp DP over (visited subset, last task) keeps the Pareto
 set of (departure time, cost) labels: waiting is free, so an earlier departure
 with a lower cost dominates.  Every feasible subset's best completed routes are
 then combined over vehicles by a DP over disjoint subsets, maximising tasks
-served and then minimising cost + makespan_weight * makespan.  Exponential:
-meant for up to ~12 tasks with one vehicle, ~9 with several.
+served and then minimising cost + makespan_weight * makespan.  Exponential in
+general (fine up to ~12 tasks with wide windows); tight windows, as in the
+paper's [5 s, 30 s] tasks, prune most subsets so 20 tasks can be feasible.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from planner.seq.instance import SeqInstance, SeqSolution
 
 __all__ = ["solve_exact", "MAX_EXACT_TASKS"]
 
-MAX_EXACT_TASKS = 16
+MAX_EXACT_TASKS = 24
 _EPS = 1e-9
 
 Label = tuple[float, float, tuple[int, ...]]  # (completion, cost, route)
@@ -41,7 +42,7 @@ def _vehicle_routes(inst: SeqInstance, v: int) -> dict[int, list[Label]]:
     cap = inst.capacity if inst.demand is not None else None
     dem = inst.demand
     # labels[(mask, last_index)] = list of (departure time, cost, route)
-    labels: dict[tuple[int, int], list[Label]] = {}
+    labels: dict[tuple[int, int], list[Label]] = {}  # the first layer
     for a, j in enumerate(tasks):
         arr = dep0 + float(T[s, j])
         if arr <= L[j] + _EPS and (cap is None or dem is None or dem[j] <= cap + _EPS):
@@ -62,15 +63,15 @@ def _vehicle_routes(inst: SeqInstance, v: int) -> dict[int, list[Label]]:
             _pareto_add(done.setdefault(mask, []), (t if route else float(inst.ready[v]), c, route))
 
     close(0, dep0, 0.0, ())
-    for mask in range(1, 1 << k):
-        load = None
-        if cap is not None and dem is not None:
-            load = sum(float(dem[tasks[a]]) for a in range(k) if mask >> a & 1)
-        for a in range(k):
-            front = labels.get((mask, a))
-            if not front:
-                continue
+    # layer by layer over the states that exist: tight windows keep this far below 2^k
+    layer = labels
+    while layer:
+        nxt: dict[tuple[int, int], list[Label]] = {}
+        for (mask, a), front in layer.items():
             i = tasks[a]
+            load = None
+            if cap is not None and dem is not None:
+                load = sum(float(dem[tasks[b]]) for b in range(k) if mask >> b & 1)
             for t, c, route in front:
                 close(mask, t, c, route)
                 for b, j in enumerate(tasks):
@@ -83,7 +84,8 @@ def _vehicle_routes(inst: SeqInstance, v: int) -> dict[int, list[Label]]:
                     if arr > L[j] + _EPS:
                         continue
                     lab = (max(arr, float(E[j])) + float(S[j]), c + float(C[i, j]), route + (j,))
-                    _pareto_add(labels.setdefault((mask | 1 << b, b), []), lab)
+                    _pareto_add(nxt.setdefault((mask | 1 << b, b), []), lab)
+        layer = nxt
     return done
 
 
