@@ -292,7 +292,8 @@ def solve(
     stall_restart = max(25, params.no_improvement // 4)
     since = 0
     it = 0
-    repair_tries = 0
+    next_repair = 1
+    repair_fails = 0
     while n_tasks > 0 and not stop(it, time.perf_counter() - t0, _key(best_served, best_obj)):
         it += 1
         iter_best: tuple[np.ndarray, np.ndarray, int, float] | None = None
@@ -315,9 +316,11 @@ def solve(
             if _key(ps, po) <= _key(best_served, best_obj):
                 improved = improved or _key(ps, po) < _key(best_served, best_obj)
                 best_R, best_lens, best_served, best_obj = pert[0], pert[1], ps, po
-        if best_served < n_tasks and repair_tries < 30 and (it == 1 or it % 10 == 0):
-            repair_tries += 1
-            fixed = repair(best_R, best_lens, 5 * repair_tries)
+        if best_served < n_tasks and it >= next_repair:
+            # exponential back-off: where tasks are infeasible for good, stop paying for it
+            fixed = repair(best_R, best_lens, 10)
+            repair_fails = 0 if fixed is not None else repair_fails + 1
+            next_repair = it + 10 * 2 ** min(repair_fails, 8)
             if fixed is not None:
                 fs, fo = ls(*fixed)
                 if _key(fs, fo) < _key(best_served, best_obj):
