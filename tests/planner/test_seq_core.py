@@ -219,7 +219,7 @@ def test_instance_validation_names_the_field() -> None:
         with pytest.raises(ProblemError, match=word):
             SeqInstance(**(good | change))  # type: ignore[arg-type]
     with pytest.raises(PlannerError):
-        solve_exact(random_instance(0, n_tasks=17))
+        solve_exact(random_instance(0, n_tasks=25))
 
 
 def test_stopping_rules() -> None:
@@ -233,3 +233,31 @@ def test_stopping_rules() -> None:
     both = FirstOf(MaxIterations(5), MaxRuntime(1e9))
     assert not both(4, 0.0, (0, 0.0)) and both(5, 0.0, (0, 0.0))
     warm_up()
+
+
+@pytest.mark.parametrize(("seed", "m"), [(0, 1), (1, 2), (3, 2)])
+def test_aco_optimal_on_paper_sized_instances(seed: int, m: int) -> None:
+    """Paper-like: 20 tasks on a 20 m map, windows inside [5 s, 30 s]; ACO meets the DP optimum."""
+    rng = np.random.default_rng(seed)
+    nt = 20
+    n = nt + m
+    xy = rng.random((n, 2)) * 20
+    d = np.linalg.norm(xy[:, None] - xy[None], axis=2)
+    e = rng.uniform(5, 25, n)
+    ell = np.minimum(e + rng.uniform(2, 10, n), 30)
+    e[:m], ell[:m] = 0.0, 1e9
+    inst = SeqInstance(
+        travel=d,
+        cost=d,
+        earliest=e,
+        latest=ell,
+        service=np.r_[np.zeros(m), np.ones(nt)],
+        starts=np.arange(m),
+        ready=np.zeros(m),
+        ends=np.full(m, -1),
+        tasks=np.arange(m, n),
+        makespan_weight=0.2,
+    )
+    ex = solve_exact(inst)
+    res = solve(inst, MaxIterations(60), seed)
+    assert (res.best.served, res.best.cost) == (ex.served, pytest.approx(ex.cost))
