@@ -12,6 +12,16 @@ MAX-MIN bounds; on stagnation the pheromone is reset (restart) while the
 incumbent is kept.  Routes are built vehicle by vehicle when the objective has
 no makespan term (fewest vehicles, as ACS-VRPTW), otherwise the vehicle that is
 free earliest extends its route (spreads work, which a makespan rewards).
+
+On top of the colony, each iteration also perturbs the incumbent (remove a
+string or a scatter of tasks, reinsert them in random order, local search:
+an iterated local search accepting ties), and while tasks are unserved a
+lateness-minimising repair (``_kernels.repair_route``) tries to fit them into
+a route, backing off when it keeps failing.  The local search includes
+inserting unserved tasks and letting one replace a served task when cheaper.
+
+Candidate lists (``params.candidates`` nearest tasks by cost) bound each ant
+step; the whole task set is scanned only when no candidate is feasible.
 """
 
 from __future__ import annotations
