@@ -116,6 +116,11 @@ class AgentCore:
         # (order_id, task_id, kind) already reported: a new plan that keeps a task at the
         # robot's stop re-arrives there, but the dispatcher hears of it once.
         self._reported: set[tuple[str, str, EventKind]] = set()
+        # Peers whose liveliness token is gone, with the stamp of their last state: a
+        # simulated robot exists only while its process runs, so a dead agent leaves the
+        # floor (it must not stay a ghost obstacle on a station its tasks move to). States
+        # stamped after the loss (a frozen process resumed) bring it back.
+        self._gone: dict[str, float] = {}
 
     # -- inputs ---------------------------------------------------------------------------
 
@@ -149,11 +154,24 @@ class AgentCore:
             return
         if msg.robot_id == self.robot_id:
             return
+        gone_at = self._gone.get(msg.robot_id)
+        if gone_at is not None:
+            if msg.stamp <= gone_at:
+                return  # in flight from before the loss
+            del self._gone[msg.robot_id]
         peer = self._peer(msg.robot_id)
         if peer.state is not None and msg.stamp < peer.state.stamp:
             return
         peer.state = msg
         peer._motion = None
+
+    def on_peer_lost(self, robot_id: str) -> None:
+        """A peer's liveliness token vanished (killed, crashed or frozen past its lease)."""
+        peer = self.peers.pop(robot_id, None)
+        if robot_id == self.robot_id:
+            return
+        self._gone[robot_id] = peer.state.stamp if peer and peer.state else -1.0
+        self._in_conflict.discard(robot_id)
 
     def on_peer_plan(self, payload: bytes) -> None:
         """Another robot's plan (kept so its future footprint can be predicted)."""

@@ -128,6 +128,15 @@ def run_agent(opts: AgentOptions, stop: threading.Event) -> int:
                 history=zenoh.ext.HistoryConfig(detect_late_publishers=True)))
             entities.append(session.declare_subscriber(keys.robot_state("*"),
                                                        handler("peer_state", skip_own=True)))
+
+            def on_alive(sample: zenoh.Sample) -> None:
+                parsed = parse_key(str(sample.key_expr))
+                if (sample.kind == zenoh.SampleKind.DELETE and parsed is not None
+                        and parsed.entity and parsed.entity != rid):
+                    inbox.put(("peer_lost", parsed.entity.encode()))
+
+            entities.append(session.liveliness().declare_subscriber(
+                keys.robot_alive("*"), on_alive))
             state_pub = session.declare_publisher(keys.robot_state(rid))
             event_pub = session.declare_publisher(
                 keys.robot_events(rid), congestion_control=zenoh.CongestionControl.BLOCK)
@@ -161,6 +170,8 @@ def run_agent(opts: AgentOptions, stop: threading.Event) -> int:
                         core.on_peer_state(payload)
                     elif kind == "peer_plan":
                         core.on_peer_plan(payload)
+                    elif kind == "peer_lost":
+                        core.on_peer_lost(payload.decode())
                 out = core.tick(clock.now())
                 publish(out.events)
                 if out.crash:

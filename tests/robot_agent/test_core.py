@@ -283,3 +283,28 @@ def test_empty_plan_stops_the_robot_and_is_acknowledged() -> None:
     out = core.tick(5.0)
     assert out.state is not None and out.state.revision == 1
     assert out.state.mode == RobotMode.IDLE and core.motion.x == x
+
+
+def test_a_lost_peer_leaves_the_floor_unless_it_speaks_again() -> None:
+    """A dead agent's robot stops blocking; a stale state does not revive it, a newer one does."""
+    cfg = _fleet(("r1", 0), ("r2", 0))
+    kin = cfg.robot("r1").kinematics
+    r1 = AgentCore(cfg, "r1", Pose2D(x=2.0, y=5.0), 0.0)
+    ghost = RobotState(robot_id="r2", stamp=0.5, pose=Pose2D(x=6.0, y=5.0), speed=0.0,
+                       mode=RobotMode.IDLE)
+    r1.on_peer_state(ghost.to_bytes())
+    r1.on_own_plan(timed_plan("r1", [(2.0, 5.0), (10.0, 5.0)], 0.0, 0.5, kin).to_bytes())
+    t = 0.0
+    while t < 8.0:
+        t += 0.2
+        r1.tick(t)
+    assert r1.mode == RobotMode.BLOCKED and r1.motion.x < 6.0 - 0.6
+    r1.on_peer_lost("r2")
+    r1.on_peer_state(ghost.to_bytes())  # in flight from before the loss: ignored
+    while t < 30.0:
+        t += 0.2
+        r1.tick(t)
+    assert r1.motion.x == pytest.approx(10.0)
+    back = ghost.model_copy(update={"stamp": t, "pose": Pose2D(x=10.5, y=7.0)})
+    r1.on_peer_state(back.to_bytes())
+    assert "r2" in r1.peers
