@@ -223,9 +223,7 @@ def test_killed_agent_has_its_tasks_finished_by_another(tmp_path: Path, router: 
     """SIGKILL an agent between two of its tasks: another robot serves the rest.
 
     r1 runs alone, so it holds every task; when it has done its first, it is killed
-    and r2 comes up. (Killed *during* a service, the dead robot's last pose would stay
-    on the station for the other agents, which hold a silent peer static, so that
-    one task could not be served by anybody; see the report.)
+    and r2 comes up. (A kill during a service is the next test.)
     """
     with fleet(tmp_path, router, 2, late=("r2",)) as f:
         f.submit(_order("a", ("s01", 0, 600), ("s05", 0, 600), ("s09", 0, 600)))
@@ -244,6 +242,29 @@ def test_killed_agent_has_its_tasks_finished_by_another(tmp_path: Path, router: 
         by = {t.task_id: t.robot_id for t in st.tasks}
         assert by[ev.task_id] == "r1"
         assert sorted(r for t, r in by.items() if t != ev.task_id) == ["r2", "r2"], by
+        assert max(f.watch.done_counts().values()) == 1
+
+
+def test_agent_killed_during_service_has_the_task_served_by_another(tmp_path: Path,
+                                                                    router: str) -> None:
+    """SIGKILL the agent while it serves on the station: the other robot takes the task over."""
+    with fleet(tmp_path, router, 2) as f:
+        f.submit(_order("m", ("s05", 0, 900), service=40.0))
+
+        def started() -> RobotEvent | None:
+            with f.watch.lock:
+                return next((e for e in f.watch.events if e.kind == EventKind.TASK_STARTED),
+                            None)
+        wait_for(lambda: started() is not None, 40, "a robot to start serving")
+        ev = started()
+        assert ev is not None and ev.robot_id is not None
+        victim = ev.robot_id
+        f.agents[victim].send_signal(signal.SIGKILL)
+        f.agents[victim].wait(5)
+        (st,) = f.wait_final(["m"], timeout=60)
+        assert st.state in (OrderState.COMPLETED, OrderState.LATE), st
+        (task,) = st.tasks
+        assert task.robot_id is not None and task.robot_id != victim, st
         assert max(f.watch.done_counts().values()) == 1
 
 
