@@ -267,6 +267,7 @@ class PlanWatch:
     """Plans seen on the bus, parsed off the zenoh thread; first sighting per order."""
 
     first_plan: dict[str, float] = field(default_factory=dict)
+    seen_at: list[float] = field(default_factory=list)
     latest: dict[str, tuple[float, Plan]] = field(default_factory=dict)
     lock: threading.Lock = field(default_factory=threading.Lock)
     inbox: queue.SimpleQueue[tuple[float, bytes] | None] = field(
@@ -280,6 +281,7 @@ class PlanWatch:
             t, data = item
             plan = Plan.from_bytes(data)
             with self.lock:
+                self.seen_at.append(t)
                 self.latest[plan.robot_id] = (t, plan)
                 for task in plan.tasks:
                     self.first_plan.setdefault(task.order_id, t)
@@ -363,7 +365,8 @@ def run_level(n: int, rates: Sequence[float], phase_s: float, roadmap: Any,
     row.update(_loss(mcap, counts_path, simulated))
     row["level_s"] = time.monotonic() - t_level
     print(f"[{n} robots] done in {row['level_s']:.0f} s: reply p99 {row['reply_p99_ms']:.1f} ms, "
-          f"accept->plan p99 {row['plan_p99_ms']:.0f} ms, replan p50 "
+          f"({row['slow_replies']} over {TARGET_REPLY_P99_MS:g} ms, {row['slow_during_plans']} "
+          f"while plans went out), accept->plan p99 {row['plan_p99_ms']:.0f} ms, replan p50 "
           f"{row['replan_p50_ms']:.0f} ms, states published {row['published']}, recorded "
           f"{row['recorded']} (lost {row['lost']})", flush=True)
     return row
@@ -397,6 +400,7 @@ def _measure(n: int, ep: str, ids: list[str], rates: Sequence[float], phase_s: f
               f"for {phase_s:g} s each", flush=True)
         cpu0, t_cpu0 = procs.ticks(), time.monotonic()
         replies: list[float] = []
+        spans: list[tuple[float, float]] = []
         accepted: dict[str, float] = {}
         per_rate = []
         k = 0
@@ -412,6 +416,7 @@ def _measure(n: int, ep: str, ids: list[str], rates: Sequence[float], phase_s: f
                 t0 = time.perf_counter()
                 got = list(s.get(KEYS.orders_submit(), payload=o.to_bytes(), timeout=10.0))
                 t1 = time.perf_counter()
+                spans.append((t0, t1))
                 if got and got[0].ok is not None:
                     accepted[o.order_id] = t1
                     replies.append(t1 - t0)
@@ -444,6 +449,13 @@ def _measure(n: int, ep: str, ids: list[str], rates: Sequence[float], phase_s: f
     n_agents = sum(1 for role, _ in procs.items if role == "agent")
     if n_agents:
         cpu["agent (mean of each)"] = cpu.pop("agent") / n_agents
+    # A slow reply that a plan publication overlaps waited behind the dispatcher's
+    # handling of a planning result (its loop thread answers queries in arrival order).
+    slow = [(a, b) for a, b in spans if b - a > TARGET_REPLY_P99_MS / 1000]
+    with watch.lock:
+        plan_times = sorted(watch.seen_at)
+    behind_plan = sum(1 for a, b in slow
+                      if bisect.bisect_left(plan_times, a) < bisect.bisect_right(plan_times, b))
     ms = [x * 1000 for x in replies]
     pms = [x * 1000 for x in a2p_all]
     rms = [x * 1000 for x in replans]
@@ -451,6 +463,7 @@ def _measure(n: int, ep: str, ids: list[str], rates: Sequence[float], phase_s: f
             "orders": len(accepted), "reply_p50_ms": pct(ms, 0.5), "reply_p99_ms": pct(ms, 0.99),
             "plan_p50_ms": pct(pms, 0.5), "plan_p99_ms": pct(pms, 0.99),
             "unplanned": len(accepted) - len(a2p_all),
+            "slow_replies": len(slow), "slow_during_plans": behind_plan,
             "replan_n": len(rms), "replan_p50_ms": pct(rms, 0.5),
             "replan_max_ms": max(rms) if rms else float("nan"),
             "cpu_pct": cpu, "per_rate": per_rate, "tmp": str(tmp)}
@@ -613,7 +626,9 @@ def markdown(levels: list[dict[str, Any]], per_rate: list[dict[str, Any]],
         "# fleet_load", "Shared 2-core machine; wall-clock figures are noisy. Real agent "
         f"processes: up to {REAL_AGENTS} per level; the other robots are simulated by one "
         "load-generator process (plan-following by waypoint interpolation, RobotState at "
-        f"{STATE_HZ:g} Hz each, a liveliness token each).",
+        f"{STATE_HZ:g} Hz each, a liveliness token each). `slow_replies`: intake replies over "
+        f"{TARGET_REPLY_P99_MS:g} ms; `slow_during_plans`: those during which plans were "
+        "published (the reply waited behind the dispatcher's handling of a planning result).",
         "## Targets", table(checks, ["target", "measured", "result"]),
         "## Levels", table(levels, LEVEL_COLS),
         "## Order rates", table(per_rate, RATE_COLS),
@@ -624,8 +639,9 @@ def markdown(levels: list[dict[str, Any]], per_rate: list[dict[str, Any]],
 
 
 LEVEL_COLS = ["robots", "real_agents", "simulated", "orders", "reply_p50_ms", "reply_p99_ms",
-              "plan_p50_ms", "plan_p99_ms", "unplanned", "replan_n", "replan_p50_ms",
-              "replan_max_ms", "published", "recorded", "lost", "state_hz"]
+              "plan_p50_ms", "plan_p99_ms", "unplanned", "slow_replies", "slow_during_plans",
+              "replan_n", "replan_p50_ms", "replan_max_ms", "published", "recorded", "lost",
+              "state_hz"]
 RATE_COLS = ["robots", "rate_per_s", "orders", "reply_p50_ms", "reply_p99_ms", "plan_p50_ms",
              "plan_p99_ms", "unplanned"]
 PLAN_COLS = ["tasks", "robots", "cold_s", "warm_s", "solver_s", "iterations", "served"]
