@@ -80,6 +80,10 @@ DELIVERY_S = 0.05  # wall seconds from handling a plan result to the agent havin
 
 # --- events -------------------------------------------------------------------------------
 
+# Fleet seconds a state may be stamped ahead of the dispatcher's clock (skew, latency).
+FUTURE_STAMP_S = 5.0
+
+
 @dataclass(frozen=True)
 class OrderSubmitted:
     now: float
@@ -426,6 +430,11 @@ class DispatcherCore:
             self.stats["bad_states"] += 1
             return
         if track is None or st.robot_id != ev.robot_id:
+            self.stats["bad_states"] += 1
+            return
+        if st.stamp > ev.now + FUTURE_STAMP_S:
+            # A state from the future (a forged or broken clock) would otherwise shadow
+            # every real report of the robot for good: out-of-order drop below.
             self.stats["bad_states"] += 1
             return
         if track.state is not None and st.stamp < track.state.stamp:

@@ -49,6 +49,7 @@ SAFETY_HORIZON_S = 0.5  # fleet s of a peer's predicted motion the last safety l
 RESUME_CLEAR_S = 0.3  # fleet s a blocked robot waits with a clear horizon before it moves again
 STALE_PEER_S = 1.5  # fleet s without a state after which a peer is held static at its last pose
 STALE_PERIODS = 5  # ... or this many state periods, when states come less often
+FUTURE_STAMP_S = 5.0  # fleet s a peer's state may be ahead of this robot's clock
 PLANS_KEPT = 4  # per peer: its state may name a revision older than the newest plan seen
 
 
@@ -154,6 +155,8 @@ class AgentCore:
             return
         if msg.robot_id == self.robot_id:
             return
+        if msg.stamp > self.motion.t + FUTURE_STAMP_S:
+            return  # from the future: a forged or broken clock must not shadow real reports
         gone_at = self._gone.get(msg.robot_id)
         if gone_at is not None:
             if msg.stamp <= gone_at:

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from dispatcher.core import PlanFailed, RobotAppeared, RobotLost
+from dispatcher.core import PlanFailed, RobotAppeared, RobotLost, RobotStateReceived
 from schemas.orders import OrderState, TaskState
-from schemas.robot import EventKind, RobotMode
+from schemas.robot import EventKind, Pose2D, RobotMode, RobotState
 from tests.dispatcher.harness import Harness, fast_fleet, order
 
 
@@ -227,3 +227,18 @@ def test_plans_end_back_at_home() -> None:
     assert (last.x, last.y) == (home.x, home.y)
     k = plan.tasks[0].waypoint_index
     assert plan.waypoints[k].x != home.x or plan.waypoints[k].y != home.y
+
+
+def test_a_state_from_the_future_is_refused_and_does_not_shadow_real_ones() -> None:
+    """A forged state stamped far ahead is counted bad; the robot's real reports still count."""
+    h = _planned()
+    rid = _task_robot(h)
+    core = h.core
+    before = core.stats["bad_states"]
+    forged = RobotState(stamp=1e9, robot_id=rid, pose=Pose2D(x=1.0, y=1.0), speed=0.0,
+                        mode=RobotMode.IDLE)
+    h.feed(RobotStateReceived(h.now, rid, forged.to_bytes()))
+    assert core.stats["bad_states"] == before + 1
+    h.state(rid, 3.0, 4.0)
+    track = core.robots[rid]
+    assert track.state is not None and track.state.pose.x == 3.0

@@ -308,3 +308,16 @@ def test_a_lost_peer_leaves_the_floor_unless_it_speaks_again() -> None:
     back = ghost.model_copy(update={"stamp": t, "pose": Pose2D(x=10.5, y=7.0)})
     r1.on_peer_state(back.to_bytes())
     assert "r2" in r1.peers
+
+
+def test_a_peer_state_from_the_future_is_ignored() -> None:
+    """A forged peer state stamped far ahead neither registers nor shadows real reports."""
+    cfg = _fleet(("r1", 0), ("r2", 0))
+    r1 = AgentCore(cfg, "r1", Pose2D(x=2.0, y=5.0), 0.0)
+    forged = RobotState(robot_id="r2", stamp=1e9, pose=Pose2D(x=6.0, y=5.0), speed=0.0,
+                        mode=RobotMode.IDLE)
+    r1.on_peer_state(forged.to_bytes())
+    assert "r2" not in r1.peers
+    real = forged.model_copy(update={"stamp": 0.1})
+    r1.on_peer_state(real.to_bytes())
+    assert r1.peers["r2"].state == real
