@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 IDS = st.from_regex(r"[A-Za-z0-9_.-]{1,12}", fullmatch=True)
 WEIRD_STRINGS = st.sampled_from(
     ["", " ", "a/b", "*", "**", "$", "#", "?", "x" * 300, "\u00e9\u00e8", "\x00", "null"])
-WEIRD_NUMBERS = st.sampled_from(
+WEIRD_NUMBERS: st.SearchStrategy[Any] = st.sampled_from(
     [-1, -1e300, 1e300, 0, 1e9 + 1, 2**63, -0.0, 3.5, "5", None, True, [], {}])
 
 JSON_VALUES = st.recursive(
