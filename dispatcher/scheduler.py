@@ -16,7 +16,7 @@ seamlessly. Tasks on the committed stretch stay with the robot.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import networkx as nx
@@ -175,11 +175,27 @@ def commit(view: RobotView, open_tasks: Mapping[TaskKey, OpenTask], now: float,
             later.append(key)
         elif task.waypoint_index >= first:
             prefix_tasks.append((ot, task.waypoint_index - first))
+        elif _still_at_stop(wps, task.waypoint_index, first):
+            # The robot has not left this task's stop: running late, it reached the
+            # stop's later hold waypoints while it may still serve this task (several
+            # tasks at one station). Dropping it from the plan would strand it.
+            prefix_tasks.append((ot, 0))
         else:
             passed.append(key)  # served already; its task_done is on its way
     end = prefix[-1]
     start = RobotStart(view.robot_id, end.x, end.y, end.theta, max(end.t, now), kin, fp)
     return _Commit(prefix, prefix_tasks, start, later, first, passed)
+
+
+def _still_at_stop(wps: Sequence[Waypoint], task_index: int, reached: int) -> bool:
+    """True when waypoints task_index..reached are one stop the robot has not left.
+
+    `reached` counts a stop's last waypoint only when the robot leaves it, so the
+    robot is still there while a further waypoint at the same place follows.
+    """
+    if reached + 1 >= len(wps) or not _same(wps[reached], wps[reached + 1]):
+        return False
+    return all(_same(wps[j], wps[reached]) for j in range(task_index, reached))
 
 
 def _same(a: Waypoint | TimedPoint, b: Waypoint | TimedPoint) -> bool:

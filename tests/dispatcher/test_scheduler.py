@@ -56,6 +56,26 @@ def test_idle_robot_starts_where_it_stands() -> None:
     assert c.prefix == [] and (c.start.x, c.start.ready_at) == (0.0, 7.0)
 
 
+def _two_at_one_stop() -> Plan:
+    """Two tasks at x=4: arrival 4, hold to 6 (task a), hold to 8 (task b), then on to x=5."""
+    wps = [Waypoint(x=float(i), y=1.0, theta=0.0, t=float(i)) for i in range(5)]
+    wps += [Waypoint(x=4.0, y=1.0, theta=0.0, t=6.0), Waypoint(x=4.0, y=1.0, theta=0.0, t=6.0),
+            Waypoint(x=4.0, y=1.0, theta=0.0, t=8.0), Waypoint(x=5.0, y=1.0, theta=0.0, t=9.0)]
+    return Plan(robot_id="r1", plan_id="r1", revision=7, waypoints=wps, tasks=[
+        PlanTask(task_id="a", order_id="o", waypoint_index=4, window=W, service_time=2.0),
+        PlanTask(task_id="b", order_id="o", waypoint_index=6, window=W, service_time=2.0)])
+
+
+def test_commit_keeps_a_task_still_served_at_the_robots_stop() -> None:
+    """Late at a two-task stop, the robot's index passed task a's hold: a stays in the plan."""
+    open_ = {("o", k): OpenTask("o", k, "s01", W, 2.0, "r1") for k in ("a", "b")}
+    c = commit(_view(_two_at_one_stop(), reached=6), open_, now=7.0, latency=0.2)
+    assert sorted((t.task_id, i) for t, i in c.prefix_tasks) == [("a", 0), ("b", 0)]
+    assert c.passed == []
+    gone = commit(_view(_two_at_one_stop(), reached=7), open_, now=8.5, latency=0.2)
+    assert sorted(gone.passed) == [("o", "a"), ("o", "b")]
+
+
 def _outcome(plan: Plan) -> RobotOutcome:
     return RobotOutcome("r1", tuple(plan.waypoints), (PlannedTask("o", "t", 4, W, 2.0, 4.0),),
                         True, plan.revision, 0, commit_index=len(plan.waypoints) - 1)
