@@ -143,6 +143,45 @@ def makespan_without(comp, a, b):  # type: ignore[no-untyped-def]
     return ms
 
 
+LOOKAHEAD_MAX_TASKS = 30  # the look-ahead costs O(n) per candidate: small instances only
+
+
+@nb.njit(cache=True)
+def _keep_least_lost(T, L, S, E, tasks, visited, closed, cur, tm, v, i, wbuf, jbuf, cnt):  # type: ignore[no-untyped-def]
+    """Look-ahead for tight windows: zero the weight of candidates that strand more tasks.
+
+    A task is stranded by choosing j when it is reachable in its window now, no
+    other open vehicle can reach it, and vehicle v can no longer reach it after
+    serving j. Served-first is the objective, so the ant only picks among the
+    candidates that strand the fewest (time-window look-ahead as in Beam-ACO).
+    """
+    m = cur.shape[0]
+    best = 1 << 30
+    lost = np.zeros(cnt, dtype=np.int64)
+    for c in range(cnt):
+        j = jbuf[c]
+        dj = max(tm[v] + T[i, j], E[j]) + S[j]
+        n_lost = 0
+        for k in tasks:
+            if visited[k] or k == j or tm[v] + T[i, k] > L[k] + EPS:
+                continue
+            if dj + T[j, k] <= L[k] + EPS:
+                continue
+            other = False
+            for w in range(m):
+                if w != v and not closed[w] and tm[w] + T[cur[w], k] <= L[k] + EPS:
+                    other = True
+                    break
+            if not other:
+                n_lost += 1
+        lost[c] = n_lost
+        if n_lost < best:
+            best = n_lost
+    for c in range(cnt):
+        if lost[c] > best:
+            wbuf[c] = 0.0
+
+
 @nb.njit(cache=True)
 def construct(  # type: ignore[no-untyped-def]
     T,
@@ -169,8 +208,12 @@ def construct(  # type: ignore[no-untyped-def]
     rand,
     R,
     lens,
+    lookahead,
 ):
     """One ant (ACS rule, eq. 7): fills R/lens, returns number of tasks served.
+
+    ``lookahead``: among feasible candidates keep those that strand the fewest other
+    tasks (`_keep_least_lost`); the solver turns it on while tasks go unserved.
 
     Eq. (6): eta = 1/d * 1/(1 + pen) with d = arc cost + waiting (scaled to cost
     units); ``pen`` is alpha * (turn penalty, or the window slack left on arrival,
@@ -246,6 +289,9 @@ def construct(  # type: ignore[no-untyped-def]
             if not parallel:
                 v += 1
             continue
+        if lookahead and cnt > 1:
+            _keep_least_lost(T, L, S, E, tasks, visited, closed, cur, tm, v, i, wbuf, jbuf,
+                             cnt)
         r1 = rand[ri]
         r2 = rand[ri + 1]
         ri += 2

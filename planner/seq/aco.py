@@ -181,7 +181,7 @@ def solve(
         return n_tasks - int(left), float(obj)
 
     def build(
-        tau: np.ndarray, q0: float, tau0: float, rand: np.ndarray
+        tau: np.ndarray, q0: float, tau0: float, rand: np.ndarray, lookahead: bool = False
     ) -> tuple[np.ndarray, np.ndarray, int, float]:
         R, lens = empty_routes(p, inst.starts)
         served = K.construct(
@@ -209,6 +209,7 @@ def solve(
             rand,
             R,
             lens,
+            lookahead,
         )
         obj, _ = K.solution_cost(*ca, R, lens)
         return R, lens, int(served), float(obj)
@@ -284,7 +285,8 @@ def solve(
 
     # greedy ant (q0 = 1, flat trail) gives the scale for tau0 = 1 / (n * F_greedy) as in ACS
     flat = np.ones((p.T.shape[0], p.T.shape[0]))
-    gR, glens, gserved, gobj = build(flat, 1.0, 1.0, np.zeros(n_rand))
+    small = n_tasks <= K.LOOKAHEAD_MAX_TASKS
+    gR, glens, gserved, gobj = build(flat, 1.0, 1.0, np.zeros(n_rand), small)
     gserved, gobj = ls(gR, glens)
     best_R, best_lens, best_served, best_obj = gR, glens, gserved, gobj
     if warm_start is not None:
@@ -310,7 +312,10 @@ def solve(
         for a in range(params.n_ants):
             # every fourth ant explores with the plain random-proportional rule (q0 = 0)
             q0 = params.q0 if a % 4 else 0.0
-            ant = build(colony.tau, q0, colony.tau0, gen.random(n_rand))
+            # While tasks go unserved the ants look ahead at windows they would close
+            # (served first is the objective); once all are served, cost alone guides.
+            look = small and best_served < n_tasks
+            ant = build(colony.tau, q0, colony.tau0, gen.random(n_rand), look)
             if iter_best is None or _key(ant[2], ant[3]) < _key(iter_best[2], iter_best[3]):
                 iter_best = ant
         assert iter_best is not None
