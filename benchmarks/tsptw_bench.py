@@ -27,6 +27,7 @@ ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT.parent / "shared" / "benchmarks" / "tsptw"
 sys.path.insert(0, str(ROOT))
 
+from planner.seq import warm_up  # noqa: E402
 from planner.tsptw import read_tsptw, solve_tsptw_file  # noqa: E402
 
 QUICK = [
@@ -80,25 +81,6 @@ def pyvrp_solve(path: Path, seconds: float, seed: int) -> dict[str, Any] | None:
     sol = res.best
     # PyVRP checks windows itself (time warp); its distance is the tour cost here
     return {"cost": float(sol.distance()), "feasible": bool(sol.is_feasible()), "seconds": secs}
-
-
-def warm_up() -> None:
-    """Compile (or load from the numba cache) the kernels so no timing includes the JIT."""
-    from planner.seq import MaxIterations, SeqInstance, solve
-
-    d = np.array([[0.0, 1.0, 2.0], [1.0, 0.0, 1.0], [2.0, 1.0, 0.0]])
-    inst = SeqInstance(
-        travel=d,
-        cost=d,
-        earliest=np.zeros(3),
-        latest=np.full(3, 9.0),
-        service=np.zeros(3),
-        starts=[0],
-        ready=[0.0],
-        ends=[0],
-        tasks=[1, 2],
-    )
-    solve(inst, MaxIterations(2), 0)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -27,6 +27,7 @@ ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT.parent / "shared" / "benchmarks" / "vrptw"
 sys.path.insert(0, str(ROOT))
 
+from planner.seq import warm_up  # noqa: E402
 from planner.solomon import distances, read_solomon, solve_solomon_file  # noqa: E402
 
 QUICK = ["C101", "R101", "RC101", "C201", "R201", "RC201"]
@@ -74,25 +75,6 @@ def pyvrp_solve(path: Path, customers: int, seconds: float, seed: int) -> dict[s
         "feasible": bool(sol.is_feasible()),
         "seconds": secs,
     }
-
-
-def warm_up() -> None:
-    """Compile (or load from the numba cache) the kernels so no timing includes the JIT."""
-    from planner.seq import MaxIterations, SeqInstance, solve
-
-    d = np.array([[0.0, 1.0, 2.0], [1.0, 0.0, 1.0], [2.0, 1.0, 0.0]])
-    inst = SeqInstance(
-        travel=d,
-        cost=d,
-        earliest=np.zeros(3),
-        latest=np.full(3, 9.0),
-        service=np.zeros(3),
-        starts=[0],
-        ready=[0.0],
-        ends=[0],
-        tasks=[1, 2],
-    )
-    solve(inst, MaxIterations(2), 0)
 
 
 def main(argv: list[str] | None = None) -> int:
