@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from antfleet.cli import CliError
-from antfleet.common_args import add_bus_args, session_settings
+from antfleet.common_args import add_bus_args, check_clock_args, fleet_config, session_settings
 from antfleet.signals import stop_event
 
 
@@ -38,14 +38,9 @@ def _run(args: argparse.Namespace) -> int:
     from robot_agent.errors import AgentError
     from robot_agent.faults import parse_faults
     from robot_agent.service import AgentOptions, resolve_start, run_agent
-    from schemas.config import default_fleet, load_fleet_config
-    from schemas.keys import check_id
 
-    config = load_fleet_config(args.config) if args.config else default_fleet()
-    if args.fleet:
-        config = config.model_copy(update={"fleet": check_id(args.fleet, "--fleet")})
-    if args.speed is not None and not 0 < args.speed <= 1000:
-        raise CliError(f"--speed must be in (0, 1000] (got {args.speed:g})")
+    config = fleet_config(args)
+    check_clock_args(args)
     try:
         config.robot(args.robot_id)
         faults = parse_faults(args.faults)

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from antfleet.cli import CliError
-from antfleet.common_args import add_bus_args, session_settings
+from antfleet.common_args import add_bus_args, check_clock_args, fleet_config, session_settings
 from antfleet.signals import stop_event
 
 
@@ -28,16 +28,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 def _run(args: argparse.Namespace) -> int:
     from dispatcher.journal import JournalError
     from dispatcher.service import DispatcherOptions, run_dispatcher
-    from schemas.config import default_fleet, load_fleet_config
-    from schemas.keys import check_id
 
-    config = load_fleet_config(args.config) if args.config else default_fleet()
-    if args.fleet:
-        config = config.model_copy(update={"fleet": check_id(args.fleet, "--fleet")})
-    if args.speed is not None and not 0 < args.speed <= 1000:
-        raise CliError(f"--speed must be in (0, 1000] (got {args.speed:g})")
-    if args.epoch is not None and not args.epoch > 0:
-        raise CliError(f"--epoch must be a positive unix time (got {args.epoch:g})")
+    config = fleet_config(args)
+    check_clock_args(args)
     opts = DispatcherOptions(
         config=config, settings=session_settings(args, config.endpoint), journal=args.journal,
         epoch=args.epoch, speed=args.speed,

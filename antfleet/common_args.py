@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from schemas.config import DEFAULT_ENDPOINT
+from schemas.config import DEFAULT_ENDPOINT, FleetConfig, default_fleet, load_fleet_config
+from schemas.keys import check_id
 from schemas.transport import Mode, SessionSettings
 
 
@@ -31,3 +32,21 @@ def session_settings(args: argparse.Namespace, default_endpoint: str = DEFAULT_E
     else:
         connect = (default_endpoint,)
     return SessionSettings(mode=mode, connect=connect, config_file=args.zenoh_config)
+
+
+def fleet_config(args: argparse.Namespace) -> FleetConfig:
+    """`--config` (or the built-in fleet), with `--fleet` overriding its name."""
+    config = load_fleet_config(args.config) if args.config else default_fleet()
+    if args.fleet:
+        config = config.model_copy(update={"fleet": check_id(args.fleet, "--fleet")})
+    return config
+
+
+def check_clock_args(args: argparse.Namespace) -> None:
+    """Refuse a `--speed` or `--epoch` no fleet clock could have, naming the flag."""
+    from antfleet.cli import CliError
+
+    if args.speed is not None and not 0 < args.speed <= 1000:
+        raise CliError(f"--speed must be in (0, 1000] (got {args.speed:g})")
+    if args.epoch is not None and not args.epoch > 0:
+        raise CliError(f"--epoch must be a positive unix time (got {args.epoch:g})")
