@@ -62,3 +62,26 @@ def wait_port(port: int, timeout: float = 10.0) -> None:
             return s.connect_ex(("127.0.0.1", port)) == 0
 
     wait_for(listening, timeout, f"port {port} to listen")
+
+
+def write_fast_fleet(tmp: Path, fleet: str, n_robots: int, speed: float) -> Path:
+    """A fleet config for end-to-end tests: robots at the docks, a planner cut short.
+
+    Written as JSON (the launcher's format) into `tmp`; returns its path.
+    """
+    from schemas.config import (
+        AcoConfig,
+        DispatcherConfig,
+        FleetConfig,
+        PlannerConfig,
+        RobotConfig,
+    )
+
+    cfg = FleetConfig(
+        fleet=fleet, speed=speed,
+        robots=[RobotConfig(robot_id=f"r{i + 1}", start=f"dock{i + 1}") for i in range(n_robots)],
+        planner=PlannerConfig(aco=AcoConfig(time_limit_s=0.1, no_improvement=50)),
+        dispatcher=DispatcherConfig(planning_tick_s=0.1, behind_threshold_s=4.0))
+    path = tmp / "fleet.json"
+    path.write_text(cfg.model_dump_json())
+    return path

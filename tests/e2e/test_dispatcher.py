@@ -22,12 +22,11 @@ from typing import Any
 import pytest
 
 from dispatcher.client import FleetClient, NoDispatcher, Refused
-from schemas.config import AcoConfig, DispatcherConfig, FleetConfig, PlannerConfig, RobotConfig
 from schemas.keys import FleetKeys
 from schemas.orders import Order, OrderState, OrderStatus, RejectCode, TaskSpec, TimeWindow
 from schemas.robot import EventKind, Plan, RobotEvent
 from schemas.transport import SessionSettings, open_session
-from tests.procs import spawn, stop, wait_for
+from tests.procs import spawn, stop, wait_for, write_fast_fleet
 
 pytestmark = pytest.mark.e2e
 
@@ -37,14 +36,7 @@ KEYS = FleetKeys(FLEET)
 
 
 def _config(tmp_path: Path, n_robots: int) -> Path:
-    cfg = FleetConfig(
-        fleet=FLEET, speed=SPEED,
-        robots=[RobotConfig(robot_id=f"r{i + 1}", start=f"dock{i + 1}") for i in range(n_robots)],
-        planner=PlannerConfig(aco=AcoConfig(time_limit_s=0.1, no_improvement=50)),
-        dispatcher=DispatcherConfig(planning_tick_s=0.1, behind_threshold_s=4.0))
-    path = tmp_path / "fleet.json"
-    path.write_text(cfg.model_dump_json())
-    return path
+    return write_fast_fleet(tmp_path, FLEET, n_robots, SPEED)
 
 
 @dataclass

@@ -22,12 +22,11 @@ from typing import Any
 
 from dispatcher.client import FleetClient, NoDispatcher
 from schemas.common import Message
-from schemas.config import AcoConfig, DispatcherConfig, FleetConfig, PlannerConfig, RobotConfig
 from schemas.keys import FleetKeys, parse_key
 from schemas.orders import Order, OrderStatus, TaskSpec, TimeWindow
 from schemas.robot import EventKind, Plan, RobotEvent, RobotState
 from schemas.transport import SessionSettings, open_session
-from tests.procs import endpoint, free_port, spawn, stop, wait_for, wait_port
+from tests.procs import endpoint, free_port, spawn, stop, wait_for, wait_port, write_fast_fleet
 
 FLEET = "faults"
 KEYS = FleetKeys(FLEET)
@@ -35,14 +34,7 @@ _DONE_LINE = re.compile(r"agent (\S+): t=\S+ task_done task=(\S+)")
 
 
 def write_config(tmp: Path, n_robots: int, speed: float) -> Path:
-    cfg = FleetConfig(
-        fleet=FLEET, speed=speed,
-        robots=[RobotConfig(robot_id=f"r{i + 1}", start=f"dock{i + 1}") for i in range(n_robots)],
-        planner=PlannerConfig(aco=AcoConfig(time_limit_s=0.1, no_improvement=50)),
-        dispatcher=DispatcherConfig(planning_tick_s=0.1, behind_threshold_s=4.0))
-    path = tmp / "fleet.json"
-    path.write_text(cfg.model_dump_json())
-    return path
+    return write_fast_fleet(tmp, FLEET, n_robots, speed)
 
 
 def order(oid: str, *stations: str, service: float = 2.0, latest: float = 600.0) -> Order:
