@@ -39,6 +39,34 @@ def cat(e1, l1, d1, c1, q1, last1, e2, l2, d2, c2, q2, first2, T, C):  # type: i
 
 
 @nb.njit(cache=True)
+def cat_node(e, l_, d, c, q, last, u, E, L, S, Q, T, C):  # type: ignore[no-untyped-def]
+    """`cat` of a segment and a single visit of node `u`."""
+    return cat(e, l_, d, c, q, last, E[u], L[u], S[u], 0.0, Q[u], u, T, C)
+
+
+@nb.njit(cache=True)
+def cat_prefix(v, p, FE, FL, FD, FC, FQ, R, e2, l2, d2, c2, q2, first2, T, C):  # type: ignore[no-untyped-def]
+    """`cat` of route `v`'s prefix up to position `p` (the F* arrays) and a segment."""
+    return cat(
+        FE[v, p], FL[v, p], FD[v, p], FC[v, p], FQ[v, p], R[v, p], e2, l2, d2, c2, q2, first2, T, C
+    )
+
+
+@nb.njit(cache=True)
+def cat_prefix_node(v, p, u, FE, FL, FD, FC, FQ, R, E, L, S, Q, T, C):  # type: ignore[no-untyped-def]
+    """`cat` of route `v`'s prefix up to position `p` and a single visit of node `u`."""
+    return cat_prefix(v, p, FE, FL, FD, FC, FQ, R, E[u], L[u], S[u], 0.0, Q[u], u, T, C)
+
+
+@nb.njit(cache=True)
+def cat_suffix(e, l_, d, c, q, last, v, p, BE, BL, BD, BC, BQ, R, T, C):  # type: ignore[no-untyped-def]
+    """`cat` of a segment and route `v`'s suffix from position `p` (the B* arrays)."""
+    return cat(
+        e, l_, d, c, q, last, BE[v, p], BL[v, p], BD[v, p], BC[v, p], BQ[v, p], R[v, p], T, C
+    )
+
+
+@nb.njit(cache=True)
 def build_route_segments(R, lens, v, T, C, E, L, S, Q, x0, FE, FL, FD, FC, FQ, BE, BL, BD, BC, BQ):  # type: ignore[no-untyped-def]
     """Prefix (F*) and suffix (B*) segment data of route v."""
     k = lens[v]
@@ -290,8 +318,7 @@ def construct(  # type: ignore[no-untyped-def]
                 v += 1
             continue
         if lookahead and cnt > 1:
-            _keep_least_lost(T, L, S, E, tasks, visited, closed, cur, tm, v, i, wbuf, jbuf,
-                             cnt)
+            _keep_least_lost(T, L, S, E, tasks, visited, closed, cur, tm, v, i, wbuf, jbuf, cnt)
         r1 = rand[ri]
         r2 = rand[ri + 1]
         ri += 2
@@ -444,39 +471,13 @@ def local_search(  # type: ignore[no-untyped-def]
                 if lens[v] + 2 >= W:
                     continue
                 for p in range(lens[v] + 1):
-                    e, l_, d, c, q, ok = cat(
-                        FE[v, p],
-                        FL[v, p],
-                        FD[v, p],
-                        FC[v, p],
-                        FQ[v, p],
-                        R[v, p],
-                        E[u],
-                        L[u],
-                        S[u],
-                        0.0,
-                        Q[u],
-                        u,
-                        T,
-                        C,
+                    e, l_, d, c, q, ok = cat_prefix_node(
+                        v, p, u, FE, FL, FD, FC, FQ, R, E, L, S, Q, T, C
                     )
                     if not ok:
                         continue
-                    e, l_, d, c, q, ok = cat(
-                        e,
-                        l_,
-                        d,
-                        c,
-                        q,
-                        u,
-                        BE[v, p + 1],
-                        BL[v, p + 1],
-                        BD[v, p + 1],
-                        BC[v, p + 1],
-                        BQ[v, p + 1],
-                        R[v, p + 1],
-                        T,
-                        C,
+                    e, l_, d, c, q, ok = cat_suffix(
+                        e, l_, d, c, q, u, v, p + 1, BE, BL, BD, BC, BQ, R, T, C
                     )
                     f = finish(x0[v], e, l_, d, ok)
                     if f < 0.0 or q > cap + EPS:
@@ -563,21 +564,8 @@ def local_search(  # type: ignore[no-untyped-def]
                                 mfirst = x
                             if not ok:
                                 break
-                        e, l_, d, c, q, ok1 = cat(
-                            FE[v, p],
-                            FL[v, p],
-                            FD[v, p],
-                            FC[v, p],
-                            FQ[v, p],
-                            R[v, p],
-                            E[u],
-                            L[u],
-                            S[u],
-                            0.0,
-                            Q[u],
-                            u,
-                            T,
-                            C,
+                        e, l_, d, c, q, ok1 = cat_prefix_node(
+                            v, p, u, FE, FL, FD, FC, FQ, R, E, L, S, Q, T, C
                         )
                         if not ok1:
                             continue
@@ -588,21 +576,8 @@ def local_search(  # type: ignore[no-untyped-def]
                                 e, l_, d, c, q, u, me, ml, md, mc, mq, mfirst, T, C
                             )
                             lastn = mlast
-                        e, l_, d, c, q, ok3 = cat(
-                            e,
-                            l_,
-                            d,
-                            c,
-                            q,
-                            lastn,
-                            BE[v, qq + 1],
-                            BL[v, qq + 1],
-                            BD[v, qq + 1],
-                            BC[v, qq + 1],
-                            BQ[v, qq + 1],
-                            R[v, qq + 1],
-                            T,
-                            C,
+                        e, l_, d, c, q, ok3 = cat_suffix(
+                            e, l_, d, c, q, lastn, v, qq + 1, BE, BL, BD, BC, BQ, R, T, C
                         )
                         f = finish(x0[v], e, l_, d, ok2 and ok3)
                         if f < 0.0:
@@ -629,48 +604,20 @@ def local_search(  # type: ignore[no-untyped-def]
                             mlast = x
                             ok = True
                         else:
-                            me, ml, md, mc, mq, ok = cat(
-                                me, ml, md, mc, mq, mlast, E[x], L[x], S[x], 0.0, Q[x], x, T, C
+                            me, ml, md, mc, mq, ok = cat_node(
+                                me, ml, md, mc, mq, mlast, x, E, L, S, Q, T, C
                             )
                             mlast = x
                         if not ok:
                             break
-                        e, l_, d, c, q, ok1 = cat(
-                            FE[v, qq - 1],
-                            FL[v, qq - 1],
-                            FD[v, qq - 1],
-                            FC[v, qq - 1],
-                            FQ[v, qq - 1],
-                            R[v, qq - 1],
-                            me,
-                            ml,
-                            md,
-                            mc,
-                            mq,
-                            mfirst,
-                            T,
-                            C,
+                        e, l_, d, c, q, ok1 = cat_prefix(
+                            v, qq - 1, FE, FL, FD, FC, FQ, R, me, ml, md, mc, mq, mfirst, T, C
                         )
                         if not ok1:
                             break
-                        e, l_, d, c, q, ok2 = cat(
-                            e, l_, d, c, q, mlast, E[u], L[u], S[u], 0.0, Q[u], u, T, C
-                        )
-                        e, l_, d, c, q, ok3 = cat(
-                            e,
-                            l_,
-                            d,
-                            c,
-                            q,
-                            u,
-                            BE[v, p + 1],
-                            BL[v, p + 1],
-                            BD[v, p + 1],
-                            BC[v, p + 1],
-                            BQ[v, p + 1],
-                            R[v, p + 1],
-                            T,
-                            C,
+                        e, l_, d, c, q, ok2 = cat_node(e, l_, d, c, q, mlast, u, E, L, S, Q, T, C)
+                        e, l_, d, c, q, ok3 = cat_suffix(
+                            e, l_, d, c, q, u, v, p + 1, BE, BL, BD, BC, BQ, R, T, C
                         )
                         f = finish(x0[v], e, l_, d, ok2 and ok3)
                         if f < 0.0:
@@ -772,48 +719,22 @@ def local_search(  # type: ignore[no-untyped-def]
                                 )
                                 ok = True
                             else:
-                                me, ml, md, mc, mq, ok = cat(
-                                    me, ml, md, mc, mq, mlast, E[u], L[u], S[u], 0.0, Q[u], u, T, C
+                                me, ml, md, mc, mq, ok = cat_node(
+                                    me, ml, md, mc, mq, mlast, u, E, L, S, Q, T, C
                                 )
                                 mlast = u
                             if not ok:
                                 break
-                            e, l_, d, c, q, ok1 = cat(
-                                FE[v, i - 1],
-                                FL[v, i - 1],
-                                FD[v, i - 1],
-                                FC[v, i - 1],
-                                FQ[v, i - 1],
-                                R[v, i - 1],
-                                me,
-                                ml,
-                                md,
-                                mc,
-                                mq,
-                                mfirst,
-                                T,
-                                C,
+                            e, l_, d, c, q, ok1 = cat_prefix(
+                                v, i - 1, FE, FL, FD, FC, FQ, R, me, ml, md, mc, mq, mfirst, T, C
                             )
                             if not ok1:
                                 break
                             e, l_, d, c, q, ok2 = cat(
                                 e, l_, d, c, q, mlast, se, sl, sd, sc, sq, first, T, C
                             )
-                            e, l_, d, c, q, ok3 = cat(
-                                e,
-                                l_,
-                                d,
-                                c,
-                                q,
-                                last,
-                                BE[v, j + 1],
-                                BL[v, j + 1],
-                                BD[v, j + 1],
-                                BC[v, j + 1],
-                                BQ[v, j + 1],
-                                R[v, j + 1],
-                                T,
-                                C,
+                            e, l_, d, c, q, ok3 = cat_suffix(
+                                e, l_, d, c, q, last, v, j + 1, BE, BL, BD, BC, BQ, R, T, C
                             )
                             f = finish(x0[v], e, l_, d, ok2 and ok3)
                             if f < 0.0:
@@ -853,42 +774,16 @@ def local_search(  # type: ignore[no-untyped-def]
                                 mfirst = u
                             if not ok:
                                 break
-                            e, l_, d, c, q, ok1 = cat(
-                                FE[v, j],
-                                FL[v, j],
-                                FD[v, j],
-                                FC[v, j],
-                                FQ[v, j],
-                                R[v, j],
-                                se,
-                                sl,
-                                sd,
-                                sc,
-                                sq,
-                                first,
-                                T,
-                                C,
+                            e, l_, d, c, q, ok1 = cat_prefix(
+                                v, j, FE, FL, FD, FC, FQ, R, se, sl, sd, sc, sq, first, T, C
                             )
                             if not ok1:
                                 continue
                             e, l_, d, c, q, ok2 = cat(
                                 e, l_, d, c, q, last, me, ml, md, mc, mq, mfirst, T, C
                             )
-                            e, l_, d, c, q, ok3 = cat(
-                                e,
-                                l_,
-                                d,
-                                c,
-                                q,
-                                mlast,
-                                BE[v, i + kk],
-                                BL[v, i + kk],
-                                BD[v, i + kk],
-                                BC[v, i + kk],
-                                BQ[v, i + kk],
-                                R[v, i + kk],
-                                T,
-                                C,
+                            e, l_, d, c, q, ok3 = cat_suffix(
+                                e, l_, d, c, q, mlast, v, i + kk, BE, BL, BD, BC, BQ, R, T, C
                             )
                             f = finish(x0[v], e, l_, d, ok2 and ok3)
                             if f < 0.0:
@@ -916,39 +811,13 @@ def local_search(  # type: ignore[no-untyped-def]
                         rfirst = u
                         if not ok:
                             break
-                        e, l_, d, c, q, ok1 = cat(
-                            FE[v, i - 1],
-                            FL[v, i - 1],
-                            FD[v, i - 1],
-                            FC[v, i - 1],
-                            FQ[v, i - 1],
-                            R[v, i - 1],
-                            re_,
-                            rl,
-                            rd,
-                            rc,
-                            rq,
-                            rfirst,
-                            T,
-                            C,
+                        e, l_, d, c, q, ok1 = cat_prefix(
+                            v, i - 1, FE, FL, FD, FC, FQ, R, re_, rl, rd, rc, rq, rfirst, T, C
                         )
                         if not ok1:
                             continue
-                        e, l_, d, c, q, ok2 = cat(
-                            e,
-                            l_,
-                            d,
-                            c,
-                            q,
-                            rlast,
-                            BE[v, j + 1],
-                            BL[v, j + 1],
-                            BD[v, j + 1],
-                            BC[v, j + 1],
-                            BQ[v, j + 1],
-                            R[v, j + 1],
-                            T,
-                            C,
+                        e, l_, d, c, q, ok2 = cat_suffix(
+                            e, l_, d, c, q, rlast, v, j + 1, BE, BL, BD, BC, BQ, R, T, C
                         )
                         f = finish(x0[v], e, l_, d, ok2)
                         if f < 0.0:
@@ -1015,19 +884,21 @@ def local_search(  # type: ignore[no-untyped-def]
                                 break
                             if lens[b] + kk + 2 > W:
                                 break
-                            ea, la, da, ca, qa, oka = cat(
+                            ea, la, da, ca, qa, oka = cat_suffix(
                                 FE[a, i - 1],
                                 FL[a, i - 1],
                                 FD[a, i - 1],
                                 FC[a, i - 1],
                                 FQ[a, i - 1],
                                 R[a, i - 1],
-                                BE[a, i + kk],
-                                BL[a, i + kk],
-                                BD[a, i + kk],
-                                BC[a, i + kk],
-                                BQ[a, i + kk],
-                                R[a, i + kk],
+                                a,
+                                i + kk,
+                                BE,
+                                BL,
+                                BD,
+                                BC,
+                                BQ,
+                                R,
                                 T,
                                 C,
                             )
@@ -1066,39 +937,13 @@ def local_search(  # type: ignore[no-untyped-def]
                                     continue
                                 first, last = seg[0], seg[kk - 1]
                                 for p in range(lens[b] + 1):
-                                    e, l_, d, c, q, ok1 = cat(
-                                        FE[b, p],
-                                        FL[b, p],
-                                        FD[b, p],
-                                        FC[b, p],
-                                        FQ[b, p],
-                                        R[b, p],
-                                        se,
-                                        sl,
-                                        sd,
-                                        sc,
-                                        sq,
-                                        first,
-                                        T,
-                                        C,
+                                    e, l_, d, c, q, ok1 = cat_prefix(
+                                        b, p, FE, FL, FD, FC, FQ, R, se, sl, sd, sc, sq, first, T, C
                                     )
                                     if not ok1:
                                         continue
-                                    e, l_, d, c, q, ok2 = cat(
-                                        e,
-                                        l_,
-                                        d,
-                                        c,
-                                        q,
-                                        last,
-                                        BE[b, p + 1],
-                                        BL[b, p + 1],
-                                        BD[b, p + 1],
-                                        BC[b, p + 1],
-                                        BQ[b, p + 1],
-                                        R[b, p + 1],
-                                        T,
-                                        C,
+                                    e, l_, d, c, q, ok2 = cat_suffix(
+                                        e, l_, d, c, q, last, b, p + 1, BE, BL, BD, BC, BQ, R, T, C
                                     )
                                     fb = finish(x0[b], e, l_, d, ok2)
                                     if fb < 0.0:
@@ -1144,39 +989,28 @@ def local_search(  # type: ignore[no-untyped-def]
                                         good = True
                                         for t in range(kb):
                                             u = R[b, j + t]
-                                            e, l_, d, c, q, ok = cat(
-                                                e,
-                                                l_,
-                                                d,
-                                                c,
-                                                q,
-                                                prev,
-                                                E[u],
-                                                L[u],
-                                                S[u],
-                                                0.0,
-                                                Q[u],
-                                                u,
-                                                T,
-                                                C,
+                                            e, l_, d, c, q, ok = cat_node(
+                                                e, l_, d, c, q, prev, u, E, L, S, Q, T, C
                                             )
                                             good = good and ok
                                             prev = u
                                         if not good:
                                             continue
-                                        e, l_, d, c, q, ok = cat(
+                                        e, l_, d, c, q, ok = cat_suffix(
                                             e,
                                             l_,
                                             d,
                                             c,
                                             q,
                                             prev,
-                                            BE[a, i + ka],
-                                            BL[a, i + ka],
-                                            BD[a, i + ka],
-                                            BC[a, i + ka],
-                                            BQ[a, i + ka],
-                                            R[a, i + ka],
+                                            a,
+                                            i + ka,
+                                            BE,
+                                            BL,
+                                            BD,
+                                            BC,
+                                            BQ,
+                                            R,
                                             T,
                                             C,
                                         )
@@ -1194,39 +1028,28 @@ def local_search(  # type: ignore[no-untyped-def]
                                         prev = R[b, j - 1]
                                         for t in range(ka):
                                             u = R[a, i + t]
-                                            e, l_, d, c, q, ok = cat(
-                                                e,
-                                                l_,
-                                                d,
-                                                c,
-                                                q,
-                                                prev,
-                                                E[u],
-                                                L[u],
-                                                S[u],
-                                                0.0,
-                                                Q[u],
-                                                u,
-                                                T,
-                                                C,
+                                            e, l_, d, c, q, ok = cat_node(
+                                                e, l_, d, c, q, prev, u, E, L, S, Q, T, C
                                             )
                                             good = good and ok
                                             prev = u
                                         if not good:
                                             continue
-                                        e, l_, d, c, q, ok = cat(
+                                        e, l_, d, c, q, ok = cat_suffix(
                                             e,
                                             l_,
                                             d,
                                             c,
                                             q,
                                             prev,
-                                            BE[b, j + kb],
-                                            BL[b, j + kb],
-                                            BD[b, j + kb],
-                                            BC[b, j + kb],
-                                            BQ[b, j + kb],
-                                            R[b, j + kb],
+                                            b,
+                                            j + kb,
+                                            BE,
+                                            BL,
+                                            BD,
+                                            BC,
+                                            BQ,
+                                            R,
                                             T,
                                             C,
                                         )
@@ -1324,19 +1147,21 @@ def local_search(  # type: ignore[no-untyped-def]
                                 nb_ = j + lens[a] - i
                                 if na + 2 > W or nb_ + 2 > W:
                                     continue
-                                e, l_, d, c, q, ok = cat(
+                                e, l_, d, c, q, ok = cat_suffix(
                                     FE[a, i],
                                     FL[a, i],
                                     FD[a, i],
                                     FC[a, i],
                                     FQ[a, i],
                                     R[a, i],
-                                    BE[b, j + 1],
-                                    BL[b, j + 1],
-                                    BD[b, j + 1],
-                                    BC[b, j + 1],
-                                    BQ[b, j + 1],
-                                    R[b, j + 1],
+                                    b,
+                                    j + 1,
+                                    BE,
+                                    BL,
+                                    BD,
+                                    BC,
+                                    BQ,
+                                    R,
                                     T,
                                     C,
                                 )
@@ -1347,19 +1172,21 @@ def local_search(  # type: ignore[no-untyped-def]
                                 if na == 0 and trivial[a]:
                                     ca = 0.0
                                     fa = ready[a]
-                                e, l_, d, c, q, ok = cat(
+                                e, l_, d, c, q, ok = cat_suffix(
                                     FE[b, j],
                                     FL[b, j],
                                     FD[b, j],
                                     FC[b, j],
                                     FQ[b, j],
                                     R[b, j],
-                                    BE[a, i + 1],
-                                    BL[a, i + 1],
-                                    BD[a, i + 1],
-                                    BC[a, i + 1],
-                                    BQ[a, i + 1],
-                                    R[a, i + 1],
+                                    a,
+                                    i + 1,
+                                    BE,
+                                    BL,
+                                    BD,
+                                    BC,
+                                    BQ,
+                                    R,
                                     T,
                                     C,
                                 )
