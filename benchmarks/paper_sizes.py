@@ -21,7 +21,9 @@ For every scenario the SAME SeqInstance that `planner.plan` builds (via
 and by the exact DP (`planner.seq.exact.solve_exact`). Reported: % of runs where the
 ACO's final answer is the optimum (same tasks served, cost within 1e-9 relative), the
 cost gap, the time at which the ACO found its final answer, the exact DP's time, and
-the whole `plan()` wall time (legs cached, ACO, expansion). Wall-clock timings on a
+the whole `plan()` call run inside the same budget (legs cached as in the dispatcher,
+ACO stopped at a deadline that leaves EXPAND_MARGIN_S for the path expansion), its
+wall time and whether its answer is the optimum too. Wall-clock timings on a
 shared 2-core machine: noisy.
 
     .venv/bin/python benchmarks/paper_sizes.py [--scenarios 10] [--seeds 3] [--limit 0.2]
@@ -144,6 +146,20 @@ def scenario(rm: Roadmap, n: int, m: int, seed: int) -> PlanningProblem:
     return PlanningProblem(rm, robots, tuple(tasks))
 
 
+# what plan() spends outside the ACO with the legs cached (expansion of the routes)
+EXPAND_MARGIN_S = 0.01
+
+
+class _Deadline:
+    """Stop at an absolute perf_counter time: budgets the whole plan() call."""
+
+    def __init__(self, at: float) -> None:
+        self.at = at
+
+    def __call__(self, iteration: int, elapsed: float, best: tuple[int, float]) -> bool:
+        return time.perf_counter() >= self.at
+
+
 def _same(a_served: int, a_cost: float, b_served: int, b_cost: float) -> bool:
     return a_served == b_served and a_cost <= b_cost + 1e-9 * max(1.0, abs(b_cost))
 
@@ -182,9 +198,14 @@ def run(scenarios: int, seeds: int, limit: float, sizes: list[tuple[int, int]]) 
                 res = solve(inst, MaxRuntime(limit), seed, params)
                 best = res.best
                 t_best = res.history[-1][1] if res.history else res.seconds
+                # The whole plan() call (legs from the cache, as in the dispatcher, the
+                # ACO and the path expansion) inside the same budget.
                 t0 = time.perf_counter()
-                pr = plan(problem, MaxRuntime(limit), seed=seed, params=params)
+                pr = plan(
+                    problem, _Deadline(t0 + limit - EXPAND_MARGIN_S), seed=seed, params=params
+                )
                 plan_s = time.perf_counter() - t0
+                p_served, p_cost = pr.history[-1][2:] if pr.history else (0, 0.0)
                 # Gap only where the same number of tasks is served (lexicographic).
                 gap = (
                     100.0 * (best.cost - opt.cost) / opt.cost
@@ -209,6 +230,7 @@ def run(scenarios: int, seeds: int, limit: float, sizes: list[tuple[int, int]]) 
                         "exact_s": exact_s,
                         "legs_s": legs_s,
                         "plan_s": plan_s,
+                        "plan_optimal": _same(p_served, p_cost, opt.served, opt.cost),
                         "plan_on_time": pr.on_time,
                     }
                 )
@@ -228,6 +250,8 @@ def run(scenarios: int, seeds: int, limit: float, sizes: list[tuple[int, int]]) 
                 "ref_med_s": statistics.median(r["exact_s"] for r in per),
                 "legs_med_s": statistics.median(r["legs_s"] for r in per),
                 "plan_med_s": statistics.median(r["plan_s"] for r in per),
+                "plan_max_s": max(r["plan_s"] for r in per),
+                "plan_optimal_pct": 100.0 * sum(r["plan_optimal"] for r in per) / len(per),
                 "plan_on_time_pct": 100.0 * sum(r["plan_on_time"] for r in per) / (n * len(per)),
             }
         )
@@ -277,6 +301,8 @@ def main(argv: list[str] | None = None) -> int:
             "ref_med_s",
             "legs_med_s",
             "plan_med_s",
+            "plan_max_s",
+            "plan_optimal_pct",
             "plan_on_time_pct",
         ],
     )

@@ -7,13 +7,14 @@ eq. (7) p ~ tau^beta * eta^gamma (beta weights pheromone, gamma the heuristic,
 as in the paper), heuristic eq. (6) eta = 1/d * 1/(1 + alpha * penalty).
 The best ant of each iteration is improved by the time-window-aware local
 search (``_kernels.local_search``), and the pheromone follows eq. (5):
-evaporation by rho and a deposit 1/F from the best-so-far solution, kept inside
-MAX-MIN bounds; on stagnation the pheromone is reset (restart) while the
-incumbent is kept.  Routes are built vehicle by vehicle when the objective has
-no makespan term (fewest vehicles, as ACS-VRPTW), otherwise the vehicle that is
-free earliest extends its route (spreads work, which a makespan rewards).
+evaporation by rho and a deposit 1/F from the restart-best solution, kept inside
+MAX-MIN bounds; on stagnation the pheromone is reset and the restart-best
+forgotten (an MMAS restart), while the best overall is kept apart.  Routes are
+built vehicle by vehicle when the objective has no makespan term (fewest
+vehicles, as ACS-VRPTW), otherwise the vehicle that is free earliest extends its
+route (spreads work, which a makespan rewards).
 
-On top of the colony, each iteration also perturbs the incumbent (remove a
+On top of the colony, each iteration also perturbs the restart-best (remove a
 string or a scatter of tasks, reinsert them in random order, local search:
 an iterated local search accepting ties), and while tasks are unserved a
 lateness-minimising repair (``_kernels.repair_route``) tries to fit them into
@@ -301,8 +302,24 @@ def solve(
     history: list[tuple[int, float, int, float]] = [
         (0, time.perf_counter() - t0, best_served, best_obj)
     ]
-    stall_restart = max(25, params.no_improvement // 4)
+    # The colony, the ILS and the repair work on the restart-best solution ``cur``; the
+    # best overall is kept apart.  A restart (MMAS reinitialisation) resets the trail,
+    # and every other one also forgets ``cur``.  Small tight instances have deep local
+    # optima that the ILS keeps drifting around, while a fresh colony finds the optimum
+    # within a few iterations a good share of the time (benchmarks/paper_sizes.py: the
+    # 12 x 2 misses went away); large instances gain more from going on improving the
+    # best (Solomon 100 got worse with every restart fresh), hence the alternation.
+    cur: tuple[np.ndarray, np.ndarray, int, float] | None = (
+        best_R,
+        best_lens,
+        best_served,
+        best_obj,
+    )
+    # restart after this many iterations without improving the restart-best (25 by
+    # default: a fresh colony on a paper-size instance mostly hits within ~15)
+    stall_restart = max(10, params.no_improvement // 8)
     since = 0
+    restarts = 0
     it = 0
     next_repair = 1
     repair_fails = 0
@@ -314,41 +331,45 @@ def solve(
             q0 = params.q0 if a % 4 else 0.0
             # While tasks go unserved the ants look ahead at windows they would close
             # (served first is the objective); once all are served, cost alone guides.
-            look = small and best_served < n_tasks
+            look = small and (cur is None or cur[2] < n_tasks)
             ant = build(colony.tau, q0, colony.tau0, gen.random(n_rand), look)
             if iter_best is None or _key(ant[2], ant[3]) < _key(iter_best[2], iter_best[3]):
                 iter_best = ant
         assert iter_best is not None
         R, lens, _, _ = iter_best
         served, obj = ls(R, lens)
-        improved = _key(served, obj) < _key(best_served, best_obj)
-        if improved:
-            best_R, best_lens, best_served, best_obj = R, lens, served, obj
-        # iterated local search on the incumbent (ruin and recreate); ties are taken to drift
-        pert = ruin(best_R, best_lens)
+        cur_improved = cur is None or _key(served, obj) < _key(cur[2], cur[3])
+        if cur_improved:
+            cur = (R, lens, served, obj)
+        assert cur is not None
+        # iterated local search on the restart-best (ruin and recreate); ties are taken
+        # to drift
+        pert = ruin(cur[0], cur[1])
         if pert is not None:
             ps, po = ls(*pert, shuffle=True)
-            if _key(ps, po) <= _key(best_served, best_obj):
-                improved = improved or _key(ps, po) < _key(best_served, best_obj)
-                best_R, best_lens, best_served, best_obj = pert[0], pert[1], ps, po
-        if best_served < n_tasks and it >= next_repair:
+            if _key(ps, po) <= _key(cur[2], cur[3]):
+                cur_improved = cur_improved or _key(ps, po) < _key(cur[2], cur[3])
+                cur = (pert[0], pert[1], ps, po)
+        if cur[2] < n_tasks and it >= next_repair:
             # exponential back-off: where tasks are infeasible for good, stop paying for it
-            fixed = repair(best_R, best_lens, 10)
+            fixed = repair(cur[0], cur[1], 10)
             repair_fails = 0 if fixed is not None else repair_fails + 1
             next_repair = it + 10 * 2 ** min(repair_fails, 8)
             if fixed is not None:
                 fs, fo = ls(*fixed)
-                if _key(fs, fo) < _key(best_served, best_obj):
-                    improved = True
-                    best_R, best_lens, best_served, best_obj = fixed[0], fixed[1], fs, fo
+                if _key(fs, fo) < _key(cur[2], cur[3]):
+                    cur_improved = True
+                    cur = (fixed[0], fixed[1], fs, fo)
+        improved = _key(cur[2], cur[3]) < _key(best_served, best_obj)
         if improved:
+            best_R, best_lens, best_served, best_obj = cur
             history.append((it, time.perf_counter() - t0, best_served, best_obj))
-            since = 0
-        else:
-            since += 1
-        colony.deposit(best_R, best_lens, 1.0 / max(abs(best_obj), 1e-9 * scale))
+        since = 0 if cur_improved else since + 1
+        colony.deposit(cur[0], cur[1], 1.0 / max(abs(cur[3]), 1e-9 * scale))
         if since >= stall_restart:
             colony.reset()
+            restarts += 1
+            cur = None if restarts % 2 else (best_R, best_lens, best_served, best_obj)
             since = 0
         if on_iteration is not None:
             on_iteration(
