@@ -53,7 +53,7 @@ def _run(args: argparse.Namespace) -> int:
         embedded_router=args.connect is None,
         record=Path(args.record) if args.record else None, zenoh_config=args.zenoh_config,
         zenoh_config_dir=Path(args.zenoh_config_dir) if args.zenoh_config_dir else None)
-    stop = stop_event()
+    stop = stop_event(grace_s=None)  # fleet.stop() bounds each child's shutdown itself
     fleet = FleetProcesses(plan)
     print(f"antfleet up: {len(cfg.robots)} robots, speed x{cfg.speed:g}, bus {plan.endpoint}, "
           f"logs in {run_dir}", flush=True)

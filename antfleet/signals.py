@@ -1,17 +1,51 @@
-"""Turn SIGINT/SIGTERM into a threading.Event so every process shuts down the same way."""
+"""Turn SIGINT/SIGTERM into a threading.Event so every process shuts down the same way.
+
+The first signal asks for an orderly stop (MCAP finalised, journal flushed). Two
+things bound it: a second signal exits at once, and a watchdog exits if the
+orderly stop has not finished `grace_s` after the first signal. Closing a zenoh
+session can block when its router has died; without the watchdog such a process
+would ignore SIGINT/SIGTERM until killed. An MCAP left unfinished that way is
+readable after `antfleet log recover`.
+"""
 
 from __future__ import annotations
 
+import os
 import signal
+import sys
 import threading
 
+GRACE_S = 30.0
+FORCED_EXIT = 3  # what a watchdog or second-signal exit returns (not a clean stop)
 
-def stop_event() -> threading.Event:
-    """An event set on SIGINT or SIGTERM (install from the main thread)."""
+
+def _force(why: str) -> None:
+    print(f"antfleet: {why}; exiting without finishing the shutdown", file=sys.stderr,
+          flush=True)
+    os._exit(FORCED_EXIT)
+
+
+def stop_event(grace_s: float | None = GRACE_S) -> threading.Event:
+    """An event set on SIGINT or SIGTERM (install from the main thread).
+
+    `grace_s=None` turns the watchdog and the second-signal exit off: for a
+    supervisor that bounds its children's shutdown itself, which a forced exit
+    would leave orphaned."""
     ev = threading.Event()
 
+    def _watchdog() -> None:
+        assert grace_s is not None
+        # An Event wait, not sleep: a process that finishes its stop exits and takes this
+        # daemon thread with it.
+        threading.Event().wait(grace_s)
+        _force(f"shutdown still not finished {grace_s:g} s after the stop signal")
+
     def _handler(signum: int, frame: object) -> None:
+        if ev.is_set() and grace_s is not None:
+            _force(f"second {signal.Signals(signum).name}")
         ev.set()
+        if grace_s is not None:
+            threading.Thread(target=_watchdog, name="shutdown-watchdog", daemon=True).start()
 
     signal.signal(signal.SIGINT, _handler)
     signal.signal(signal.SIGTERM, _handler)

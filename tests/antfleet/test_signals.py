@@ -1,0 +1,77 @@
+"""The shutdown signal handling: an orderly stop, bounded by a watchdog and a second signal."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+
+from antfleet.signals import FORCED_EXIT
+
+# A process whose orderly stop never finishes (as one stuck closing a zenoh session).
+STUCK = """
+import sys, threading
+from antfleet.signals import stop_event
+ev = stop_event(grace_s={grace})
+print("ready", flush=True)
+ev.wait()
+print("stopping", flush=True)
+threading.Event().wait()  # the stop hangs
+"""
+
+CLEAN = """
+from antfleet.signals import stop_event
+ev = stop_event(grace_s=0.5)
+print("ready", flush=True)
+ev.wait()
+print("stopped", flush=True)
+"""
+
+
+def _start(code: str) -> subprocess.Popen[str]:
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
+    return proc
+
+
+def test_watchdog_ends_a_stop_that_hangs() -> None:
+    """SIGINT, then a stop that never finishes: out after the grace, with exit 3 and why."""
+    proc = _start(STUCK.format(grace=0.5))
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=20)
+    assert proc.returncode == FORCED_EXIT
+    assert time.monotonic() - t0 >= 0.5
+    assert "stopping" in out and "not finished 0.5 s after the stop signal" in err
+
+
+def test_second_signal_exits_at_once() -> None:
+    """SIGTERM twice: the second one exits without waiting for the 60 s grace."""
+    proc = _start(STUCK.format(grace=60.0))
+    proc.send_signal(signal.SIGTERM)
+    assert proc.stdout is not None and proc.stdout.readline().strip() == "stopping"
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=20)
+    assert proc.returncode == FORCED_EXIT and "second SIGTERM" in err
+
+
+def test_orderly_stop_is_not_cut_short() -> None:
+    """A stop that finishes exits normally (0); the watchdog leaves with the process."""
+    proc = _start(CLEAN)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=20)
+    assert proc.returncode == 0 and "stopped" in out and err == ""
+
+
+def test_a_supervisor_without_grace_is_never_forced() -> None:
+    """grace_s=None (antfleet up): two signals just ask for the stop; it is not forced."""
+    proc = _start(STUCK.format(grace=None))
+    proc.send_signal(signal.SIGINT)
+    assert proc.stdout is not None and proc.stdout.readline().strip() == "stopping"
+    proc.send_signal(signal.SIGINT)
+    time.sleep(1.0)
+    assert proc.poll() is None  # still stopping: its own timeouts bound it, not ours
+    proc.kill()
+    proc.communicate(timeout=10)
