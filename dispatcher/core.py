@@ -14,7 +14,10 @@ Replanning triggers: a new order, a cancel, an agent's replan request or
 conflict report, a rejected plan, a robot behind its plan by more than
 `dispatcher.behind_threshold_s`, a robot lost (its unfinished tasks go back to
 the pool) or appearing. Triggers set `dirty`; the next `Tick` batches them into
-one planning run.
+one planning run. A new order or a cancel is `urgent` as well: planning starts at
+once when the planner is idle; otherwise the running run is hurried
+(`HurryPlanning`: it returns its best so far) and the next one starts on its
+result, so a customer's order waits neither for the tick nor for a full run.
 """
 
 from __future__ import annotations
@@ -181,7 +184,13 @@ class StartPlanning:
     request: PlanningRequest
 
 
-Command = Persist | Reply | PublishStatus | PublishPlan | PublishFleetStatus | StartPlanning
+@dataclass(frozen=True)
+class HurryPlanning:
+    """Ask the running planning run to return its best so far (an order is waiting)."""
+
+
+Command = (Persist | Reply | PublishStatus | PublishPlan | PublishFleetStatus | StartPlanning
+           | HurryPlanning)
 C = TypeVar("C")
 
 
@@ -253,6 +262,8 @@ class DispatcherCore:
         self.robots = {r.robot_id: RobotTrack(r, starts[r.robot_id]) for r in config.robots}
         self.revision = -1
         self.dirty = False
+        self.urgent = False  # an order or cancel waits: plan without waiting for the tick
+        self.hurried = False  # HurryPlanning already sent for the running run
         self.planning = False
         self.seed = seed
         self.rounds = 0
@@ -371,11 +382,12 @@ class DispatcherCore:
                     spec.service_time, at_risk=spec.task_id in res.at_risk)
             self.book.add(rec)
             out.ops.append(SaveOrder(rec))
-            self.dirty = True
+            self.dirty = self.urgent = True
         out.cmds.append(Reply(ev.query, True, OrderAccepted(
             stamp=stamp, order_id=order.order_id, accepted_at=_stamp(rec.accepted_at),
             duplicate=res.duplicate, at_risk=list(res.at_risk)).to_bytes()))
         out.cmds.append(PublishStatus(rec.status(ev.now)))
+        self._maybe_plan(ev.now, out)
 
     def _cancel(self, ev: CancelRequested, out: _Out) -> None:
         stamp = _stamp(ev.now)
@@ -408,7 +420,8 @@ class DispatcherCore:
         out.cmds.append(Reply(ev.query, True, CancelAccepted(
             stamp=stamp, order_id=req.order_id, state=order.state).to_bytes()))
         out.cmds.append(PublishStatus(order.status(ev.now)))
-        self.dirty = True
+        self.dirty = self.urgent = True
+        self._maybe_plan(ev.now, out)
 
     # --- robots ----------------------------------------------------------------------------
 
@@ -582,10 +595,21 @@ class DispatcherCore:
         if ev.now - self.last_status >= period * 0.999:
             self.last_status = ev.now
             out.cmds.append(PublishFleetStatus(self.fleet_status(ev.now)))
-        if self.dirty and not self.planning and self._ready():
-            req = self.planning_request(ev.now)
+        self._maybe_plan(ev.now, out)
+
+    def _maybe_plan(self, now: float, out: _Out) -> None:
+        """Start a planning run if something changed and the planner is idle.
+
+        While a run is under way, an urgent change hurries it instead (once per run)."""
+        if self.planning:
+            if self.urgent and not self.hurried:
+                self.hurried = True
+                out.cmds.append(HurryPlanning())
+            return
+        if self.dirty and self._ready():
+            req = self.planning_request(now)
             if req is not None:
-                self.dirty = False
+                self.dirty = self.urgent = self.hurried = False
                 self.planning = True
                 for t in self.robots.values():
                     t.triggered = False
@@ -683,6 +707,9 @@ class DispatcherCore:
                     touched.add(task.order_id)
         for oid in sorted(touched):
             self._order_changed(oid, ev.now, out)
+        if self.urgent:
+            # orders came in while this run was under way: plan them now, not at the tick
+            self._maybe_plan(ev.now, out)
 
     # --- status ----------------------------------------------------------------------------
 
@@ -738,5 +765,5 @@ __all__ = [
     "CancelRequested", "Command", "DispatcherCore", "Event", "MALFORMED_ORDER_ID",
     "OrderSubmitted", "Persist", "PlanFailed", "PlanReady", "PublishFleetStatus",
     "PublishPlan", "PublishStatus", "Reply", "RobotAppeared", "RobotEventReceived", "RobotLost",
-    "RobotStateReceived", "StartPlanning", "Tick", "commands_of",
+    "RobotStateReceived", "StartPlanning", "HurryPlanning", "Tick", "commands_of",
 ]

@@ -16,7 +16,7 @@ seamlessly. Tasks on the committed stretch stay with the robot.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import networkx as nx
@@ -27,7 +27,7 @@ from planner.errors import PlannerError
 from planner.motion import TimedPoint, time_path, wrap_angle
 from planner.problem import PlanningProblem, RoadmapLike, RobotStart, TaskRequest
 from planner.reservations import PathTask, RobotPath, Unresolved, resolve
-from planner.seq.stop import FirstOf, MaxRuntime, NoImprovement
+from planner.seq.stop import FirstOf, MaxRuntime, NoImprovement, StoppingRule, StopWhen
 from schemas.config import AcoConfig, Footprint, Kinematics, PlannerConfig
 from schemas.orders import TimeWindow
 from schemas.robot import Plan, PlanTask, Pose2D, RobotMode, RobotState, Waypoint
@@ -202,8 +202,11 @@ def _same(a: Waypoint | TimedPoint, b: Waypoint | TimedPoint) -> bool:
     return math.hypot(a.x - b.x, a.y - b.y) <= SAME_EPS
 
 
-def solve(req: PlanningRequest, roadmap: RoadmapLike) -> PlanningOutcome:
-    """Plan every robot of `req`: assignment and sequence by ACO, then reservations."""
+def solve(req: PlanningRequest, roadmap: RoadmapLike,
+          hurry: Callable[[], bool] | None = None) -> PlanningOutcome:
+    """Plan every robot of `req`: assignment and sequence by ACO, then reservations.
+
+    `hurry()` turning true stops the ACO at its next iteration with its best so far."""
     open_tasks = {t.key: t for t in req.tasks}
     commits = {v.robot_id: commit(v, open_tasks, req.now, req.latency) for v in req.robots}
     committed = {ot.key for c in commits.values() for ot, _ in c.prefix_tasks}
@@ -218,8 +221,10 @@ def solve(req: PlanningRequest, roadmap: RoadmapLike) -> PlanningOutcome:
                               tuple(requests), req.planner.weights, req.planner.turn_threshold_rad)
     warm = {rid: [ids[k] for k in c.later if k in ids] for rid, c in commits.items()}
     aco: AcoConfig = req.planner.aco
-    stop = FirstOf(MaxRuntime(aco.time_limit_s), NoImprovement(aco.no_improvement))
-    result: PlanResult = plan(problem, stop, seed=req.seed, params=aco, warm_start=warm)
+    rules: list[StoppingRule] = [MaxRuntime(aco.time_limit_s), NoImprovement(aco.no_improvement)]
+    if hurry is not None:
+        rules.append(StopWhen(hurry))
+    result: PlanResult = plan(problem, FirstOf(*rules), seed=req.seed, params=aco, warm_start=warm)
 
     views = {v.robot_id: v for v in req.robots}
     staged: dict[str, tuple[list[TimedPoint], list[tuple[OpenTask, int]], bool, int]] = {}

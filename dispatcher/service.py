@@ -29,6 +29,7 @@ from dispatcher.core import (
     Command,
     DispatcherCore,
     Event,
+    HurryPlanning,
     OrderSubmitted,
     Persist,
     PlanFailed,
@@ -60,6 +61,10 @@ from schemas.transport import SessionSettings
 class PlannerRunner(Protocol):
     def submit(self, request: PlanningRequest, done: Callable[[Event], None]) -> None: ...
 
+    def hurry(self) -> None:
+        """Make the running run return its best so far (no-op when none runs)."""
+        ...
+
     def close(self) -> None: ...
 
 
@@ -71,6 +76,9 @@ class InlinePlanner:
 
     def submit(self, request: PlanningRequest, done: Callable[[Event], None]) -> None:
         done(_run_plan(request, self.roadmap))
+
+    def hurry(self) -> None:
+        pass  # runs are synchronous: nothing is ever under way here
 
     def close(self) -> None:
         pass
@@ -90,12 +98,20 @@ class ProcessPlanner:
         from concurrent.futures import ProcessPoolExecutor
 
         # spawn, not fork: the parent holds zenoh and sqlite threads and handles.
+        ctx = multiprocessing.get_context("spawn")
+        # One run at a time (one worker, and the core waits for each result), so one
+        # flag shared with the worker is enough: cleared at submit, set by hurry().
+        self._hurry = ctx.Event()
         self._pool = ProcessPoolExecutor(
-            max_workers=1, mp_context=multiprocessing.get_context("spawn"),
-            initializer=_worker_init, initargs=(roadmap, kinematics, footprint))
+            max_workers=1, mp_context=ctx,
+            initializer=_worker_init, initargs=(roadmap, kinematics, footprint, self._hurry))
         self.warm_up_s = float(self._pool.submit(_worker_ready).result(timeout=300))
 
+    def hurry(self) -> None:
+        self._hurry.set()
+
     def submit(self, request: PlanningRequest, done: Callable[[Event], None]) -> None:
+        self._hurry.clear()
         fut = self._pool.submit(_worker_plan, request)
 
         def finished(f: Any) -> None:
@@ -115,7 +131,7 @@ class ProcessPlanner:
 _WORKER: dict[str, Any] = {}
 
 
-def _worker_init(roadmap: RoadmapLike, kinematics: Any, footprint: Any) -> None:
+def _worker_init(roadmap: RoadmapLike, kinematics: Any, footprint: Any, hurry: Any) -> None:
     import os
     import signal
 
@@ -131,6 +147,7 @@ def _worker_init(roadmap: RoadmapLike, kinematics: Any, footprint: Any) -> None:
 
     threading.Thread(target=watch_parent, name="parent-watch", daemon=True).start()
     _WORKER["roadmap"] = roadmap
+    _WORKER["hurry"] = hurry.is_set
     try:
         _WORKER["warm"] = warm_up(roadmap, kinematics, footprint)
     except Exception:  # noqa: BLE001 - logged; each plan then fails visibly as PlanFailed
@@ -143,12 +160,13 @@ def _worker_ready() -> float:
 
 
 def _worker_plan(request: PlanningRequest) -> Event:
-    return _run_plan(request, _WORKER["roadmap"])
+    return _run_plan(request, _WORKER["roadmap"], _WORKER["hurry"])
 
 
-def _run_plan(request: PlanningRequest, roadmap: RoadmapLike) -> Event:
+def _run_plan(request: PlanningRequest, roadmap: RoadmapLike,
+              hurry: Callable[[], bool] | None = None) -> Event:
     try:
-        return PlanReady(request.now, solve(request, roadmap))
+        return PlanReady(request.now, solve(request, roadmap, hurry))
     except PlannerError as exc:
         _log(f"planning failed: {exc}")
         return PlanFailed(request.now, str(exc))
@@ -324,6 +342,8 @@ class DispatcherService:
                 self.bus.publish(k.fleet_status(), c.status.to_bytes())
             elif isinstance(c, StartPlanning):
                 self.planner.submit(c.request, lambda ev: self._inbox.put(("planned", ev)))
+            elif isinstance(c, HurryPlanning):
+                self.planner.hurry()
 
     def _reply(self, qid: int, ok: bool, payload: bytes) -> None:
         with self._qlock:

@@ -9,7 +9,14 @@ from planner.seq.evaluate import (
     unserved_reasons,
 )
 from planner.seq.instance import SeqInstance, SeqSolution
-from planner.seq.stop import FirstOf, MaxIterations, MaxRuntime, NoImprovement, StoppingRule
+from planner.seq.stop import (
+    FirstOf,
+    MaxIterations,
+    MaxRuntime,
+    NoImprovement,
+    StoppingRule,
+    StopWhen,
+)
 
 __all__ = [
     "SeqInstance",
@@ -27,5 +34,6 @@ __all__ = [
     "MaxIterations",
     "NoImprovement",
     "FirstOf",
+    "StopWhen",
     "StoppingRule",
 ]

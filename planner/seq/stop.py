@@ -8,9 +8,10 @@ rule object can be reused across solves.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Protocol
 
-__all__ = ["StoppingRule", "MaxRuntime", "MaxIterations", "NoImprovement", "FirstOf"]
+__all__ = ["StoppingRule", "MaxRuntime", "MaxIterations", "NoImprovement", "FirstOf", "StopWhen"]
 
 
 class StoppingRule(Protocol):
@@ -76,3 +77,14 @@ class FirstOf:
     def __call__(self, iteration: int, elapsed: float, best: tuple[int, float]) -> bool:
         hits = [rule(iteration, elapsed, best) for rule in self.rules]
         return any(hits)
+
+
+class StopWhen:
+    """Stop once ``flag()`` is true: lets another party cut a run short (the dispatcher
+    hurries a run when an order arrives during it)."""
+
+    def __init__(self, flag: Callable[[], bool]) -> None:
+        self.flag = flag
+
+    def __call__(self, iteration: int, elapsed: float, best: tuple[int, float]) -> bool:
+        return bool(self.flag())

@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
-from dispatcher.core import PlanFailed, RobotAppeared, RobotLost, RobotStateReceived
+from dispatcher.core import (
+    OrderSubmitted,
+    PlanFailed,
+    RobotAppeared,
+    RobotLost,
+    RobotStateReceived,
+)
 from schemas.orders import OrderState, TaskState
 from schemas.robot import EventKind, Pose2D, RobotMode, RobotState
 from tests.dispatcher.harness import Harness, fast_fleet, order
@@ -24,7 +30,7 @@ def _task_robot(h: Harness, task_id: str = "t0") -> str:
 
 
 def test_accepted_then_planned() -> None:
-    """The first tick after an order plans it; the order goes accepted -> planned."""
+    """An order is planned; it goes accepted -> planned."""
     h = _planned()
     assert h.states_of("o1") == ["accepted", "planned"]
     rid = _task_robot(h)
@@ -195,9 +201,8 @@ def test_planner_failure_is_retried() -> None:
     """A failed planning run leaves the core dirty so the next tick tries again."""
     h = Harness.make(fast_fleet(2))
     h.all_alive()
-    h.submit(order("o1", ("s01", 0, 300)))
     h.inline_planning = False
-    h.tick(0.2)
+    h.submit(order("o1", ("s01", 0, 300)))
     assert h.pending and h.core.planning
     h.pending.clear()
     h.feed(PlanFailed(h.now, "boom"))
@@ -205,6 +210,58 @@ def test_planner_failure_is_retried() -> None:
     h.inline_planning = True
     h.tick(0.2)
     assert h.last_status("o1").state == OrderState.PLANNED
+
+
+def test_an_order_is_planned_at_once_when_the_planner_is_idle() -> None:
+    """No tick needed: accepting an order starts a planning run straight away."""
+    h = Harness.make(fast_fleet(2))
+    h.all_alive()
+    h.inline_planning = False
+    h.submit(order("o1", ("s01", 0, 300)))
+    assert len(h.pending) == 1 and h.core.planning
+    assert [t.task_id for t in h.pending[0].request.tasks] == ["t0"]
+
+
+def test_orders_during_a_run_are_planned_when_it_ends() -> None:
+    """Orders accepted while a run is under way start the next run on its result."""
+    h = Harness.make(fast_fleet(2))
+    h.all_alive()
+    h.inline_planning = False
+    h.submit(order("o1", ("s01", 0, 300)))
+    h.submit(order("o2", ("s02", 0, 300)))
+    h.submit(order("o3", ("s03", 0, 300)))
+    assert len(h.pending) == 1  # one run at a time; o2 and o3 wait for it
+    h.run_planning()  # o1's run ends -> o2 and o3 planned together, no tick in between
+    assert h.pending == [] and not h.core.planning
+    assert {h.last_status(o).state for o in ("o1", "o2", "o3")} == {OrderState.PLANNED}
+
+
+def test_an_order_during_a_run_hurries_it_once() -> None:
+    """The running run is asked to return early, once, however many orders arrive."""
+    from dispatcher.core import HurryPlanning, commands_of
+
+    h = Harness.make(fast_fleet(2))
+    h.all_alive()
+    h.inline_planning = False
+    first = h.feed(OrderSubmitted(h.now, 1, order("o1", ("s01", 0, 300)).to_bytes()))
+    assert commands_of(HurryPlanning, first) == []  # idle planner: planned at once instead
+    second = h.feed(OrderSubmitted(h.now, 2, order("o2", ("s02", 0, 300)).to_bytes()))
+    third = h.feed(OrderSubmitted(h.now, 3, order("o3", ("s03", 0, 300)).to_bytes()))
+    assert len(commands_of(HurryPlanning, second)) == 1
+    assert commands_of(HurryPlanning, third) == []
+    h.run_planning()
+    assert {h.last_status(o).state for o in ("o1", "o2", "o3")} == {OrderState.PLANNED}
+
+
+def test_robot_triggers_still_wait_for_the_tick() -> None:
+    """A replan request (not an order) is batched into the next tick's run."""
+    h = _planned()
+    rid = _task_robot(h)
+    h.inline_planning = False
+    h.event(rid, EventKind.REPLAN_REQUESTED)
+    assert h.pending == [] and h.core.dirty
+    h.tick(0.2)
+    assert len(h.pending) == 1
 
 
 def test_fleet_status_on_tick() -> None:
