@@ -6,8 +6,8 @@ and the robots, then submits one-task orders at rising rates and measures:
 
 - intake reply latency (query sent -> reply received) p50/p99;
 - accept -> plan latency: accept reply received -> first plan on the bus that
-  carries the order's task, p50/p99 (includes the wait for the next planning
-  tick and the ACO's time limit, both from the config below);
+  carries the order's task, p50/p99 (a new order starts a run at once, or hurries
+  the one under way, so this is mostly one planning run: legs, ACO, reservations);
 - replan latency: a replan_requested event put on a busy robot's events key ->
   the next plan revision for that robot;
 - CPU per process over the measured window, from /proc/<pid>/stat utime+stime

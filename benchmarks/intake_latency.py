@@ -7,8 +7,8 @@ for every accepted order the time from its accept reply to the first plan on the
 bus that carries one of its tasks. Prints a table, writes bench-out/intake_latency.json.
 
 The machine is shared (2 cores, other work running), so figures are noisy; the
-accept-to-plan time includes waiting for the next planning tick
-(`dispatcher.planning_tick_s`) and the ACO's time limit.
+accept-to-plan time is mostly one planning run (a new order starts one at once, or
+hurries the one under way, which then has to finish its iteration and reservations).
 
     .venv/bin/python -m benchmarks.intake_latency [--orders 60] [--malformed 200]
 """
