@@ -1,7 +1,8 @@
 """The dispatcher's crash-safe journal: SQLite in WAL mode.
 
 Holds every accepted order (its raw bytes and state), its tasks (state, robot,
-times), every plan revision sent, task_done events and the fleet clock. The
+times), each robot's latest plan (older revisions are dropped as new ones are
+written; the MCAP log has them all), task_done events and the fleet clock. The
 service commits the journal writes a batch of core commands carries *before*
 it sends any reply or publication of that batch, so an accepted order is on
 disk before its accept reply leaves. With WAL, `synchronous=NORMAL` (the
@@ -168,6 +169,11 @@ class Journal:
         elif isinstance(op, SavePlan):
             db.execute("INSERT OR REPLACE INTO plans VALUES (?,?,?)",
                        (op.plan.revision, op.plan.robot_id, op.plan.model_dump_json()))
+            # Only each robot's latest plan is ever read back; the MCAP log keeps them
+            # all. Dropping the older ones keeps the file from growing with every replan.
+            # The highest revision survives: it is always some robot's latest.
+            db.execute("DELETE FROM plans WHERE robot_id=? AND revision<?",
+                       (op.plan.robot_id, op.plan.revision))
         elif isinstance(op, SaveEvent):
             db.execute("INSERT INTO events (robot_id, kind, order_id, task_id, stamp) "
                        "VALUES (?,?,?,?,?)",

@@ -90,3 +90,27 @@ def test_robot_that_died_during_the_restart_loses_its_tasks(tmp_path: Path) -> N
     assert [t.task_id for t in h2.last_plan(other).tasks] == ["t0"]
     assert h2.last_plan(rid).tasks == []
     j2.close()
+
+
+def test_only_each_robots_latest_plan_is_kept(tmp_path: Path) -> None:
+    """Plan rows stay one per robot however many revisions go out; load() is unchanged."""
+    from dispatcher.journal import SavePlan
+    from schemas.robot import Plan, Waypoint
+
+    def plan(rid: str, rev: int) -> Plan:
+        return Plan(stamp=float(rev), robot_id=rid, plan_id=rid, revision=rev,
+                    waypoints=[Waypoint(x=float(rev), y=0.0, theta=0.0, t=float(rev))],
+                    tasks=[])
+
+    j = Journal(tmp_path / "j.db")
+    for rev in range(300):
+        j.write([SavePlan(plan(("r1", "r2", "r3")[rev % 3], rev))])
+    j.write([SavePlan(plan("r1", 300))])
+    rows = sqlite3.connect(tmp_path / "j.db").execute(
+        "SELECT robot_id, revision FROM plans ORDER BY robot_id").fetchall()
+    assert rows == [("r1", 300), ("r2", 298), ("r3", 299)]
+    snap = j.load()
+    assert snap.max_revision == 300
+    assert {rid: p.revision for rid, p in snap.plans.items()} == {"r1": 300, "r2": 298, "r3": 299}
+    assert snap.plans["r2"].waypoints[0].x == 298.0
+    j.close()
