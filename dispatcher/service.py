@@ -12,6 +12,7 @@ late-joining agent gets its current plan. The ACO runs in a worker process
 
 from __future__ import annotations
 
+import dataclasses
 import gc
 import queue
 import sys
@@ -296,7 +297,10 @@ class DispatcherService:
                 return
             ev = (RobotAppeared if alive else RobotLost)(now, parsed.entity)
         elif kind == "planned":
-            ev = data
+            # The worker stamps its result with the request's time; the core needs the
+            # time it arrives (plans are trimmed to where robots are now, statuses
+            # stamped now, the planning latency measured, the next run asked for now).
+            ev = dataclasses.replace(data, now=now)
             if isinstance(ev, PlanReady) and ev.outcome.unresolved:
                 _log("reservations left unresolved: " + "; ".join(
                     f"{u.robot_id} vs {u.other} at t={u.t:.1f} ({u.x:.2f}, {u.y:.2f}): {u.reason}"

@@ -79,6 +79,25 @@ def test_lost_token_replans_onto_the_other_robot() -> None:
     assert [t.task_id for t in Plan.from_bytes(bus.cached[KEYS.robot_plan("r2")]).tasks] == ["t0"]
 
 
+def test_a_planning_result_is_handled_at_the_time_it_arrives() -> None:
+    """The worker stamps a result with its request's time; the loop restamps it on arrival.
+
+    Otherwise the next run started on it, the plan's trim and the order's `planned`
+    status would all be dated when the previous run began (measured: an order shown
+    planned before it was accepted)."""
+    svc, bus = _service()
+    bus.set_alive(KEYS.robot_alive("r1"), True)
+    bus.query(KEYS.orders_submit(), order("o1", ("s01", 0, 300)).to_bytes())
+    for _ in range(3):
+        svc.pump(0.06)
+    statuses = [OrderStatus.from_bytes(p) for p in bus.published_on(KEYS.order_status("o1"))]
+    first = {}
+    for st in statuses:
+        first.setdefault(st.state, st.stamp)
+    assert first[OrderState.PLANNED] > first[OrderState.ACCEPTED]  # planning took a while
+    assert svc.core.latency > 0.0  # request -> result, in fleet seconds
+
+
 def test_garbage_on_robot_keys_is_ignored() -> None:
     """Undecodable states and events are counted, never raised."""
     svc, bus = _service()
