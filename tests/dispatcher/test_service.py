@@ -91,7 +91,7 @@ def test_a_planning_result_is_handled_at_the_time_it_arrives() -> None:
     for _ in range(3):
         svc.pump(0.06)
     statuses = [OrderStatus.from_bytes(p) for p in bus.published_on(KEYS.order_status("o1"))]
-    first = {}
+    first: dict[OrderState, float] = {}
     for st in statuses:
         first.setdefault(st.state, st.stamp)
     assert first[OrderState.PLANNED] > first[OrderState.ACCEPTED]  # planning took a while
