@@ -1275,6 +1275,91 @@ def local_search(  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True)
+def construct_colony(  # type: ignore[no-untyped-def]
+    T,
+    C,
+    E,
+    L,
+    S,
+    Q,
+    cap,
+    x0,
+    ready,
+    trivial,
+    mw,
+    ends2,
+    starts,
+    width,
+    tasks,
+    tau,
+    pen,
+    alpha,
+    cand,
+    beta,
+    gamma,
+    q0s,
+    xi,
+    tau0,
+    cscale,
+    parallel,
+    rands,
+    lookahead,
+):
+    """One colony iteration: ant a builds with q0s[a] and rands[a] (the trail updated
+    locally as it goes, as `construct`); returns the best ant as (R, lens, served, obj),
+    most served first, then least objective, the earlier ant on ties.
+
+    One call per iteration instead of one per ant: the per-call overhead of a numba
+    dispatch with this many arguments was a third of an ant's cost on paper sizes."""
+    m = starts.shape[0]
+    R = np.zeros((m, width), dtype=np.int64)
+    lens = np.zeros(m, dtype=np.int64)
+    best_R = np.zeros((m, width), dtype=np.int64)
+    best_lens = np.zeros(m, dtype=np.int64)
+    best_served = -1
+    best_obj = np.inf
+    for a in range(rands.shape[0]):
+        R[:, :] = 0
+        R[:, 0] = starts
+        R[:, 1] = ends2
+        lens[:] = 0
+        served = construct(
+            T,
+            C,
+            E,
+            L,
+            S,
+            Q,
+            cap,
+            x0,
+            ends2,
+            tasks,
+            tau,
+            pen,
+            alpha,
+            cand,
+            beta,
+            gamma,
+            q0s[a],
+            xi,
+            tau0,
+            cscale,
+            parallel,
+            rands[a],
+            R,
+            lens,
+            lookahead,
+        )
+        obj, _ = solution_cost(T, C, E, L, S, Q, cap, x0, ready, trivial, mw, R, lens)
+        if served > best_served or (served == best_served and obj < best_obj):
+            best_served = served
+            best_obj = obj
+            best_R[:, :] = R
+            best_lens[:] = lens
+    return best_R, best_lens, best_served, best_obj
+
+
+@nb.njit(cache=True)
 def solution_cost(T, C, E, L, S, Q, cap, x0, ready, trivial, mw, R, lens):  # type: ignore[no-untyped-def]
     """(objective, feasible) of a whole solution."""
     total = 0.0

@@ -147,6 +147,8 @@ def solve(
         else 1.0
     )
     n_rand = 2 * n_tasks + 4
+    # every fourth ant explores with the plain random-proportional rule (q0 = 0)
+    ant_q0 = np.array([params.q0 if a % 4 else 0.0 for a in range(params.n_ants)])
 
     def ls(R: np.ndarray, lens: np.ndarray, shuffle: bool = False) -> tuple[int, float]:
         """Local search in place, returns (served, objective).
@@ -325,18 +327,29 @@ def solve(
     repair_fails = 0
     while n_tasks > 0 and not stop(it, time.perf_counter() - t0, _key(best_served, best_obj)):
         it += 1
-        iter_best: tuple[np.ndarray, np.ndarray, int, float] | None = None
-        for a in range(params.n_ants):
-            # every fourth ant explores with the plain random-proportional rule (q0 = 0)
-            q0 = params.q0 if a % 4 else 0.0
-            # While tasks go unserved the ants look ahead at windows they would close
-            # (served first is the objective); once all are served, cost alone guides.
-            look = small and (cur is None or cur[2] < n_tasks)
-            ant = build(colony.tau, q0, colony.tau0, gen.random(n_rand), look)
-            if iter_best is None or _key(ant[2], ant[3]) < _key(iter_best[2], iter_best[3]):
-                iter_best = ant
-        assert iter_best is not None
-        R, lens, _, _ = iter_best
+        # While tasks go unserved the ants look ahead at windows they would close
+        # (served first is the objective); once all are served, cost alone guides.
+        look = small and (cur is None or cur[2] < n_tasks)
+        R, lens, _, _ = K.construct_colony(
+            *ca,
+            p.ends2,
+            inst.starts,
+            p.width,
+            p.tasks,
+            colony.tau,
+            pen,
+            params.alpha,
+            cand,
+            params.beta,
+            params.gamma,
+            ant_q0,
+            params.rho,
+            colony.tau0,
+            cscale,
+            parallel,
+            gen.random((params.n_ants, n_rand)),
+            look,
+        )
         served, obj = ls(R, lens)
         cur_improved = cur is None or _key(served, obj) < _key(cur[2], cur[3])
         if cur_improved:
