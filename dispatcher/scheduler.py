@@ -385,9 +385,16 @@ def rebase(out: RobotOutcome, state: RobotState | None, now: float,
         s = ((state.pose.x - a.x) * (b.x - a.x) + (state.pose.y - a.y) * (b.y - a.y)) / seg
         # Not clamped at 0: a report from just before `a` still measures the lead from it.
         s = min(s, seg)
+        ahead = 0.0
         if moving:
             # Where it will be when the plan arrives: on from its (older) report, plus the lead.
-            s += min(state.speed * max(0.0, now - state.stamp), MAX_EXTRAPOLATE_M) + LEAD_M
+            ahead = min(state.speed * max(0.0, now - state.stamp), MAX_EXTRAPOLATE_M) + LEAD_M
+        s += ahead
+        if s < 0.0:
+            # Still short of `a` even with the lead: the robot is on its lead-in to the plan
+            # (the stretch an agent drives from where it took the plan to waypoint 0).
+            # Starting at `a` would put the first waypoint out of the agent's reach.
+            return _from_lead_in(wps, tasks, cut, state, now, ahead, in_service)
         tasks_at = {t.waypoint_index for t in tasks}
         # Walk on along the straight run while the lead is past the segment's end.
         while s >= seg - 0.05 and nxt + 1 < len(wps) and nxt not in tasks_at \
@@ -406,6 +413,12 @@ def rebase(out: RobotOutcome, state: RobotState | None, now: float,
         # Standing at a stop: keep the whole stop (its tasks are served from there).
         while cut > 0 and _same(wps[cut - 1], wps[cut]):
             cut -= 1
+    return _rebased(first, wps, cut, tasks, now, in_service)
+
+
+def _rebased(first: list[Waypoint], wps: list[Waypoint], cut: int, tasks: list[PlannedTask],
+             now: float, in_service: Mapping[TaskKey, float]) -> Rebased:
+    """`first` then the computed plan from waypoint `cut` on, with the tasks still on it."""
     kept = first + wps[cut:]
     shift = len(first) - cut
     plan_tasks: list[PlanTask] = []
@@ -420,6 +433,19 @@ def rebase(out: RobotOutcome, state: RobotState | None, now: float,
         plan_tasks.append(PlanTask(task_id=t.task_id, order_id=t.order_id, waypoint_index=i,
                                    window=t.window, service_time=service))
     return Rebased(kept, plan_tasks)
+
+
+def _from_lead_in(wps: list[Waypoint], tasks: list[PlannedTask], cut: int, state: RobotState,
+                  now: float, ahead: float, in_service: Mapping[TaskKey, float]) -> Rebased:
+    """The plan from `cut` on, led in by a point `ahead` of the robot towards it."""
+    a = wps[cut]
+    dx, dy = a.x - state.pose.x, a.y - state.pose.y
+    d = math.hypot(dx, dy)
+    f = min(ahead, d) / d if d > 1e-9 else 0.0
+    lead = Waypoint(x=state.pose.x + f * dx, y=state.pose.y + f * dy,
+                    theta=math.atan2(dy, dx) if d > 1e-9 else a.theta,
+                    t=min(max(min(now, a.t), 0.0), 1e9))
+    return _rebased([lead], wps, cut, tasks, now, in_service)
 
 
 __all__ = [

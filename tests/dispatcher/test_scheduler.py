@@ -127,3 +127,26 @@ def test_rebase_gives_up_when_the_robot_passed_the_commit_point() -> None:
     out = dataclasses.replace(_outcome(plan), commit_index=2)
     assert rebase(out, _state(3.5, 3, 1.0, stamp=3.5), now=3.5, in_service={}) is None
     assert rebase(out, _state(1.5, 1, 1.0, stamp=1.5), now=1.5, in_service={}) is not None
+
+
+def test_rebase_robot_on_its_lead_in_gets_a_plan_it_can_take() -> None:
+    """Short of waypoint 0 (driving its lead-in, or waiting on it): start by the robot.
+
+    Seen in the demo: a robot waiting 0.85 m before its plan's first waypoint got that
+    waypoint as the new plan's start, twice, and refused both (tolerance 0.75 m)."""
+    plan = _line_plan()
+    waiting = _state(-0.85, 0, 0.0, stamp=1.0)
+    rb = rebase(_outcome(plan), waiting, now=1.0, in_service={})
+    assert rb is not None
+    first = rb.waypoints[0]
+    assert math.hypot(first.x + 0.85, first.y - 1.0) <= 0.4 + 1e-9  # the lead, no more
+    assert first.x > -0.85 and first.theta == 0.0  # ahead, facing waypoint 0
+    assert (rb.waypoints[1].x, rb.waypoints[1].y) == (0.0, 1.0)  # waypoint 0 is kept
+    assert rb.waypoints[rb.tasks[0].waypoint_index].x == 4.0
+
+
+def test_rebase_close_before_waypoint_0_still_leads_past_it() -> None:
+    """Within the lead of waypoint 0 the old rule holds: start a lead ahead, on the run."""
+    plan = _line_plan()
+    rb = rebase(_outcome(plan), _state(-0.2, 0, 1.0, stamp=1.0), now=1.0, in_service={})
+    assert rb is not None and 0.0 <= rb.waypoints[0].x <= 0.55
