@@ -1,11 +1,13 @@
 """Turn SIGINT/SIGTERM into a threading.Event so every process shuts down the same way.
 
 The first signal asks for an orderly stop (MCAP finalised, journal flushed). Two
-things bound it: a second signal exits at once, and a watchdog exits if the
-orderly stop has not finished `grace_s` after the first signal. Closing a zenoh
-session can block when its router has died; without the watchdog such a process
-would ignore SIGINT/SIGTERM until killed. An MCAP left unfinished that way is
-readable after `antfleet log recover`.
+things bound it: a watchdog exits if the orderly stop has not finished `grace_s`
+after the first signal, and a second signal exits at once. Python runs signal
+handlers on the main thread between bytecodes, so the second signal acts as soon as
+the main thread is back in Python; a main thread stuck inside native code (closing
+a zenoh session can block when its router has died) is ended by the watchdog.
+Without the watchdog such a process would ignore SIGINT/SIGTERM until killed. An
+MCAP left unfinished that way is readable after `antfleet log recover`.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import os
 import signal
 import sys
 import threading
+import time
 
 GRACE_S = 30.0
 FORCED_EXIT = 3  # what a watchdog or second-signal exit returns (not a clean stop)
@@ -35,18 +38,24 @@ def stop_event(grace_s: float | None = GRACE_S) -> threading.Event:
 
     def _watchdog() -> None:
         assert grace_s is not None
-        # An Event wait, not sleep: a process that finishes its stop exits and takes this
-        # daemon thread with it.
-        threading.Event().wait(grace_s)
+        if hasattr(signal, "pthread_sigmask"):
+            # Leave the signals to the threads that can act on them: one delivered to
+            # this thread would not wake a main thread blocked in a wait.
+            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+        ev.wait()
+        time.sleep(grace_s)  # a stop that finishes exits first, taking this daemon with it
         _force(f"shutdown still not finished {grace_s:g} s after the stop signal")
 
     def _handler(signum: int, frame: object) -> None:
+        # Only Event.set and os._exit here: a handler runs between two bytecodes of
+        # whatever the main thread was doing, so it must not take threading's own locks
+        # (starting a thread from here could deadlock on them).
         if ev.is_set() and grace_s is not None:
             _force(f"second {signal.Signals(signum).name}")
         ev.set()
-        if grace_s is not None:
-            threading.Thread(target=_watchdog, name="shutdown-watchdog", daemon=True).start()
 
+    if grace_s is not None:
+        threading.Thread(target=_watchdog, name="shutdown-watchdog", daemon=True).start()
     signal.signal(signal.SIGINT, _handler)
     signal.signal(signal.SIGTERM, _handler)
     return ev

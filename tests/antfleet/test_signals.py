@@ -9,7 +9,8 @@ import time
 
 from antfleet.signals import FORCED_EXIT
 
-# A process whose orderly stop never finishes (as one stuck closing a zenoh session).
+# A process whose orderly stop never finishes: blocked for good in a wait that never
+# returns to Python (as one stuck in native code closing a zenoh session).
 STUCK = """
 import sys, threading
 from antfleet.signals import stop_event
@@ -18,6 +19,19 @@ print("ready", flush=True)
 ev.wait()
 print("stopping", flush=True)
 threading.Event().wait()  # the stop hangs
+"""
+
+# A stop that loops without end but keeps coming back to Python (a retry loop, a
+# join with a timeout), where a signal handler can run.
+LOOPING = """
+import sys, time
+from antfleet.signals import stop_event
+ev = stop_event(grace_s={grace})
+print("ready", flush=True)
+ev.wait()
+print("stopping", flush=True)
+while True:
+    time.sleep(0.05)
 """
 
 CLEAN = """
@@ -48,8 +62,11 @@ def test_watchdog_ends_a_stop_that_hangs() -> None:
 
 
 def test_second_signal_exits_at_once() -> None:
-    """SIGTERM twice: the second one exits without waiting for the 60 s grace."""
-    proc = _start(STUCK.format(grace=60.0))
+    """SIGTERM twice: the second one exits without waiting for the 60 s grace.
+
+    The process loops in Python: a main thread blocked inside native code cannot run
+    a handler at all, and the watchdog (the test above) is what ends that one."""
+    proc = _start(LOOPING.format(grace=60.0))
     proc.send_signal(signal.SIGTERM)
     assert proc.stdout is not None and proc.stdout.readline().strip() == "stopping"
     proc.send_signal(signal.SIGTERM)
