@@ -44,10 +44,11 @@ def print_table(rows: Sequence[dict[str, Any]], columns: Sequence[str]) -> None:
         print("  ".join(v.ljust(w) for v, w in zip(row, widths, strict=True)))
 
 
-def write_json(name: str, data: Any) -> Path:
-    """Write `data` to bench-out/<name>.json (created if needed); returns the path."""
-    OUT_DIR.mkdir(parents=True, exist_ok=True)
-    path = OUT_DIR / f"{name}.json"
+def write_json(name: str | Path, data: Any) -> Path:
+    """Write `data` to bench-out/<name>.json, or to `name` itself when it is a Path
+    (parent directories created); returns the path."""
+    path = name if isinstance(name, Path) else OUT_DIR / f"{name}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(data, indent=2) + "\n")
     return path
 

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import statistics
 import sys
 import time
@@ -27,6 +26,7 @@ ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT.parent / "shared" / "benchmarks" / "tsptw"
 sys.path.insert(0, str(ROOT))
 
+from benchmarks.common import write_json  # noqa: E402
 from planner.seq import warm_up  # noqa: E402
 from planner.tsptw import read_tsptw, solve_tsptw_file  # noqa: E402
 
@@ -200,9 +200,7 @@ def main(argv: list[str] | None = None) -> int:
             )
         )
     print("\n".join(lines))
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"results": results, "summary": summary}, indent=1))
+    out = write_json(Path(args.out), {"results": results, "summary": summary})
     print(f"wrote {out}")
     return 0
 

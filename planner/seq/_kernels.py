@@ -391,6 +391,16 @@ def _refresh(
 
 
 @nb.njit(cache=True)
+def _makespan(comp):  # type: ignore[no-untyped-def]
+    """The latest route completion (0 when none is later)."""
+    ms = 0.0
+    for w in range(comp.shape[0]):
+        if comp[w] > ms:
+            ms = comp[w]
+    return ms
+
+
+@nb.njit(cache=True)
 def local_search(  # type: ignore[no-untyped-def]
     T,
     C,
@@ -525,10 +535,7 @@ def local_search(  # type: ignore[no-untyped-def]
                 improved = True
             else:
                 k += 1
-        ms_all = 0.0
-        for v in range(m):
-            if comp[v] > ms_all:
-                ms_all = comp[v]
+        ms_all = _makespan(comp)
         # --- replace: an unserved task takes a served one's place when that is cheaper
         # (same number served, so lexicographically a pure cost move; w becomes unserved
         # and gets its own chance to be inserted next round)
@@ -659,10 +666,7 @@ def local_search(  # type: ignore[no-untyped-def]
                     cost,
                     comp,
                 )
-                ms_all = 0.0
-                for v in range(m):
-                    if comp[v] > ms_all:
-                        ms_all = comp[v]
+                ms_all = _makespan(comp)
                 improved = True
         # --- intra-route: or-opt (segments of 1..3, also reversed) and 2-opt
         for v in range(m):
@@ -862,10 +866,7 @@ def local_search(  # type: ignore[no-untyped-def]
                         cost,
                         comp,
                     )
-                    ms_all = 0.0
-                    for w in range(m):
-                        if comp[w] > ms_all:
-                            ms_all = comp[w]
+                    ms_all = _makespan(comp)
                     improved = True
                 else:
                     i += 1
@@ -1128,10 +1129,7 @@ def local_search(  # type: ignore[no-untyped-def]
                                 cost,
                                 comp,
                             )
-                            ms_all = 0.0
-                            for w in range(m):
-                                if comp[w] > ms_all:
-                                    ms_all = comp[w]
+                            ms_all = _makespan(comp)
                             improved = True
                         else:
                             i += 1
@@ -1263,10 +1261,7 @@ def local_search(  # type: ignore[no-untyped-def]
                                     cost,
                                     comp,
                                 )
-                                ms_all = 0.0
-                                for w in range(m):
-                                    if comp[w] > ms_all:
-                                        ms_all = comp[w]
+                                ms_all = _makespan(comp)
                                 improved = True
                             i += 1
         if not improved:

@@ -23,6 +23,14 @@ def _planned(n_robots: int = 2, *tasks: tuple[str, float, float], service: float
     return h
 
 
+def _held_planning() -> Harness:
+    """Two live robots; planning runs wait in `h.pending` until the test runs them."""
+    h = Harness.make(fast_fleet(2))
+    h.all_alive()
+    h.inline_planning = False
+    return h
+
+
 def _task_robot(h: Harness, task_id: str = "t0") -> str:
     rid = next(t.robot_id for t in h.last_status("o1").tasks if t.task_id == task_id)
     assert rid is not None
@@ -199,9 +207,7 @@ def test_revisions_always_increase() -> None:
 
 def test_planner_failure_is_retried() -> None:
     """A failed planning run leaves the core dirty so the next tick tries again."""
-    h = Harness.make(fast_fleet(2))
-    h.all_alive()
-    h.inline_planning = False
+    h = _held_planning()
     h.submit(order("o1", ("s01", 0, 300)))
     assert h.pending and h.core.planning
     h.pending.clear()
@@ -214,9 +220,7 @@ def test_planner_failure_is_retried() -> None:
 
 def test_an_order_is_planned_at_once_when_the_planner_is_idle() -> None:
     """No tick needed: accepting an order starts a planning run straight away."""
-    h = Harness.make(fast_fleet(2))
-    h.all_alive()
-    h.inline_planning = False
+    h = _held_planning()
     h.submit(order("o1", ("s01", 0, 300)))
     assert len(h.pending) == 1 and h.core.planning
     assert [t.task_id for t in h.pending[0].request.tasks] == ["t0"]
@@ -224,9 +228,7 @@ def test_an_order_is_planned_at_once_when_the_planner_is_idle() -> None:
 
 def test_orders_during_a_run_are_planned_when_it_ends() -> None:
     """Orders accepted while a run is under way start the next run on its result."""
-    h = Harness.make(fast_fleet(2))
-    h.all_alive()
-    h.inline_planning = False
+    h = _held_planning()
     h.submit(order("o1", ("s01", 0, 300)))
     h.submit(order("o2", ("s02", 0, 300)))
     h.submit(order("o3", ("s03", 0, 300)))
@@ -240,9 +242,7 @@ def test_an_order_during_a_run_hurries_it_once() -> None:
     """The running run is asked to return early, once, however many orders arrive."""
     from dispatcher.core import HurryPlanning, commands_of
 
-    h = Harness.make(fast_fleet(2))
-    h.all_alive()
-    h.inline_planning = False
+    h = _held_planning()
     first = h.feed(OrderSubmitted(h.now, 1, order("o1", ("s01", 0, 300)).to_bytes()))
     assert commands_of(HurryPlanning, first) == []  # idle planner: planned at once instead
     second = h.feed(OrderSubmitted(h.now, 2, order("o2", ("s02", 0, 300)).to_bytes()))
