@@ -85,6 +85,17 @@ class RejectCode(StrEnum):
     INTERNAL = "internal"
 
 
+class OutcomeCode(StrEnum):
+    """Why a task or an order ended other than done on time (or why it is at risk)."""
+
+    WINDOW_EXPIRED = "window_expired"  # its window closed before any robot got there
+    UNREACHABLE = "unreachable"  # no robot has a path to the station
+    NOT_SCHEDULABLE = "not_schedulable"  # no robot could fit it among the other windows
+    ROBOT_LOST = "robot_lost"  # the robot serving it dropped out and no other made it in time
+    SERVED_LATE = "served_late"  # served, but service started after the window's latest
+    CANCELLED_BY_CLIENT = "cancelled_by_client"
+
+
 class OrderState(StrEnum):
     """The order state machine: accepted → planned → in_progress → a final state."""
 
@@ -166,6 +177,8 @@ class TaskStatus(StrictModel):
     eta: FleetSeconds | None = None
     arrived_at: FleetSeconds | None = None
     done_at: FleetSeconds | None = None
+    code: OutcomeCode | None = None
+    reason: Text | None = None
 
 
 class OrderStatus(Message):
@@ -174,12 +187,14 @@ class OrderStatus(Message):
     order_id: Id
     state: OrderState
     reason: Text | None = None
-    code: RejectCode | None = None
+    code: RejectCode | OutcomeCode | None = None
+    # When the dispatcher accepted it: task windows minus this are the windows as submitted.
+    accepted_at: FleetSeconds | None = None
     tasks: Annotated[list[TaskStatus], Field(max_length=MAX_TASKS_PER_ORDER)] = []
 
 
 __all__ = [
     "CancelAccepted", "CancelRequest", "NonNegative", "Order", "OrderAccepted", "OrderFile",
-    "OrderRejected", "OrderState", "OrderStatus", "RejectCode", "TaskSpec", "TaskState",
+    "OrderRejected", "OrderState", "OutcomeCode", "OrderStatus", "RejectCode", "TaskSpec", "TaskState",
     "TaskStatus", "TimeWindow",
 ]
