@@ -71,6 +71,15 @@ def _number(meta: dict[str, _Value], key: str, source: str) -> float:
     return v
 
 
+def _check_readable(path: Path, what: str) -> None:
+    """MapError naming `what` and `path` unless `path` is a file that can be opened."""
+    try:
+        with path.open("rb"):
+            pass
+    except OSError as e:
+        raise MapError(f"{what} {path}: cannot read ({e.strerror})") from None
+
+
 def _read_pgm(path: Path) -> np.ndarray:
     """Pixels of a PGM image scaled to 0..255 (float), first row = top of the image."""
     try:
@@ -163,6 +172,7 @@ def read_ros_map(yaml_path: str | Path) -> OccupancyGrid:
     if not isinstance(image, str) or not image:
         raise MapError(f"{src}: image must be a file name (got {image!r})")
     image_path = Path(image) if Path(image).is_absolute() else yaml_path.parent / image
+    _check_readable(image_path, f"{src}: image")
 
     pixels = _read_pgm(image_path)
     if negate:
