@@ -16,6 +16,7 @@ from antfleet import __version__
 # Order is the order of `antfleet --help`.
 COMMAND_MODULES = [
     "antfleet.cmd_schemas",
+    "antfleet.cmd_map",
     "antfleet.cmd_router",
     "antfleet.cmd_dispatcher",
     "antfleet.cmd_record",
