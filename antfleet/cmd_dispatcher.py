@@ -27,7 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 def _run(args: argparse.Namespace) -> int:
     from dispatcher.journal import JournalError
-    from dispatcher.service import DispatcherOptions, run_dispatcher
+    from dispatcher.service import DispatcherOptions, PlannerStartError, run_dispatcher
 
     config = fleet_config(args)
     check_clock_args(args)
@@ -35,7 +35,13 @@ def _run(args: argparse.Namespace) -> int:
         config=config, settings=session_settings(args, config.endpoint), journal=args.journal,
         epoch=args.epoch, speed=args.speed,
         base_dir=Path(args.config).parent if args.config else None, seed=args.seed)
+    stop = stop_event()
     try:
-        return run_dispatcher(opts, stop_event())
+        return run_dispatcher(opts, stop)
     except JournalError as exc:
+        raise CliError(str(exc)) from None
+    except PlannerStartError as exc:
+        if stop.is_set():  # asked to stop before it served: a clean stop
+            print(f"antfleet dispatcher: {exc}", flush=True)
+            return 0
         raise CliError(str(exc)) from None

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from dataclasses import asdict
 from typing import Any
 
@@ -40,6 +41,16 @@ def _check_time(limit: float | None) -> None:
         raise CliError(f"--time-limit: must be > 0 seconds (got {limit:g})")
 
 
+def warm_kernels(who: str) -> None:
+    """Load (or compile) the planner's kernels before any time limit starts counting."""
+    from planner import jit
+
+    if not jit.cache_is_warm():
+        print(f"antfleet {who}: {jit.COMPILE_NOTE} ...", file=sys.stderr, flush=True)
+    jit.warm(lambda s: print(f"antfleet {who}: still compiling ({s:.0f} s)",
+                             file=sys.stderr, flush=True))
+
+
 def _plan(args: argparse.Namespace) -> int:
     _check_time(args.time_limit)
     if args.tsptw or args.solomon:
@@ -55,6 +66,7 @@ def _plan(args: argparse.Namespace) -> int:
     from planner.seq import FirstOf, MaxIterations, MaxRuntime, NoImprovement
 
     problem, aco = load_problem(args.problem)
+    warm_kernels("plan")
     limit = args.time_limit if args.time_limit is not None else aco.time_limit_s
     stop = FirstOf(MaxRuntime(limit), MaxIterations(aco.max_iterations),
                    NoImprovement(aco.no_improvement))
@@ -68,6 +80,7 @@ def _plan(args: argparse.Namespace) -> int:
 
 def _bench(args: argparse.Namespace) -> int:
     limit = args.time_limit if args.time_limit is not None else 2.0
+    warm_kernels("plan")
     out: dict[str, Any]
     if args.tsptw:
         if args.customers is not None:

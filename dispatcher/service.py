@@ -85,6 +85,10 @@ class InlinePlanner:
         pass
 
 
+class PlannerStartError(RuntimeError):
+    """The planning worker did not come up (stopped, or never warm)."""
+
+
 class ProcessPlanner:
     """Plans in a worker process, so the ACO never holds the loop thread's GIL.
 
@@ -94,9 +98,12 @@ class ProcessPlanner:
     the worker once, at start, and the worker warms the planner up there.
     """
 
-    def __init__(self, roadmap: RoadmapLike, kinematics: Any, footprint: Any) -> None:
+    def __init__(self, roadmap: RoadmapLike, kinematics: Any, footprint: Any,
+                 progress: Callable[[float], None] | None = None,
+                 stop: threading.Event | None = None) -> None:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
+        from concurrent.futures import TimeoutError as FutureTimeout
 
         # spawn, not fork: the parent holds zenoh and sqlite threads and handles.
         ctx = multiprocessing.get_context("spawn")
@@ -106,7 +113,22 @@ class ProcessPlanner:
         self._pool = ProcessPoolExecutor(
             max_workers=1, mp_context=ctx,
             initializer=_worker_init, initargs=(roadmap, kinematics, footprint, self._hurry))
-        self.warm_up_s = float(self._pool.submit(_worker_ready).result(timeout=300))
+        ready = self._pool.submit(_worker_ready)
+        t0 = reported = time.monotonic()
+        while True:
+            try:
+                self.warm_up_s = float(ready.result(timeout=0.5))
+                break
+            except FutureTimeout:
+                now = time.monotonic()
+                if now - t0 > WARM_UP_LIMIT_S or (stop is not None and stop.is_set()):
+                    self._pool.shutdown(wait=False, cancel_futures=True)
+                    raise PlannerStartError(
+                        "stopped while the planner was warming up" if stop and stop.is_set()
+                        else f"planner not warm after {WARM_UP_LIMIT_S:g} s") from None
+                if progress is not None and now - reported >= WARM_UP_REPORT_S:
+                    reported = now
+                    progress(now - t0)
 
     def hurry(self) -> None:
         self._hurry.set()
@@ -130,6 +152,8 @@ class ProcessPlanner:
 
 
 _WORKER: dict[str, Any] = {}
+WARM_UP_REPORT_S = 10.0  # a line in the log this often while the planner compiles
+WARM_UP_LIMIT_S = 900.0  # a cold compile takes about a minute; a loaded machine, a few
 
 
 def _worker_init(roadmap: RoadmapLike, kinematics: Any, footprint: Any, hurry: Any) -> None:
@@ -426,7 +450,12 @@ def run_dispatcher(opts: DispatcherOptions, stop: threading.Event) -> int:
                           seed=opts.seed)
     map_payload = to_map_message(grid, roadmap, stamp=max(clock.now(), 0.0)).to_bytes()
     keys = FleetKeys(cfg.fleet)
-    planner = ProcessPlanner(roadmap, cfg.robots[0].kinematics, widest)
+    from planner.jit import COMPILE_NOTE, cache_is_warm
+
+    if not cache_is_warm():
+        print(f"antfleet dispatcher: {COMPILE_NOTE}", flush=True)
+    planner = ProcessPlanner(roadmap, cfg.robots[0].kinematics, widest, progress=lambda s: print(
+        f"antfleet dispatcher: planner still warming up ({s:.0f} s)", flush=True), stop=stop)
     warm = planner.warm_up_s
     with open_session(opts.settings) as session:
         bus = ZenohBus(session)

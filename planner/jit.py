@@ -1,0 +1,95 @@
+"""The planner's compiled (numba) kernels: is the on-disk cache warm, and warm it.
+
+numba compiles a kernel on its first call and caches the machine code beside the
+source (or under `NUMBA_CACHE_DIR`). From a cold cache that takes about a minute
+on two cores, which nobody should meet in the middle of a demo or a planning
+time limit: `make` warms the cache at install (`antfleet warmup`), and the
+processes that plan say so in one line when they still have to compile.
+"""
+
+from __future__ import annotations
+
+import importlib
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+# The entry points a plan calls; each pulls in the kernels it uses. When all of
+# them have a valid cache entry, a plan loads code instead of compiling it.
+_ENTRY_POINTS = (
+    ("planner.seq._kernels", "construct_colony"),
+    ("planner.seq._kernels", "local_search"),
+    ("planner.seq._kernels", "solution_cost"),
+    ("planner.seq._kernels", "route_stats"),
+    ("planner.legs", "_dijkstra"),
+    ("planner.legs", "_polyline_time"),
+)
+COMPILE_ESTIMATE = "about a minute on 2 cores"
+COMPILE_NOTE = (f"compiling the planner's kernels (first run after install, "
+                f"{COMPILE_ESTIMATE}; cached afterwards)")
+
+
+def _has_cache(module: str, name: str) -> bool:
+    kernel = getattr(importlib.import_module(module), name)
+    try:
+        # numba's own index check: empty when missing or when the source changed since.
+        return bool(kernel._cache._cache_file._load_index())
+    except Exception:  # noqa: BLE001 - a numba without these internals: assume cold
+        return False
+
+
+def cache_is_warm() -> bool:
+    """True when every planning kernel has a cache entry for its current source."""
+    return all(_has_cache(m, n) for m, n in _ENTRY_POINTS)
+
+
+def warm(progress: Callable[[float], None] | None = None, every_s: float = 10.0) -> float:
+    """Compile (or load) every planning kernel by running tiny plans; returns seconds.
+
+    `progress(elapsed_s)` is called every `every_s` seconds while it runs, from a
+    helper thread, so a caller can show that a long compile is still moving.
+    """
+    import threading
+
+    done = threading.Event()
+    t0 = time.monotonic()
+
+    def tick() -> None:
+        while not done.wait(every_s):
+            if progress is not None:
+                progress(time.monotonic() - t0)
+
+    ticker = threading.Thread(target=tick, name="jit-progress", daemon=True)
+    ticker.start()
+    try:
+        _run_tiny_plans()
+    finally:
+        done.set()
+    return time.monotonic() - t0
+
+
+def _run_tiny_plans() -> None:
+    """A sequencing solve and a whole `plan()` on a small map touch every kernel."""
+    from planner.seq import warm_up
+
+    warm_up()
+    from planner.api import plan
+    from planner.grid import OccupancyGrid
+    from planner.problem import PlanningProblem, RobotStart, TaskRequest
+    from planner.roadmap import build_roadmap
+    from planner.seq.stop import MaxIterations
+    from schemas.config import default_fleet
+
+    cfg = default_fleet()
+    robot = cfg.robots[0]
+
+    grid = OccupancyGrid(np.zeros((40, 40), dtype=bool), resolution=0.1,
+                         stations={"a": (0.5, 0.5), "b": (3.5, 3.5), "c": (0.5, 3.5)})
+    roadmap = build_roadmap(grid, robot.footprint, cfg.roadmap)
+    start = RobotStart("warm-up", 0.5, 0.5, 0.0, 0.0, robot.kinematics, robot.footprint)
+    tasks = tuple(TaskRequest(f"w{i}", "warm-up", s, 0.0, 1e6) for i, s in enumerate("bc"))
+    plan(PlanningProblem(roadmap, (start,), tasks), MaxIterations(2), seed=0)
+
+
+__all__ = ["COMPILE_ESTIMATE", "COMPILE_NOTE", "cache_is_warm", "warm"]
