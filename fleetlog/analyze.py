@@ -514,7 +514,8 @@ def format_analysis(a: Analysis) -> str:
     from fleetlog.reader import format_info
 
     fl = a.fleet
-    lines = [format_info(a.info), "",
+    # The topic table is `antfleet log info`'s; the report keeps only the file summary.
+    lines = [format_info(a.info, topics=False), "",
              f"fleet (turn threshold {a.turn_threshold_rad:.3f} rad, start t={a.start:.2f} s):",
              f"  distance f1 {fl.distance_m:.3f} m   makespan f2 {fl.makespan_s:.2f} s   "
              f"turns f3 {fl.turns}   turning {fl.turning_rad:.3f} rad "

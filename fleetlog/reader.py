@@ -401,8 +401,8 @@ def run_info(path: str | os.PathLike[str]) -> RunInfo:
         return r.info()
 
 
-def format_info(info: RunInfo) -> str:
-    """Human-readable summary like `mcap info`."""
+def format_info(info: RunInfo, topics: bool = True) -> str:
+    """Human-readable summary like `mcap info`; `topics=False` keeps only the topic count."""
     lines = [
         f"file:      {info.path} ({info.size_bytes} bytes, "
         f"{'indexed' if info.indexed else 'no footer: ' + info.truncated_reason})",
@@ -413,7 +413,7 @@ def format_info(info: RunInfo) -> str:
         lines.append(f"start/end: {info.start_ns / 1e9:.3f} .. {info.end_ns / 1e9:.3f} (unix s)")
     width = max((len(t) for t in info.topics), default=5)
     lines.append(f"topics:    {len(info.topics)}")
-    for t in info.topics.values():
+    for t in info.topics.values() if topics else ():
         lines.append(f"  {t.topic:<{width}}  {t.count:>8} msgs  {t.rate_hz:8.2f} Hz  "
                      f"{t.schema or '(no schema)'}")
     if info.metadata:

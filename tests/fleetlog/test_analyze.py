@@ -164,6 +164,11 @@ def test_cli_json_csv_and_plots(run_file: Path, tmp_path: Path,
     assert main(["analyze", str(run_file)]) == 0
     text = capsys.readouterr().out
     assert "completion 33.3 %" in text and "min clearance 1.500 m" in text
+    # The topic table is `log info`'s alone; analyze keeps the file summary and topic count.
+    assert "topics:    14" in text and "robots/r1/state" not in text and " msgs " not in text
+    assert main(["log", "info", str(run_file)]) == 0
+    info = capsys.readouterr().out
+    assert "topics:    14" in info and "robots/r1/state" in info and " msgs " in info
 
 
 def test_plots_direct(run_file: Path, tmp_path: Path) -> None:
