@@ -68,7 +68,10 @@ def schema_name(model: type[BaseModel]) -> str:
 
 @dataclass
 class RecordStats:
-    """What was written, per topic; `raw` counts payloads that were not JSON."""
+    """What was written to the file, per topic: bus keys, liveliness keys and the derived
+    `/foxglove/...` topics alike, so `total` and `len(messages)` are the file's message and
+    topic counts (what `antfleet log info` reads back). `raw` (payloads that were not JSON)
+    and `derived` are parts of `total`; `bytes_in` is the bus payload bytes received."""
 
     messages: Counter[str] = field(default_factory=Counter)
     raw: int = 0
@@ -78,6 +81,11 @@ class RecordStats:
     @property
     def total(self) -> int:
         return sum(self.messages.values())
+
+    @property
+    def bus(self) -> int:
+        """Messages received from the bus (data and liveliness), i.e. not derived."""
+        return self.total - self.derived
 
 
 class RunWriter:
@@ -158,6 +166,11 @@ class RunWriter:
         if self._closed:
             raise RecorderError("the run file is already closed; no more messages can be written")
 
+    def _add(self, cid: int, topic: str, log_time_ns: int, data: bytes, publish_ns: int) -> None:
+        # The only place messages reach the file, so the stats count exactly what it holds.
+        self._writer.add_message(cid, log_time_ns, data, publish_ns)
+        self.stats.messages[topic] += 1
+
     def write_sample(self, key: str, payload: bytes, log_time_ns: int) -> None:
         """Record one publication on `key` received at `log_time_ns` (Unix ns)."""
         self._check_open()
@@ -165,9 +178,7 @@ class RunWriter:
         try:
             body = json.loads(payload)
         except ValueError:  # also UnicodeDecodeError: keep the bytes as they came
-            cid = self._channel(key, RAW_ENCODING)
-            self._writer.add_message(cid, log_time_ns, payload, log_time_ns)
-            self.stats.messages[key] += 1
+            self._add(self._channel(key, RAW_ENCODING), key, log_time_ns, payload, log_time_ns)
             self.stats.raw += 1
             return
         publish = log_time_ns
@@ -175,8 +186,7 @@ class RunWriter:
             st = body.get("stamp")
             if isinstance(st, int | float) and not isinstance(st, bool) and 0 <= st < 1e9:
                 publish = int(round(st * 1e9))
-        self._writer.add_message(self._typed_channel(key), log_time_ns, payload, publish)
-        self.stats.messages[key] += 1
+        self._add(self._typed_channel(key), key, log_time_ns, payload, publish)
         parsed = self._kinds.get(key)
         if parsed is None:
             parsed = self._kinds[key] = parse_key(key) or False
@@ -190,8 +200,7 @@ class RunWriter:
             for d in self._deriver.derive(parsed.kind, body, log_time_ns):
                 cid = self._channel(d.topic, MessageEncoding.JSON, d.schema,
                                     partial(schema_bytes, d.schema))
-                self._writer.add_message(cid, log_time_ns, json.dumps(d.body).encode(),
-                                         log_time_ns)
+                self._add(cid, d.topic, log_time_ns, json.dumps(d.body).encode(), log_time_ns)
                 self.stats.derived += 1
 
     def write_liveliness(self, key: str, alive: bool, log_time_ns: int) -> None:
@@ -206,8 +215,7 @@ class RunWriter:
             lambda: json.dumps(LivelinessChange.model_json_schema()).encode(),
             {"model": LivelinessChange.__name__})
         publish = int(round(fleet_t * 1e9)) if fleet_t is not None else log_time_ns
-        self._writer.add_message(cid, log_time_ns, msg.model_dump_json().encode(), publish)
-        self.stats.messages[key] += 1
+        self._add(cid, key, log_time_ns, msg.model_dump_json().encode(), publish)
 
     def _learn_clock(self, body: dict[str, Any]) -> None:
         try:

@@ -137,9 +137,12 @@ def _size(path: str) -> int:
 
 
 def _progress_line(stats: RecordStats, size: int, final: bool = False) -> str:
+    """Counts as the file holds them (derived Foxglove messages included), so the final
+    line agrees with `antfleet log info`."""
     head = "recorded" if final else "recording:"
     return (f"{head} {stats.total} messages on {len(stats.messages)} topics "
-            f"({stats.raw} raw, {stats.derived} derived), {size} bytes")
+            f"({stats.bus} from the bus, {stats.raw} of them raw; {stats.derived} derived), "
+            f"{size} bytes")
 
 
 __all__ = ["FLUSH_PERIOD_S", "RecorderOptions", "record"]

@@ -128,6 +128,34 @@ def test_liveliness_changes_have_their_own_schema(tmp_path: Path) -> None:
     assert got == [LivelinessChange(alive=True), LivelinessChange(alive=False)]
 
 
+def test_recorded_count_is_the_files_message_count(tmp_path: Path) -> None:
+    """What the recorder prints equals `log info` and the summary statistics: derived
+    Foxglove messages, liveliness changes and raw payloads are all in the file."""
+    from fleetlog.reader import run_info
+    from fleetlog.recorder import _progress_line
+
+    run = tmp_path / "run.mcap"
+    with open(run, "wb") as fh:
+        w = RunWriter(fh, fleet=FLEET)
+        for i, (key, msg) in enumerate(every_message() * 3):
+            w.write_sample(key, msg.to_bytes(), T0 + i)
+        w.write_sample(KEYS.robot_state("r1"), b"\xff not json", T0 + 100)
+        w.write_liveliness(KEYS.robot_alive("r1"), True, T0 + 101)
+        w.close()
+    stats = w.stats
+    info = run_info(run)
+    with open(run, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and summary.statistics is not None
+    assert stats.derived > 0 and stats.raw == 1
+    assert stats.total == info.messages == summary.statistics.message_count
+    assert stats.bus == 3 * len(every_message()) + 2
+    assert len(stats.messages) == len(info.topics)
+    assert {t: i.count for t, i in info.topics.items()} == dict(stats.messages)
+    assert _progress_line(stats, run.stat().st_size, final=True).startswith(
+        f"recorded {info.messages} messages on {len(info.topics)} topics ")
+
+
 def test_metadata_holds_version_and_clock(tmp_path: Path) -> None:
     """The antfleet metadata record names the version; the clock is learnt from fleet/status."""
     run = tmp_path / "run.mcap"
