@@ -10,10 +10,11 @@ second implementation of a metric.
 Definitions (fleet seconds throughout):
 - run start = the first `accepted` order status (else the first robot state); f2 is
   measured from it.
-- a task is completed when it has a done time, on time when it arrived by its
-  window's `latest` (hard windows, sec. II.A), late when it arrived after, unserved
-  when it never arrived by the end of the log. Tasks of rejected orders and
-  cancelled tasks are not counted.
+- a task is completed (served) when it has a done time; a completed task is on time
+  when it arrived by its window's `latest` (hard windows, sec. II.A), else late; every
+  other task is unserved, also one reached but not done by the end of the log. So
+  on time + late = completed and completed + unserved = tasks (`TaskRow.outcome` is
+  the one definition). Tasks of rejected orders and cancelled tasks are not counted.
 - order latency: accepted -> planned and accepted -> done (first completed/late
   status), from the stamps of the order's status transitions.
 - replans: plans a robot received beyond its first (distinct plan_id/revision).
@@ -156,6 +157,8 @@ def _config(meta: Mapping[str, Mapping[str, str]]) -> FleetConfig | None:
 
 @dataclass(frozen=True)
 class TaskRow:
+    """One task's times and outcome; the flags are derived from `outcome`, never passed in."""
+
     order_id: str
     task_id: str
     robot_id: str | None
@@ -165,9 +168,25 @@ class TaskRow:
     state: str
     arrival: float | None
     done: float | None
-    on_time: bool
-    late: bool
-    served: bool
+    on_time: bool = field(init=False)
+    late: bool = field(init=False)
+    served: bool = field(init=False)  # completed: its service is done
+
+    def __post_init__(self) -> None:
+        o = self.outcome
+        object.__setattr__(self, "on_time", o.on_time)
+        object.__setattr__(self, "late", o.served and not o.on_time)
+        object.__setattr__(self, "served", o.served)
+
+    @property
+    def outcome(self) -> TaskOutcome:
+        """The one definition of a task's outcome, behind both these flags and the counts.
+
+        Only a done task is served: `planner.metrics` counts an arrival alone as served and
+        on time, which counted a task reached but never finished (in service when the log
+        ended, or its robot lost) as on time but not completed."""
+        return TaskOutcome(f"{self.order_id}/{self.task_id}", self.earliest, self.latest,
+                           self.arrival if self.done is not None else None, self.done)
 
 
 @dataclass(frozen=True)
@@ -177,7 +196,6 @@ class OrderRow:
     accepted_at: float | None
     planned_at: float | None
     done_at: float | None
-
     @property
     def to_planned(self) -> float | None:
         if self.accepted_at is None or self.planned_at is None:
@@ -354,13 +372,9 @@ def simplify(xy: np.ndarray, tol: float = SIMPLIFY_TOL_M) -> np.ndarray:
     return pts[keep]
 
 
-def _outcome(t: TaskRow) -> TaskOutcome:
-    return TaskOutcome(f"{t.order_id}/{t.task_id}", t.earliest, t.latest, t.arrival, t.done)
-
-
 def _kpis(trajs: list[Trajectory], tasks: list[TaskRow], plans: Mapping[str, list[Plan]],
           events: list[RobotEvent], threshold: float, start: float) -> Kpis:
-    fm = fleet_metrics([simplify(tr.xy) for tr in trajs], [_outcome(t) for t in tasks],
+    fm = fleet_metrics([simplify(tr.xy) for tr in trajs], [t.outcome for t in tasks],
                        threshold, start)
     speeds = np.concatenate([tr.speed for tr in trajs]) if trajs else np.zeros(0)
     n_plans = replans = 0
@@ -372,8 +386,8 @@ def _kpis(trajs: list[Trajectory], tasks: list[TaskRow], plans: Mapping[str, lis
         distance_m=fm.length, makespan_s=fm.makespan, turns=fm.turns,
         turning_rad=fm.turning_rad, mean_turn_rad=fm.mean_turn_rad, f4_rad=fm.f4,
         curvature_std=fm.curvature_std,
-        tasks=fm.tasks, completed=sum(t.done is not None for t in tasks), on_time=fm.on_time,
-        late=sum(t.late for t in tasks), unserved=fm.tasks - fm.served,
+        tasks=fm.tasks, completed=fm.served, on_time=fm.on_time, late=fm.served - fm.on_time,
+        unserved=fm.tasks - fm.served,
         completion_pct=fm.completion_pct, plans=n_plans, replans=replans,
         conflicts=sum(e.kind == EventKind.CONFLICT_DETECTED for e in events),
         replan_requests=sum(e.kind == EventKind.REPLAN_REQUESTED for e in events),
@@ -384,39 +398,36 @@ def _kpis(trajs: list[Trajectory], tasks: list[TaskRow], plans: Mapping[str, lis
 
 
 def _task_rows(run: RunData) -> list[TaskRow]:
-    arrived: dict[tuple[str, str], RobotEvent] = {}
-    done: dict[tuple[str, str], RobotEvent] = {}
+    # Event times per task and robot, first report kept (events are sorted by stamp, and a
+    # task can be reported twice): a robot that reached a task and was then lost must not
+    # lend its arrival to the robot that served the task after it.
+    arrived: dict[tuple[str, str], dict[str, float]] = defaultdict(dict)
+    done: dict[tuple[str, str], dict[str, float]] = defaultdict(dict)
     for ev in run.events:
         if ev.order_id is None or ev.task_id is None:
             continue
-        key = (ev.order_id, ev.task_id)
         if ev.kind == EventKind.TASK_ARRIVED:
-            arrived.setdefault(key, ev)
+            arrived[(ev.order_id, ev.task_id)].setdefault(ev.robot_id, ev.stamp)
         elif ev.kind == EventKind.TASK_DONE:
-            done.setdefault(key, ev)
+            done[(ev.order_id, ev.task_id)].setdefault(ev.robot_id, ev.stamp)
     rows = []
     for oid, sts in sorted(run.statuses.items()):
         last = sts[-1]
         if last.state == OrderState.REJECTED:
             continue
-        for ts in last.tasks:
+        for ts in {t.task_id: t for t in last.tasks}.values():  # one row per task id
             if ts.state == TaskState.CANCELLED:
                 continue
-            key = (oid, ts.task_id)
-            a_ev, d_ev = arrived.get(key), done.get(key)
-            arrival = ts.arrived_at if ts.arrived_at is not None else (
-                a_ev.stamp if a_ev else None)
-            fin = ts.done_at if ts.done_at is not None else (d_ev.stamp if d_ev else None)
-            if arrival is None and fin is not None:
+            a_by, d_by = arrived.get((oid, ts.task_id), {}), done.get((oid, ts.task_id), {})
+            robot = ts.robot_id or next(iter(d_by), None) or next(iter(a_by), None)
+            fin = ts.done_at if ts.done_at is not None else d_by.get(robot or "")
+            arrival = ts.arrived_at if ts.arrived_at is not None else a_by.get(robot or "")
+            if arrival is None:
                 arrival = fin  # done implies it arrived; the arrival event may be missing
-            robot = ts.robot_id or (a_ev.robot_id if a_ev else None) or (
-                d_ev.robot_id if d_ev else None)
-            outcome = TaskOutcome(ts.task_id, ts.window.earliest, ts.window.latest, arrival, fin)
             rows.append(TaskRow(
                 order_id=oid, task_id=ts.task_id, robot_id=robot, station=ts.station,
                 earliest=ts.window.earliest, latest=ts.window.latest, state=ts.state.value,
-                arrival=arrival, done=fin, on_time=outcome.on_time,
-                late=outcome.served and not outcome.on_time, served=outcome.served))
+                arrival=arrival, done=fin))
     return rows
 
 
