@@ -15,8 +15,13 @@ Definitions (fleet seconds throughout):
   other task is unserved, also one reached but not done by the end of the log. So
   on time + late = completed and completed + unserved = tasks (`TaskRow.outcome` is
   the one definition). Tasks of rejected orders and cancelled tasks are not counted.
+- an order is on time when the dispatcher's last status says `completed`; the others
+  (rejected ones aside) are counted by their outcome code (`OrderStatus.code`, `none`
+  when absent). A refused resubmission republishes the order's status with the
+  refusal's RejectCode: that code is not the order's outcome and is skipped.
 - order latency: accepted -> planned and accepted -> done (first completed/late
-  status), from the stamps of the order's status transitions.
+  status), from the stamps of the order's status transitions; `accepted_at` of the
+  statuses stands in when the `accepted` status itself was not recorded.
 - replans: plans a robot received beyond its first (distinct plan_id/revision).
 - conflicts: `conflict_detected` events; replan requests: `replan_requested` events.
 - trajectories are reduced to turning points first (`simplify`, 1 cm), see SIMPLIFY_TOL_M.
@@ -30,7 +35,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections import defaultdict
+from collections import Counter, defaultdict
 from collections.abc import Iterable, Mapping
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -46,9 +51,10 @@ from planner.metrics import TaskOutcome, dedupe, fleet_metrics
 from schemas.config import FleetConfig, Footprint, PlannerConfig
 from schemas.fleet import MapMessage
 from schemas.keys import parse_key
-from schemas.orders import OrderState, OrderStatus, TaskState
+from schemas.orders import OrderState, OrderStatus, RejectCode, TaskState
 from schemas.robot import EventKind, Plan, RobotEvent
 
+NO_CODE = "none"  # the outcome-code count's key for an order whose status gave no code
 MAX_GAP_S = 2.0  # fleet s; no clearance is computed across a longer hole in a robot's states
 SIMPLIFY_TOL_M = 0.01
 """Driven trajectories are reduced to their turning points (Ramer-Douglas-Peucker with
@@ -157,7 +163,8 @@ def _config(meta: Mapping[str, Mapping[str, str]]) -> FleetConfig | None:
 
 @dataclass(frozen=True)
 class TaskRow:
-    """One task's times and outcome; the flags are derived from `outcome`, never passed in."""
+    """One task's times and outcome; `code`/`reason` as the dispatcher's last status gave
+    them (None when absent). The flags are derived from `outcome`, never passed in."""
 
     order_id: str
     task_id: str
@@ -171,6 +178,8 @@ class TaskRow:
     on_time: bool = field(init=False)
     late: bool = field(init=False)
     served: bool = field(init=False)  # completed: its service is done
+    code: str | None = None
+    reason: str | None = None
 
     def __post_init__(self) -> None:
         o = self.outcome
@@ -196,6 +205,18 @@ class OrderRow:
     accepted_at: float | None
     planned_at: float | None
     done_at: float | None
+    code: str | None = None  # outcome code of the order's last status (RejectCode if rejected)
+    reason: str | None = None
+
+    @property
+    def counted(self) -> bool:
+        """Accepted at some point: a rejected order has no tasks or outcome to count."""
+        return self.final_state != OrderState.REJECTED
+
+    @property
+    def on_time(self) -> bool:
+        return self.final_state == OrderState.COMPLETED
+
     @property
     def to_planned(self) -> float | None:
         if self.accepted_at is None or self.planned_at is None:
@@ -277,15 +298,22 @@ class Analysis:
     clearance: Clearance | None
     invalid_messages: int = 0
     notes: list[str] = field(default_factory=list)
+    # Counted orders not completed on time, by outcome code (NO_CODE when absent).
+    not_on_time_by_code: dict[str, int] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """Everything, JSON-ready."""
         d = asdict(self)
         d["info"]["topics"] = [asdict(t) for t in self.info.topics.values()]
         d["info"]["duration_s"] = self.info.duration_s
-        d["orders"] = [{**asdict(o), "to_planned": o.to_planned, "to_done": o.to_done}
-                       for o in self.orders]
+        d["orders"] = [_order_dict(o) for o in self.orders]
         return d
+
+
+def _order_dict(o: OrderRow) -> dict[str, Any]:
+    """An order row with its derived columns, as JSON and orders.csv carry it."""
+    return {**asdict(o), "on_time": o.on_time, "to_planned": o.to_planned,
+            "to_done": o.to_done}
 
 
 # -- analysis -------------------------------------------------------------------------------
@@ -322,6 +350,8 @@ def analyze(run: RunData) -> Analysis:
         latency_to_done=Stats.of(o.to_done for o in orders),
         clearance=min_clearance(run.trajectories, footprints),
         invalid_messages=run.invalid, notes=notes,
+        not_on_time_by_code=dict(Counter(o.code or NO_CODE for o in orders
+                                         if o.counted and not o.on_time).most_common()),
     )
 
 
@@ -427,7 +457,8 @@ def _task_rows(run: RunData) -> list[TaskRow]:
             rows.append(TaskRow(
                 order_id=oid, task_id=ts.task_id, robot_id=robot, station=ts.station,
                 earliest=ts.window.earliest, latest=ts.window.latest, state=ts.state.value,
-                arrival=arrival, done=fin))
+                arrival=arrival, done=fin, code=ts.code.value if ts.code else None,
+                reason=ts.reason))
     return rows
 
 
@@ -438,10 +469,16 @@ def _order_rows(run: RunData) -> list[OrderRow]:
         for s in sts:
             first.setdefault(s.state, s.stamp)
         done = [first[s] for s in (OrderState.COMPLETED, OrderState.LATE) if s in first]
+        accepted = next((s.accepted_at for s in sts if s.accepted_at is not None),
+                        first.get(OrderState.ACCEPTED))
+        # The last status speaking for the order itself (see the module docstring).
+        told = next((s for s in reversed(sts) if s.state == OrderState.REJECTED
+                     or not isinstance(s.code, RejectCode)), None)
         rows.append(OrderRow(order_id=oid, final_state=sts[-1].state.value,
-                             accepted_at=first.get(OrderState.ACCEPTED),
-                             planned_at=first.get(OrderState.PLANNED),
-                             done_at=min(done) if done else None))
+                             accepted_at=accepted, planned_at=first.get(OrderState.PLANNED),
+                             done_at=min(done) if done else None,
+                             code=told.code.value if told and told.code else None,
+                             reason=told.reason if told else None))
     return rows
 
 
@@ -520,6 +557,15 @@ def _f(v: float | None, fmt: str = ".3f") -> str:
     return "-" if v is None else format(v, fmt)
 
 
+def _orders_line(a: Analysis) -> str:
+    counted = sum(o.counted for o in a.orders)
+    late = sum(a.not_on_time_by_code.values())
+    codes = ", ".join(f"{c} {n}" for c, n in a.not_on_time_by_code.items())
+    return (f"  orders {counted}: on time {counted - late}, not on time {late}"
+            + (f" ({codes})" if codes else "")
+            + (f"; rejected {len(a.orders) - counted}" if counted < len(a.orders) else ""))
+
+
 def format_analysis(a: Analysis) -> str:
     """The human-readable report of `antfleet analyze`."""
     from fleetlog.reader import format_info
@@ -534,6 +580,7 @@ def format_analysis(a: Analysis) -> str:
              f"curvature std {fl.curvature_std:.3f}",
              f"  tasks {fl.tasks}: completed {fl.completed}, on time {fl.on_time}, "
              f"late {fl.late}, unserved {fl.unserved}; completion {fl.completion_pct:.1f} %",
+             _orders_line(a),
              f"  plans {fl.plans} (replans {fl.replans}), conflicts {fl.conflicts}, "
              f"replan requests {fl.replan_requests}",
              f"  order latency accepted->planned: mean {_f(a.latency_to_planned.mean)} s, "
@@ -571,8 +618,7 @@ def write_csv(a: Analysis, out_dir: str | os.PathLike[str]) -> list[str]:
         "robots.csv": [{"robot_id": r, **asdict(k)} for r, k in a.robots.items()]
         + [{"robot_id": "FLEET", **asdict(a.fleet)}],
         "tasks.csv": [asdict(t) for t in a.tasks],
-        "orders.csv": [{**asdict(o), "to_planned": o.to_planned, "to_done": o.to_done}
-                       for o in a.orders],
+        "orders.csv": [_order_dict(o) for o in a.orders],
         "topics.csv": [asdict(t) for t in a.info.topics.values()],
     }
     paths = []

@@ -1,15 +1,26 @@
-"""Task outcomes read back from real MCAP runs: consistent counts."""
+"""Task and order outcomes read back from real MCAP runs: consistent counts, reason codes."""
 
 from __future__ import annotations
 
+import csv
+import json
 from pathlib import Path
 
 import pytest
 
-from fleetlog.analyze import Kpis, analyze, format_analysis, load_run
+from antfleet.cli import main
+from fleetlog.analyze import Analysis, Kpis, analyze, format_analysis, load_run
 from fleetlog.record import RunWriter
 from schemas.common import Message
-from schemas.orders import OrderState, OrderStatus, TaskState, TaskStatus, TimeWindow
+from schemas.orders import (
+    OrderState,
+    OrderStatus,
+    OutcomeCode,
+    RejectCode,
+    TaskState,
+    TaskStatus,
+    TimeWindow,
+)
 from schemas.robot import EventKind, RobotEvent
 from tests.fleetlog.samples import FLEET, KEYS
 
@@ -27,14 +38,19 @@ def write(path: Path, msgs: list[tuple[str, Message]]) -> Path:
 
 
 def task(tid: str, state: TaskState, latest: float = 10.0, robot: str | None = None,
-         arrived: float | None = None, done: float | None = None) -> TaskStatus:
+         arrived: float | None = None, done: float | None = None,
+         code: OutcomeCode | None = None, reason: str | None = None) -> TaskStatus:
     return TaskStatus(task_id=tid, station="s1", window=TimeWindow(earliest=0.0, latest=latest),
-                      state=state, robot_id=robot, arrived_at=arrived, done_at=done)
+                      state=state, robot_id=robot, arrived_at=arrived, done_at=done, code=code,
+                      reason=reason)
 
 
-def status(oid: str, state: OrderState, t: float,
-           tasks: list[TaskStatus]) -> tuple[str, OrderStatus]:
-    return KEYS.order_status(oid), OrderStatus(stamp=t, order_id=oid, state=state, tasks=tasks)
+def status(oid: str, state: OrderState, t: float, tasks: list[TaskStatus],
+           code: OutcomeCode | RejectCode | None = None, reason: str | None = None,
+           accepted_at: float | None = None) -> tuple[str, OrderStatus]:
+    return KEYS.order_status(oid), OrderStatus(stamp=t, order_id=oid, state=state, tasks=tasks,
+                                               code=code, reason=reason,
+                                               accepted_at=accepted_at)
 
 
 def event(robot: str, kind: EventKind, oid: str, tid: str, t: float) -> tuple[str, RobotEvent]:
@@ -94,3 +110,93 @@ def test_on_time_never_exceeds_completed(tmp_path: Path) -> None:
     assert [t.task_id for t in a.tasks if t.on_time] == ["t3"]
     assert sum(t.served for t in a.tasks) == f.completed
     assert "completed 3, on time 1, late 2, unserved 2" in format_analysis(a)
+
+
+def outcome_run(path: Path) -> Path:
+    """Orders ending every way the dispatcher reports, with codes and reasons."""
+    expired = "window closed at 10.0 s before any robot got there"
+    msgs = [
+        status("o1", OrderState.ACCEPTED, 0.0, [task("t1", TaskState.PENDING)]),
+        status("o2", OrderState.ACCEPTED, 0.0, [task("t2", TaskState.PENDING)]),
+        status("o3", OrderState.ACCEPTED, 0.0, [task("t3", TaskState.PENDING)]),
+        # Recorded from planned on: the acceptance time comes from `accepted_at`.
+        status("o4", OrderState.PLANNED, 1.5, [task("t4", TaskState.ASSIGNED, robot="r1")],
+               accepted_at=1.0),
+        status("o5", OrderState.ACCEPTED, 0.0, [task("t5", TaskState.PENDING)]),
+        status("o6", OrderState.ACCEPTED, 0.0, [task("t6", TaskState.PENDING)]),
+        status("o7", OrderState.REJECTED, 0.5, [], code=RejectCode.UNKNOWN_STATION,
+               reason="station 'zz' is not on the map"),
+        status("o3", OrderState.CANCELLED, 2.0, [task("t3", TaskState.CANCELLED)],
+               code=OutcomeCode.CANCELLED_BY_CLIENT, reason="cancelled by client"),
+        status("o4", OrderState.COMPLETED, 4.0,
+               [task("t4", TaskState.DONE, robot="r1", arrived=3.0, done=4.0)]),
+        status("o5", OrderState.IN_PROGRESS, 5.0,
+               [task("t5", TaskState.ARRIVED, robot="r1", arrived=5.0)]),
+        status("o6", OrderState.FAILED, 8.0, [task(
+            "t6", TaskState.UNSERVED, code=OutcomeCode.ROBOT_LOST, reason="r2 dropped out")],
+            code=OutcomeCode.ROBOT_LOST, reason="r2 dropped out"),
+        # A refused resubmission of o6: its status again, with the refusal's code.
+        status("o6", OrderState.FAILED, 9.0, [task(
+            "t6", TaskState.UNSERVED, code=OutcomeCode.ROBOT_LOST, reason="r2 dropped out")],
+            code=RejectCode.DUPLICATE_ID, reason="order_id 'o6' is already known"),
+        status("o1", OrderState.FAILED, 10.5, [task(
+            "t1", TaskState.UNSERVED, code=OutcomeCode.WINDOW_EXPIRED, reason=expired)],
+            code=OutcomeCode.WINDOW_EXPIRED, reason=expired),
+        status("o2", OrderState.LATE, 12.0, [task(
+            "t2", TaskState.LATE, robot="r1", arrived=12.0, done=12.5,
+            code=OutcomeCode.SERVED_LATE, reason="service started 2.0 s late")],
+            code=OutcomeCode.SERVED_LATE, reason="t2 served late"),
+    ]
+    return write(path, msgs)
+
+
+def check_outcomes(a: Analysis) -> None:
+    orders = {o.order_id: o for o in a.orders}
+    assert {o: (r.code, r.reason) for o, r in orders.items()} == {
+        "o1": ("window_expired", "window closed at 10.0 s before any robot got there"),
+        "o2": ("served_late", "t2 served late"),
+        "o3": ("cancelled_by_client", "cancelled by client"),
+        "o4": (None, None),
+        "o5": (None, None),
+        "o6": ("robot_lost", "r2 dropped out"),  # not the refusal's duplicate_id
+        "o7": ("unknown_station", "station 'zz' is not on the map"),
+    }
+    assert orders["o4"].accepted_at == 1.0 and orders["o4"].to_done == pytest.approx(3.0)
+    assert a.not_on_time_by_code == {"window_expired": 1, "served_late": 1,
+                                     "cancelled_by_client": 1, "robot_lost": 1, "none": 1}
+    tasks = {t.task_id: (t.code, t.reason) for t in a.tasks}
+    assert tasks == {"t1": ("window_expired",
+                            "window closed at 10.0 s before any robot got there"),
+                     "t2": ("served_late", "service started 2.0 s late"),
+                     "t4": (None, None), "t5": (None, None),
+                     "t6": ("robot_lost", "r2 dropped out")}
+
+
+def test_outcome_codes_and_reasons(tmp_path: Path) -> None:
+    """Each order's and task's code and reason; not-on-time orders counted by code."""
+    a = analyze(load_run(outcome_run(tmp_path / "run.mcap")))
+    check_outcomes(a)
+    # Ties in order-id order: o1, o2, o3, o5, o6; the rejected o7 is not counted.
+    assert ("  orders 6: on time 1, not on time 5 (window_expired 1, served_late 1, "
+            "cancelled_by_client 1, none 1, robot_lost 1); rejected 1"
+            in format_analysis(a).splitlines())
+
+
+def test_outcomes_in_json_and_csv(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """`--json` and `--csv` carry code and reason per order and task (empty when absent)."""
+    run = outcome_run(tmp_path / "run.mcap")
+    assert main(["analyze", str(run), "--json", "--csv", str(tmp_path / "csv")]) == 0
+    out = json.loads(capsys.readouterr().out)
+    orders = {o["order_id"]: o for o in out["orders"]}
+    assert (orders["o6"]["code"], orders["o6"]["on_time"]) == ("robot_lost", False)
+    assert orders["o4"]["code"] is None and orders["o4"]["on_time"] is True
+    assert {t["task_id"]: t["code"] for t in out["tasks"]}["t1"] == "window_expired"
+    assert out["not_on_time_by_code"]["none"] == 1
+    with open(tmp_path / "csv" / "orders.csv") as fh:
+        rows = {r["order_id"]: r for r in csv.DictReader(fh)}
+    assert (rows["o2"]["code"], rows["o2"]["reason"]) == ("served_late", "t2 served late")
+    assert (rows["o5"]["code"], rows["o5"]["reason"]) == ("", "")
+    with open(tmp_path / "csv" / "tasks.csv") as fh:
+        trows = {r["task_id"]: r for r in csv.DictReader(fh)}
+    assert trows["t6"]["code"] == "robot_lost" and trows["t6"]["reason"] == "r2 dropped out"
+    assert trows["t4"]["code"] == "" and trows["t4"]["reason"] == ""
