@@ -7,13 +7,16 @@ import json
 import time
 from pathlib import Path
 
+from antfleet.cli import EXIT_REFUSED, CliError
 from antfleet.common_args import add_bus_args, session_settings
-from dispatcher.client import ClientError, FleetClient, Refused
-from schemas.errors import DecodeError
+from dispatcher.client import CONNECT_TIMEOUT_S, FleetClient, OrderWatch, Refused
 from schemas.fleet import FleetStatus
-from schemas.orders import Order, OrderFile, OrderStatus, TaskSpec, TimeWindow
+from schemas.orders import Order, OrderFile, OrderState, OrderStatus, TaskSpec, TimeWindow
 
-EXIT_REFUSED = 2
+
+def add_timeout_arg(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--timeout", type=float, default=CONNECT_TIMEOUT_S, metavar="S",
+                        help="wall seconds to find a router and to get each reply (exit 3)")
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -24,18 +27,23 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="time window in fleet seconds relative to acceptance")
     s.add_argument("--service", type=float, default=0.0, metavar="S", help="service time (s)")
     s.add_argument("--order-id", default=None, help="order id (default: generated)")
-    s.add_argument("--wait", action="store_true", help="follow the order to its end")
-    s.add_argument("--timeout", type=float, default=600.0, help="--wait limit in wall seconds")
+    s.add_argument("--wait", action="store_true",
+                   help="follow the order to its end, printing its progress")
+    s.add_argument("--wait-timeout", type=float, default=600.0, metavar="S",
+                   help="give up --wait after S wall seconds (exit 3)")
+    add_timeout_arg(s)
     add_bus_args(s)
     s.set_defaults(func=_submit)
 
     st = sub.add_parser("status", help="print the fleet status (robots, orders by state)")
-    st.add_argument("--json", action="store_true")
+    st.add_argument("--json", action="store_true", help="print the status as JSON")
+    add_timeout_arg(st)
     add_bus_args(st)
     st.set_defaults(func=_status)
 
     c = sub.add_parser("cancel", help="cancel an order that is not done")
     c.add_argument("order_id")
+    add_timeout_arg(c)
     add_bus_args(c)
     c.set_defaults(func=_cancel)
 
@@ -43,14 +51,17 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 def orders_from_args(args: argparse.Namespace) -> list[Order]:
     """The orders named on the command line: a file, or one `--task` order."""
     if args.order_file and args.task:
-        raise ClientError("give either ORDER_FILE or --task, not both")
+        raise CliError("give either ORDER_FILE or --task, not both")
     if args.order_file:
-        data = json.loads(Path(args.order_file).read_text())
+        try:
+            data = json.loads(Path(args.order_file).read_text())
+        except json.JSONDecodeError as exc:
+            raise CliError(f"{args.order_file}: not valid JSON: {exc}") from None
         if isinstance(data, dict) and "orders" in data:
             return list(OrderFile.model_validate(data).orders)
         return [Order.model_validate(data)]
     if not args.task or not args.window:
-        raise ClientError("give ORDER_FILE, or --task STATION with --window EARLIEST LATEST")
+        raise CliError("give ORDER_FILE, or --task STATION with --window EARLIEST LATEST")
     oid = args.order_id or f"cli-{int(time.time() * 1000)}"
     task = TaskSpec(task_id="t1", station=args.task,
                     window=TimeWindow(earliest=args.window[0], latest=args.window[1]),
@@ -59,15 +70,12 @@ def orders_from_args(args: argparse.Namespace) -> list[Order]:
 
 
 def _client(args: argparse.Namespace) -> FleetClient:
-    return FleetClient(session_settings(args), fleet=args.fleet or "default")
+    return FleetClient(session_settings(args), fleet=args.fleet or "default",
+                       timeout=args.timeout, connect_timeout=args.timeout)
 
 
 def _submit(args: argparse.Namespace) -> int:
-    try:
-        orders = orders_from_args(args)
-    except (ValueError, DecodeError) as exc:  # pydantic's ValidationError is a ValueError
-        print(f"antfleet submit: invalid order: {exc}")
-        return EXIT_REFUSED
+    orders = orders_from_args(args)  # a bad file or field: one line each, exit 1 (cli.main)
     refused = 0
     with _client(args) as client:
         watch = client.watch() if args.wait else None
@@ -81,20 +89,52 @@ def _submit(args: argparse.Namespace) -> int:
                 continue
             note = " (duplicate, already accepted)" if ok.duplicate else ""
             risk = f" at risk: {', '.join(ok.at_risk)}" if ok.at_risk else ""
-            print(f"accepted {ok.order_id}{note}{risk}")
+            print(f"accepted {ok.order_id}{note}{risk}", flush=True)
             accepted.append(ok.order_id)
         if watch is not None:
             with watch:
                 for oid in accepted:
-                    final = watch.final(oid, args.timeout)
-                    print(format_outcome(final))
+                    final = follow(watch, oid, args.wait_timeout)
+                    print(format_outcome(final), flush=True)
                     refused += final.state != "completed"
     return EXIT_REFUSED if refused else 0
 
 
+def follow(watch: OrderWatch, order_id: str, timeout: float) -> OrderStatus:
+    """Print each change of an order's progress until it is final; returns the final status."""
+    last = ""
+    for st in watch.progress(order_id, timeout):
+        line = format_progress(st)
+        if line != last and not st.state.final:
+            print(line, flush=True)
+            last = line
+        if st.state.final:
+            return st
+    raise AssertionError("unreachable: progress() ends with a final status or raises")
+
+
+def format_progress(st: OrderStatus) -> str:
+    """`o-17: planned; t1 -> r3 (eta 12.3 s after acceptance)`, times as submitted."""
+    base = st.accepted_at or 0.0
+    parts = []
+    for t in st.tasks:
+        where = f" -> {t.robot_id}" if t.robot_id else ""
+        if t.state in ("done", "late") and t.done_at is not None:
+            when = f" at {t.done_at - base:.1f} s"
+        elif t.state in ("arrived", "in_service") and t.arrived_at is not None:
+            when = f" since {t.arrived_at - base:.1f} s"
+        elif t.eta is not None:
+            when = f" (eta {t.eta - base:.1f} s, due by {t.window.latest - base:.1f} s)"
+        else:
+            when = ""
+        parts.append(f"{t.task_id} {t.state}{where}{when}")
+    return f"{st.order_id}: {st.state}; " + ", ".join(parts)
+
+
 def format_outcome(st: OrderStatus) -> str:
     done = sum(t.state in ("done", "late") for t in st.tasks)
-    why = f" ({st.reason})" if st.reason else ""
+    why = f" ({st.code}: {st.reason})" if st.code and st.reason else (
+        f" ({st.reason})" if st.reason else "")
     return f"{st.order_id}: {st.state}{why}, {done}/{len(st.tasks)} tasks done"
 
 
@@ -115,6 +155,16 @@ def format_fleet_status(st: FleetStatus) -> str:
         lines.append(f"  {r.robot_id:<10} {alive} {r.mode or '-':<8} task={r.task_id or '-'}")
     orders = ", ".join(f"{k}={v}" for k, v in sorted(st.orders_by_state.items())) or "none"
     lines.append(f"  orders: {orders}")
+    for o in st.open_orders:
+        robots = ",".join(o.robots) or "-"
+        eta = f"eta in {o.eta - st.stamp:.1f} s" if o.eta is not None else "not planned yet"
+        late = "  LATE" if (o.eta or st.stamp) > o.due else ""
+        lines.append(f"    {o.order_id:<16} {o.state.value:<11} {robots:<8} {eta}, "
+                     f"due in {o.due - st.stamp:.1f} s{late}")
+    shown, total = len(st.open_orders), sum(
+        v for k, v in st.orders_by_state.items() if not OrderState(k).final)
+    if total > shown:
+        lines.append(f"    ... and {total - shown} more open orders")
     return "\n".join(lines)
 
 

@@ -6,6 +6,7 @@ queryables; order progress is followed on `orders/<id>/status`.
 
 from __future__ import annotations
 
+import dataclasses
 import queue
 import threading
 import time
@@ -26,13 +27,27 @@ from schemas.orders import (
 )
 from schemas.transport import SessionSettings, open_session
 
+CONNECT_TIMEOUT_S = 5.0  # how long a client looks for a router before it says there is none
+
 
 class ClientError(Exception):
     """Base of the client's errors."""
 
 
-class NoDispatcher(ClientError):
+class Unreachable(ClientError):
+    """No fleet answered in time: no router, or no dispatcher behind it."""
+
+
+class NoRouter(Unreachable):
+    """No Zenoh router accepted the connection within the connect timeout."""
+
+
+class NoDispatcher(Unreachable):
     """No dispatcher answered in time."""
+
+
+class WaitTimeout(Unreachable):
+    """An order did not reach a final state within the time the caller allowed."""
 
 
 class Refused(ClientError):
@@ -48,10 +63,12 @@ class FleetClient:
     """A client session on one fleet's bus."""
 
     def __init__(self, settings: SessionSettings, fleet: str = "default",
-                 timeout: float = 5.0) -> None:
+                 timeout: float = 5.0, connect_timeout: float = CONNECT_TIMEOUT_S) -> None:
         self.keys = FleetKeys(fleet)
         self.timeout = timeout
-        self._session: Any = open_session(settings)
+        if settings.connect_timeout_s is None:
+            settings = dataclasses.replace(settings, connect_timeout_s=connect_timeout)
+        self._session: Any = _open(settings)
 
     def __enter__(self) -> FleetClient:
         return self
@@ -113,6 +130,11 @@ class FleetClient:
             sub.undeclare()
         return FleetStatus.from_bytes(data)
 
+    def alive_tokens(self, key: str, timeout: float) -> set[str]:
+        """Keys of the liveliness tokens alive under `key` (a liveliness query)."""
+        replies = self._session.liveliness().get(key, timeout=timeout)
+        return {str(r.ok.key_expr) for r in replies if r.ok is not None}
+
     def watch(self, order_id: str | None = None) -> OrderWatch:
         """Follow status updates of one order (or all with None); subscribe before submitting."""
         return OrderWatch(self._session, self.keys.order_status(order_id or "*"))
@@ -155,8 +177,10 @@ class OrderWatch:
             except SchemaError:
                 continue  # not ours to judge: the recorder keeps the raw bytes
 
-    def final(self, order_id: str, timeout: float) -> OrderStatus:
-        """Block until `order_id` reaches a final state; raise ClientError on timeout."""
+    def progress(self, order_id: str, timeout: float) -> Iterator[OrderStatus]:
+        """Each status of `order_id` as it arrives, ending with its final one.
+
+        Raises WaitTimeout when `timeout` seconds pass before it is final."""
         deadline = time.monotonic() + timeout
         last: OrderStatus | None = None
         while (left := deadline - time.monotonic()) > 0:
@@ -164,11 +188,29 @@ class OrderWatch:
                 if st.order_id != order_id:
                     continue
                 last = st
+                yield st
                 if st.state.final:
-                    return st
+                    return
                 break
         state = last.state if last else "no status"
-        raise ClientError(f"order {order_id!r} not final after {timeout:g} s (last: {state})")
+        raise WaitTimeout(f"order {order_id!r} not final after {timeout:g} s (last: {state})")
+
+    def final(self, order_id: str, timeout: float) -> OrderStatus:
+        """Block until `order_id` reaches a final state; raise WaitTimeout on timeout."""
+        for st in self.progress(order_id, timeout):
+            if st.state.final:
+                return st
+        raise AssertionError("unreachable: progress() ends with a final status or raises")
+
+
+def _open(settings: SessionSettings) -> Any:
+    """A session, or NoRouter naming where it looked (zenoh raises its own ZError)."""
+    try:
+        return open_session(settings)
+    except Exception as exc:  # noqa: BLE001 - zenoh.ZError is not importable without zenoh
+        where = ", ".join(settings.connect) or f"the endpoints of {settings.config_file}"
+        raise NoRouter(f"no router at {where} (gave up after {settings.connect_timeout_s:g} s): "
+                       f"is antfleet up running? ({str(exc).split(' at ')[0]})") from None
 
 
 def _rejection(data: bytes) -> OrderRejected:
@@ -178,4 +220,5 @@ def _rejection(data: bytes) -> OrderRejected:
         raise ClientError(f"undecodable error reply from the dispatcher: {exc}") from None
 
 
-__all__ = ["ClientError", "FleetClient", "NoDispatcher", "OrderWatch", "Refused"]
+__all__ = ["CONNECT_TIMEOUT_S", "ClientError", "FleetClient", "NoDispatcher", "NoRouter",
+           "OrderWatch", "Refused", "Unreachable", "WaitTimeout"]

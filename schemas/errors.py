@@ -21,4 +21,5 @@ class DecodeError(SchemaError):
 
     def __init__(self, what: str, problems: list[str]) -> None:
         super().__init__(f"{what}: " + "; ".join(problems))
+        self.what = what
         self.problems = problems

@@ -21,6 +21,9 @@ class SessionSettings:
     listen: tuple[str, ...] = ()
     config_file: str | None = None
     extra: dict[str, object] = field(default_factory=dict)
+    # A client that must fail fast gives up opening after this long with no router;
+    # None keeps trying for ever (services, which wait for their router).
+    connect_timeout_s: float | None = None
 
     def entries(self) -> list[tuple[str, str]]:
         """(path, json5 value) pairs to insert into a zenoh.Config."""
@@ -33,9 +36,12 @@ class SessionSettings:
         ]
         if self.connect:
             out.append(("connect/endpoints", json.dumps(list(self.connect))))
-            if not self.config_file:
-                # Keep retrying so a restarted router is found again (a file decides itself).
-                out.append(("connect/timeout_ms", "-1" if self.mode == "client" else "0"))
+        if self.connect_timeout_s is not None:
+            out.append(("connect/timeout_ms", str(max(1, round(self.connect_timeout_s * 1000)))))
+            out.append(("connect/exit_on_failure", "true"))
+        elif self.connect and not self.config_file:
+            # Keep retrying so a restarted router is found again (a file decides itself).
+            out.append(("connect/timeout_ms", "-1" if self.mode == "client" else "0"))
         if self.listen:
             out.append(("listen/endpoints", json.dumps(list(self.listen))))
         for path, value in self.extra.items():

@@ -128,9 +128,7 @@ def test_config_map_files_are_checked(tmp_path: Path, capsys: pytest.CaptureFixt
 
 def test_help_describes_the_formats(capsys: pytest.CaptureFixture[str]) -> None:
     """`validate map --help` states the YAML keys, image formats, .map header and stations."""
-    with pytest.raises(SystemExit) as exit_:
-        main(["validate", "map", "--help"])
-    assert exit_.value.code == 0
+    assert main(["validate", "map", "--help"]) == 0
     text = " ".join(capsys.readouterr().out.split())
     for needle in ("image, resolution", "origin", "negate", "occupied_thresh", "free_thresh",
                    "mode = trinary", "P5", "P2", "type octile", "height H", "width W",

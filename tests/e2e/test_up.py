@@ -41,7 +41,7 @@ def test_up_serves_orders_from_cli_and_client_and_records(tmp_path: Path) -> Non
             wait_for(ready, 60.0, "dispatcher to report 2 live robots")
             stations = sorted(s.name for s in client.fleet_map().stations)
             cli = _cli("submit", "--task", stations[0], "--window", "0", "400",
-                       "--service", "1", "--order-id", "cli-1", "--wait", "--timeout", "60",
+                       "--service", "1", "--order-id", "cli-1", "--wait", "--wait-timeout", "60",
                        "--connect", ep)
             assert cli.returncode == 0, cli.stdout + cli.stderr
             assert "accepted cli-1" in cli.stdout and "cli-1: completed" in cli.stdout
