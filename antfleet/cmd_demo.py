@@ -10,12 +10,18 @@ from antfleet.demo import run_demo
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    p = sub.add_parser("demo", help="run the end-to-end demo: 4 robots, ~30 orders, MCAP, analysis")
-    p.add_argument("--out", default="demo-out", metavar="DIR")
-    p.add_argument("--robots", type=int, default=4)
-    p.add_argument("--orders", type=int, default=30)
-    p.add_argument("--speed", type=float, default=20.0)
-    p.add_argument("--seed", type=int, default=7)
+    p = sub.add_parser(
+        "demo", help="run the end-to-end demo: 4 robots, ~30 orders, MCAP, analysis",
+        description="Start a router, the dispatcher, the recorder and simulated robots on a "
+        "free local port, stream time-windowed orders through them, wait for every order to "
+        "end, stop everything, and print the analysis of the recorded MCAP.")
+    p.add_argument("--out", default="demo-out", metavar="DIR",
+                   help="where the MCAP, plots, CSV tables and process logs go")
+    p.add_argument("--robots", type=int, default=4, metavar="N", help="simulated robots")
+    p.add_argument("--orders", type=int, default=30, metavar="N", help="orders to stream")
+    p.add_argument("--speed", type=float, default=20.0, metavar="X",
+                   help="fleet speed factor (fleet seconds per wall second)")
+    p.add_argument("--seed", type=int, default=7, help="seed of the order stream")
     p.set_defaults(func=_run)
 
 

@@ -8,18 +8,28 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from antfleet.cmd_client import format_fleet_status
 from antfleet.fleetconf import effective_config, write_config
-from antfleet.launcher import FleetProcesses, LaunchPlan
+from antfleet.launcher import FleetProcesses, LaunchError, LaunchPlan
+from antfleet.readiness import last_lines, wait_fleet_ready
 from antfleet.signals import stop_event
+from dispatcher.client import CONNECT_TIMEOUT_S, FleetClient
 from schemas.errors import SchemaError
 from schemas.fleet import FleetStatus
-from schemas.keys import FleetKeys
+from schemas.keys import FleetKeys, check_id
 from schemas.transport import SessionSettings, open_session
 
 EXIT_CHILD_DIED = 1
+
+
+class Stopped(Exception):
+    """Ctrl-C (or SIGTERM/SIGHUP) came before the fleet was ready."""
+
+SERVICES = ("router", "dispatcher", "recorder")  # without one of these the fleet is not whole
+LIVELINESS_QUERY_S = 2.0
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -38,6 +48,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="per-identity configs from deploy/secure/gen_acl.py (TLS + ACL)")
     p.add_argument("--run-dir", default=None, metavar="DIR",
                    help="where child logs, the journal and the effective config go")
+    p.add_argument("--fleet", default=None, help="fleet name (default: the config's)")
+    p.add_argument("--keep-going", action="store_true",
+                   help="keep the fleet running when its router, dispatcher or recorder dies")
     p.add_argument("--quiet", action="store_true", help="no live status view")
     p.set_defaults(func=_run)
 
@@ -46,6 +59,8 @@ def _run(args: argparse.Namespace) -> int:
     if args.robots is not None and args.robots < 1:
         raise SchemaError(f"--robots must be >= 1 (got {args.robots})")
     cfg = effective_config(args.config, args.robots, args.speed)
+    if args.fleet:
+        cfg = cfg.model_copy(update={"fleet": check_id(args.fleet, "--fleet")})
     run_dir = Path(args.run_dir or tempfile.mkdtemp(prefix="antfleet-up-"))
     plan = LaunchPlan(
         config=cfg, config_path=write_config(cfg, run_dir), run_dir=run_dir,
@@ -55,12 +70,14 @@ def _run(args: argparse.Namespace) -> int:
         zenoh_config_dir=Path(args.zenoh_config_dir) if args.zenoh_config_dir else None)
     stop = stop_event(grace_s=None)  # fleet.stop() bounds each child's shutdown itself
     fleet = FleetProcesses(plan)
+    if not plan.embedded_router:
+        check_fleet_absent(plan, fleet.zenoh_config_for("client"))
     print(f"antfleet up: {len(cfg.robots)} robots, speed x{cfg.speed:g}, bus {plan.endpoint}, "
           f"logs in {run_dir}", flush=True)
     fleet.start()
     died: list[str] = []
     try:
-        died = _watch(fleet, plan, stop, quiet=args.quiet)
+        died = _watch(fleet, plan, stop, quiet=args.quiet, keep_going=args.keep_going)
     finally:
         codes = fleet.stop()
     bad = {n: c for n, c in codes.items() if c not in (0, -2, 130) and n not in died}
@@ -74,6 +91,24 @@ def _run(args: argparse.Namespace) -> int:
     return EXIT_CHILD_DIED if died or bad else 0
 
 
+def check_fleet_absent(plan: LaunchPlan, zenoh_config: str | None) -> None:
+    """Joining a router: refuse when this fleet's dispatcher or one of its robots is alive.
+
+    Two dispatchers, or two agents of one name, on one fleet fight over the same plans."""
+    keys = FleetKeys(plan.config.fleet)
+    settings = SessionSettings(connect=(plan.endpoint,), config_file=zenoh_config,
+                               connect_timeout_s=CONNECT_TIMEOUT_S)
+    with FleetClient(settings, plan.config.fleet) as client:
+        alive = client.alive_tokens(keys.liveliness_all(), timeout=LIVELINESS_QUERY_S)
+    ours = {keys.dispatcher_alive()} | {keys.robot_alive(r.robot_id) for r in plan.config.robots}
+    taken = [k.rsplit("/", 2)[-2] if "/robots/" in k else "dispatcher"
+             for k in sorted(ours & alive)]
+    if taken:
+        raise LaunchError(
+            f"fleet {plan.config.fleet!r} already runs behind {plan.endpoint} "
+            f"({', '.join(taken)} alive): stop it first, or start this one under another --fleet")
+
+
 def _offer(box: queue.Queue[bytes], item: bytes) -> None:
     """Enqueue from a zenoh callback without ever blocking it (drop when the view lags)."""
     try:
@@ -83,41 +118,71 @@ def _offer(box: queue.Queue[bytes], item: bytes) -> None:
 
 
 def _watch(fleet: FleetProcesses, plan: LaunchPlan, stop: threading.Event,
-           quiet: bool) -> list[str]:
-    """Show the live status until Ctrl-C; report children that die. Returns their names."""
+           quiet: bool, keep_going: bool) -> list[str]:
+    """Wait for readiness, then show the live status until Ctrl-C or a service dies.
+
+    Returns the names of the children that died."""
     box: queue.Queue[bytes] = queue.Queue(maxsize=16)
     reported: set[str] = set()
-    tty = sys.stdout.isatty()
     conf = fleet.zenoh_config_for("client")
     settings = SessionSettings(connect=(plan.endpoint,), config_file=conf)
     with open_session(settings) as session:
         sub = session.declare_subscriber(
             FleetKeys(plan.config.fleet).fleet_status(),
             lambda s: _offer(box, s.payload.to_bytes()))
-        last_print = 0.0
-        while not stop.is_set():
-            for c in fleet.died():
-                if c.name not in reported:
-                    reported.add(c.name)
-                    code = c.proc.returncode if c.proc else None
-                    print(f"antfleet up: child {c.name} died (exit {code}), log {c.log_path}",
-                          flush=True)
-            try:
-                data = box.get(timeout=0.25)
-            except queue.Empty:
-                continue
-            if quiet:
-                continue
-            try:
-                st = FleetStatus.from_bytes(data)
-            except SchemaError:
-                continue
-            now = time.monotonic()
-            if tty:
-                sys.stdout.write("\x1b[H\x1b[2J" + format_fleet_status(st) + "\n")
-                sys.stdout.flush()
-            elif now - last_print >= 5.0:
-                print(format_fleet_status(st), flush=True)
-                last_print = now
+        try:
+            took = wait_fleet_ready(fleet, _probe(box, stop), len(plan.config.robots),
+                                    lambda m: print(m, flush=True), "antfleet up")
+        except Stopped:
+            return []
+        print(f"antfleet up: fleet ready in {took:.0f} s; Ctrl-C stops it", flush=True)
+        _live(fleet, box, stop, quiet, keep_going, reported)
         sub.undeclare()
     return sorted(reported)
+
+
+def _probe(box: queue.Queue[bytes], stop: threading.Event) -> Callable[[float], FleetStatus | None]:
+    def probe(timeout: float) -> FleetStatus | None:
+        if stop.is_set():
+            raise Stopped()
+        try:
+            return FleetStatus.from_bytes(box.get(timeout=timeout))
+        except (queue.Empty, SchemaError):
+            return None
+
+    return probe
+
+
+def _live(fleet: FleetProcesses, box: queue.Queue[bytes], stop: threading.Event, quiet: bool,
+          keep_going: bool, reported: set[str]) -> None:
+    tty = sys.stdout.isatty()
+    last_print = 0.0
+    while not stop.is_set():
+        for c in fleet.died():
+            if c.name in reported:
+                continue
+            reported.add(c.name)
+            code = c.proc.returncode if c.proc else None
+            print(f"antfleet up: child {c.name} died (exit {code}), log {c.log_path}: "
+                  f"{last_lines(c.log_path)}", flush=True)
+            if c.name in SERVICES and not keep_going:
+                print(f"antfleet up: the fleet cannot run without its {c.name}: stopping "
+                      "(--keep-going keeps the rest running)", flush=True)
+                return
+        try:
+            data = box.get(timeout=0.25)
+        except queue.Empty:
+            continue
+        if quiet:
+            continue
+        try:
+            st = FleetStatus.from_bytes(data)
+        except SchemaError:
+            continue
+        now = time.monotonic()
+        if tty:
+            sys.stdout.write("\x1b[H\x1b[2J" + format_fleet_status(st) + "\n")
+            sys.stdout.flush()
+        elif now - last_print >= 5.0:
+            print(format_fleet_status(st), flush=True)
+            last_print = now

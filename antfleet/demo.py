@@ -7,6 +7,7 @@ runs it against real processes over the embedded router.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -14,7 +15,9 @@ import numpy as np
 
 from antfleet.fleetconf import effective_config, write_config
 from antfleet.launcher import FleetProcesses, LaunchPlan, free_tcp_endpoint
-from dispatcher.client import ClientError, FleetClient, Refused
+from antfleet.readiness import wait_fleet_ready
+from dispatcher.client import ClientError, FleetClient, NoDispatcher, Refused
+from schemas.fleet import FleetStatus
 from schemas.orders import Order, OrderState, TaskSpec, TimeWindow
 from schemas.transport import SessionSettings
 
@@ -78,13 +81,14 @@ def run_demo(out_dir: Path, robots: int = 4, speed: float = 20.0, n_orders: int 
     fleet = FleetProcesses(plan)
     t0 = time.monotonic()
     say(f"demo: starting router, dispatcher, recorder and {robots} agents on {endpoint} "
-        f"(speed x{speed:g})")
+        f"(speed x{speed:g}; process logs in {run_dir})")
     fleet.start()
     finals: dict[str, str] = {}
     accepted = rejected = 0
     try:
         with FleetClient(SessionSettings(connect=(endpoint,)), cfg.fleet, timeout=10.0) as cli:
-            _wait_ready(cli, fleet, robots, deadline=time.monotonic() + 30.0)
+            took = wait_fleet_ready(fleet, status_probe(cli), robots, say, "demo")
+            say(f"demo: fleet up in {took:.0f} s")
             stations = sorted(s.name for s in cli.fleet_map().stations
                               if not s.name.startswith("dock"))
             schedule = demo_orders(stations, n_orders, seed)
@@ -113,8 +117,8 @@ def run_demo(out_dir: Path, robots: int = 4, speed: float = 20.0, n_orders: int 
                             pending.discard(st.order_id)
                         break
                     if fleet.died():
-                        raise ClientError("a fleet process died: "
-                                          + ", ".join(c.name for c in fleet.died()))
+                        raise ClientError("a fleet process died: " + ", ".join(
+                            f"{c.name} (log {c.log_path})" for c in fleet.died()))
                     if time.monotonic() - last > 5.0:
                         say(f"demo: {len(finals)}/{len(schedule)} orders finished")
                         last = time.monotonic()
@@ -125,16 +129,13 @@ def run_demo(out_dir: Path, robots: int = 4, speed: float = 20.0, n_orders: int 
     return DemoOutcome(accepted, rejected, finals, time.monotonic() - t0, mcap, run_dir)
 
 
-def _wait_ready(cli: FleetClient, fleet: FleetProcesses, robots: int, deadline: float) -> None:
-    """Wait until the dispatcher reports every robot alive."""
-    while time.monotonic() < deadline:
-        if fleet.died():
-            raise ClientError("a fleet process died at start: "
-                              + ", ".join(f"{c.name} (log {c.log_path})" for c in fleet.died()))
+def status_probe(cli: FleetClient) -> Callable[[float], FleetStatus | None]:
+    """`timeout -> the next fleet status, or None`, for the readiness wait."""
+
+    def probe(timeout: float) -> FleetStatus | None:
         try:
-            st = cli.fleet_status(timeout=2.0)
-        except ClientError:
-            continue
-        if sum(r.alive for r in st.robots) >= robots:
-            return
-    raise ClientError("fleet not ready within 30 s (dispatcher or agents did not come up)")
+            return cli.fleet_status(timeout=timeout)
+        except NoDispatcher:
+            return None
+
+    return probe

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
+from antfleet.orphan import child_env
 from schemas.config import FleetConfig
 
 
@@ -70,18 +71,38 @@ def _port_of(endpoint: str) -> tuple[str, int] | None:
     return host.strip("[]"), int(port)
 
 
-def wait_listening(endpoint: str, timeout: float) -> None:
+def listening(endpoint: str) -> bool:
+    """Something accepts TCP connections at `endpoint` (non-TCP endpoints: assume so)."""
     hp = _port_of(endpoint)
     if hp is None:
-        time.sleep(1.0)
+        return True
+    with socket.socket(socket.AF_INET6 if ":" in hp[0] else socket.AF_INET) as s:
+        s.settimeout(1.0)
+        return s.connect_ex(hp) == 0
+
+
+def check_port_free(endpoint: str) -> None:
+    """Refuse to start a router where another one (or anything else) already listens.
+
+    Two routers cannot share a port; before this check, the second `up` lost its
+    router and its dispatcher and agents joined the first fleet."""
+    hp = _port_of(endpoint)
+    if hp is None:
         return
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        with socket.socket() as s:
-            if s.connect_ex(hp) == 0:
-                return
-        time.sleep(0.05)
-    raise LaunchError(f"router did not listen on {endpoint} within {timeout:g} s")
+    taken = listening(endpoint)
+    if not taken:
+        with socket.socket(socket.AF_INET6 if ":" in hp[0] else socket.AF_INET) as s:
+            # SO_REUSEADDR as the router sets it: a port only in TIME_WAIT counts as free.
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                s.bind(hp)
+            except OSError:
+                taken = True
+    if taken:
+        raise LaunchError(
+            f"{endpoint} is already in use (another `antfleet up`?): join that fleet's router "
+            f"with --connect {endpoint}, or start a second fleet with another --listen "
+            f"(e.g. --listen tcp/127.0.0.1:{hp[1] + 1}) and --fleet")
 
 
 class FleetProcesses:
@@ -135,7 +156,16 @@ class FleetProcesses:
 
     def start(self) -> None:
         self.plan.run_dir.mkdir(parents=True, exist_ok=True)
-        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        if self.plan.embedded_router:
+            check_port_free(self.plan.endpoint)
+        env = child_env({**os.environ, "PYTHONUNBUFFERED": "1"})
+        try:
+            self._start_all(env)
+        except BaseException:
+            self.stop()  # nothing half-started is left behind
+            raise
+
+    def _start_all(self, env: dict[str, str]) -> None:
         for child in self.specs():
             child.log = open(child.log_path, "wb")  # noqa: SIM115 - closed in stop()
             child.proc = subprocess.Popen([sys.executable, "-m", "antfleet", *child.args],
@@ -143,7 +173,24 @@ class FleetProcesses:
                                           start_new_session=True)
             self.children.append(child)
             if child.name == "router":
-                wait_listening(self.plan.endpoint, 15.0)
+                self._wait_router()
+
+    def _wait_router(self, timeout: float = 30.0) -> None:
+        """The router listens, or LaunchError with what its log says."""
+        from antfleet.readiness import last_lines
+
+        router = self.child("router")
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if not router.running:
+                raise LaunchError(f"router exited (code {router.proc and router.proc.returncode})"
+                                  f" at start; log {router.log_path}: "
+                                  f"{last_lines(router.log_path)}")
+            if listening(self.plan.endpoint):
+                return
+            time.sleep(0.05)
+        raise LaunchError(f"router did not listen on {self.plan.endpoint} within {timeout:g} s;"
+                          f" log {router.log_path}")
 
     def child(self, name: str) -> Child:
         for c in self.children:
@@ -181,4 +228,5 @@ class FleetProcesses:
         return codes
 
 
-__all__ = ["Child", "FleetProcesses", "LaunchError", "LaunchPlan", "free_tcp_endpoint"]
+__all__ = ["Child", "FleetProcesses", "LaunchError", "LaunchPlan", "check_port_free",
+           "free_tcp_endpoint", "listening"]

@@ -1,4 +1,4 @@
-"""Turn SIGINT/SIGTERM into a threading.Event so every process shuts down the same way.
+"""Turn SIGINT/SIGTERM/SIGHUP into a threading.Event so every process shuts down the same way.
 
 The first signal asks for an orderly stop (MCAP finalised, journal flushed). Two
 things bound it: a watchdog exits if the orderly stop has not finished `grace_s`
@@ -18,7 +18,12 @@ import sys
 import threading
 import time
 
+from antfleet.orphan import PARENT_GONE
+
 GRACE_S = 30.0
+# SIGHUP too: a closed terminal must stop a fleet in order, not orphan it.
+STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP")
+                     if hasattr(signal, n))
 FORCED_EXIT = 3  # what a watchdog or second-signal exit returns (not a clean stop)
 
 
@@ -41,7 +46,7 @@ def stop_event(grace_s: float | None = GRACE_S) -> threading.Event:
         if hasattr(signal, "pthread_sigmask"):
             # Leave the signals to the threads that can act on them: one delivered to
             # this thread would not wake a main thread blocked in a wait.
-            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+            signal.pthread_sigmask(signal.SIG_BLOCK, {*STOP_SIGNALS, PARENT_GONE})
         ev.wait()
         time.sleep(grace_s)  # a stop that finishes exits first, taking this daemon with it
         _force(f"shutdown still not finished {grace_s:g} s after the stop signal")
@@ -50,12 +55,12 @@ def stop_event(grace_s: float | None = GRACE_S) -> threading.Event:
         # Only Event.set and os._exit here: a handler runs between two bytecodes of
         # whatever the main thread was doing, so it must not take threading's own locks
         # (starting a thread from here could deadlock on them).
-        if ev.is_set() and grace_s is not None:
+        if ev.is_set() and grace_s is not None and signum != PARENT_GONE:
             _force(f"second {signal.Signals(signum).name}")
         ev.set()
 
     if grace_s is not None:
         threading.Thread(target=_watchdog, name="shutdown-watchdog", daemon=True).start()
-    signal.signal(signal.SIGINT, _handler)
-    signal.signal(signal.SIGTERM, _handler)
+    for sig in (*STOP_SIGNALS, PARENT_GONE):
+        signal.signal(sig, _handler)
     return ev
