@@ -61,7 +61,7 @@ from planner.errors import RoadmapError
 from planner.problem import RoadmapLike
 from schemas.config import FleetConfig, RobotConfig
 from schemas.errors import SchemaError
-from schemas.fleet import FleetClock, FleetStatus, RobotSummary
+from schemas.fleet import MAX_LISTED_ORDERS, FleetClock, FleetStatus, OpenOrder, RobotSummary
 from schemas.orders import (
     CancelAccepted,
     CancelRequest,
@@ -69,6 +69,7 @@ from schemas.orders import (
     OrderRejected,
     OrderState,
     OrderStatus,
+    OutcomeCode,
     RejectCode,
     TaskState,
 )
@@ -555,7 +556,7 @@ class DispatcherCore:
         track.alive = False
         track.triggered = False
         for task in list(self.book.open_tasks()):
-            if task.robot_id == ev.robot_id and self.book.unassign(task):
+            if task.robot_id == ev.robot_id and self.book.unassign(task, lost=True):
                 out.ops.append(SaveTask(task))
                 self._order_changed(task.order_id, ev.now, out)
         # Leave a plan without tasks in the cache: a restarted agent must not redo them.
@@ -693,6 +694,7 @@ class DispatcherCore:
         touched: set[str] = set()
         for task in list(self.book.open_tasks()):
             where = placed.get(task.key)
+            note_unplaced(task, where is not None, outcome.unserved.get(task.key))
             if where is not None:
                 rid, when = where
                 if task.state in (TaskState.PENDING, TaskState.ASSIGNED):
@@ -722,7 +724,39 @@ class DispatcherCore:
                 task_id=st.task_id if st else None,
                 revision=t.plan.revision if t.plan else None))
         return FleetStatus(stamp=_stamp(now), fleet=self.config.fleet, clock=self.clock,
-                           robots=robots, orders_by_state=self.book.counts_by_state())
+                           robots=robots, orders_by_state=self.book.counts_by_state(),
+                           open_orders=open_orders_listed(self.book.open_orders()))
+
+
+def open_orders_listed(orders: Iterable[OrderRecord]) -> list[OpenOrder]:
+    """The open orders due first, as `fleet/status` lists them."""
+    rows = []
+    for o in orders:
+        open_tasks = [t for t in o.tasks.values() if not t.state.final]
+        if not open_tasks:
+            continue
+        etas = [t.eta for t in open_tasks if t.eta is not None]
+        rows.append(OpenOrder(
+            order_id=o.order_id, state=o.state,
+            robots=sorted({t.robot_id for t in open_tasks if t.robot_id}),
+            eta=_stamp(max(etas)) if etas else None,
+            due=_stamp(min(t.window.latest for t in open_tasks)),
+            accepted_at=_stamp(o.accepted_at)))
+    rows.sort(key=lambda r: (r.due, r.order_id))
+    return rows[:MAX_LISTED_ORDERS]
+
+
+def note_unplaced(task: TaskRecord, placed: bool, planner_reason: str | None) -> None:
+    """Keep why the planner could not place a task, in case its window then closes."""
+    if placed:
+        if task.hint is not None and task.hint[0] != OutcomeCode.ROBOT_LOST:
+            task.hint = None
+        return
+    if planner_reason is None:
+        return
+    code = (OutcomeCode.UNREACHABLE if planner_reason.startswith("unreachable")
+            else OutcomeCode.NOT_SCHEDULABLE)
+    task.hint = (code, f"the planner could not place it: {planner_reason}")
 
 
 def _hold_ends(plan: Plan) -> list[tuple[int, PlanTask]]:

@@ -178,10 +178,18 @@ def review(raw: bytes, ctx: IntakeContext) -> IntakeResult:
                 return Rejected(
                     RejectCode.INFEASIBLE_WINDOW,
                     f"tasks.{i}.window: no robot can reach {task.station!r} by latest "
-                    f"{w.latest:.3f}; earliest possible arrival {arrival:.3f} "
+                    f"{_as_given(w.latest, offset, order.absolute_time)}; the earliest "
+                    f"arrival is {_as_given(arrival, offset, order.absolute_time)} "
                     f"(robot {robot})", oid)
             at_risk.append(task.task_id)
     return Accepted(order, windows, ctx.now, tuple(at_risk))
+
+
+def _as_given(t: float, offset: float, absolute: bool) -> str:
+    """A fleet time in the order's own terms: relative windows read relative."""
+    if absolute:
+        return f"{t:.3f} (fleet time)"
+    return f"{t - offset:.1f} s after acceptance"
 
 
 __all__ = [

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from dispatcher.orders import OrderRecord, TaskRecord
-from schemas.orders import OrderState, TaskState, TimeWindow
+from schemas.orders import OrderState, OutcomeCode, TaskState, TimeWindow
 from schemas.robot import Plan
 
 _SCHEMA = """
@@ -38,7 +38,7 @@ CREATE TABLE IF NOT EXISTS tasks (
     station TEXT NOT NULL, earliest REAL NOT NULL, latest REAL NOT NULL,
     service_time REAL NOT NULL, state TEXT NOT NULL, robot_id TEXT, eta REAL,
     arrived_at REAL, started_at REAL, done_at REAL, at_risk INTEGER NOT NULL,
-    PRIMARY KEY (order_id, task_id));
+    code TEXT, reason TEXT, PRIMARY KEY (order_id, task_id));
 CREATE TABLE IF NOT EXISTS plans (
     revision INTEGER PRIMARY KEY, robot_id TEXT NOT NULL, plan TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS events (
@@ -123,9 +123,17 @@ class Journal:
             self._db.execute("PRAGMA journal_mode=WAL")
             self._db.execute(f"PRAGMA synchronous={synchronous}")
             self._db.executescript(_SCHEMA)
+            self._migrate()
         except sqlite3.Error as exc:
             raise JournalError(f"{self.path}: cannot open journal: {exc}") from None
         self._seq = self._db.execute("SELECT COALESCE(MAX(seq), -1) FROM orders").fetchone()[0]
+
+    def _migrate(self) -> None:
+        """Journals written before tasks carried an outcome code gain the columns."""
+        cols = {row[1] for row in self._db.execute("PRAGMA table_info(tasks)")}
+        for col in ("code", "reason"):
+            if col not in cols:
+                self._db.execute(f"ALTER TABLE tasks ADD COLUMN {col} TEXT")
 
     def close(self) -> None:
         self._db.close()
@@ -187,10 +195,12 @@ class Journal:
                                    (t.order_id, t.task_id)).fetchone()
             pos = row[0] if row else 0
         self._db.execute(
-            "INSERT OR REPLACE INTO tasks VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
+            "INSERT OR REPLACE INTO tasks (order_id, task_id, pos, station, earliest, latest,"
+            " service_time, state, robot_id, eta, arrived_at, started_at, done_at, at_risk,"
+            " code, reason) VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
             (t.order_id, t.task_id, pos, t.station, t.window.earliest, t.window.latest,
              t.service_time, t.state.value, t.robot_id, t.eta, t.arrived_at, t.started_at,
-             t.done_at, int(t.at_risk)))
+             t.done_at, int(t.at_risk), t.code.value if t.code else None, t.reason))
 
     def load(self) -> Snapshot:
         """Read everything back (orders in acceptance order, tasks in order position)."""
@@ -198,12 +208,17 @@ class Journal:
         snap = Snapshot()
         snap.meta = dict(db.execute("SELECT key, value FROM meta").fetchall())
         tasks: dict[str, list[TaskRecord]] = {}
-        for row in db.execute("SELECT * FROM tasks ORDER BY order_id, pos"):
-            (oid, tid, _pos, station, e, lt, svc, state, rid, eta, arr, st, done, risk) = row
+        for row in db.execute(
+                "SELECT order_id, task_id, station, earliest, latest, service_time, state,"
+                " robot_id, eta, arrived_at, started_at, done_at, at_risk, code, reason"
+                " FROM tasks ORDER BY order_id, pos"):
+            (oid, tid, station, e, lt, svc, state, rid, eta, arr, st, done, risk, code,
+             why) = row
             try:
                 tasks.setdefault(oid, []).append(TaskRecord(
                     oid, tid, station, TimeWindow(earliest=e, latest=lt), svc,
-                    TaskState(state), rid, eta, arr, st, done, bool(risk)))
+                    TaskState(state), rid, eta, arr, st, done, bool(risk),
+                    OutcomeCode(code) if code else None, why))
             except ValueError as exc:
                 raise JournalError(f"{self.path}: task {oid}/{tid} is unreadable: {exc}") from None
         for row in db.execute("SELECT order_id, raw, content_key, accepted_at, priority, state,"

@@ -16,11 +16,19 @@ from __future__ import annotations
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
-from schemas.orders import OrderState, OrderStatus, TaskState, TaskStatus, TimeWindow
+from schemas.orders import (
+    OrderState,
+    OrderStatus,
+    OutcomeCode,
+    TaskState,
+    TaskStatus,
+    TimeWindow,
+)
 
 # A start this much past `latest` still counts as on time: agents report times
 # from a simulation stepped at 10 Hz fleet time, so they jitter by a step.
 ON_TIME_TOLERANCE_S = 0.25
+MAX_REASON = 1024  # the status message's text limit
 
 _FORWARD = {OrderState.ACCEPTED: 0, OrderState.PLANNED: 1, OrderState.IN_PROGRESS: 2}
 
@@ -43,6 +51,11 @@ class TaskRecord:
     started_at: float | None = None
     done_at: float | None = None
     at_risk: bool = False
+    # Why it ended other than done on time; `hint` is the latest known cause while it is
+    # open (the planner could not place it, its robot was lost), used if it then expires.
+    code: OutcomeCode | None = None
+    reason: str | None = None
+    hint: tuple[OutcomeCode, str] | None = None
 
     @property
     def key(self) -> tuple[str, str]:
@@ -57,7 +70,11 @@ class TaskRecord:
         return TaskStatus(
             task_id=self.task_id, station=self.station, window=self.window, state=self.state,
             robot_id=self.robot_id, eta=_fleet(self.eta), arrived_at=_fleet(self.arrived_at),
-            done_at=_fleet(self.done_at))
+            done_at=_fleet(self.done_at), code=self.code,
+            reason=self.reason[:MAX_REASON] if self.reason else None)
+
+    def end(self, state: TaskState, code: OutcomeCode | None, reason: str | None) -> None:
+        self.state, self.code, self.reason = state, code, reason
 
 
 @dataclass
@@ -70,6 +87,22 @@ class OrderRecord:
     state: OrderState = OrderState.ACCEPTED
     reason: str | None = None
     tasks: dict[str, TaskRecord] = field(default_factory=dict)
+
+    @property
+    def code(self) -> OutcomeCode | None:
+        """The first failed or late task's code: why the order is not completed on time."""
+        for t in self.tasks.values():
+            if t.code is not None and t.state != TaskState.DONE:
+                return t.code
+        return OutcomeCode.CANCELLED_BY_CLIENT if self.state == OrderState.CANCELLED else None
+
+    def outcome_reason(self) -> str | None:
+        """One line naming each task that did not end on time, with its reason."""
+        if self.state == OrderState.CANCELLED and self.reason:
+            return self.reason
+        bad = [f"{t.task_id}: {t.reason or t.code}" for t in self.tasks.values()
+               if t.code is not None and t.state != TaskState.DONE]
+        return "; ".join(bad)[:MAX_REASON] or None
 
     @property
     def at_risk(self) -> list[str]:
@@ -96,8 +129,12 @@ class OrderRecord:
         return new if _FORWARD[new] >= _FORWARD[self.state] else self.state
 
     def status(self, stamp: float) -> OrderStatus:
-        return OrderStatus(stamp=_fleet(stamp) or 0.0, order_id=self.order_id, state=self.state,
-                           reason=self.reason, tasks=[t.status() for t in self.tasks.values()])
+        final_bad = self.state in (OrderState.FAILED, OrderState.LATE, OrderState.CANCELLED)
+        return OrderStatus(
+            stamp=_fleet(stamp) or 0.0, order_id=self.order_id, state=self.state,
+            reason=self.outcome_reason() if final_bad else self.reason,
+            code=self.code if final_bad else None, accepted_at=_fleet(self.accepted_at),
+            tasks=[t.status() for t in self.tasks.values()])
 
 
 def _fleet(t: float | None) -> float | None:
@@ -172,10 +209,13 @@ class OrderBook:
         task.state, task.robot_id, task.eta = TaskState.ASSIGNED, robot_id, eta
         return changed
 
-    def unassign(self, task: TaskRecord) -> bool:
-        """Back to pending (its robot was lost, or the new plan leaves it out)."""
+    def unassign(self, task: TaskRecord, lost: bool = False) -> bool:
+        """Back to pending (its robot was `lost`, or the new plan leaves it out)."""
         if task.state.final or task.state == TaskState.PENDING:
             return False
+        if lost:
+            task.hint = (OutcomeCode.ROBOT_LOST, f"robot {task.robot_id} was lost while it "
+                         "held this task, and no other robot reached it in time")
         task.state, task.robot_id, task.eta = TaskState.PENDING, None, None
         task.arrived_at = task.started_at = None
         return True
@@ -199,7 +239,13 @@ class OrderBook:
         if task.state.final:
             return False
         task.robot_id, task.done_at = robot_id, t
-        task.state = TaskState.DONE if on_time(task) else TaskState.LATE
+        if on_time(task):
+            task.end(TaskState.DONE, None, None)
+        else:
+            began = task.started_at if task.started_at is not None else task.arrived_at
+            over = f" {began - task.window.latest:.1f} s" if began is not None else ""
+            task.end(TaskState.LATE, OutcomeCode.SERVED_LATE,
+                     f"served by {robot_id}, service began{over} after the window closed")
         return True
 
     def expire(self, now: float) -> list[TaskRecord]:
@@ -207,7 +253,9 @@ class OrderBook:
         out = []
         for task in self.open_tasks():
             if task.state == TaskState.PENDING and now > task.window.latest + ON_TIME_TOLERANCE_S:
-                task.state = TaskState.UNSERVED
+                code, why = task.hint or (
+                    OutcomeCode.WINDOW_EXPIRED, "its window closed before any robot got there")
+                task.end(TaskState.UNSERVED, code, why)
                 out.append(task)
         return out
 
@@ -215,7 +263,7 @@ class OrderBook:
         order = self.get(order_id)
         for t in order.tasks.values():
             if not t.state.final:
-                t.state = TaskState.CANCELLED
+                t.end(TaskState.CANCELLED, OutcomeCode.CANCELLED_BY_CLIENT, reason)
         order.state, order.reason = OrderState.CANCELLED, reason
         return order
 

@@ -7,7 +7,8 @@ from typing import Annotated, ClassVar
 
 from pydantic import Field
 
-from schemas.common import Finite, Id, Message, Positive, StrictModel
+from schemas.common import Finite, FleetSeconds, Id, Message, Positive, StrictModel
+from schemas.orders import MAX_TASKS_PER_ORDER, OrderState
 from schemas.robot import RobotMode
 
 
@@ -37,6 +38,20 @@ class RobotSummary(StrictModel):
     revision: int | None = None
 
 
+MAX_LISTED_ORDERS = 100
+
+
+class OpenOrder(StrictModel):
+    """One open order as `antfleet status` lists it (absolute fleet times)."""
+
+    order_id: Id
+    state: OrderState
+    robots: Annotated[list[Id], Field(max_length=MAX_TASKS_PER_ORDER)] = []
+    eta: FleetSeconds | None = None  # when its last planned task is reached
+    due: FleetSeconds  # the earliest `latest` among its open tasks
+    accepted_at: FleetSeconds
+
+
 class FleetStatus(Message):
     """Published on `fleet/status` at 1 Hz by the dispatcher."""
 
@@ -44,6 +59,8 @@ class FleetStatus(Message):
     clock: FleetClock
     robots: Annotated[list[RobotSummary], Field(max_length=1000)] = []
     orders_by_state: dict[str, int] = {}
+    # The open orders that are due first (at most MAX_LISTED_ORDERS of them).
+    open_orders: Annotated[list[OpenOrder], Field(max_length=MAX_LISTED_ORDERS)] = []
 
 
 class Station(StrictModel):
@@ -74,4 +91,5 @@ class MapMessage(Message):
     edges: Annotated[list[tuple[int, int]], Field(max_length=1_000_000)] = []
 
 
-__all__ = ["FleetClock", "FleetStatus", "MapMessage", "RobotSummary", "Station"]
+__all__ = ["MAX_LISTED_ORDERS", "FleetClock", "FleetStatus", "MapMessage", "OpenOrder",
+           "RobotSummary", "Station"]

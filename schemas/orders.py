@@ -195,6 +195,6 @@ class OrderStatus(Message):
 
 __all__ = [
     "CancelAccepted", "CancelRequest", "NonNegative", "Order", "OrderAccepted", "OrderFile",
-    "OrderRejected", "OrderState", "OutcomeCode", "OrderStatus", "RejectCode", "TaskSpec", "TaskState",
-    "TaskStatus", "TimeWindow",
+    "OrderRejected", "OrderState", "OrderStatus", "OutcomeCode", "RejectCode", "TaskSpec",
+    "TaskState", "TaskStatus", "TimeWindow",
 ]

@@ -86,12 +86,14 @@ def test_window_already_past() -> None:
 
 
 def test_infeasible_window_gives_the_earliest_arrival() -> None:
-    """A window closing before any robot can get there says when one could arrive."""
-    h = Harness.make()
+    """A window closing before any robot can get there says when one could arrive.
+
+    Both times are in the order's own terms (relative to acceptance), not fleet time."""
+    h = Harness.make(now=100.0)
     rej = _rejected(h, order("o6", ("s16", 0, 2)).to_bytes())
     assert rej.code == RejectCode.INFEASIBLE_WINDOW
-    assert "earliest possible arrival" in rej.message
-    arrival = float(rej.message.split("earliest possible arrival ")[1].split()[0])
+    assert "by latest 2.0 s after acceptance" in rej.message
+    arrival = float(rej.message.split("the earliest arrival is ")[1].split()[0])
     assert 10.0 < arrival < 40.0  # s16 is ~16 m from the nearest dock
 
 
