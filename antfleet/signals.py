@@ -2,17 +2,18 @@
 
 The first signal asks for an orderly stop (MCAP finalised, journal flushed). Two
 things bound it: a watchdog exits if the orderly stop has not finished `grace_s`
-after the first signal, and a second signal exits at once. Python runs signal
-handlers on the main thread between bytecodes, so the second signal acts as soon as
-the main thread is back in Python; a main thread stuck inside native code (closing
-a zenoh session can block when its router has died) is ended by the watchdog.
-Without the watchdog such a process would ignore SIGINT/SIGTERM until killed. An
-MCAP left unfinished that way is readable after `antfleet log recover`.
+after the first signal, and a second signal exits at once. The second signal is
+seen by the watchdog thread through the interpreter's wakeup fd (written by the C
+handler the moment a signal arrives), not by a Python handler: those run only
+when the main thread is back in Python, and a main thread stuck in native code
+(closing a zenoh session can block when its router has died) would never run one.
+An MCAP left unfinished that way is readable after `antfleet log recover`.
 """
 
 from __future__ import annotations
 
 import os
+import select
 import signal
 import sys
 import threading
@@ -24,7 +25,7 @@ GRACE_S = 30.0
 # SIGHUP too: a closed terminal must stop a fleet in order, not orphan it.
 STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP")
                      if hasattr(signal, n))
-FORCED_EXIT = 3  # what a watchdog or second-signal exit returns (not a clean stop)
+FORCED_EXIT = 4  # a watchdog or second-signal exit: the shutdown did not finish
 
 
 def _force(why: str) -> None:
@@ -34,33 +35,51 @@ def _force(why: str) -> None:
 
 
 def stop_event(grace_s: float | None = GRACE_S) -> threading.Event:
-    """An event set on SIGINT or SIGTERM (install from the main thread).
+    """An event set on SIGINT, SIGTERM or SIGHUP (install from the main thread).
 
     `grace_s=None` turns the watchdog and the second-signal exit off: for a
     supervisor that bounds its children's shutdown itself, which a forced exit
     would leave orphaned."""
     ev = threading.Event()
 
-    def _watchdog() -> None:
-        assert grace_s is not None
-        if hasattr(signal, "pthread_sigmask"):
-            # Leave the signals to the threads that can act on them: one delivered to
-            # this thread would not wake a main thread blocked in a wait.
-            signal.pthread_sigmask(signal.SIG_BLOCK, {*STOP_SIGNALS, PARENT_GONE})
-        ev.wait()
-        time.sleep(grace_s)  # a stop that finishes exits first, taking this daemon with it
-        _force(f"shutdown still not finished {grace_s:g} s after the stop signal")
-
     def _handler(signum: int, frame: object) -> None:
-        # Only Event.set and os._exit here: a handler runs between two bytecodes of
-        # whatever the main thread was doing, so it must not take threading's own locks
-        # (starting a thread from here could deadlock on them).
-        if ev.is_set() and grace_s is not None and signum != PARENT_GONE:
-            _force(f"second {signal.Signals(signum).name}")
-        ev.set()
+        ev.set()  # only Event.set here: a handler runs between two bytecodes of anything
 
-    if grace_s is not None:
-        threading.Thread(target=_watchdog, name="shutdown-watchdog", daemon=True).start()
     for sig in (*STOP_SIGNALS, PARENT_GONE):
         signal.signal(sig, _handler)
+    if grace_s is not None:
+        r, w = os.pipe()
+        os.set_blocking(w, False)
+        signal.set_wakeup_fd(w, warn_on_full_buffer=False)
+        threading.Thread(target=_watchdog, args=(r, ev, grace_s), name="shutdown-watchdog",
+                         daemon=True).start()
     return ev
+
+
+def _watchdog(fd: int, ev: threading.Event, grace_s: float) -> None:
+    """Read signal numbers off the wakeup fd: the second stop signal, or the grace, forces."""
+    if hasattr(signal, "pthread_sigmask"):
+        # Leave the signals to the main thread: one delivered to this thread would not
+        # wake a main thread blocked in a wait.
+        signal.pthread_sigmask(signal.SIG_BLOCK, {*STOP_SIGNALS, PARENT_GONE})
+    stops = 0
+    deadline: float | None = None
+    while True:
+        left = None if deadline is None else max(0.0, deadline - time.monotonic())
+        ready, _, _ = select.select([fd], [], [], left)
+        if not ready:
+            _force(f"shutdown still not finished {grace_s:g} s after the stop signal")
+        for signum in os.read(fd, 64):
+            if signum == PARENT_GONE:
+                # The kernel repeats it once per dying parent thread: a stop, never a force.
+                ev.set()
+                stops = max(stops, 1)
+            elif signum in STOP_SIGNALS:
+                stops += 1
+                ev.set()
+                if stops >= 2:
+                    _force(f"second {signal.Signals(signum).name}")
+            else:
+                continue
+            if deadline is None:
+                deadline = time.monotonic() + grace_s

@@ -51,7 +51,7 @@ def _start(code: str) -> subprocess.Popen[str]:
 
 
 def test_watchdog_ends_a_stop_that_hangs() -> None:
-    """SIGINT, then a stop that never finishes: out after the grace, with exit 3 and why."""
+    """SIGINT, then a stop that never finishes: out after the grace, with exit 4 and why."""
     proc = _start(STUCK.format(grace=0.5))
     t0 = time.monotonic()
     proc.send_signal(signal.SIGINT)
@@ -72,6 +72,30 @@ def test_second_signal_exits_at_once() -> None:
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=20)
     assert proc.returncode == FORCED_EXIT and "second SIGTERM" in err
+
+
+def test_second_signal_ends_a_stop_stuck_outside_python() -> None:
+    """The second SIGINT works even while the main thread never returns to Python.
+
+    It is read off the wakeup fd by the watchdog thread, so no Python handler has to run:
+    the 60 s grace does not have to pass."""
+    proc = _start(STUCK.format(grace=60.0))
+    proc.send_signal(signal.SIGINT)
+    assert proc.stdout is not None and proc.stdout.readline().strip() == "stopping"
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=20)
+    assert proc.returncode == FORCED_EXIT and "second SIGINT" in err
+
+
+def test_parent_death_signal_repeated_is_not_a_second_signal() -> None:
+    """PARENT_GONE, as the kernel sends it once per dying parent thread, only stops."""
+    from antfleet.orphan import PARENT_GONE
+
+    proc = _start(CLEAN)
+    proc.send_signal(PARENT_GONE)
+    proc.send_signal(PARENT_GONE)
+    out, err = proc.communicate(timeout=20)
+    assert proc.returncode == 0 and "stopped" in out and err == ""
 
 
 def test_orderly_stop_is_not_cut_short() -> None:
