@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import subprocess
 import sys
@@ -61,6 +62,23 @@ def test_usage_errors_exit_1(argv: list[str], capsys: pytest.CaptureFixture[str]
     assert main(argv) == EXIT_INPUT
 
 
+def _commands() -> list[str]:
+    import argparse
+
+    from antfleet.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    return sorted(sub.choices)
+
+
+@pytest.mark.parametrize("command", _commands())
+def test_every_command_exits_1_on_a_bad_flag_and_0_on_help(
+        command: str, capsys: pytest.CaptureFixture[str]) -> None:
+    """The same codes for every command: a usage error is 1, --help is 0."""
+    assert main([command, "--no-such-flag"]) == EXIT_INPUT
+    assert main([command, "--help"]) == 0
+
+
 def test_help_exits_0() -> None:
     assert main(["status", "--help"]) == 0
 
@@ -92,3 +110,30 @@ def test_not_json_is_exit_1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     bad.write_text("{")
     assert main(["submit", str(bad)]) == EXIT_INPUT
     assert "not valid JSON" in capsys.readouterr().err
+
+
+def _parsers() -> list[argparse.ArgumentParser]:
+    from antfleet.cli import build_parser
+
+    out, todo = [], [build_parser()]
+    while todo:
+        p = todo.pop()
+        out.append(p)
+        for a in p._actions:
+            if isinstance(a, argparse._SubParsersAction):
+                todo.extend(a.choices.values())
+    return out
+
+
+def test_every_option_states_its_default() -> None:
+    """`--help` of every command says what each option does when it is not given."""
+    missing = []
+    for parser in _parsers():
+        for action in parser._actions:
+            if not action.option_strings or isinstance(
+                    action, argparse._HelpAction | argparse._VersionAction):
+                continue
+            text = parser._get_formatter()._expand_help(action)  # what --help prints
+            if "default" not in text:
+                missing.append(f"{parser.prog} {action.option_strings[0]}")
+    assert missing == []
