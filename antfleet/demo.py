@@ -88,11 +88,10 @@ def run_demo(out_dir: Path, robots: int = 4, speed: float = 20.0, n_orders: int 
     try:
         with FleetClient(SessionSettings(connect=(endpoint,)), cfg.fleet, timeout=10.0) as cli:
             took = wait_fleet_ready(fleet, status_probe(cli), robots, say, "demo")
-            say(f"demo: fleet up in {took:.0f} s")
             stations = sorted(s.name for s in cli.fleet_map().stations
                               if not s.name.startswith("dock"))
             schedule = demo_orders(stations, n_orders, seed)
-            say(f"demo: fleet ready; streaming {len(schedule)} orders over "
+            say(f"demo: fleet ready in {took:.0f} s; streaming {len(schedule)} orders over "
                 f"{schedule[-1].submit_at:.0f} fleet s")
             with cli.watch() as watch:
                 start = time.monotonic()
