@@ -3,7 +3,7 @@
 The launcher starts its children in their own sessions (so a Ctrl-C in the
 terminal reaches only the launcher, which then stops them in order). That also
 means nothing stops them when the launcher is SIGKILLed. So each child asks the
-kernel for a SIGTERM when its parent dies (Linux `PR_SET_PDEATHSIG`), or, where
+kernel for a signal when its parent dies (Linux `PR_SET_PDEATHSIG`), or, where
 that is missing, watches its parent's pid. The signal is SIGUSR2, which
 `antfleet.signals` takes as an orderly stop (the MCAP is finalised and the
 journal flushed) but never as the "second signal" that forces an exit: the kernel
