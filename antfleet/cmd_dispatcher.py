@@ -27,7 +27,12 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 def _run(args: argparse.Namespace) -> int:
     from dispatcher.journal import JournalError
-    from dispatcher.service import DispatcherOptions, PlannerStartError, run_dispatcher
+    from dispatcher.service import (
+        DispatcherConflict,
+        DispatcherOptions,
+        PlannerStartError,
+        run_dispatcher,
+    )
 
     config = fleet_config(args)
     check_clock_args(args)
@@ -38,7 +43,7 @@ def _run(args: argparse.Namespace) -> int:
     stop = stop_event()
     try:
         return run_dispatcher(opts, stop)
-    except JournalError as exc:
+    except (JournalError, DispatcherConflict) as exc:
         raise CliError(str(exc)) from None
     except PlannerStartError as exc:
         if stop.is_set():  # asked to stop before it served: a clean stop

@@ -21,6 +21,11 @@ class IncomingQuery(Protocol):
     @property
     def payload(self) -> bytes: ...
 
+    @property
+    def key(self) -> str:
+        """The key expression the query asked for (a queryable may serve a wildcard)."""
+        ...
+
     def reply_ok(self, payload: bytes) -> None: ...
 
     def reply_err(self, payload: bytes) -> None: ...
@@ -52,6 +57,9 @@ class Bus(Protocol):
 
     def publish_cached(self, key: str, payload: bytes) -> None:
         """Put on `key` through a publisher that keeps the last sample for late joiners."""
+
+    def connected(self) -> bool:
+        """Whether the session has a router now (every robot's token drops without one)."""
 
     def close(self) -> None:
         """Undeclare everything; later calls are errors."""
@@ -86,6 +94,7 @@ class MemoryQuery:
     """A query delivered by `MemoryBus.query`; replies are collected for the caller."""
 
     payload: bytes
+    key: str = ""
     replies: list[MemoryReply] = field(default_factory=list)
     done: threading.Event = field(default_factory=threading.Event)
 
@@ -110,6 +119,7 @@ class MemoryBus:
         self.published: list[tuple[str, bytes]] = []
         self.cached: dict[str, bytes] = {}
         self.closed = False
+        self.link_up = True
 
     # Bus protocol
     def serve(self, key: str, handler: QueryHandler) -> None:
@@ -134,13 +144,16 @@ class MemoryBus:
         self.cached[key] = payload
         self._deliver(key, payload)
 
+    def connected(self) -> bool:
+        return self.link_up
+
     def close(self) -> None:
         self.closed = True
 
     # test side
     def query(self, key: str, payload: bytes) -> MemoryQuery:
         """Send a query to the queryable on `key`; the reply arrives once the service pumps."""
-        q = MemoryQuery(payload)
+        q = MemoryQuery(payload, key)
         handler = next((h for k, h in self._queryables.items() if key_matches(k, key)), None)
         if handler is None:
             raise LookupError(f"no queryable on {key!r}")
@@ -192,6 +205,10 @@ class _ZenohQuery:
     def payload(self) -> bytes:
         return self._payload
 
+    @property
+    def key(self) -> str:
+        return str(self._query.key_expr)
+
     def reply_ok(self, payload: bytes) -> None:
         try:
             self._query.reply(self._query.key_expr, payload)
@@ -237,6 +254,12 @@ class ZenohBus:
     def publish(self, key: str, payload: bytes) -> None:
         # A plain put: order status keys are one per order, so declared publishers would pile up.
         self._session.put(key, payload)
+
+    def connected(self) -> bool:
+        try:
+            return bool(list(self._session.info.routers_zid()))
+        except Exception:  # noqa: BLE001 - a closing session: as good as no router
+            return False
 
     def publish_cached(self, key: str, payload: bytes) -> None:
         import zenoh.ext

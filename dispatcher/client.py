@@ -10,7 +10,7 @@ import dataclasses
 import queue
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from types import TracebackType
 from typing import Any
 
@@ -28,6 +28,8 @@ from schemas.orders import (
 from schemas.transport import SessionSettings, open_session
 
 CONNECT_TIMEOUT_S = 5.0  # how long a client looks for a router before it says there is none
+POLL_S = 3.0  # a watch with no update for this long asks for the status itself
+POLL_TIMEOUT_S = 2.0
 
 
 class ClientError(Exception):
@@ -135,9 +137,28 @@ class FleetClient:
         replies = self._session.liveliness().get(key, timeout=timeout)
         return {str(r.ok.key_expr) for r in replies if r.ok is not None}
 
+    def order_status(self, order_id: str, timeout: float | None = None) -> OrderStatus:
+        """The order's status as the dispatcher holds it now (a get on its status key)."""
+        key = self.keys.order_status(order_id)
+        for reply in self._session.get(key, timeout=timeout or self.timeout):
+            if reply.ok is not None:
+                return OrderStatus.from_bytes(reply.ok.payload.to_bytes())
+            raise Refused(_rejection(reply.err.payload.to_bytes()))
+        raise NoDispatcher(f"no dispatcher answered on {key} within {timeout or self.timeout:g} s")
+
     def watch(self, order_id: str | None = None) -> OrderWatch:
-        """Follow status updates of one order (or all with None); subscribe before submitting."""
-        return OrderWatch(self._session, self.keys.order_status(order_id or "*"))
+        """Follow status updates of one order (or all with None); subscribe before submitting.
+
+        While nothing arrives for POLL_S, the watch asks for the status itself, so an
+        update missed in a router or dispatcher restart is made good."""
+        return OrderWatch(self._session, self.keys.order_status(order_id or "*"),
+                          self._poll)
+
+    def _poll(self, order_id: str) -> OrderStatus | None:
+        try:
+            return self.order_status(order_id, timeout=POLL_TIMEOUT_S)
+        except (ClientError, SchemaError):
+            return None  # no dispatcher right now: the subscription may still deliver
 
     def submit_and_wait(self, order: Order, timeout: float) -> OrderStatus:
         """Submit, then follow the order to a final state; returns the final status."""
@@ -149,10 +170,12 @@ class FleetClient:
 class OrderWatch:
     """An open subscription to order status updates."""
 
-    def __init__(self, session: Any, key: str) -> None:
+    def __init__(self, session: Any, key: str,
+                 poll: Callable[[str], OrderStatus | None] | None = None) -> None:
         self._box: queue.Queue[bytes] = queue.Queue()
         self._sub = session.declare_subscriber(key, lambda s: self._box.put(s.payload.to_bytes()))
         self._closed = threading.Event()
+        self._poll = poll
 
     def __enter__(self) -> OrderWatch:
         return self
@@ -183,15 +206,23 @@ class OrderWatch:
         Raises WaitTimeout when `timeout` seconds pass before it is final."""
         deadline = time.monotonic() + timeout
         last: OrderStatus | None = None
+        heard = time.monotonic()
         while (left := deadline - time.monotonic()) > 0:
+            got: OrderStatus | None = None
             for st in self.updates(min(left, 1.0)):
-                if st.order_id != order_id:
-                    continue
-                last = st
-                yield st
-                if st.state.final:
-                    return
-                break
+                if st.order_id == order_id:
+                    got = st
+                    break
+            if got is None and self._poll is not None and time.monotonic() - heard > POLL_S:
+                heard = time.monotonic()
+                got = self._poll(order_id)
+            if got is None:
+                continue
+            heard = time.monotonic()
+            last = got
+            yield got
+            if got.state.final:
+                return
         state = last.state if last else "no status"
         raise WaitTimeout(f"order {order_id!r} not final after {timeout:g} s (last: {state})")
 

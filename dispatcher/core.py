@@ -59,6 +59,7 @@ from dispatcher.scheduler import (
 )
 from planner.errors import RoadmapError
 from planner.problem import RoadmapLike
+from schemas.common import ID_MAX_LENGTH
 from schemas.config import FleetConfig, RobotConfig
 from schemas.errors import SchemaError
 from schemas.fleet import MAX_LISTED_ORDERS, FleetClock, FleetStatus, OpenOrder, RobotSummary
@@ -73,13 +74,26 @@ from schemas.orders import (
     RejectCode,
     TaskState,
 )
-from schemas.robot import EventKind, Plan, PlanTask, Pose2D, RobotEvent, RobotState, Waypoint
+from schemas.robot import (
+    DoneAck,
+    EventKind,
+    Plan,
+    PlanTask,
+    Pose2D,
+    RobotEvent,
+    RobotState,
+    Waypoint,
+)
 
 MALFORMED_ORDER_ID = "_malformed"
 """Status key chunk for submissions that carry no usable order id."""
 PLANS_KEPT = 8  # sent plans remembered per robot, to read states that refer to older ones
 SETTLE_TICKS = 10  # after a restart, ticks to wait for robot states before planning anyway
 DELIVERY_S = 0.05  # wall seconds from handling a plan result to the agent having the plan
+# Wall seconds after the dispatcher's own link comes back for the robots' tokens to be seen
+# again (the router re-announces them at once; agents reconnect within their retry period).
+REJOIN_WALL_S = 3.0
+REPUBLISH_FINAL = 2000  # final orders whose status is put again at start and on reconnect
 
 
 # --- events -------------------------------------------------------------------------------
@@ -100,6 +114,15 @@ class CancelRequested:
     now: float
     query: int
     payload: bytes
+
+
+@dataclass(frozen=True)
+class StatusQueried:
+    """A get on `orders/<id>/status` (`order_id` None: the key named no single order)."""
+
+    now: float
+    query: int
+    order_id: str | None
 
 
 @dataclass(frozen=True)
@@ -124,13 +147,18 @@ class RobotAppeared:
 
 @dataclass(frozen=True)
 class RobotLost:
+    """A robot's liveliness token dropped; `link_up` is False when the dispatcher itself
+    had no router at that moment (then every token drops, and nobody is really gone)."""
+
     now: float
     robot_id: str
+    link_up: bool = True
 
 
 @dataclass(frozen=True)
 class Tick:
     now: float
+    link_up: bool = True
 
 
 @dataclass(frozen=True)
@@ -147,8 +175,8 @@ class PlanFailed:
     error: str
 
 
-Event = (OrderSubmitted | CancelRequested | RobotStateReceived | RobotEventReceived
-         | RobotAppeared | RobotLost | Tick | PlanReady | PlanFailed)
+Event = (OrderSubmitted | CancelRequested | StatusQueried | RobotStateReceived
+         | RobotEventReceived | RobotAppeared | RobotLost | Tick | PlanReady | PlanFailed)
 
 
 # --- commands -----------------------------------------------------------------------------
@@ -210,6 +238,12 @@ class RobotTrack:
     triggered: bool = False
     trigger_at: float = -math.inf
     lag: float = 0.0
+    # Token gone but its tasks kept: until `suspect_until` (None: until the dispatcher's
+    # own link is back) the robot may return and say what it finished.
+    suspect: bool = False
+    suspect_until: float | None = None
+    incarnation: str | None = None  # of the agent process, from its states
+    applied: int = 0  # its completions applied, up to this seq (for the plan's done_ack)
 
     @property
     def robot_id(self) -> str:
@@ -233,9 +267,21 @@ class RobotTrack:
         if st is None or st.revision is None:
             return None, -1
         p = self.sent.get(st.revision)
-        if p is None:
+        if p is None or p.plan_id != st.plan_id:
             return None, -1
         return p, st.waypoint_index
+
+    def holds(self, key: tuple[str, str]) -> bool:
+        """The plan the robot reports driving may still serve task `key`.
+
+        A robot with no report, or on a plan this dispatcher does not know, might."""
+        st = self.state
+        if st is None:
+            return self.plan is not None and _has(self.plan, key)
+        if st.revision is None:
+            return False
+        p = self.sent.get(st.revision)
+        return p is None or p.plan_id != st.plan_id or _has(p, key)
 
 
 @dataclass
@@ -254,8 +300,9 @@ class DispatcherCore:
 
     def __init__(self, config: FleetConfig, clock: FleetClock, roadmap: RoadmapLike,
                  starts: Mapping[str, Pose2D], snapshot: Snapshot | None = None,
-                 seed: int = 0) -> None:
+                 seed: int = 0, incarnation: str = "d0") -> None:
         self.config = config
+        self.incarnation = incarnation  # this dispatcher process: in every plan_id
         self.clock = clock
         self.roadmap = roadmap
         self.travel = TravelTable(roadmap.graph, roadmap.stations)
@@ -308,6 +355,8 @@ class DispatcherCore:
             self._submit(event, out)
         elif isinstance(event, CancelRequested):
             self._cancel(event, out)
+        elif isinstance(event, StatusQueried):
+            self._status_query(event, out)
         elif isinstance(event, RobotStateReceived):
             self._state(event, out)
         elif isinstance(event, RobotEventReceived):
@@ -386,7 +435,7 @@ class DispatcherCore:
             self.dirty = self.urgent = True
         out.cmds.append(Reply(ev.query, True, OrderAccepted(
             stamp=stamp, order_id=order.order_id, accepted_at=_stamp(rec.accepted_at),
-            duplicate=res.duplicate, at_risk=list(res.at_risk)).to_bytes()))
+            duplicate=res.duplicate, at_risk=list(res.at_risk), state=rec.state).to_bytes()))
         out.cmds.append(PublishStatus(rec.status(ev.now)))
         self._maybe_plan(ev.now, out)
 
@@ -409,6 +458,11 @@ class DispatcherCore:
             refuse(RejectCode.UNKNOWN_ORDER, f"order_id {req.order_id!r} is not known",
                    req.order_id)
             return
+        if order.state == OrderState.CANCELLED:
+            # A retried cancel whose first reply was lost: it took effect, so it is ok.
+            out.cmds.append(Reply(ev.query, True, CancelAccepted(
+                stamp=stamp, order_id=req.order_id, state=order.state).to_bytes()))
+            return
         if order.state.final:
             refuse(RejectCode.ALREADY_FINAL,
                    f"order {req.order_id!r} is already {order.state.value}", req.order_id)
@@ -423,6 +477,23 @@ class DispatcherCore:
         out.cmds.append(PublishStatus(order.status(ev.now)))
         self.dirty = self.urgent = True
         self._maybe_plan(ev.now, out)
+
+    def _status_query(self, ev: StatusQueried, out: _Out) -> None:
+        order = self.book.find(ev.order_id) if ev.order_id else None
+        if order is None:
+            out.cmds.append(Reply(ev.query, False, OrderRejected(
+                stamp=_stamp(ev.now), order_id=ev.order_id, code=RejectCode.UNKNOWN_ORDER,
+                message=f"order_id {ev.order_id!r} is not known" if ev.order_id
+                else "ask for one order: orders/<order_id>/status").to_bytes()))
+            return
+        out.cmds.append(Reply(ev.query, True, order.status(ev.now).to_bytes()))
+
+    def statuses(self, now: float, recent: int = REPUBLISH_FINAL) -> list[OrderStatus]:
+        """Every open order's status and the `recent` last final ones (to republish)."""
+        orders = list(self.book.orders())
+        final = [o for o in orders if o.state.final][-recent:] if recent else []
+        return [o.status(now) for o in orders if not o.state.final] + \
+            [o.status(now) for o in final]
 
     # --- robots ----------------------------------------------------------------------------
 
@@ -454,6 +525,8 @@ class DispatcherCore:
         if track.state is not None and st.stamp < track.state.stamp:
             return
         track.state = st
+        self._reconcile(track, st, ev.now, out)
+        self._refused_in_state(track, st, ev.now)
         plan, reached = track.driving()
         if plan is None:
             track.lag = 0.0
@@ -464,6 +537,38 @@ class DispatcherCore:
         if track.lag > self.config.dispatcher.behind_threshold_s:
             self._trigger(ev.robot_id, ev.now)
         self._infer_done(track, plan, reached, ev.now, out)
+
+    def _reconcile(self, track: RobotTrack, st: RobotState, now: float, out: _Out) -> None:
+        """Completions the robot lists are applied, once, whatever events were lost."""
+        if st.incarnation is None:
+            return
+        if st.incarnation != track.incarnation:
+            track.incarnation, track.applied = st.incarnation, 0  # a new agent process
+        for d in st.done:
+            if d.seq <= track.applied:
+                continue
+            track.applied = d.seq
+            task = self.book.task(d.order_id, d.task_id)
+            if task is None or task.state.final or not self._was_given(track, task):
+                continue
+            if task.arrived_at is None:
+                task.arrived_at = min(d.arrived_at, now)
+            self._finish(task, track.robot_id, min(d.done_at, now), out)
+
+    def _was_given(self, track: RobotTrack, task: TaskRecord) -> bool:
+        """A robot reports only tasks it was sent: others' or made-up ones are ignored."""
+        rid = track.robot_id
+        return task.robot_id == rid or task.left == rid or any(
+            _has(p, task.key) for p in track.sent.values())
+
+    def _refused_in_state(self, track: RobotTrack, st: RobotState, now: float) -> None:
+        """The state names the latest plan as refused: act as on a plan_rejected event."""
+        plan = track.plan
+        if plan is None or st.rejected_revision != plan.revision \
+                or st.rejected_plan_id != plan.plan_id or plan.revision in track.refused:
+            return
+        track.refused.add(plan.revision)
+        self._trigger(track.robot_id, now, force=True)
 
     def _infer_done(self, track: RobotTrack, plan: Plan, reached: int, now: float,
                     out: _Out) -> None:
@@ -544,29 +649,59 @@ class DispatcherCore:
         if track is None or track.alive:
             return
         track.alive = True
+        track.suspect, track.suspect_until = False, None  # back in time: its tasks stay
         self.dirty = True
         if track.plan is not None:
             # A restarted agent must not resume an old plan: it gets a fresh one.
             self._trigger(ev.robot_id, ev.now, force=True)
 
     def _lost(self, ev: RobotLost, out: _Out) -> None:
+        """Token gone: the robot is suspect; its tasks wait for it for `suspect_s`.
+
+        When the dispatcher had no router at the time (every token drops with it), the
+        wait starts only once its link is back: nobody is known to be gone."""
         track = self.robots.get(ev.robot_id)
         if track is None or track.alive is False:
             return
         track.alive = False
         track.triggered = False
-        for task in list(self.book.open_tasks()):
-            if task.robot_id == ev.robot_id and self.book.unassign(task, lost=True):
-                out.ops.append(SaveTask(task))
-                self._order_changed(task.order_id, ev.now, out)
-        # Leave a plan without tasks in the cache: a restarted agent must not redo them.
-        pose = track.pose
-        self._send(track, Plan(stamp=_stamp(ev.now), robot_id=track.robot_id,
-                               plan_id=track.robot_id, revision=self.revision + 1,
-                               waypoints=[_wp(pose, ev.now)], tasks=[]), out)
+        track.suspect = True
+        track.suspect_until = ev.now + self.config.dispatcher.suspect_s if ev.link_up else None
         self.dirty = True
 
+    def _gone(self, track: RobotTrack, now: float, out: _Out) -> None:
+        """Suspect past its bound: its open tasks go back to the pool for the others."""
+        track.suspect, track.suspect_until = False, None
+        for task in list(self.book.open_tasks()):
+            if task.robot_id == track.robot_id and self.book.unassign(task, lost=True):
+                out.ops.append(SaveTask(task))
+                self._order_changed(task.order_id, now, out)
+        # Leave a plan without tasks in the cache: a restarted agent must not redo them.
+        pose = track.pose
+        self._send(track, Plan(stamp=_stamp(now), robot_id=track.robot_id,
+                               plan_id=self.plan_id(track.robot_id), revision=self.revision + 1,
+                               waypoints=[_wp(pose, now)], tasks=[]), out)
+        self.dirty = True
+
+    def plan_id(self, robot_id: str) -> str:
+        """`<robot>.<dispatcher incarnation>`: a fresh dispatcher's plans differ in id."""
+        return f"{robot_id[:ID_MAX_LENGTH - len(self.incarnation) - 1]}.{self.incarnation}"
+
+    def _suspects(self, now: float, link_up: bool, out: _Out) -> None:
+        for t in self.robots.values():
+            if not t.suspect:
+                continue
+            if t.suspect_until is None:
+                if link_up:  # the tokens come back through the new link within the lease
+                    t.suspect_until = now + self.config.dispatcher.suspect_s + \
+                        REJOIN_WALL_S * self.clock.speed
+            elif now >= t.suspect_until:
+                self._gone(t, now, out)
+
     def _send(self, track: RobotTrack, plan: Plan, out: _Out) -> None:
+        if track.incarnation is not None:
+            plan = plan.model_copy(update={"done_ack": DoneAck(
+                incarnation=track.incarnation, seq=track.applied)})
         self.revision = plan.revision
         track.plan = plan
         track.sent[plan.revision] = plan
@@ -582,6 +717,8 @@ class DispatcherCore:
 
     def _tick(self, ev: Tick, out: _Out) -> None:
         self.ticks += 1
+        if self.restored and self.ticks == 1:
+            self._drop_unplannable(ev.now, out)
         if self.restored and self.ticks == SETTLE_TICKS + 1:
             # Robots that held tasks before the restart but never showed up since died
             # while we were down: their tasks go back to the pool like any lost robot's.
@@ -589,6 +726,7 @@ class DispatcherCore:
                 if t.alive is None and (t.plan is not None and t.plan.tasks or any(
                         task.robot_id == t.robot_id for task in self.book.open_tasks())):
                     self._lost(RobotLost(ev.now, t.robot_id), out)
+        self._suspects(ev.now, ev.link_up, out)
         for task in self.book.expire(ev.now):
             out.ops.append(SaveTask(task))
             self._order_changed(task.order_id, ev.now, out)
@@ -597,6 +735,16 @@ class DispatcherCore:
             self.last_status = ev.now
             out.cmds.append(PublishFleetStatus(self.fleet_status(ev.now)))
         self._maybe_plan(ev.now, out)
+
+    def _drop_unplannable(self, now: float, out: _Out) -> None:
+        """Resumed tasks at a station this map lacks fail, instead of every plan failing."""
+        for task in list(self.book.open_tasks()):
+            if task.station in self.roadmap.stations:
+                continue
+            task.end(TaskState.UNSERVED, OutcomeCode.UNREACHABLE,
+                     f"station {task.station!r} is not on the map this dispatcher resumed with")
+            out.ops.append(SaveTask(task))
+            self._order_changed(task.order_id, now, out)
 
     def _maybe_plan(self, now: float, out: _Out) -> None:
         """Start a planning run if something changed and the planner is idle.
@@ -637,10 +785,12 @@ class DispatcherCore:
                 home=(t.start.x, t.start.y)))
         if not views:
             return None
+        # A suspect robot's tasks stay its own until it is back or known to be gone.
         tasks = tuple(
             OpenTask(task.order_id, task.task_id, task.station, task.window, task.service_time,
                      task.robot_id, task.at_risk)
-            for task in self.book.open_tasks())
+            for task in self.book.open_tasks()
+            if task.robot_id is None or not self.robots[task.robot_id].suspect)
         self.rounds += 1
         return PlanningRequest(now, tuple(views), tasks, self.config.planner, self.clock.speed,
                                seed=self.seed + self.rounds, observed_latency=self.latency)
@@ -679,12 +829,14 @@ class DispatcherCore:
             staged.append((rid, live, rb))
         for rid, live, rb in staged:
             keys = {(t.order_id, t.task_id) for t in rb.tasks}
-            if keys & held:
-                # It would take a task from a robot that did not get its new plan: both
-                # might serve it. Wait for the next round.
-                self._trigger(rid, ev.now, force=True)
+            holders = {h for k in keys if (h := self._holder_elsewhere(k, rid)) is not None}
+            if keys & held or holders:
+                # It would take a task from a robot that still drives a plan with it: both
+                # might serve it. Wait until that robot reports its plan without it.
+                for r in (rid, *holders):
+                    self._trigger(r, ev.now, force=True)
                 continue
-            plan = Plan(stamp=_stamp(ev.now), robot_id=rid, plan_id=rid,
+            plan = Plan(stamp=_stamp(ev.now), robot_id=rid, plan_id=self.plan_id(rid),
                         revision=self.revision + 1, waypoints=rb.waypoints, tasks=rb.tasks)
             self._send(self.robots[rid], plan, out)
             sent_to.add(rid)
@@ -712,6 +864,22 @@ class DispatcherCore:
         if self.urgent:
             # orders came in while this run was under way: plan them now, not at the tick
             self._maybe_plan(ev.now, out)
+
+    def _holder_elsewhere(self, key: TaskKey, to: str) -> str | None:
+        """The robot other than `to` that may still serve task `key`, if any.
+
+        A task leaves robot A only once A's state names a plan without it, or A is
+        known to be gone (not merely suspect)."""
+        task = self.book.task(*key)
+        if task is None:
+            return None
+        holder = task.robot_id or task.left
+        if holder is None or holder == to:
+            return None
+        track = self.robots.get(holder)
+        if track is None or (not track.alive and not track.suspect):
+            return None
+        return holder if track.suspect or track.holds(key) else None
 
     # --- status ----------------------------------------------------------------------------
 
@@ -744,6 +912,10 @@ def open_orders_listed(orders: Iterable[OrderRecord]) -> list[OpenOrder]:
             accepted_at=_stamp(o.accepted_at)))
     rows.sort(key=lambda r: (r.due, r.order_id))
     return rows[:MAX_LISTED_ORDERS]
+
+
+def _has(plan: Plan, key: tuple[str, str]) -> bool:
+    return any((t.order_id, t.task_id) == key for t in plan.tasks)
 
 
 def note_unplaced(task: TaskRecord, placed: bool, planner_reason: str | None) -> None:

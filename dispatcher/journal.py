@@ -22,6 +22,7 @@ import sqlite3
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import IO
 
 from dispatcher.orders import OrderRecord, TaskRecord
 from schemas.orders import OrderState, OutcomeCode, TaskState, TimeWindow
@@ -49,6 +50,33 @@ CREATE TABLE IF NOT EXISTS events (
 
 class JournalError(Exception):
     """The journal file cannot be opened or holds something unreadable (names the row)."""
+
+
+def _lock(lock_path: Path, path: str) -> IO[bytes]:
+    """An exclusive lock beside the journal: one dispatcher per journal file.
+
+    SQLite's own locks allow several writers in turn; two dispatchers sharing one
+    journal would each resume the other's orders and plans. The lock goes with the
+    process (a SIGKILLed dispatcher leaves no stale lock)."""
+    import fcntl
+    import os
+
+    try:
+        fh = open(lock_path, "a+b")  # noqa: SIM115 - held for the journal's lifetime
+    except OSError as exc:
+        raise JournalError(f"{path}: cannot create its lock file {lock_path}: {exc}") from None
+    try:
+        fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        fh.seek(0)
+        who = fh.read(32).decode(errors="replace").strip() or "?"
+        fh.close()
+        raise JournalError(f"{path}: in use by another dispatcher (pid {who}); stop it, or "
+                           "give this one its own --journal") from None
+    fh.truncate(0)
+    fh.write(str(os.getpid()).encode())
+    fh.flush()
+    return fh
 
 
 # --- what the core asks to be written -------------------------------------------------------
@@ -118,6 +146,7 @@ class Journal:
 
     def __init__(self, path: str | Path, synchronous: str = "NORMAL") -> None:
         self.path = str(path)
+        self._lock = _lock(Path(f"{self.path}.lock"), self.path)
         try:
             self._db = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False)
             self._db.execute("PRAGMA journal_mode=WAL")
@@ -137,6 +166,7 @@ class Journal:
 
     def close(self) -> None:
         self._db.close()
+        self._lock.close()  # releases the flock
 
     def write(self, ops: Iterable[JournalOp]) -> int:
         """Apply `ops` in one transaction and commit; returns how many were written."""

@@ -56,6 +56,9 @@ class TaskRecord:
     code: OutcomeCode | None = None
     reason: str | None = None
     hint: tuple[OutcomeCode, str] | None = None
+    # The robot it was taken from, until another robot's plan carries it: that one may
+    # still be driving to it, so nobody else gets it before it confirms a plan without it.
+    left: str | None = None
 
     @property
     def key(self) -> tuple[str, str]:
@@ -207,6 +210,7 @@ class OrderBook:
             return False
         changed = task.state != TaskState.ASSIGNED or task.robot_id != robot_id
         task.state, task.robot_id, task.eta = TaskState.ASSIGNED, robot_id, eta
+        task.left = None
         return changed
 
     def unassign(self, task: TaskRecord, lost: bool = False) -> bool:
@@ -216,6 +220,7 @@ class OrderBook:
         if lost:
             task.hint = (OutcomeCode.ROBOT_LOST, f"robot {task.robot_id} was lost while it "
                          "held this task, and no other robot reached it in time")
+        task.left = task.robot_id
         task.state, task.robot_id, task.eta = TaskState.PENDING, None, None
         task.arrived_at = task.started_at = None
         return True

@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import gc
 import queue
+import secrets
 import sys
 import threading
 import time
@@ -44,9 +45,10 @@ from dispatcher.core import (
     RobotLost,
     RobotStateReceived,
     StartPlanning,
+    StatusQueried,
     Tick,
 )
-from dispatcher.journal import Journal
+from dispatcher.journal import Journal, Snapshot
 from dispatcher.scheduler import PlanningRequest, solve, warm_up
 from planner.errors import PlannerError
 from planner.problem import RoadmapLike
@@ -239,6 +241,7 @@ class DispatcherService:
         self._qid = 0
         self._qlock = threading.Lock()
         self._next_tick = 0.0
+        self._link_up = True
 
     # --- set-up ----------------------------------------------------------------------------
 
@@ -249,6 +252,7 @@ class DispatcherService:
         k = self.keys
         self.bus.serve(k.orders_submit(), lambda q: self._enqueue_query("submit", q))
         self.bus.serve(k.orders_cancel(), lambda q: self._enqueue_query("cancel", q))
+        self.bus.serve(k.order_status("*"), lambda q: self._enqueue_query("status", q))
         if self.map_payload is not None:
             payload = self.map_payload
             self.bus.serve(k.map(), lambda q: q.reply_ok(payload))  # immutable: no loop needed
@@ -262,14 +266,21 @@ class DispatcherService:
             self.bus.publish(k.map(), self.map_payload)
         for plan in self.core.current_plans():
             self.bus.publish_cached(k.robot_plan(plan.robot_id), plan.to_bytes())
+        self._republish()
         self._next_tick = time.monotonic()
+
+    def _republish(self) -> None:
+        """Put every order's status again: a client or recorder that (re)joined sees it."""
+        for st in self.core.statuses(self.clock.now()):
+            self.bus.publish(self.keys.order_status(st.order_id), st.to_bytes())
 
     def _enqueue_query(self, kind: str, q: IncomingQuery) -> None:
         with self._qlock:
             self._qid += 1
             qid = self._qid
             self._queries[qid] = q
-        self._inbox.put((kind, (qid, q.payload, time.monotonic())))
+        data = q.key if kind == "status" else q.payload
+        self._inbox.put((kind, (qid, data, time.monotonic())))
 
     # --- loop ------------------------------------------------------------------------------
 
@@ -290,12 +301,16 @@ class DispatcherService:
             pass
         if time.monotonic() >= self._next_tick:
             self._next_tick = time.monotonic() + self.tick_s
-            self._handle(Tick(self.clock.now()))
+            self.tick_now()
         return n
 
     def tick_now(self) -> None:
-        """Run a tick at once (tests)."""
-        self._handle(Tick(self.clock.now()))
+        """Run a tick now; on a link that came back, republish every order's status."""
+        up = self.bus.connected()
+        if up and not self._link_up:
+            self._republish()
+        self._link_up = up
+        self._handle(Tick(self.clock.now(), link_up=up))
 
     def _dispatch(self, item: tuple[str, Any]) -> None:
         kind, data = item
@@ -307,6 +322,12 @@ class DispatcherService:
         elif kind == "cancel":
             qid, payload, _ = data
             ev = CancelRequested(now, qid, payload)
+        elif kind == "status":
+            qid, key, _ = data
+            parsed = parse_key(key)
+            oid = parsed.entity if parsed is not None and parsed.kind == "order_status" else None
+            oid = None if oid is None or "*" in oid or "$" in oid else oid
+            ev = StatusQueried(now, qid, oid)
         elif kind in ("state", "event"):
             key, payload = data
             parsed = parse_key(key)
@@ -319,7 +340,8 @@ class DispatcherService:
             parsed = parse_key(key)
             if parsed is None or parsed.kind != "robot_alive" or parsed.entity is None:
                 return
-            ev = (RobotAppeared if alive else RobotLost)(now, parsed.entity)
+            ev = RobotAppeared(now, parsed.entity) if alive else RobotLost(
+                now, parsed.entity, link_up=self.bus.connected())
         elif kind == "planned":
             # The worker stamps its result with the request's time; the core needs the
             # time it arrives (plans are trimmed to where robots are now, statuses
@@ -397,8 +419,9 @@ class DispatcherService:
             self.journal.close()
 
 
-__all__ = ["DispatcherOptions", "DispatcherService", "InlinePlanner", "PlannerRunner",
-           "ProcessPlanner", "ServiceStats", "robot_starts", "run_dispatcher"]
+__all__ = ["DispatcherConflict", "DispatcherOptions", "DispatcherService", "InlinePlanner",
+           "PlannerRunner", "ProcessPlanner", "ServiceStats", "check_alone", "open_journal",
+           "robot_starts", "run_dispatcher"]
 
 
 # --- the process ---------------------------------------------------------------------------
@@ -429,6 +452,7 @@ def robot_starts(config: FleetConfig, roadmap: Roadmap) -> dict[str, Pose2D]:
 def run_dispatcher(opts: DispatcherOptions, stop: threading.Event) -> int:
     """Load the map, resume the journal, serve the bus until `stop` is set."""
     from dispatcher.bus import ZenohBus
+    from planner.jit import COMPILE_NOTE, cache_is_warm
     from planner.mapmsg import to_map_message
     from planner.maps import load_map
     from planner.roadmap import build_roadmap
@@ -436,28 +460,24 @@ def run_dispatcher(opts: DispatcherOptions, stop: threading.Event) -> int:
 
     cfg = opts.config
     grid = load_map(cfg.map, opts.base_dir)
-    footprints = [r.footprint for r in cfg.robots]
-    widest = max(footprints, key=lambda f: f.bounding_radius)
+    widest = max((r.footprint for r in cfg.robots), key=lambda f: f.bounding_radius)
     roadmap = build_roadmap(grid, widest, cfg.roadmap)
-    journal = Journal(opts.journal) if opts.journal else None
-    snapshot = journal.load() if journal is not None else None
-    fresh = snapshot is None or (not snapshot.orders and snapshot.epoch is None)
+    map_payload = to_map_message(grid, roadmap, stamp=0.0).to_bytes()
+    journal, snapshot, fresh = open_journal(opts, map_payload)
     journal_speed = snapshot.meta.get("speed") if snapshot is not None else None
     epoch = opts.epoch or (snapshot.epoch if snapshot is not None else None) or time.time()
     speed = opts.speed or (float(journal_speed) if journal_speed else None) or cfg.speed
     clock = FleetClock(epoch=epoch, speed=speed)
+    incarnation = secrets.token_hex(4)
     core = DispatcherCore(cfg, clock, roadmap, robot_starts(cfg, roadmap), snapshot,
-                          seed=opts.seed)
-    map_payload = to_map_message(grid, roadmap, stamp=max(clock.now(), 0.0)).to_bytes()
+                          seed=opts.seed, incarnation=incarnation)
     keys = FleetKeys(cfg.fleet)
-    from planner.jit import COMPILE_NOTE, cache_is_warm
-
     if not cache_is_warm():
         print(f"antfleet dispatcher: {COMPILE_NOTE}", flush=True)
     planner = ProcessPlanner(roadmap, cfg.robots[0].kinematics, widest, progress=lambda s: print(
         f"antfleet dispatcher: planner still warming up ({s:.0f} s)", flush=True), stop=stop)
-    warm = planner.warm_up_s
     with open_session(opts.settings) as session:
+        check_alone(session, keys, opts.settings)
         bus = ZenohBus(session)
         service = DispatcherService(bus, core, keys, clock, journal, planner,
                                     map_payload, cfg.dispatcher.planning_tick_s)
@@ -470,7 +490,7 @@ def run_dispatcher(opts: DispatcherOptions, stop: threading.Event) -> int:
             print(f"antfleet dispatcher: fleet {cfg.fleet!r}, {len(cfg.robots)} robots, "
                   f"map {grid.width_m:g} x {grid.height_m:g} m, {roadmap.node_count} nodes, "
                   f"epoch {epoch:.3f}, speed x{speed:g}, {resumed} orders resumed, "
-                  f"planner warm-up {warm:.2f} s",
+                  f"planner warm-up {planner.warm_up_s:.2f} s, incarnation {incarnation}",
                   flush=True)
             service.run(stop)
         finally:
@@ -479,3 +499,53 @@ def run_dispatcher(opts: DispatcherOptions, stop: threading.Event) -> int:
             _log(f"loop time per event: {service.stats.summary()}")
     print("antfleet dispatcher stopped", file=sys.stderr, flush=True)
     return 0
+
+
+class DispatcherConflict(RuntimeError):
+    """Another dispatcher of this fleet is alive on the bus."""
+
+
+ALONE_QUERY_S = 1.5  # the router answers a liveliness query from what it holds: fast
+
+
+def check_alone(session: Any, keys: FleetKeys, settings: SessionSettings) -> None:
+    """Refuse to serve a fleet whose dispatcher token is alive: two would fight over robots."""
+    replies = session.liveliness().get(keys.dispatcher_alive(), timeout=ALONE_QUERY_S)
+    if any(r.ok is not None for r in replies):
+        where = ", ".join(settings.connect) or "the configured router"
+        raise DispatcherConflict(
+            f"another dispatcher of fleet {keys.fleet!r} is alive behind {where}: stop it "
+            "first (two dispatchers would send the robots conflicting plans)")
+
+
+def open_journal(opts: DispatcherOptions, map_payload: bytes
+                 ) -> tuple[Journal | None, Snapshot | None, bool]:
+    """The journal (locked), what it holds, and whether it is fresh.
+
+    A journal written for another fleet config or map is refused, naming what differs;
+    a fresh one (or one from before fingerprints) gets this fleet's fingerprint."""
+    from dispatcher.fingerprint import as_meta, differences, fingerprint, from_meta
+    from dispatcher.journal import JournalError, SaveMeta
+
+    if not opts.journal:
+        _log("antfleet dispatcher: WARNING: no --journal: accepted orders and plans live in "
+             "memory only, and a restart loses every one of them")
+        return None, None, True
+    journal = Journal(opts.journal)
+    try:
+        snapshot = journal.load()
+        fp = fingerprint(opts.config, map_payload)
+        stored = from_meta(snapshot.meta)
+        diff = differences(stored, fp)
+        if diff:
+            raise JournalError(
+                f"{opts.journal} was written for another fleet: its {', '.join(diff)} "
+                "differ from this config's; use a new --journal, or the config and map it was "
+                "written with")
+        if stored != fp:
+            journal.write([SaveMeta(k, v) for k, v in as_meta(fp).items()])
+    except BaseException:
+        journal.close()
+        raise
+    fresh = not snapshot.orders and snapshot.epoch is None
+    return journal, snapshot, fresh

@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import math
 import random
+import secrets
 import zlib
+from collections import deque
 from dataclasses import dataclass, field
 
 from robot_agent.conflicts import (
@@ -34,8 +36,10 @@ from robot_agent.follower import PlanFollower, Verdict
 from robot_agent.kinematics import Gate, MotionEvent, MotionState, advance, predict, scaled
 from schemas.config import FleetConfig, Footprint, Kinematics, RobotConfig
 from schemas.errors import SchemaError
-from schemas.robot import Conflict as ConflictMsg
 from schemas.robot import (
+    MAX_DONE_LISTED,
+    DoneAck,
+    DoneTask,
     EventKind,
     Plan,
     Pose2D,
@@ -43,6 +47,7 @@ from schemas.robot import (
     RobotMode,
     RobotState,
 )
+from schemas.robot import Conflict as ConflictMsg
 
 PREDICT_DT = 0.1  # fleet s between predicted samples (0.1 m at 1 m/s, well under a footprint)
 SAFETY_HORIZON_S = 0.5  # fleet s of a peer's predicted motion the last safety layer keeps clear of
@@ -92,10 +97,16 @@ class AgentCore:
 
     def __init__(self, config: FleetConfig, robot_id: str, start: Pose2D, t: float,
                  faults: Faults | None = None, seed: int | None = None,
-                 state_period: float = 0.1) -> None:
+                 state_period: float = 0.1, incarnation: str | None = None,
+                 max_gap: float = math.inf) -> None:
         """`state_period` is the fleet seconds between peers' states (a wall-rate cap
         stretches it at high speed factors); a peer silent for several periods is
-        held static where it was last seen (a crashed robot stops where it is)."""
+        held static where it was last seen (a crashed robot stops where it is).
+
+        `max_gap` is the longest jump of fleet time one tick may cover: a process
+        that was frozen longer (past its liveliness lease) has lost its tasks to
+        other robots, so it stops and waits for a new plan instead of reporting
+        the whole gap's work done in one tick."""
         self.config = config
         self.robot: RobotConfig = config.robot(robot_id)
         self.robot_id = robot_id
@@ -122,6 +133,8 @@ class AgentCore:
         # floor (it must not stay a ghost obstacle on a station its tasks move to). States
         # stamped after the loss (a frozen process resumed) bring it back.
         self._gone: dict[str, float] = {}
+        self.max_gap = max_gap
+        self.completions = Completions(incarnation or secrets.token_hex(4))
 
     # -- inputs ---------------------------------------------------------------------------
 
@@ -130,6 +143,8 @@ class AgentCore:
         st = self.motion
         decision = self.follower.decide_bytes(payload, st.x, st.y)
         plan = decision.plan
+        if plan is not None and plan.robot_id == self.robot_id:
+            self.completions.acknowledge(plan.done_ack)
         if decision.verdict == Verdict.STALE:
             return []
         if decision.verdict == Verdict.REJECT:
@@ -142,10 +157,28 @@ class AgentCore:
         self._blocked_since = self._clear_since = self._last_replan = None
         events = [self._event(EventKind.PLAN_ACCEPTED, st.t, plan_id=plan.plan_id,
                               revision=plan.revision)]
+        events += self._already_done(plan, st.t)
         if self.motion.visit is not None:
             events += self._task_events([MotionEvent("task_arrived", st.t, self.motion.route.tasks[
                 s.task]) for s in self.motion.visit.services])
         return events
+
+    def _already_done(self, plan: Plan, t: float) -> list[RobotEvent]:
+        """Tasks of `plan` this robot finished before: reported done again, never served.
+
+        The dispatcher planned them because it missed the completion; the robot passes
+        by without a second service, and its events for them are suppressed."""
+        out = []
+        for pt in plan.tasks:
+            key = (pt.order_id, pt.task_id)
+            if not self.completions.finished(key):
+                continue
+            for kind in (EventKind.TASK_ARRIVED, EventKind.TASK_STARTED, EventKind.TASK_DONE):
+                self._reported.add((*key, kind))
+            out.append(self._event(EventKind.TASK_DONE, t, task_id=pt.task_id,
+                                   order_id=pt.order_id, plan_id=plan.plan_id,
+                                   revision=plan.revision, reason="already done"))
+        return out
 
     def on_peer_state(self, payload: bytes) -> None:
         """Another robot's state report (malformed or own ones are ignored)."""
@@ -201,6 +234,8 @@ class AgentCore:
                                       reason=f"crash injected at t={f.crash_at:g}"))
             return TickOutput(None, events, crash=True)
         t = max(t, self.motion.t)
+        if t - self.motion.t > self.max_gap:
+            events.append(self._resume_after_gap(t))
         stall = f.stall_at(t)
         if stall is not None and self._stall is None:
             events.append(self._event(EventKind.FAULT, t, reason=(
@@ -267,14 +302,29 @@ class AgentCore:
             state = None
         return TickOutput(state, events)
 
+    def _resume_after_gap(self, t: float) -> RobotEvent:
+        """Frozen past the lease: stand still where it was and wait for a new plan."""
+        m = self.motion
+        gap = t - m.t
+        self.motion = MotionState.idle(m.x, m.y, m.theta, t)
+        self._blocked_since = self._clear_since = None
+        return self._event(EventKind.FAULT, t, reason=(
+            f"resumed after {gap:.1f} fleet s without a tick (more than the "
+            f"{self.max_gap:.1f} s lease): plan dropped, waiting for a new one"))
+
     def state_message(self, t: float) -> RobotState:
         m = self.motion
         task = m.current_task() if m.plan is not None else None
+        c = self.completions
+        rejected = self.follower.rejected
         return RobotState(
             robot_id=self.robot_id, stamp=t, pose=Pose2D(x=m.x, y=m.y, theta=_wrap(m.theta)),
             speed=m.speed, plan_id=self._plan_id(), revision=self._revision(),
             waypoint_index=m.waypoint_index, mode=self._mode,
-            task_id=task.task_id if task else None)
+            task_id=task.task_id if task else None, incarnation=c.incarnation,
+            done_seq=c.seq, done=c.unacknowledged(),
+            rejected_plan_id=rejected[0] if rejected else None,
+            rejected_revision=rejected[1] if rejected else None)
 
     @property
     def mode(self) -> RobotMode:
@@ -409,12 +459,56 @@ class AgentCore:
             if key not in self._reported:
                 self._reported.add(key)
                 out.append(self._task_event(e))
+                if key[2] == EventKind.TASK_DONE:
+                    self.completions.add(key[0], key[1], self._arrival(e), e.t)
         return out
+
+    def _arrival(self, e: MotionEvent) -> float:
+        """When the robot reached the task's stop (the plan's time for it, at the latest)."""
+        wps = self.motion.route.plan.waypoints if self.motion.route.plan else []
+        k = e.task.waypoint_index
+        return min(e.t, wps[k].t) if k < len(wps) else e.t
 
     def _task_event(self, e: MotionEvent) -> RobotEvent:
         return self._event(EventKind(e.kind), e.t, task_id=e.task.task_id,
                            order_id=e.task.order_id, plan_id=self._plan_id(),
                            revision=self._revision())
+
+
+class Completions:
+    """What this agent incarnation finished, repeated in its state until acknowledged.
+
+    `seq` counts completions from 1; a plan's `done_ack` names the highest one the
+    dispatcher has applied, and only later ones stay listed. `finished` remembers
+    every task done (bounded) so a plan that brings one back is not served twice."""
+
+    KEEP = 4096
+
+    def __init__(self, incarnation: str) -> None:
+        self.incarnation = incarnation
+        self.seq = 0
+        self._listed: deque[DoneTask] = deque(maxlen=MAX_DONE_LISTED)
+        self._finished: dict[tuple[str, str], None] = {}
+
+    def add(self, order_id: str, task_id: str, arrived_at: float, done_at: float) -> None:
+        self.seq += 1
+        self._listed.append(DoneTask(order_id=order_id, task_id=task_id, seq=self.seq,
+                                     arrived_at=max(arrived_at, 0.0), done_at=max(done_at, 0.0)))
+        self._finished[(order_id, task_id)] = None
+        while len(self._finished) > self.KEEP:
+            self._finished.pop(next(iter(self._finished)))
+
+    def acknowledge(self, ack: DoneAck | None) -> None:
+        if ack is None or ack.incarnation != self.incarnation:
+            return
+        while self._listed and self._listed[0].seq <= ack.seq:
+            self._listed.popleft()
+
+    def finished(self, key: tuple[str, str]) -> bool:
+        return key in self._finished
+
+    def unacknowledged(self) -> list[DoneTask]:
+        return list(self._listed)
 
 
 def _dist(a: PoseT, b: PoseT) -> float:
@@ -425,4 +519,4 @@ def _wrap(a: float) -> float:
     return math.remainder(a, 2 * math.pi)
 
 
-__all__ = ["AgentCore", "Peer", "TickOutput"]
+__all__ = ["AgentCore", "Completions", "Peer", "TickOutput"]

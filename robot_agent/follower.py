@@ -4,7 +4,9 @@ A plan replaces the current one when its `plan_id` differs or its `revision`
 is higher; a lower or equal revision of the current plan is stale and ignored
 silently (the advanced subscriber may deliver a cached sample twice). A plan
 is accepted only if its first waypoint is within `tolerance` metres of the
-robot's pose; the robot then drives from where it is to that waypoint.
+robot's pose; the robot then drives from where it is to that waypoint. A
+refused plan delivered again is refused again, with the same reason: the first
+refusal may have been lost, and the agent's state names it too (`rejected`).
 """
 
 from __future__ import annotations
@@ -44,6 +46,8 @@ class PlanFollower:
         self.tolerance = tolerance
         self.current: Plan | None = None
         self._seen: tuple[str, int] | None = None
+        self.rejected: tuple[str, int] | None = None  # the last plan refused
+        self._why = ""
 
     def decide_bytes(self, payload: bytes, x: float, y: float) -> Decision:
         """Decode a plan-key payload and decide; a malformed one is refused, never raised."""
@@ -61,18 +65,21 @@ class PlanFollower:
         cur = self.current
         if cur is not None and plan.plan_id == cur.plan_id and plan.revision <= cur.revision:
             return Decision(Verdict.STALE, plan)
-        if self._seen == (plan.plan_id, plan.revision):
-            return Decision(Verdict.STALE, plan)  # already refused once
-        self._seen = (plan.plan_id, plan.revision)
+        ref = (plan.plan_id, plan.revision)
+        if self.rejected == ref:
+            return Decision(Verdict.REJECT, plan, self._why)  # refused before: say so again
+        if self._seen == ref:
+            return Decision(Verdict.STALE, plan)
+        self._seen = ref
         if plan.waypoints:
             w0 = plan.waypoints[0]
             dist = math.hypot(w0.x - x, w0.y - y)
             if dist > self.tolerance:
-                return Decision(
-                    Verdict.REJECT, plan,
+                self.rejected, self._why = ref, (
                     f"plan {plan.plan_id!r} rev {plan.revision}: first waypoint "
                     f"({w0.x:.2f}, {w0.y:.2f}) is {dist:.2f} m from the robot at "
                     f"({x:.2f}, {y:.2f}); tolerance {self.tolerance:g} m")
+                return Decision(Verdict.REJECT, plan, self._why)
         self.current = plan
         return Decision(Verdict.ACCEPT, plan)
 

@@ -28,7 +28,7 @@ from schemas.errors import SchemaError
 from schemas.fleet import FleetClock, FleetStatus
 from schemas.keys import FleetKeys, parse_key
 from schemas.robot import Pose2D, RobotEvent
-from schemas.transport import SessionSettings, open_session
+from schemas.transport import LEASE_MS, SessionSettings, open_session
 
 MAX_WALL_HZ = 50.0
 CRASH_EXIT = 3
@@ -147,10 +147,12 @@ def run_agent(opts: AgentOptions, stop: threading.Event) -> int:
                 return 0
             period = wall_period(opts.config.agent.state_rate_hz, clock.speed)
             core = AgentCore(opts.config, rid, opts.start, clock.now(), opts.faults,
-                             state_period=period * clock.speed)
+                             state_period=period * clock.speed,
+                             max_gap=LEASE_MS / 1000.0 * clock.speed)
             _log(f"antfleet agent {rid}: fleet {opts.config.fleet!r} at "
                  f"({opts.start.x:g}, {opts.start.y:g}), speed x{clock.speed:g}, "
-                 f"state every {period * clock.speed:.3g} fleet s")
+                 f"state every {period * clock.speed:.3g} fleet s, incarnation "
+                 f"{core.completions.incarnation}")
 
             def publish(events: list[RobotEvent]) -> None:
                 for ev in events:

@@ -143,6 +143,7 @@ class OrderAccepted(Message):
     accepted_at: FleetSeconds
     duplicate: bool = False
     at_risk: Annotated[list[Id], Field(max_length=MAX_TASKS_PER_ORDER)] = []
+    state: OrderState | None = None  # the order's state now (a duplicate may be far along)
 
 
 class OrderRejected(Message):

@@ -41,14 +41,30 @@ class PlanTask(StrictModel):
     service_time: Annotated[float, Field(ge=0.0, le=MAX_SERVICE_SECONDS, allow_inf_nan=False)] = 0.0
 
 
+MAX_REVISION = 2**53  # exact in every JSON reader; a dispatcher never gets near it
+MAX_DONE_LISTED = 32  # task completions a state repeats until the dispatcher acknowledges
+
+
+class DoneAck(StrictModel):
+    """The dispatcher has applied the completions of agent `incarnation` up to `seq`."""
+
+    incarnation: Id
+    seq: Annotated[int, Field(ge=0, le=MAX_REVISION)]
+
+
 class Plan(Message):
-    """A robot's whole plan; a higher `revision` replaces a lower one."""
+    """A robot's whole plan; a higher `revision` replaces a lower one.
+
+    `plan_id` is `<robot_id>.<dispatcher incarnation>`: a plan from a restarted
+    dispatcher (without its journal its revisions start again) has a new id, and an
+    agent takes a plan whose id differs from its current one."""
 
     robot_id: Id
     plan_id: Id
-    revision: Annotated[int, Field(ge=0)]
+    revision: Annotated[int, Field(ge=0, le=MAX_REVISION)]
     waypoints: Annotated[list[Waypoint], Field(max_length=MAX_WAYPOINTS)]
     tasks: Annotated[list[PlanTask], Field(max_length=MAX_PLAN_TASKS)] = []
+    done_ack: DoneAck | None = None
 
     @model_validator(mode="after")
     def _consistent(self) -> Self:
@@ -76,19 +92,39 @@ class RobotMode(StrEnum):
     FAULT = "fault"
 
 
+class DoneTask(StrictModel):
+    """A task this agent incarnation finished: `seq` counts its completions from 1."""
+
+    order_id: Id
+    task_id: Id
+    seq: Annotated[int, Field(ge=1, le=MAX_REVISION)]
+    arrived_at: FleetSeconds
+    done_at: FleetSeconds
+
+
 class RobotState(Message):
-    """Published by each agent at 10 Hz fleet time."""
+    """Published by each agent at 10 Hz fleet time.
+
+    It carries what the robot finished (`done`, the completions after the last one
+    the dispatcher acknowledged, at most MAX_DONE_LISTED), so a lost `task_done`
+    event is made good by the next state, and the plan it refused last, so a lost
+    `plan_rejected` is too."""
 
     robot_id: Id
     pose: Pose2D
     speed: NonNegative
     plan_id: Id | None = None
-    revision: Annotated[int, Field(ge=0)] | None = None
+    revision: Annotated[int, Field(ge=0, le=MAX_REVISION)] | None = None
     # Highest plan waypoint reached: while holding at a stop it advances through the
     # duplicate (hold) waypoints whose `t` has come; the stop's last one counts on leaving.
-    waypoint_index: Annotated[int, Field(ge=0)] = 0
+    waypoint_index: Annotated[int, Field(ge=0, le=MAX_WAYPOINTS)] = 0
     mode: RobotMode
     task_id: Id | None = None
+    incarnation: Id | None = None  # random per agent process start
+    done_seq: Annotated[int, Field(ge=0, le=MAX_REVISION)] = 0
+    done: Annotated[list[DoneTask], Field(max_length=MAX_DONE_LISTED)] = []
+    rejected_plan_id: Id | None = None
+    rejected_revision: Annotated[int, Field(ge=0, le=MAX_REVISION)] | None = None
 
 
 class EventKind(StrEnum):
@@ -119,12 +155,13 @@ class RobotEvent(Message):
     task_id: Id | None = None
     order_id: Id | None = None
     plan_id: Id | None = None
-    revision: Annotated[int, Field(ge=0)] | None = None
+    revision: Annotated[int, Field(ge=0, le=MAX_REVISION)] | None = None
     conflict: Conflict | None = None
     reason: Text | None = None
 
 
 __all__ = [
-    "Conflict", "EventKind", "FleetSeconds", "Plan", "PlanTask", "Pose2D", "RobotEvent",
+    "MAX_DONE_LISTED", "MAX_REVISION", "Conflict", "DoneAck", "DoneTask", "EventKind",
+    "FleetSeconds", "Plan", "PlanTask", "Pose2D", "RobotEvent",
     "RobotMode", "RobotState", "Waypoint",
 ]

@@ -128,7 +128,8 @@ class Harness:
     def state(self, rid: str, x: float, y: float, revision: int | None = None,
               index: int = 0, speed: float = 0.0, mode: RobotMode = RobotMode.IDLE) -> None:
         st = RobotState(stamp=self.now, robot_id=rid, pose=Pose2D(x=x, y=y), speed=speed,
-                        plan_id=rid if revision is not None else None, revision=revision,
+                        plan_id=self.core.plan_id(rid) if revision is not None else None,
+                        revision=revision,
                         waypoint_index=index, mode=mode)
         self.feed(RobotStateReceived(self.now, rid, st.to_bytes()))
 

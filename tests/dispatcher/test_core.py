@@ -182,13 +182,16 @@ def test_robot_behind_its_plan_is_replanned() -> None:
 
 
 def test_lost_robot_tasks_go_to_another_robot() -> None:
-    """When a robot's liveliness goes, its unfinished task is planned on the other robot."""
+    """When a robot's liveliness goes, its unfinished task is planned on the other robot
+    once the robot has stayed away for `suspect_s`."""
     h = _planned(2, ("s01", 0, 300))
     rid = _task_robot(h)
     other = "r2" if rid == "r1" else "r1"
     h.event(rid, EventKind.TASK_ARRIVED, "o1", "t0")
     h.feed(RobotLost(h.now, rid))
-    assert h.last_status("o1").tasks[0].state == TaskState.PENDING
+    assert h.last_status("o1").tasks[0].state == TaskState.ARRIVED  # suspect: kept
+    h.tick(h.core.config.dispatcher.suspect_s)  # gone: back to the pool, then replanned
+    assert TaskState.PENDING in {t.tasks[0].state for t in h.statuses}
     assert h.last_plan(rid).tasks == []  # the cache holds no task for a restarted agent
     h.tick(0.2)
     assert [t.task_id for t in h.last_plan(other).tasks] == ["t0"]

@@ -142,7 +142,8 @@ def _cancel(h: Harness, payload: bytes) -> tuple[bool, bytes]:
 
 
 def test_cancel_codes() -> None:
-    """Cancel: malformed, unknown_order, ok (cancelled), then already_final."""
+    """Cancel: malformed, unknown_order, ok (cancelled), ok again (a retry of a cancel that
+    took effect), and already_final for an order that ended otherwise."""
     h = Harness.make()
     ok, data = _cancel(h, b"[]")
     assert not ok and OrderRejected.from_bytes(data).code == RejectCode.MALFORMED
@@ -153,8 +154,12 @@ def test_cancel_codes() -> None:
     assert ok and CancelAccepted.from_bytes(data).state == OrderState.CANCELLED
     assert h.last_status("oc").state == OrderState.CANCELLED
     ok, data = _cancel(h, CancelRequest(order_id="oc").to_bytes())
+    assert ok and CancelAccepted.from_bytes(data).state == OrderState.CANCELLED
+    h.submit(order("of", ("s01", 0, 30)))
+    h.tick(31.0)  # no robot alive: it fails
+    ok, data = _cancel(h, CancelRequest(order_id="of").to_bytes())
     rej = OrderRejected.from_bytes(data)
-    assert not ok and rej.code == RejectCode.ALREADY_FINAL and "cancelled" in rej.message
+    assert not ok and rej.code == RejectCode.ALREADY_FINAL and "failed" in rej.message
 
 
 def test_two_hundred_malformed_then_a_good_one() -> None:

@@ -85,7 +85,8 @@ def test_robot_that_died_during_the_restart_loses_its_tasks(tmp_path: Path) -> N
     from dispatcher.core import RobotAppeared
 
     h2.feed(RobotAppeared(h2.now, other))  # only the other robot is still there
-    for _ in range(14):
+    # SETTLE_TICKS of waiting for it, then suspect for suspect_s, then its task moves.
+    for _ in range(14 + round(cfg.dispatcher.suspect_s / 0.2) + 1):
         h2.tick(0.2)
     assert [t.task_id for t in h2.last_plan(other).tasks] == ["t0"]
     assert h2.last_plan(rid).tasks == []

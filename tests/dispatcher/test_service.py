@@ -73,8 +73,11 @@ def test_lost_token_replans_onto_the_other_robot() -> None:
         svc.pump(0.06)
     bus.set_alive(KEYS.robot_alive("r2"), True)
     bus.set_alive(KEYS.robot_alive("r1"), False)
-    for _ in range(3):
+    # r1 is suspect for suspect_s (1 fleet s = 0.1 s wall at x10), then its task moves.
+    for _ in range(40):
         svc.pump(0.06)
+        if KEYS.robot_plan("r2") in bus.cached:
+            break
     assert Plan.from_bytes(bus.cached[KEYS.robot_plan("r1")]).tasks == []
     assert [t.task_id for t in Plan.from_bytes(bus.cached[KEYS.robot_plan("r2")]).tasks] == ["t0"]
 

@@ -1,0 +1,161 @@
+"""The dispatcher's side of exactly-once: reconcile from states, suspects, hand-over."""
+
+from __future__ import annotations
+
+from dispatcher.core import RobotAppeared, RobotLost, RobotStateReceived, Tick, _Out
+from dispatcher.journal import SaveEvent
+from schemas.orders import OrderState
+from schemas.robot import DoneTask, Pose2D, RobotMode, RobotState
+from tests.dispatcher.harness import Harness, fast_fleet, order
+
+
+def _planned(*tasks: tuple[str, float, float]) -> tuple[Harness, str, str]:
+    h = Harness.make(fast_fleet(2))
+    h.all_alive()
+    h.submit(order("o1", *(tasks or (("s01", 0, 300),))))
+    h.tick(0.2)
+    rid = h.last_status("o1").tasks[0].robot_id
+    assert rid is not None
+    return h, rid, ("r2" if rid == "r1" else "r1")
+
+
+def _report(h: Harness, rid: str, *done: tuple[str, str, int], incarnation: str = "a1",
+            revision: int | None = None, rejected: tuple[str, int] | None = None) -> None:
+    st = RobotState(
+        stamp=h.now, robot_id=rid, pose=Pose2D(x=1.0, y=1.0), speed=0.0,
+        plan_id=h.core.plan_id(rid) if revision is not None else None, revision=revision,
+        mode=RobotMode.IDLE, incarnation=incarnation, done_seq=max((d[2] for d in done),
+                                                                    default=0),
+        done=[DoneTask(order_id=o, task_id=t, seq=q, arrived_at=max(h.now - 2, 0),
+                       done_at=h.now) for o, t, q in done],
+        rejected_plan_id=rejected[0] if rejected else None,
+        rejected_revision=rejected[1] if rejected else None)
+    h.feed(RobotStateReceived(h.now, rid, st.to_bytes()))
+
+
+def test_lost_robot_back_with_the_task_done_completes_it_once() -> None:
+    """Plan T to A; A lost; A back; its state says T done, no event ever came: T completed
+    once and never planned for B."""
+    h, a, b = _planned()
+    h.feed(RobotLost(h.now, a))
+    h.tick(0.2)
+    h.feed(RobotAppeared(h.now, a))
+    h.now += 5.0
+    _report(h, a, ("o1", "t0", 1))
+    st = h.last_status("o1")
+    assert st.state == OrderState.COMPLETED and st.tasks[0].robot_id == a
+    assert all(p.tasks == [] for p in h.plans if p.robot_id == b)
+    n = len(h.statuses)
+    _report(h, a, ("o1", "t0", 1))  # listed again until acknowledged: applied once
+    assert len(h.statuses) == n and h.core.robots[a].applied == 1
+
+
+def test_a_completion_is_journalled_once_however_often_it_is_listed() -> None:
+    h, a, _ = _planned()
+    written: list[SaveEvent] = []
+    for _ in range(3):
+        st = RobotState(stamp=h.now, robot_id=a, pose=Pose2D(x=1.0, y=1.0), speed=0.0,
+                        mode=RobotMode.IDLE, incarnation="a1", done_seq=1,
+                        done=[DoneTask(order_id="o1", task_id="t0", seq=1, arrived_at=0.0,
+                                       done_at=h.now)])
+        for cmd in h.core.handle(RobotStateReceived(h.now, a, st.to_bytes())):
+            written += [op for op in getattr(cmd, "ops", ()) if isinstance(op, SaveEvent)]
+        h.now += 0.1
+    assert [(e.kind, e.task_id) for e in written] == [("task_done", "t0")]
+
+
+def test_the_next_plan_acknowledges_what_was_applied() -> None:
+    """After a reconcile, plans to that robot carry done_ack (incarnation, seq)."""
+    h, a, _ = _planned(("s01", 0, 300), ("s16", 0, 300))
+    _report(h, a, ("o1", "t0", 1))
+    h.core.robots[a].triggered = True
+    h.core.dirty = True
+    h.tick(0.2)
+    ack = h.last_plan(a).done_ack
+    assert ack is not None and (ack.incarnation, ack.seq) == ("a1", 1)
+
+
+def test_a_completion_of_a_task_never_given_to_the_robot_is_ignored() -> None:
+    h, a, b = _planned()
+    _report(h, b, ("o1", "t0", 1))
+    assert h.last_status("o1").state != OrderState.COMPLETED
+
+
+def test_a_new_agent_process_starts_its_sequence_again() -> None:
+    """A restarted agent (new incarnation) counts from 1: its seq 1 is not taken as seen."""
+    h, a, _ = _planned(("s01", 0, 300), ("s16", 0, 300))
+    other = next(t.task_id for t in h.last_status("o1").tasks if t.robot_id == a)
+    _report(h, a, ("o1", other, 1), incarnation="old")
+    rest = [t.task_id for t in h.last_status("o1").tasks if t.task_id != other]
+    for tid in rest:
+        task = h.core.book.task("o1", tid)
+        assert task is not None
+        task.robot_id = a
+        _report(h, a, ("o1", tid, 1), incarnation="new")
+    assert h.last_status("o1").state == OrderState.COMPLETED
+
+
+def test_suspect_keeps_its_tasks_then_they_move() -> None:
+    """For suspect_s the lost robot's task is not planned for anyone; after it, it is."""
+    h, a, b = _planned()
+    h.feed(RobotLost(h.now, a))
+    for _ in range(3):
+        h.tick(0.2)  # 0.6 fleet s < suspect_s
+    assert h.last_status("o1").tasks[0].robot_id == a
+    assert all(p.tasks == [] for p in h.plans if p.robot_id == b)
+    h.tick(h.core.config.dispatcher.suspect_s)
+    assert h.last_status("o1").tasks[0].robot_id == b
+
+
+def test_a_link_outage_is_not_a_lost_robot() -> None:
+    """Every token dropped because the dispatcher's own router went: nobody is reassigned
+    while the link is down, and only after the rejoin grace once it is back."""
+    h, a, b = _planned()
+    for rid in (a, b):
+        h.feed(RobotLost(h.now, rid, link_up=False))
+    for _ in range(20):
+        h.now += 1.0
+        h.feed(Tick(h.now, link_up=False))
+    assert h.last_status("o1").tasks[0].robot_id == a
+    h.now += 0.2
+    h.feed(Tick(h.now, link_up=True))
+    h.feed(RobotAppeared(h.now, b))  # b's token is seen again, a's is not
+    for _ in range(3):
+        h.tick(0.2)
+    assert h.last_status("o1").tasks[0].robot_id == a  # still within the rejoin grace
+    from dispatcher.core import REJOIN_WALL_S
+
+    h.tick(REJOIN_WALL_S * h.core.clock.speed + h.core.config.dispatcher.suspect_s)
+    assert h.last_status("o1").tasks[0].robot_id == b
+
+
+def test_a_task_leaves_a_robot_only_once_it_drives_a_plan_without_it() -> None:
+    """Hand-over on confirmation: B may not get T while A's state names a plan with T."""
+    h, a, b = _planned()
+    plan_a = h.last_plan(a)
+    _report(h, a, revision=plan_a.revision)  # A drives the plan holding T
+    task = h.core.book.task("o1", "t0")
+    assert task is not None
+    h.core.book.unassign(task)  # as when A's next plan leaves T out
+    assert h.core._holder_elsewhere(task.key, b) == a
+    h.core._send(h.core.robots[a], plan_a.model_copy(update={
+        "revision": h.core.revision + 1, "tasks": []}), _Out())
+    assert h.core._holder_elsewhere(task.key, b) == a  # sent, not yet confirmed
+    _report(h, a, revision=h.core.revision)  # A reports the plan without T
+    assert h.core._holder_elsewhere(task.key, b) is None
+
+
+def test_a_refusal_named_in_the_state_triggers_a_replan() -> None:
+    """The plan_rejected event was lost; the state's rejected_revision is heard instead."""
+    h, a, _ = _planned()
+    rev = h.last_plan(a).revision
+    h.core.robots[a].triggered = False
+    _report(h, a, rejected=(h.core.plan_id(a), rev))
+    assert rev in h.core.robots[a].refused
+
+
+def test_plan_ids_carry_the_dispatcher_incarnation() -> None:
+    """A fresh dispatcher's plans differ in id, so agents take them even at revision 0."""
+    h, a, _ = _planned()
+    assert h.last_plan(a).plan_id == f"{a}.{h.core.incarnation}"
+
