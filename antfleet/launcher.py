@@ -167,13 +167,39 @@ class FleetProcesses:
 
     def _start_all(self, env: dict[str, str]) -> None:
         for child in self.specs():
-            child.log = open(child.log_path, "wb")  # noqa: SIM115 - closed in stop()
-            child.proc = subprocess.Popen([sys.executable, "-m", "antfleet", *child.args],
-                                          stdout=child.log, stderr=subprocess.STDOUT, env=env,
-                                          start_new_session=True)
+            self._spawn(child, env, "wb")
             self.children.append(child)
             if child.name == "router":
                 self._wait_router()
+
+    def _spawn(self, child: Child, env: dict[str, str], mode: str) -> None:
+        child.log = open(child.log_path, mode)  # noqa: SIM115 - closed in stop()
+        child.proc = subprocess.Popen([sys.executable, "-m", "antfleet", *child.args],
+                                      stdout=child.log, stderr=subprocess.STDOUT, env=env,
+                                      start_new_session=True)
+        child.expected_exit = False
+
+    def restart(self, name: str) -> None:
+        """Start child `name` again with the same arguments, its log appended (fault tests:
+        the caller killed it). Waits for a restarted router to listen."""
+        child = self.child(name)
+        if child.proc is not None and child.proc.poll() is None:
+            raise LaunchError(f"{name} is still running (pid {child.proc.pid})")
+        if child.log is not None:
+            child.log.close()
+        self._spawn(child, child_env({**os.environ, "PYTHONUNBUFFERED": "1"}), "ab")
+        if name == "router":
+            self._wait_router()
+
+    def kill(self, name: str, sig: int = signal.SIGKILL) -> None:
+        """Send `sig` to child `name` as a fault (a SIGKILLed child is not 'died' in died())."""
+        child = self.child(name)
+        if child.proc is not None and child.proc.poll() is None:
+            if sig in (signal.SIGKILL, signal.SIGTERM, signal.SIGINT):
+                child.expected_exit = True
+            child.proc.send_signal(sig)
+            if sig == signal.SIGKILL:
+                child.proc.wait(10)
 
     def _wait_router(self, timeout: float = 30.0) -> None:
         """The router listens, or LaunchError with what its log says."""

@@ -681,11 +681,17 @@ class DispatcherCore:
         self._send(track, Plan(stamp=_stamp(now), robot_id=track.robot_id,
                                plan_id=self.plan_id(track.robot_id), revision=self.revision + 1,
                                waypoints=[_wp(pose, now)], tasks=[]), out)
-        self.dirty = True
+        self.dirty = self.urgent = True  # its tasks wait: plan at once, as for a new order
 
     def plan_id(self, robot_id: str) -> str:
         """`<robot>.<dispatcher incarnation>`: a fresh dispatcher's plans differ in id."""
         return f"{robot_id[:ID_MAX_LENGTH - len(self.incarnation) - 1]}.{self.incarnation}"
+
+    def next_due(self) -> float | None:
+        """The fleet time a suspect robot's bound ends, if one is pending."""
+        due = [t.suspect_until for t in self.robots.values()
+               if t.suspect and t.suspect_until is not None]
+        return min(due) if due else None
 
     def _suspects(self, now: float, link_up: bool, out: _Out) -> None:
         for t in self.robots.values():

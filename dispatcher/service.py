@@ -302,6 +302,12 @@ class DispatcherService:
         if time.monotonic() >= self._next_tick:
             self._next_tick = time.monotonic() + self.tick_s
             self.tick_now()
+        due = self.core.next_due()
+        if due is not None:
+            # A suspect robot's bound ends before the next tick: tick then, not up to a
+            # tick period (2 fleet s at x10) late.
+            at = time.monotonic() + max(0.0, due - self.clock.now()) / self.clock.speed
+            self._next_tick = min(self._next_tick, at)
         return n
 
     def tick_now(self) -> None:

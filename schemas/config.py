@@ -98,8 +98,10 @@ class DispatcherConfig(StrictModel):
     max_open_orders: Annotated[int, Field(ge=1, le=100_000)] = 2000
     status_period_s: Annotated[float, Field(gt=0.0, le=60.0, allow_inf_nan=False)] = 1.0
     # Fleet s a robot whose token dropped keeps its tasks, in case it comes back and says
-    # what it finished; then they are reassigned (the target is within 3 fleet s).
-    suspect_s: Annotated[float, Field(ge=0.0, le=600.0, allow_inf_nan=False)] = 1.0
+    # what it finished; then they are reassigned. The lease (2 s wall) already passed for a
+    # frozen robot; a killed one is gone at once. The target for reassignment is 3 fleet s
+    # after the drop, planning included (benchmarks/chaos.py measures it).
+    suspect_s: Annotated[float, Field(ge=0.0, le=600.0, allow_inf_nan=False)] = 0.5
 
 
 class AgentConfig(StrictModel):

@@ -99,8 +99,10 @@ def test_suspect_keeps_its_tasks_then_they_move() -> None:
     """For suspect_s the lost robot's task is not planned for anyone; after it, it is."""
     h, a, b = _planned()
     h.feed(RobotLost(h.now, a))
+    bound = h.core.config.dispatcher.suspect_s
+    assert h.core.next_due() == h.now + bound  # the service ticks then, not a period late
     for _ in range(3):
-        h.tick(0.2)  # 0.6 fleet s < suspect_s
+        h.tick(bound / 4)  # 3/4 of the bound
     assert h.last_status("o1").tasks[0].robot_id == a
     assert all(p.tasks == [] for p in h.plans if p.robot_id == b)
     h.tick(h.core.config.dispatcher.suspect_s)
