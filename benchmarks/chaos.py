@@ -61,7 +61,8 @@ class ChaosResult:
     completed: int = 0
     other_final: int = 0
     stuck: int = 0
-    done_twice: int = 0
+    done_twice: int = 0  # from the agents' logs
+    done_twice_in_log: int = 0  # from the MCAP's task_done events
     frozen: str = ""
     reassign_delay_s: float | None = None  # fleet s; None when the frozen robot held nothing
     faults: list[str] = field(default_factory=list)
@@ -203,6 +204,7 @@ def run(seed: int, out: Path, n_orders: int = 24, span_s: float = 40.0,
     res.stuck = res.accepted - res.completed - res.other_final
     services = services_in_logs(run_dir)
     res.done_twice = sum(1 for n in services.values() if n > 1)
+    res.done_twice_in_log = sum(1 for n in services_in_mcap(mcap).values() if n > 1)
     if "freeze" in applied:
         res.frozen = applied["frozen"]
         res.reassign_delay_s = reassign_delay(mcap, res.frozen, applied["freeze"])
@@ -249,6 +251,19 @@ def services_in_logs(run_dir: Path) -> Counter[str]:
     return out
 
 
+def services_in_mcap(mcap: Path) -> Counter[tuple[str, str]]:
+    """task_done events the recorder got, by (order, task); outages hide some, never add."""
+    from fleetlog.reader import RunReader
+    from schemas.robot import EventKind, RobotEvent
+
+    out: Counter[tuple[str, str]] = Counter()
+    with RunReader(mcap) as r:
+        for _, ev in r.messages("antfleet/*/robots/*/events", model=RobotEvent):
+            if ev.kind == EventKind.TASK_DONE and ev.reason != "already done" and ev.task_id:
+                out[(ev.order_id or "", ev.task_id)] += 1
+    return out
+
+
 def reassign_delay(mcap: Path, robot: str, after: float) -> float | None:
     """Fleet s from `robot`'s first token drop after unix time `after` to another robot's
     plan carrying one of the tasks its last plan before the drop held."""
@@ -288,10 +303,10 @@ def main(argv: list[str] | None = None) -> int:
     out = OUT_DIR / "chaos"
     rows = [asdict(run(args.seed + i, out, args.orders)) for i in range(args.runs)]
     cols = ["seed", "orders", "accepted", "completed", "other_final", "stuck", "done_twice",
-            "frozen", "reassign_delay_s", "wall_s"]
+            "done_twice_in_log", "frozen", "reassign_delay_s", "wall_s"]
     print_table(rows, cols)
-    ok = all(r["done_twice"] == 0 and r["stuck"] == 0 and r["completed"] == r["accepted"]
-             for r in rows)
+    ok = all(r["done_twice"] == r["done_twice_in_log"] == r["stuck"] == 0
+             and r["completed"] == r["accepted"] for r in rows)
     delays = [r["reassign_delay_s"] for r in rows if r["reassign_delay_s"] is not None]
     summary = {"runs": rows, "targets": {
         "every accepted order completed, none twice, none stuck": "PASS" if ok else "MISS",
