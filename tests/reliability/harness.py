@@ -180,8 +180,10 @@ class Fleet:
         wait_for(lambda: self.watch.final(order_ids), timeout, f"orders {order_ids} final")
         return [s for o in order_ids if (s := self.watch.last(o)) is not None]
 
-    def fleet_seconds(self, wall: float) -> float:
-        return wall * self.speed
+    def fleet_time(self, mono: float | None = None) -> float:
+        """Fleet time now, or when the watcher's time.monotonic() read `mono`."""
+        unix = time.time() if mono is None else mono + (time.time() - time.monotonic())
+        return (unix - self.epoch) * self.speed
 
     def done_in_agent_logs(self) -> Counter[str]:
         """task_done lines of every agent's own log: what the robots did, bus or no bus."""

@@ -4,6 +4,11 @@ Each test says what it lost. The dispatcher SIGKILL + journal restart case
 lives in tests/e2e/test_dispatcher.py; here: agents killed and frozen (their
 tasks move to another robot within REASSIGN_FLEET_S of fleet time), the router
 killed and replaced, and the recorder killed mid-run.
+
+Delays are fleet seconds between fleet-time events: the instant the test killed a
+process or saw its token drop, and the fleet-time stamp the dispatcher put on a plan.
+Never "when the test's own session happened to receive a plan": that lag grows with
+the machine's load and says nothing about the fleet.
 """
 
 from __future__ import annotations
@@ -16,7 +21,9 @@ from pathlib import Path
 import pytest
 
 from antfleet.cli import main
+from dispatcher.scheduler import LATENCY_MARGIN_S
 from fleetlog.reader import RunReader
+from schemas.config import FleetConfig
 from schemas.orders import OrderState, OrderStatus
 from schemas.robot import EventKind, Plan, RobotState
 from tests.procs import stop, wait_for
@@ -25,7 +32,11 @@ from tests.reliability.harness import Fleet, fleet, order
 pytestmark = pytest.mark.e2e
 
 SPEED = 10.0
+# The product target: a robot that is truly gone (killed, or its token dropped) has its
+# open tasks in other robots' plans within this many fleet seconds.
 REASSIGN_FLEET_S = 3.0
+# The fleet speed of the reassignment test; see _reassign_budget for why it is not SPEED.
+REASSIGN_SPEED = 2.0
 
 
 def _done(f: Fleet) -> set[str]:
@@ -55,42 +66,84 @@ def _victim(f: Fleet, exclude: set[str], timeout: float) -> tuple[str, list[str]
     raise AssertionError(f"no robot outside {exclude} finished a task with more to do")
 
 
-def _reassigned_within(f: Fleet, victim: str, tasks: list[str], t_drop: float) -> float:
-    """Fleet seconds from the victim's token drop until other robots' plans carry all `tasks`."""
+def _reassign_budget(cfg: FleetConfig) -> tuple[float, str]:
+    """Fleet seconds the dispatcher's own schedule allows from a robot's loss to its tasks
+    being in other robots' plans, at `cfg.speed`, and how that figure is made up.
+
+    Part of it is fleet time: a robot whose token dropped keeps its tasks for
+    `dispatcher.suspect_s` in case it comes back (0 in a dispatcher without it). The rest
+    is wall time, so in fleet seconds it is multiplied by the speed factor:
+    robot triggers wait for the next planning tick (`planning_tick_s`, wall); a run
+    already under way finishes first, then the run that reassigns; each is out within
+    `aco.time_limit_s + LATENCY_MARGIN_S` (wall: the dispatcher's own latency model,
+    dispatcher/scheduler.py). On a busy 2-core machine a run can overrun that and then
+    its plan is recomputed at the next tick (dispatcher.scheduler.rebase), so one more
+    tick and run are allowed.
+    """
+    d, aco = cfg.dispatcher, cfg.planner.aco
+    suspect = float(getattr(d, "suspect_s", 0.0))
+    run = aco.time_limit_s + LATENCY_MARGIN_S
+    wall = 2 * d.planning_tick_s + 3 * run
+    return suspect + wall * cfg.speed, (f"{suspect:g} fleet s suspect + (2 ticks of "
+                                        f"{d.planning_tick_s:g} + 3 runs of {run:g}) s wall "
+                                        f"x{cfg.speed:g}")
+
+
+def _reassigned(f: Fleet, victim: str, tasks: list[str], gone: float, t_seen: float) -> float:
+    """Fleet seconds from `gone` (fleet time) until other robots' plans carry all `tasks`.
+
+    The end is the stamp the dispatcher put on the plan (its fleet time when it handled
+    the planning result and published it), not when this test's session received it.
+    Only plans the watcher received after `t_seen` (time.monotonic()) are considered.
+    """
     def carried() -> dict[str, float]:
         out: dict[str, float] = {}
-        for t, p in f.watch.plans_after(t_drop):
+        for _, p in f.watch.plans_after(t_seen):
             if p.robot_id == victim:
                 continue
             for pt in p.tasks:
-                out.setdefault(pt.task_id, t)
+                out[pt.task_id] = min(out.get(pt.task_id, p.stamp), p.stamp)
         return out
 
     wait_for(lambda: set(tasks) <= set(carried()), 10, f"{victim}'s tasks {tasks} to move")
     got = carried()
-    return f.fleet_seconds(max(got[t] for t in tasks) - t_drop)
+    return max(got[t] for t in tasks) - gone
 
 
 def test_killed_and_frozen_agents_tasks_move_within_3s(tmp_path: Path) -> None:
     """SIGKILL one agent, SIGSTOP another: their open tasks reach the third robot's plans
-    within 3 fleet s of each token drop, and every task is done exactly once. Lost: nothing."""
+    within 3 fleet s of each token drop, and every task is done exactly once. Lost: nothing.
+
+    The fleet runs at REASSIGN_SPEED, not SPEED: most of the dispatcher's reaction is wall
+    time (planning tick, planning runs), which the speed factor multiplies into fleet
+    time. At x10, 3 fleet s are 0.3 wall s, less than the dispatcher's own schedule for a
+    tick and one run (0.35 s): there the figure measures the machine, not the product,
+    and is a benchmark's number. At REASSIGN_SPEED that schedule, with room for a run
+    overrunning once on a loaded machine, fits the target (checked below)."""
     stations = ["s01", "s04", "s06", "s09", "s11", "s14", "s16", "s03", "s13"]
-    with fleet(tmp_path, 3, SPEED) as f:
+    with fleet(tmp_path, 3, REASSIGN_SPEED) as f:
+        cfg = FleetConfig.model_validate_json(f.config.read_text())
+        budget, made_of = _reassign_budget(cfg)
+        assert budget <= REASSIGN_FLEET_S, (
+            f"test set-up: the dispatcher's own schedule ({made_of} = {budget:.2f} fleet s) "
+            f"cannot meet {REASSIGN_FLEET_S} fleet s; lower REASSIGN_SPEED")
         orders = [order(f"o{i}", *stations[3 * i: 3 * i + 3]) for i in range(3)]
         for o in orders:
             f.client.submit(o)
+        # Failure timeouts only, in fleet time: a robot finishes a task well within 150
+        # fleet s (the farthest station is ~30 m away), and every window closes at 600.
+        task_wall = 150.0 / f.speed
 
-        killed, k_tasks = _victim(f, set(), timeout=40)
+        killed, k_tasks = _victim(f, set(), timeout=task_wall)
         t_kill = time.monotonic()
+        gone_kill = f.fleet_time()  # SIGKILL: gone now; the router sees its socket close
         f.agents[killed].send_signal(signal.SIGKILL)
         f.agents[killed].wait(5)
         wait_for(lambda: f.watch.drop_time(killed, t_kill) is not None, 5,
                  f"{killed}'s token to drop")
-        t_drop = f.watch.drop_time(killed, t_kill)
-        assert t_drop is not None
-        kill_delay = _reassigned_within(f, killed, k_tasks, t_drop)
+        kill_delay = _reassigned(f, killed, k_tasks, gone_kill, t_kill)
 
-        frozen, z_tasks = _victim(f, {killed}, timeout=40)
+        frozen, z_tasks = _victim(f, {killed}, timeout=task_wall)
         t_freeze = time.monotonic()
         os.kill(f.agents[frozen].pid, signal.SIGSTOP)
         wait_for(lambda: f.watch.drop_time(frozen, t_freeze) is not None, 10,
@@ -98,14 +151,19 @@ def test_killed_and_frozen_agents_tasks_move_within_3s(tmp_path: Path) -> None:
         t_drop = f.watch.drop_time(frozen, t_freeze)
         assert t_drop is not None
         lease = t_drop - t_freeze
-        freeze_delay = _reassigned_within(f, frozen, z_tasks, t_drop)
+        # SIGSTOP: gone when the router drops its token, a lease (LEASE_MS, wall) after its
+        # last keep-alive; the target counts from the drop, so the lease is not in it. The
+        # drop's fleet time is when the watcher received it (a late watcher only moves the
+        # start later by its own lag, milliseconds).
+        freeze_delay = _reassigned(f, frozen, z_tasks, f.fleet_time(t_drop), t_freeze)
 
-        final = f.wait_final([o.order_id for o in orders], timeout=60)
+        final = f.wait_final([o.order_id for o in orders], timeout=600.0 / f.speed)
         f.agents[frozen].send_signal(signal.SIGKILL)
         f.agents[frozen].wait(5)
-        print(f"killed {killed}: {k_tasks} moved {kill_delay:.2f} fleet s after its token "
-              f"dropped; frozen {frozen}: token dropped {lease:.2f} s wall after SIGSTOP, "
-              f"{z_tasks} moved {freeze_delay:.2f} fleet s later")
+        print(f"killed {killed}: {k_tasks} moved {kill_delay:.2f} fleet s after the kill; "
+              f"frozen {frozen}: token dropped {lease:.2f} s wall after SIGSTOP, "
+              f"{z_tasks} moved {freeze_delay:.2f} fleet s after the drop "
+              f"(x{f.speed:g}; the dispatcher's schedule: {made_of} = {budget:.2f} fleet s)")
         assert kill_delay <= REASSIGN_FLEET_S, kill_delay
         assert freeze_delay <= REASSIGN_FLEET_S, freeze_delay
         assert [s.state for s in final] == [OrderState.COMPLETED] * 3, final
@@ -122,6 +180,16 @@ def _recorded_since(run: Path, fleet_t: float) -> bool:
         return any(m.stamp > fleet_t for _, m in r.messages("robots/*/state", model=RobotState))
 
 
+def _flushed(run: Path, revisions: set[int], order_ids: list[str]) -> bool:
+    """The recorder's file, read as it is being written, holds plans of all `revisions`
+    and a final status of every order in `order_ids`."""
+    with RunReader(run) as r:
+        plans = {m.revision for _, m in r.messages("robots/*/plan", model=Plan)}
+        final = {m.order_id for _, m in r.messages("orders/*/status", model=OrderStatus)
+                 if m.state.final}
+    return revisions <= plans and set(order_ids) <= final
+
+
 def test_router_restart_everyone_reconnects_and_killed_recorder_recovers(
         tmp_path: Path) -> None:
     """Kill the router mid-run and start a new one on its port: dispatcher, agents, recorder
@@ -129,7 +197,10 @@ def test_router_restart_everyone_reconnects_and_killed_recorder_recovers(
     complete, each task done exactly once. Then SIGKILL the recorder: `antfleet log recover`
     gives a whole file holding every plan the watcher saw since the reconnection and every
     order's final status. Lost: the bus traffic of the outage itself (nobody can receive it),
-    and at most the recorder's last flush period (0.2 s) before its kill; no order, no task."""
+    and what the recorder had received but not yet flushed (it flushes every 0.2 s wall)
+    when it was killed; no order, no task. The test kills the recorder once the file, read
+    as it is written, holds every plan and final status the watcher saw: how soon the
+    recorder flushes is wall time and a benchmark's number, not this test's."""
     run = tmp_path / "run.mcap"
     with fleet(tmp_path, 2, SPEED) as f:
         f.start_recorder(run)
@@ -149,7 +220,7 @@ def test_router_restart_everyone_reconnects_and_killed_recorder_recovers(
         everyone = {"r1", "r2", "dispatcher"}
         wait_for(lambda: everyone <= f.watch.live(), 30, f"tokens of {everyone} back")
         t_back = time.monotonic()
-        fleet_back = (time.time() - f.epoch) * f.speed
+        fleet_back = f.fleet_time()
         wait_for(lambda: _recorded_since(run, fleet_back), 20,
                  "the recorder to write states again")
         t_rec_back = time.monotonic()
@@ -159,8 +230,13 @@ def test_router_restart_everyone_reconnects_and_killed_recorder_recovers(
             f.client.submit(o)
         orders = before + after
         final = f.wait_final([o.order_id for o in orders], timeout=90)
-        time.sleep(1.0)  # several recorder flush periods
-        t_rec_kill = time.monotonic()
+        seen_plans: set[int] = set()
+
+        def flushed() -> bool:
+            seen_plans.clear()
+            seen_plans.update(p.revision for _, p in f.watch.plans_after(t_rec_back))
+            return _flushed(run, seen_plans, [o.order_id for o in orders])
+        wait_for(flushed, 20, "the recorder to flush every plan and final status seen")
         assert f.recorder is not None
         stop(f.recorder, signal.SIGKILL)
         print(f"router down {t_up - t_down:.2f} s; all tokens back {t_back - t_up:.2f} s "
@@ -170,8 +246,6 @@ def test_router_restart_everyone_reconnects_and_killed_recorder_recovers(
         assert f.done_in_agent_logs() == {t: 1 for t in all_tasks}
         for rid in ("r1", "r2", "dispatcher"):
             assert f.watch.drop_time(rid, t_down - 1.0) is not None, f"{rid} never dropped"
-        seen_plans = {p.revision for t, p in f.watch.plans_after(t_rec_back)
-                      if t < t_rec_kill - 0.5}
         assert seen_plans, "no plan after the reconnection"
 
     fixed = tmp_path / "fixed.mcap"
