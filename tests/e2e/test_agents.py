@@ -17,7 +17,7 @@ from schemas.config import AgentConfig, FleetConfig, RobotConfig
 from schemas.fleet import FleetClock, FleetStatus
 from schemas.keys import FleetKeys, parse_key
 from schemas.robot import EventKind, Plan, Pose2D, RobotEvent, RobotMode, RobotState
-from schemas.transport import SessionSettings, open_session
+from schemas.transport import LEASE_MS, SessionSettings, open_session
 from tests.procs import spawn, stop, wait_for
 from tests.robot_agent.geometry import footprints_overlap
 from tests.robot_agent.helpers import timed_plan
@@ -27,6 +27,14 @@ pytestmark = pytest.mark.e2e
 SPEED = 10.0
 FLEET = "agente2e"
 KEYS = FleetKeys(FLEET)
+# A frozen process's token drops a lease (LEASE_MS, wall) after its last keep-alive; a
+# killed or crashed one's at once (the router sees its socket close). Allowed for each:
+# the lease plus 1 s wall for the router's lease check and the delivery to the watcher on
+# a loaded machine. Measured in fleet time, so the wall allowance times the speed factor.
+TOKEN_DROP_FLEET_S = (LEASE_MS / 1000 + 1.0) * SPEED
+# Wall seconds the agents may take to start (imports, session, first state) on a loaded
+# 2-core machine before r3's injected crash; seen: 3-6 s with two busy loops running.
+STARTUP_WALL_S = 12.0
 
 
 def _config(tmp_path: Path) -> Path:
@@ -42,7 +50,7 @@ def _config(tmp_path: Path) -> Path:
 
 
 class Watcher:
-    """A test-side client: records states, events and token changes with wall receive times."""
+    """A test-side client: records states, events and token changes (unix receive times)."""
 
     def __init__(self, session) -> None:  # type: ignore[no-untyped-def]
         import zenoh
@@ -195,7 +203,8 @@ def test_head_on_agents_yield_request_replan_and_never_overlap(router: str,
 def test_tokens_vanish_for_frozen_killed_and_crashed_agents(router: str,
                                                              tmp_path: Path) -> None:
     """A late joiner gets its cached plan; a malformed plan is refused; an agent without
-    --epoch takes the fleet/status clock; SIGSTOP, SIGKILL and a crash drop tokens in 3 s."""
+    --epoch takes the fleet/status clock; SIGSTOP, SIGKILL and a crash drop tokens within
+    TOKEN_DROP_FLEET_S (a lease plus 1 s wall, in fleet time)."""
     cfg_path = _config(tmp_path)
     cfg = FleetConfig.model_validate_json(cfg_path.read_text())
     epoch = time.time()
@@ -204,7 +213,7 @@ def test_tokens_vanish_for_frozen_killed_and_crashed_agents(router: str,
     with _watcher(router) as w:
         # Published before r1 exists: the advanced publisher's cache serves the late joiner.
         w.publish_plan(timed_plan("r1", [(2.0, 5.0), (4.0, 5.0)], 0.0, clock.now() + 5.0, kin))
-        crash_at = clock.now() + 70.0  # 7 s wall: after start-up, before the test ends
+        crash_at = clock.now() + STARTUP_WALL_S * SPEED  # after start-up, in fleet time
         procs = {"r1": _agent("r1", cfg_path, router, epoch, tmp_path),
                  "r2": _agent("r2", cfg_path, router, epoch, tmp_path),
                  "r3": _agent("r3", cfg_path, router, None, tmp_path,
@@ -218,6 +227,7 @@ def test_tokens_vanish_for_frozen_killed_and_crashed_agents(router: str,
         try:
             wait_for(lambda: all(w.alive.get(r) for r in procs), 20, "three tokens")
             wait_for(r3_ticking, 10, "r3 to take the clock from fleet/status", period=0.2)
+            assert clock.now() < crash_at, "agents took longer than STARTUP_WALL_S to start"
             wait_for(lambda: EventKind.PLAN_ACCEPTED in w.kinds("r1"), 10,
                      "r1 to accept the cached plan")
             w.session.put(KEYS.robot_plan("r1"), b'{"robot_id": "r1", "plan_id": 7}')
@@ -230,20 +240,26 @@ def test_tokens_vanish_for_frozen_killed_and_crashed_agents(router: str,
             wait_for(lambda: any(s.robot_id == "r1" for s in w.states[n:]), 5,
                      "r1 still publishing after the bad plan")
 
+            def fleet_at(unix: float) -> float:
+                return (unix - epoch) * SPEED
+
+            t_stop = clock.now()
             procs["r1"].send_signal(signal.SIGSTOP)
-            t_stop = time.time()
+            t_kill = clock.now()
             procs["r2"].send_signal(signal.SIGKILL)
-            t_kill = time.time()
-            wait_for(lambda: w.alive.get("r1") is False and w.alive.get("r2") is False, 6,
-                     "frozen and killed tokens to drop")
-            frozen_s = w.dropped_at["r1"] - t_stop
-            killed_s = w.dropped_at["r2"] - t_kill
-            wait_for(lambda: w.alive.get("r3") is False, 15, "crashed agent's token to drop")
+            wait_for(lambda: w.alive.get("r1") is False and w.alive.get("r2") is False,
+                     2 * TOKEN_DROP_FLEET_S / SPEED, "frozen and killed tokens to drop")
+            frozen_s = fleet_at(w.dropped_at["r1"]) - t_stop
+            killed_s = fleet_at(w.dropped_at["r2"]) - t_kill
+            wait_for(lambda: w.alive.get("r3") is False, STARTUP_WALL_S + 5,
+                     "crashed agent's token to drop")
             assert procs["r3"].wait(5) == 3
-            crashed_s = w.dropped_at["r3"] - clock.to_unix(crash_at)
-            print(f"token drop: frozen {frozen_s:.2f} s, killed {killed_s:.2f} s, "
-                  f"crashed {crashed_s:.2f} s")
-            assert frozen_s < 3.0 and killed_s < 3.0 and crashed_s < 3.0
+            crashed_s = fleet_at(w.dropped_at["r3"]) - crash_at
+            print(f"token drop (fleet s, x{SPEED:g}): frozen {frozen_s:.2f}, killed "
+                  f"{killed_s:.2f}, crashed {crashed_s:.2f}; allowed {TOKEN_DROP_FLEET_S:g}")
+            assert frozen_s <= TOKEN_DROP_FLEET_S, frozen_s
+            assert killed_s <= TOKEN_DROP_FLEET_S, killed_s
+            assert crashed_s <= TOKEN_DROP_FLEET_S, crashed_s
             assert EventKind.FAULT in w.kinds("r3")
         finally:
             procs["r1"].send_signal(signal.SIGCONT)
