@@ -11,6 +11,7 @@ import pytest
 import zenoh
 
 from antfleet.cli import main
+from fleetlog.errors import LogFormatError
 from fleetlog.reader import RunReader
 from fleetlog.record import RAW_ENCODING, LivelinessChange
 from schemas.robot import Pose2D, RobotMode, RobotState
@@ -28,6 +29,16 @@ def start_recorder(router: str, out: Path, log: Path):  # type: ignore[no-untype
     wait_for(lambda: "recording antfleet/" in log.read_text(errors="replace"), 15,
              "the recorder to subscribe")
     return proc
+
+
+def on_disk(out: Path, pattern: str = "antfleet/**") -> Counter[str]:
+    """Messages per topic in the recorder's file, read as it is being written (what it has
+    flushed so far). Empty while not even the file's header has been flushed."""
+    try:
+        with RunReader(out) as r:
+            return Counter(e.topic for e in r.entries(pattern))
+    except LogFormatError:
+        return Counter()
 
 
 def publishers(session: zenoh.Session, keys: list[str]) -> dict[str, zenoh.Publisher]:
@@ -57,10 +68,17 @@ def test_recorder_records_every_published_message(router: str, tmp_path: Path) -
                 pubs[unknown].put(b'{"x": 1}')
                 pubs[unknown].put(b"\x00\x01 not json")
                 published[unknown] += 2
-            token = s.liveliness().declare_token(KEYS.robot_alive("r9"))
-            time.sleep(0.3)
+            alive_key = KEYS.robot_alive("r9")
+            token = s.liveliness().declare_token(alive_key)
+            # The recorder has the token's appearance before it goes (not a fixed sleep).
+            wait_for(lambda: on_disk(out, alive_key)[alive_key] == 1, 20,
+                     "the recorder to write the token's appearance")
             token.undeclare()
-            time.sleep(1.0)  # let the last samples cross the router
+            published[alive_key] = 2
+            # Stop once everything published is on disk: how soon the recorder gets and
+            # flushes it is wall time (a benchmark's number); that it gets all of it is not.
+            wait_for(lambda: on_disk(out) == published, 20,
+                     "the recorder to write every published message")
     finally:
         rc = stop(proc, signal.SIGINT)
     assert rc == 0, log.read_text()
@@ -70,7 +88,6 @@ def test_recorder_records_every_published_message(router: str, tmp_path: Path) -
         typed = [(e.topic, m) for e, m in r.messages()]
         raw = [e.data for e in r.entries(unknown) if e.encoding == RAW_ENCODING]
         alive = [m for _, m in r.messages("robots/r9/alive", model=LivelinessChange)]
-    published[KEYS.robot_alive("r9")] = 2
     assert recorded == published
     assert all(pair in typed for pair in msgs)
     assert raw == [b"\x00\x01 not json"] * ROUNDS
@@ -89,7 +106,9 @@ def test_sigkilled_recorder_file_recovers(router: str, tmp_path: Path) -> None:
             pub = publishers(s, [KEYS.robot_state("r1")])[KEYS.robot_state("r1")]
             for st in states:
                 pub.put(st.to_bytes())
-            time.sleep(1.5)  # several flush periods: everything received is on disk
+            key = KEYS.robot_state("r1")
+            wait_for(lambda: on_disk(out, key)[key] == len(states), 20,
+                     "the recorder to flush every state")  # then kill it
     finally:
         stop(proc, signal.SIGKILL)
     with RunReader(out) as r:
@@ -156,7 +175,14 @@ def test_recorder_beside_real_agents_matches_a_live_subscriber_and_analyses(
                      "r1 to finish the L")
             for a in agents:
                 assert stop(a, signal.SIGINT) == 0
-            time.sleep(0.5)
+
+            def data_on_disk() -> Counter[str]:
+                return Counter({k: n for k, n in on_disk(out).items()
+                                if not k.endswith("/alive")})
+            # The agents are gone: wait for their last samples to reach both subscribers
+            # (ours and the recorder's file) rather than sleeping a guessed wall time.
+            wait_for(lambda: data_on_disk() == Counter(dict(seen)), 20,
+                     "the recorder's file to match the live subscriber")
             pub.undeclare()
             sub.undeclare()
             counted = Counter(seen)
