@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TypeVar
 
@@ -47,6 +47,7 @@ from dispatcher.journal import (
     Snapshot,
 )
 from dispatcher.orders import OrderBook, OrderRecord, TaskRecord
+from dispatcher.plan_bounds import fitted
 from dispatcher.scheduler import (
     OpenTask,
     PlannedTask,
@@ -84,6 +85,7 @@ from schemas.robot import (
     RobotState,
     Waypoint,
 )
+from schemas.transport import FUTURE_STAMP_WALL_S
 
 MALFORMED_ORDER_ID = "_malformed"
 """Status key chunk for submissions that carry no usable order id."""
@@ -98,8 +100,9 @@ REPUBLISH_FINAL = 2000  # final orders whose status is put again at start and on
 
 # --- events -------------------------------------------------------------------------------
 
-# Fleet seconds a state may be stamped ahead of the dispatcher's clock (skew, latency).
-FUTURE_STAMP_S = 5.0
+# Events are stamped by the agent: the dispatcher trusts a stamp no more than this many
+# wall seconds before its own clock (delivery latency) and never after it.
+EVENT_DELAY_WALL_S = 2.0
 
 
 @dataclass(frozen=True)
@@ -398,10 +401,12 @@ class DispatcherCore:
 
     def _submit(self, ev: OrderSubmitted, out: _Out) -> None:
         open_orders = sum(1 for _ in self.book.open_orders())
+        d = self.config.dispatcher
         ctx = IntakeContext(
             now=ev.now, travel=self.travel, robots=self.availability(ev.now), known=self._known,
-            open_orders=open_orders, max_open_orders=self.config.dispatcher.max_open_orders,
-            accept_at_risk=self.config.dispatcher.accept_at_risk)
+            open_orders=open_orders, max_open_orders=d.max_open_orders,
+            accept_at_risk=d.accept_at_risk, open_tasks=sum(1 for _ in self.book.open_tasks()),
+            max_open_tasks=d.max_open_tasks)
         res = review(ev.payload, ctx)
         stamp = _stamp(ev.now)
         if isinstance(res, Rejected):
@@ -424,7 +429,8 @@ class DispatcherCore:
         if res.duplicate:
             rec = self.book.get(order.order_id)
         else:
-            rec = OrderRecord(order.order_id, ev.payload, order.content_key(), ev.now,
+            # Stored canonical: at most what the model holds, whatever padding the payload had.
+            rec = OrderRecord(order.order_id, order.to_bytes(), order.content_key(), ev.now,
                               order.priority)
             for spec in order.tasks:
                 rec.tasks[spec.task_id] = TaskRecord(
@@ -517,7 +523,7 @@ class DispatcherCore:
         if track is None or st.robot_id != ev.robot_id:
             self.stats["bad_states"] += 1
             return
-        if st.stamp > ev.now + FUTURE_STAMP_S:
+        if st.stamp > ev.now + FUTURE_STAMP_WALL_S * self.clock.speed:
             # A state from the future (a forged or broken clock) would otherwise shadow
             # every real report of the robot for good: out-of-order drop below.
             self.stats["bad_states"] += 1
@@ -615,13 +621,18 @@ class DispatcherCore:
             self.stats["bad_events"] += 1
             return
         kind = e.kind
-        t = e.stamp or ev.now
+        # The agent's stamp, bounded by the dispatcher's clock: never later than now, and
+        # no earlier than delivery can take (a robot cannot backdate itself onto on-time).
+        t = min(max(e.stamp, ev.now - EVENT_DELAY_WALL_S * self.clock.speed), ev.now)
         if kind in (EventKind.TASK_ARRIVED, EventKind.TASK_STARTED, EventKind.TASK_DONE):
             if e.order_id is None or e.task_id is None:
                 self.stats["bad_events"] += 1
                 return
             task = self.book.task(e.order_id, e.task_id)
             if task is None:
+                return
+            if not self._was_given(track, task):
+                self.stats["bad_events"] += 1  # another robot's task, or a made-up one
                 return
             if kind == EventKind.TASK_DONE:
                 self._finish(task, e.robot_id, t, out)
@@ -639,9 +650,13 @@ class DispatcherCore:
             for rid in ([e.robot_id] + (list(e.conflict.robots) if e.conflict else [])):
                 self._trigger(rid, ev.now)
         elif kind == EventKind.PLAN_REJECTED:
-            if e.revision is not None:
-                track.refused.add(e.revision)
-            if track.plan is not None and e.revision == track.plan.revision:
+            # No revision: the agent could not even decode it (too large, say); that is a
+            # refusal of the latest plan sent.
+            rev = e.revision if e.revision is not None else (
+                track.plan.revision if track.plan is not None else None)
+            if rev is not None:
+                track.refused.add(rev)
+            if track.plan is not None and rev == track.plan.revision:
                 self._trigger(e.robot_id, ev.now, force=True)
 
     def _appeared(self, ev: RobotAppeared, out: _Out) -> None:
@@ -842,8 +857,10 @@ class DispatcherCore:
                 for r in (rid, *holders):
                     self._trigger(r, ev.now, force=True)
                 continue
-            plan = Plan(stamp=_stamp(ev.now), robot_id=rid, plan_id=self.plan_id(rid),
-                        revision=self.revision + 1, waypoints=rb.waypoints, tasks=rb.tasks)
+            plan = fitted(self._plan_maker(rid, ev.now), rb.waypoints, rb.tasks)
+            if len(plan.tasks) < len(rb.tasks):
+                self._trigger(rid, ev.now)  # cut to the horizon: plan the rest as it moves on
+                keys = {(t.order_id, t.task_id) for t in plan.tasks}
             self._send(self.robots[rid], plan, out)
             sent_to.add(rid)
             etas = {p.key: p.eta for p in live}
@@ -870,6 +887,15 @@ class DispatcherCore:
         if self.urgent:
             # orders came in while this run was under way: plan them now, not at the tick
             self._maybe_plan(ev.now, out)
+
+    def _plan_maker(self, rid: str, now: float
+                    ) -> Callable[[Sequence[Waypoint], Sequence[PlanTask]], Plan]:
+        """Builds robot `rid`'s next plan from waypoints and tasks (for `fitted`)."""
+        def make(waypoints: Sequence[Waypoint], tasks: Sequence[PlanTask]) -> Plan:
+            return Plan(stamp=_stamp(now), robot_id=rid, plan_id=self.plan_id(rid),
+                        revision=self.revision + 1, waypoints=list(waypoints),
+                        tasks=list(tasks))
+        return make
 
     def _holder_elsewhere(self, key: TaskKey, to: str) -> str | None:
         """The robot other than `to` that may still serve task `key`, if any.

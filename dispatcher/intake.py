@@ -92,6 +92,8 @@ class IntakeContext:
     open_orders: int
     max_open_orders: int
     accept_at_risk: bool = False
+    open_tasks: int = 0
+    max_open_tasks: int = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -112,6 +114,9 @@ class Rejected:
 
 
 IntakeResult = Accepted | Rejected
+
+
+MAX_FLEET_TIME = 1e9  # FleetSeconds' upper bound: a window shifted past it cannot exist
 
 
 def guess_order_id(raw: bytes) -> str | None:
@@ -150,6 +155,10 @@ def review(raw: bytes, ctx: IntakeContext) -> IntakeResult:
     if ctx.open_orders >= ctx.max_open_orders:
         return Rejected(RejectCode.CAPACITY,
                         f"{ctx.open_orders} orders are open (limit {ctx.max_open_orders})", oid)
+    if ctx.open_tasks + len(order.tasks) > ctx.max_open_tasks:
+        return Rejected(RejectCode.CAPACITY,
+                        f"{ctx.open_tasks} tasks are open and the order brings "
+                        f"{len(order.tasks)} (limit {ctx.max_open_tasks})", oid)
 
     nodes = [r.node for r in ctx.robots]
     for i, task in enumerate(order.tasks):
@@ -166,6 +175,10 @@ def review(raw: bytes, ctx: IntakeContext) -> IntakeResult:
     windows: dict[str, TimeWindow] = {}
     at_risk: list[str] = []
     for i, task in enumerate(order.tasks):
+        if task.window.latest + offset > MAX_FLEET_TIME:
+            return Rejected(RejectCode.MALFORMED,
+                            f"tasks.{i}.window: latest {task.window.latest:g} after acceptance "
+                            f"is past the fleet-time limit ({MAX_FLEET_TIME:g} s)", oid)
         w = task.window.shifted(offset)
         if w.latest < ctx.now:
             return Rejected(RejectCode.WINDOW_PAST,

@@ -104,23 +104,29 @@ class ProcessPlanner:
                  progress: Callable[[float], None] | None = None,
                  stop: threading.Event | None = None) -> None:
         import multiprocessing
+
+        # spawn, not fork: the parent holds zenoh and sqlite threads and handles.
+        self._ctx = multiprocessing.get_context("spawn")
+        # One run at a time (one worker, and the core waits for each result), so one
+        # flag shared with the worker is enough: cleared at submit, set by hurry().
+        self._hurry = self._ctx.Event()
+        self._args = (roadmap, kinematics, footprint, self._hurry)
+        self.restarts = 0
+        self.warm_up_s = self._start(progress, stop)
+
+    def _start(self, progress: Callable[[float], None] | None,
+               stop: threading.Event | None) -> float:
+        """A fresh worker, warmed up; returns the warm-up's seconds."""
         from concurrent.futures import ProcessPoolExecutor
         from concurrent.futures import TimeoutError as FutureTimeout
 
-        # spawn, not fork: the parent holds zenoh and sqlite threads and handles.
-        ctx = multiprocessing.get_context("spawn")
-        # One run at a time (one worker, and the core waits for each result), so one
-        # flag shared with the worker is enough: cleared at submit, set by hurry().
-        self._hurry = ctx.Event()
-        self._pool = ProcessPoolExecutor(
-            max_workers=1, mp_context=ctx,
-            initializer=_worker_init, initargs=(roadmap, kinematics, footprint, self._hurry))
+        self._pool = ProcessPoolExecutor(max_workers=1, mp_context=self._ctx,
+                                         initializer=_worker_init, initargs=self._args)
         ready = self._pool.submit(_worker_ready)
         t0 = reported = time.monotonic()
         while True:
             try:
-                self.warm_up_s = float(ready.result(timeout=0.5))
-                break
+                return float(ready.result(timeout=0.5))
             except FutureTimeout:
                 now = time.monotonic()
                 if now - t0 > WARM_UP_LIMIT_S or (stop is not None and stop.is_set()):
@@ -136,8 +142,18 @@ class ProcessPlanner:
         self._hurry.set()
 
     def submit(self, request: PlanningRequest, done: Callable[[Event], None]) -> None:
+        from concurrent.futures.process import BrokenProcessPool
+
         self._hurry.clear()
-        fut = self._pool.submit(_worker_plan, request)
+        try:
+            fut = self._pool.submit(_worker_plan, request)
+        except BrokenProcessPool:
+            # The worker died (killed for memory, say): a new one, and this run on it.
+            _log("planning worker died: starting a new one")
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self.restarts += 1
+            self._start(None, None)
+            fut = self._pool.submit(_worker_plan, request)
 
         def finished(f: Any) -> None:
             exc = f.exception()

@@ -54,7 +54,6 @@ SAFETY_HORIZON_S = 0.5  # fleet s of a peer's predicted motion the last safety l
 RESUME_CLEAR_S = 0.3  # fleet s a blocked robot waits with a clear horizon before it moves again
 STALE_PEER_S = 1.5  # fleet s without a state after which a peer is held static at its last pose
 STALE_PERIODS = 5  # ... or this many state periods, when states come less often
-FUTURE_STAMP_S = 5.0  # fleet s a peer's state may be ahead of this robot's clock
 PLANS_KEPT = 4  # per peer: its state may name a revision older than the newest plan seen
 
 
@@ -98,7 +97,7 @@ class AgentCore:
     def __init__(self, config: FleetConfig, robot_id: str, start: Pose2D, t: float,
                  faults: Faults | None = None, seed: int | None = None,
                  state_period: float = 0.1, incarnation: str | None = None,
-                 max_gap: float = math.inf) -> None:
+                 max_gap: float = math.inf, future_stamp: float = 5.0) -> None:
         """`state_period` is the fleet seconds between peers' states (a wall-rate cap
         stretches it at high speed factors); a peer silent for several periods is
         held static where it was last seen (a crashed robot stops where it is).
@@ -134,6 +133,7 @@ class AgentCore:
         # stamped after the loss (a frozen process resumed) bring it back.
         self._gone: dict[str, float] = {}
         self.max_gap = max_gap
+        self.future_stamp = future_stamp  # fleet s a peer's stamp may be ahead of ours
         self.completions = Completions(incarnation or secrets.token_hex(4))
 
     # -- inputs ---------------------------------------------------------------------------
@@ -180,15 +180,19 @@ class AgentCore:
                                    revision=plan.revision, reason="already done"))
         return out
 
-    def on_peer_state(self, payload: bytes) -> None:
-        """Another robot's state report (malformed or own ones are ignored)."""
+    def on_peer_state(self, payload: bytes, sender: str | None = None) -> None:
+        """Another robot's state report, from the key of robot `sender`.
+
+        Identity comes from the key: a state whose `robot_id` is not its sender's is
+        ignored (a robot could otherwise pose as another and blind every safety layer
+        to it), as are malformed or own ones."""
         try:
             msg = RobotState.from_bytes(payload)
         except SchemaError:
             return
-        if msg.robot_id == self.robot_id:
+        if msg.robot_id == self.robot_id or (sender is not None and msg.robot_id != sender):
             return
-        if msg.stamp > self.motion.t + FUTURE_STAMP_S:
+        if msg.stamp > self.motion.t + self.future_stamp:
             return  # from the future: a forged or broken clock must not shadow real reports
         gone_at = self._gone.get(msg.robot_id)
         if gone_at is not None:
@@ -209,13 +213,14 @@ class AgentCore:
         self._gone[robot_id] = peer.state.stamp if peer and peer.state else -1.0
         self._in_conflict.discard(robot_id)
 
-    def on_peer_plan(self, payload: bytes) -> None:
-        """Another robot's plan (kept so its future footprint can be predicted)."""
+    def on_peer_plan(self, payload: bytes, key_robot: str | None = None) -> None:
+        """Another robot's plan, from robot `key_robot`'s plan key (kept to predict it)."""
         try:
             plan = Plan.from_bytes(payload)
         except SchemaError:
             return
-        if plan.robot_id == self.robot_id:
+        if plan.robot_id == self.robot_id or (key_robot is not None
+                                              and plan.robot_id != key_robot):
             return
         peer = self._peer(plan.robot_id)
         peer.plans[(plan.plan_id, plan.revision)] = plan

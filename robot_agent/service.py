@@ -28,7 +28,7 @@ from schemas.errors import SchemaError
 from schemas.fleet import FleetClock, FleetStatus
 from schemas.keys import FleetKeys, parse_key
 from schemas.robot import Pose2D, RobotEvent
-from schemas.transport import LEASE_MS, SessionSettings, open_session
+from schemas.transport import FUTURE_STAMP_WALL_S, LEASE_MS, SessionSettings, open_session
 
 MAX_WALL_HZ = 50.0
 CRASH_EXIT = 3
@@ -103,11 +103,12 @@ def run_agent(opts: AgentOptions, stop: threading.Event) -> int:
 
     def handler(kind: str, skip_own: bool = False):  # type: ignore[no-untyped-def]
         def on_sample(sample: zenoh.Sample) -> None:
-            if skip_own:
-                parsed = parse_key(str(sample.key_expr))
-                if parsed is not None and parsed.entity == rid:
-                    return
-            inbox.put((kind, sample.payload.to_bytes()))
+            parsed = parse_key(str(sample.key_expr))
+            entity = parsed.entity if parsed is not None else None
+            if skip_own and entity == rid:
+                return
+            # Identity comes from the key: it travels with the payload to the core.
+            inbox.put((f"{kind}:{entity or ''}", sample.payload.to_bytes()))
         return on_sample
 
     with open_session(opts.settings) as session:
@@ -148,7 +149,8 @@ def run_agent(opts: AgentOptions, stop: threading.Event) -> int:
             period = wall_period(opts.config.agent.state_rate_hz, clock.speed)
             core = AgentCore(opts.config, rid, opts.start, clock.now(), opts.faults,
                              state_period=period * clock.speed,
-                             max_gap=LEASE_MS / 1000.0 * clock.speed)
+                             max_gap=LEASE_MS / 1000.0 * clock.speed,
+                             future_stamp=FUTURE_STAMP_WALL_S * clock.speed)
             _log(f"antfleet agent {rid}: fleet {opts.config.fleet!r} at "
                  f"({opts.start.x:g}, {opts.start.y:g}), speed x{clock.speed:g}, "
                  f"state every {period * clock.speed:.3g} fleet s, incarnation "
@@ -166,12 +168,13 @@ def run_agent(opts: AgentOptions, stop: threading.Event) -> int:
                         kind, payload = inbox.get_nowait()
                     except queue.Empty:
                         break
+                    kind, _, sender = kind.partition(":")
                     if kind == "plan":
                         publish(core.on_own_plan(payload))
                     elif kind == "peer_state":
-                        core.on_peer_state(payload)
+                        core.on_peer_state(payload, sender or None)
                     elif kind == "peer_plan":
-                        core.on_peer_plan(payload)
+                        core.on_peer_plan(payload, sender or None)
                     elif kind == "peer_lost":
                         core.on_peer_lost(payload.decode())
                 out = core.tick(clock.now())
@@ -208,7 +211,7 @@ def _clock(opts: AgentOptions, inbox: queue.SimpleQueue[tuple[str, bytes]],
             kind, payload = inbox.get(timeout=0.1)
         except queue.Empty:
             continue
-        if kind != "status":
+        if kind.partition(":")[0] != "status":
             held.append((kind, payload))
             continue
         try:

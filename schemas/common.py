@@ -63,6 +63,10 @@ class Message(StrictModel):
             return cls.model_validate_json(data)
         except ValidationError as exc:
             raise DecodeError(cls.__name__, format_errors(exc)) from None
+        except (RecursionError, MemoryError, ValueError, UnicodeError) as exc:
+            # Bus input is untrusted: whatever the parser throws is this package's own error.
+            raise DecodeError(cls.__name__, [f"<document>: cannot be parsed ({type(exc).__name__})"]
+                              ) from None
 
 
 def format_errors(exc: ValidationError) -> list[str]:

@@ -96,6 +96,7 @@ class DispatcherConfig(StrictModel):
     behind_threshold_s: Annotated[float, Field(gt=0.0, le=3600.0, allow_inf_nan=False)] = 5.0
     accept_at_risk: bool = False
     max_open_orders: Annotated[int, Field(ge=1, le=100_000)] = 2000
+    max_open_tasks: Annotated[int, Field(ge=1, le=1_000_000)] = 5000
     status_period_s: Annotated[float, Field(gt=0.0, le=60.0, allow_inf_nan=False)] = 1.0
     # Fleet s a robot whose token dropped keeps its tasks, in case it comes back and says
     # what it finished; then they are reassigned. The lease (2 s wall) already passed for a

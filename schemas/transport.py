@@ -12,6 +12,9 @@ from typing import Literal
 
 Mode = Literal["router", "peer", "client"]
 LEASE_MS = 2000  # a frozen process's liveliness token drops after about this long
+# Wall seconds a received stamp may be ahead of the receiver's clock (skew and latency).
+# In wall terms, so the limit does not shrink to nothing as the speed factor grows.
+FUTURE_STAMP_WALL_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -49,7 +52,7 @@ class SessionSettings:
         return out
 
 
-__all__ = ["LEASE_MS", "Mode", "SessionSettings"]
+__all__ = ["FUTURE_STAMP_WALL_S", "LEASE_MS", "Mode", "SessionSettings"]
 
 
 def open_session(settings: SessionSettings):  # type: ignore[no-untyped-def]
