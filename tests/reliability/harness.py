@@ -9,7 +9,6 @@ bystander on the bus sees them.
 
 from __future__ import annotations
 
-import re
 import subprocess
 import threading
 import time
@@ -30,9 +29,6 @@ from tests.procs import endpoint, free_port, spawn, stop, wait_for, wait_port, w
 
 FLEET = "faults"
 KEYS = FleetKeys(FLEET)
-_DONE_LINE = re.compile(r"agent (\S+): t=\S+ task_done task=(\S+)")
-
-
 def write_config(tmp: Path, n_robots: int, speed: float) -> Path:
     return write_fast_fleet(tmp, FLEET, n_robots, speed)
 
@@ -186,12 +182,11 @@ class Fleet:
         return (unix - self.epoch) * self.speed
 
     def done_in_agent_logs(self) -> Counter[str]:
-        """task_done lines of every agent's own log: what the robots did, bus or no bus."""
-        out: Counter[str] = Counter()
-        for p in self.tmp.glob("agent-*.log"):
-            for m in _DONE_LINE.finditer(p.read_text(errors="replace")):
-                out[m.group(2)] += 1
-        return out
+        """task_done lines of every agent's own log: what the robots did, bus or no bus
+        ('already done' re-reports of a finished task are not services)."""
+        from benchmarks.chaos import services_in_logs
+
+        return services_in_logs(self.tmp)
 
     def log(self) -> str:
         return "\n".join(f"--- {p.name}\n" + p.read_text(errors="replace")[-2500:]
