@@ -304,13 +304,17 @@ def main(argv: list[str] | None = None) -> int:
     rows = [asdict(run(args.seed + i, out, args.orders)) for i in range(args.runs)]
     cols = ["seed", "orders", "accepted", "completed", "other_final", "stuck", "done_twice",
             "done_twice_in_log", "frozen", "reassign_delay_s", "wall_s"]
-    print_table(rows, cols)
     ok = all(r["done_twice"] == r["done_twice_in_log"] == r["stuck"] == 0
              and r["completed"] == r["accepted"] for r in rows)
     delays = [r["reassign_delay_s"] for r in rows if r["reassign_delay_s"] is not None]
-    summary = {"runs": rows, "targets": {
+    for r in rows:
+        d = r["reassign_delay_s"]
+        r["reassign_delay_wall_s"] = None if d is None else d / SPEED
+    cols.insert(cols.index("reassign_delay_s") + 1, "reassign_delay_wall_s")
+    summary = {"speed": SPEED, "runs": rows, "targets": {
         "every accepted order completed, none twice, none stuck": "PASS" if ok else "MISS",
         "reassigned within 3 fleet s": "PASS" if delays and max(delays) <= 3.0 else "MISS"}}
+    print_table(rows, cols)
     print(summary["targets"])
     write_json("chaos", summary)
     return 0 if ok else 1
