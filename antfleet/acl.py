@@ -2,7 +2,8 @@
 
 Pure: builds the `access_control` block (and the TLS / user-password blocks around
 it) of a router's Zenoh config from a fleet's name and robot ids; writing files
-is `deploy/secure/gen_acl.py`'s job.
+(private ones 0600) is `deploy/secure/gen_acl.py`'s job. Every config it builds
+bounds reassembled messages (`antfleet.router.MAX_MESSAGE_SIZE`).
 
 The policy (Zenoh 1.x ACL, `default_permission: "deny"`):
 
@@ -35,6 +36,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
+from antfleet.router import MAX_MESSAGE_SIZE
 from schemas.keys import FleetKeys, check_id
 
 Auth = Literal["tls", "usrpwd"]
@@ -233,11 +235,11 @@ def router_config(fleet: str, robot_ids: Sequence[str], listen: Sequence[str], *
         "access_control": access_control(fleet, robot_ids, auth),
     }
     if auth == "tls":
-        conf["transport"] = {"link": {"tls": tls_block(
+        conf["transport"] = _transport(tls=tls_block(
             f"{cert_dir}/ca.pem", f"{cert_dir}/router.pem", f"{cert_dir}/router.key",
-            sides=("listen", "connect"))}}
+            sides=("listen", "connect")))
     else:
-        conf["transport"] = {"auth": {"usrpwd": {"dictionary_file": credentials_file}}}
+        conf["transport"] = _transport(usrpwd={"dictionary_file": credentials_file})
     return conf
 
 
@@ -251,13 +253,25 @@ def identity_config(identity: str, connect: Sequence[str], *, auth: Auth = "tls"
         "timestamping": {"enabled": True},
     }
     if auth == "tls":
-        conf["transport"] = {"link": {"tls": tls_block(
-            f"{cert_dir}/ca.pem", f"{cert_dir}/{identity}.pem", f"{cert_dir}/{identity}.key")}}
+        conf["transport"] = _transport(tls=tls_block(
+            f"{cert_dir}/ca.pem", f"{cert_dir}/{identity}.pem", f"{cert_dir}/{identity}.key"))
     else:
         if password is None:
             raise ValueError(f"identity {identity!r}: usrpwd auth needs a password")
-        conf["transport"] = {"auth": {"usrpwd": {"user": identity, "password": password}}}
+        conf["transport"] = _transport(usrpwd={"user": identity, "password": password})
     return conf
+
+
+def _transport(*, tls: dict[str, object] | None = None,
+               usrpwd: dict[str, object] | None = None) -> dict[str, object]:
+    """`transport`: the message-size bound, and the TLS link or the user/password block."""
+    link: dict[str, object] = {"rx": {"max_message_size": MAX_MESSAGE_SIZE}}
+    if tls is not None:
+        link["tls"] = tls
+    out: dict[str, object] = {"link": link}
+    if usrpwd is not None:
+        out["auth"] = {"usrpwd": usrpwd}
+    return out
 
 
 def identities(robot_ids: Sequence[str]) -> list[str]:
