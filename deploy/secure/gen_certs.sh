@@ -13,6 +13,9 @@
 #   robot-<id>.pem / .key           CN = robot-<id>, one per robot of FLEET_CONFIG
 #                                   (default deploy/fleet.toml)
 #
+# OUT_DIR is created 0700 and every file in it 0600 (umask 077 before anything is
+# written: a key is never readable by others, not even between creation and a chmod).
+#
 # The router's access_control matches these common names (cert_common_names), so the
 # CN *is* the identity: deploy/secure/gen_acl.py writes the rules for the same names.
 # Needs openssl (1.1.1 or 3.x) and, to read the fleet config, the project venv's python
@@ -34,11 +37,17 @@ command -v openssl >/dev/null || { echo "$0: openssl not found" >&2; exit 3; }
 # Robot ids come from the validated fleet config (one place that parses it).
 robots="$(cd "$repo" && "$PYTHON" "$here/gen_acl.py" --list-robots "$config")"
 
+# Private from the first byte: directories 0700, files (keys above all) 0600.
+umask 077
+if [ -d "$out" ] && [ -n "$(find "$out" -maxdepth 0 -perm /077)" ]; then
+  echo "$0: warning: $out is open to group/others; the files written into it are 0600" >&2
+fi
 mkdir -p "$out"
 cd "$out"
 days=30
 
-newkey() { openssl genpkey -algorithm EC -pkeyopt ec_paramgen_curve:P-256 -out "$1.key" 2>/dev/null; chmod 600 "$1.key"; }
+# rm first: openssl would keep the mode of an existing file; a new one gets the umask's 0600.
+newkey() { rm -f "$1.key"; openssl genpkey -algorithm EC -pkeyopt ec_paramgen_curve:P-256 -out "$1.key" 2>/dev/null; }
 
 # sign NAME CN EXTFILE_CONTENT: a leaf certificate signed by the test CA.
 sign() {
