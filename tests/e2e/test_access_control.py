@@ -257,8 +257,9 @@ def test_linked_site_router_enforces_the_same_rules(secure_fleet: SecureFleet,
                     "--out", str(tmp_path / "site-b"), "--listen", endpoint_b,
                     "--connect", endpoint_b, "--peer-router", secure_fleet.endpoint],
                    check=True, cwd=REPO, capture_output=True, timeout=60)
-    router_b = spawn(["router", "--listen", endpoint_b, "--zenoh-config",
-                      str(tmp_path / "site-b" / "router.json5")], tmp_path / "router-b.log")
+    # No --listen: `antfleet router` listens where the generated file says (endpoint_b).
+    router_b = spawn(["router", "--zenoh-config", str(tmp_path / "site-b" / "router.json5")],
+                     tmp_path / "router-b.log")
     with ExitStack() as stack:
         stack.callback(stop, router_b)
         wait_port(port)
