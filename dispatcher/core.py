@@ -28,6 +28,7 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TypeVar
 
+from dispatcher.archive import KEEP_FINAL, Archive, ArchivedOrder, MemoryArchive
 from dispatcher.intake import (
     Accepted,
     IntakeContext,
@@ -35,6 +36,7 @@ from dispatcher.intake import (
     Rejected,
     RobotAvailability,
     TravelTable,
+    content_digest,
     review,
 )
 from dispatcher.journal import (
@@ -303,8 +305,9 @@ class DispatcherCore:
 
     def __init__(self, config: FleetConfig, clock: FleetClock, roadmap: RoadmapLike,
                  starts: Mapping[str, Pose2D], snapshot: Snapshot | None = None,
-                 seed: int = 0, incarnation: str = "d0") -> None:
+                 seed: int = 0, incarnation: str = "d0", archive: Archive | None = None) -> None:
         self.config = config
+        self.archive: Archive = archive if archive is not None else MemoryArchive()
         self.incarnation = incarnation  # this dispatcher process: in every plan_id
         self.clock = clock
         self.roadmap = roadmap
@@ -382,9 +385,25 @@ class DispatcherCore:
 
     def _known(self, order_id: str) -> KnownOrder | None:
         o = self.book.find(order_id)
-        if o is None:
+        if o is not None:
+            return KnownOrder(o.content_key, o.accepted_at, tuple(o.at_risk))
+        a = self.archive.lookup(order_id)
+        return None if a is None else KnownOrder(a.content_key, a.accepted_at)
+
+    def _archived_status(self, order_id: str, now: float) -> OrderStatus | None:
+        """The final state of an order that left memory (no task detail is kept)."""
+        a = self.archive.lookup(order_id)
+        if a is None:
             return None
-        return KnownOrder(o.content_key, o.accepted_at, tuple(o.at_risk))
+        return OrderStatus(stamp=_stamp(now), order_id=order_id, state=a.state,
+                           reason=a.reason, accepted_at=_stamp(a.accepted_at))
+
+    def _archive_final(self, order: OrderRecord) -> None:
+        """`order` is final: note it, and move the oldest final ones out of memory."""
+        self.book.note_final(order)
+        for old in self.book.evict(KEEP_FINAL):
+            self.archive.add(ArchivedOrder(old.order_id, content_digest(old.content_key),
+                                           old.accepted_at, old.state, old.outcome_reason()))
 
     def availability(self, now: float) -> list[RobotAvailability]:
         out = []
@@ -426,6 +445,12 @@ class DispatcherCore:
             return
         assert isinstance(res, Accepted)
         order = res.order
+        if res.duplicate and order.order_id not in self.book:
+            gone = self._archived_status(order.order_id, ev.now)  # archived: final long ago
+            out.cmds.append(Reply(ev.query, True, OrderAccepted(
+                stamp=stamp, order_id=order.order_id, accepted_at=_stamp(res.accepted_at),
+                duplicate=True, state=gone.state if gone else None).to_bytes()))
+            return
         if res.duplicate:
             rec = self.book.get(order.order_id)
         else:
@@ -461,8 +486,16 @@ class DispatcherCore:
             return
         order = self.book.find(req.order_id)
         if order is None:
-            refuse(RejectCode.UNKNOWN_ORDER, f"order_id {req.order_id!r} is not known",
-                   req.order_id)
+            gone = self._archived_status(req.order_id, ev.now)
+            if gone is not None and gone.state == OrderState.CANCELLED:
+                out.cmds.append(Reply(ev.query, True, CancelAccepted(
+                    stamp=stamp, order_id=req.order_id, state=gone.state).to_bytes()))
+            elif gone is not None:
+                refuse(RejectCode.ALREADY_FINAL,
+                       f"order {req.order_id!r} is already {gone.state.value}", req.order_id)
+            else:
+                refuse(RejectCode.UNKNOWN_ORDER, f"order_id {req.order_id!r} is not known",
+                       req.order_id)
             return
         if order.state == OrderState.CANCELLED:
             # A retried cancel whose first reply was lost: it took effect, so it is ok.
@@ -481,11 +514,16 @@ class DispatcherCore:
         out.cmds.append(Reply(ev.query, True, CancelAccepted(
             stamp=stamp, order_id=req.order_id, state=order.state).to_bytes()))
         out.cmds.append(PublishStatus(order.status(ev.now)))
+        self._archive_final(order)
         self.dirty = self.urgent = True
         self._maybe_plan(ev.now, out)
 
     def _status_query(self, ev: StatusQueried, out: _Out) -> None:
         order = self.book.find(ev.order_id) if ev.order_id else None
+        gone = self._archived_status(ev.order_id, ev.now) if ev.order_id and not order else None
+        if gone is not None:
+            out.cmds.append(Reply(ev.query, True, gone.to_bytes()))
+            return
         if order is None:
             out.cmds.append(Reply(ev.query, False, OrderRejected(
                 stamp=_stamp(ev.now), order_id=ev.order_id, code=RejectCode.UNKNOWN_ORDER,
@@ -609,6 +647,8 @@ class DispatcherCore:
         if order.state != before:
             out.ops.append(SaveOrder(order))
         out.cmds.append(PublishStatus(order.status(now)))
+        if order.state.final and not before.final:
+            self._archive_final(order)
 
     def _event(self, ev: RobotEventReceived, out: _Out) -> None:
         try:

@@ -18,6 +18,7 @@ busy; the scheduler then reports it and the order fails when its window passes.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from collections.abc import Callable, Mapping, Sequence
@@ -76,9 +77,18 @@ class TravelTable:
 
 @dataclass(frozen=True)
 class KnownOrder:
-    content_key: str
+    content_key: str  # the order's canonical content, or its digest once archived
     accepted_at: float
     at_risk: tuple[str, ...] = ()
+
+    def same_content(self, order: Order) -> bool:
+        key = order.content_key()
+        return self.content_key in (key, content_digest(key))
+
+
+def content_digest(content_key: str) -> str:
+    """A short stand-in for an archived order's content (resubmissions compare to it)."""
+    return "sha256:" + hashlib.sha256(content_key.encode()).hexdigest()[:32]
 
 
 @dataclass(frozen=True)
@@ -148,7 +158,7 @@ def review(raw: bytes, ctx: IntakeContext) -> IntakeResult:
 
     known = ctx.known(oid)
     if known is not None:
-        if known.content_key == order.content_key():
+        if known.same_content(order):
             return Accepted(order, {}, known.accepted_at, known.at_risk, duplicate=True)
         return Rejected(RejectCode.DUPLICATE_ID,
                         f"order_id {oid!r} was already accepted with different content", oid)
@@ -207,5 +217,5 @@ def _as_given(t: float, offset: float, absolute: bool) -> str:
 
 __all__ = [
     "Accepted", "IntakeContext", "IntakeResult", "KnownOrder", "Rejected", "RobotAvailability",
-    "TravelTable", "guess_order_id", "review",
+    "TravelTable", "content_digest", "guess_order_id", "review",
 ]

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
+from dispatcher.archive import KEEP_FINAL, ArchivedOrder
 from dispatcher.orders import OrderRecord, TaskRecord
 from schemas.orders import OrderState, OutcomeCode, TaskState, TimeWindow
 from schemas.robot import Plan
@@ -232,16 +233,39 @@ class Journal:
              t.service_time, t.state.value, t.robot_id, t.eta, t.arrived_at, t.started_at,
              t.done_at, int(t.at_risk), t.code.value if t.code else None, t.reason))
 
-    def load(self) -> Snapshot:
-        """Read everything back (orders in acceptance order, tasks in order position)."""
+    def lookup(self, order_id: str) -> ArchivedOrder | None:
+        """An order that left the dispatcher's memory, as the journal holds it (Archive)."""
+        row = self._db.execute("SELECT content_key, accepted_at, state, reason FROM orders "
+                               "WHERE order_id=?", (order_id,)).fetchone()
+        if row is None:
+            return None
+        try:
+            return ArchivedOrder(order_id, row[0], float(row[1]), OrderState(row[2]), row[3])
+        except ValueError:
+            return None
+
+    def add(self, order: ArchivedOrder) -> None:
+        """Nothing to do: the journal wrote the order when it changed (Archive)."""
+
+    def load(self, keep_final: int = KEEP_FINAL) -> Snapshot:
+        """Read back every open order and the `keep_final` latest final ones (in acceptance
+        order, tasks in order position); older final orders stay archived here."""
         db = self._db
         snap = Snapshot()
         snap.meta = dict(db.execute("SELECT key, value FROM meta").fetchall())
+        finals = [OrderState(s).value for s in OrderState if OrderState(s).final]
+        marks = ",".join("?" * len(finals))
+        wanted = {r[0] for r in db.execute(
+            f"SELECT order_id FROM orders WHERE state NOT IN ({marks}) UNION SELECT order_id "
+            f"FROM (SELECT order_id FROM orders WHERE state IN ({marks}) ORDER BY seq DESC "
+            "LIMIT ?)", (*finals, *finals, keep_final))}
         tasks: dict[str, list[TaskRecord]] = {}
         for row in db.execute(
                 "SELECT order_id, task_id, station, earliest, latest, service_time, state,"
                 " robot_id, eta, arrived_at, started_at, done_at, at_risk, code, reason"
                 " FROM tasks ORDER BY order_id, pos"):
+            if row[0] not in wanted:
+                continue
             (oid, tid, station, e, lt, svc, state, rid, eta, arr, st, done, risk, code,
              why) = row
             try:
@@ -254,6 +278,8 @@ class Journal:
         for row in db.execute("SELECT order_id, raw, content_key, accepted_at, priority, state,"
                               " reason FROM orders ORDER BY seq"):
             oid, raw, ck, acc, prio, state, reason = row
+            if oid not in wanted:
+                continue
             try:
                 rec = OrderRecord(oid, bytes(raw), ck, acc, prio, OrderState(state), reason)
             except ValueError as exc:

@@ -13,6 +13,7 @@ unassigns a task does not take an order back from planned to accepted.
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
@@ -158,6 +159,20 @@ class OrderBook:
 
     def __init__(self) -> None:
         self._orders: dict[str, OrderRecord] = {}
+        self._final: deque[str] = deque()  # final orders still held, oldest first
+
+    def note_final(self, order: OrderRecord) -> None:
+        """`order` just became final: it joins the queue of those to archive in turn."""
+        self._final.append(order.order_id)
+
+    def evict(self, keep: int) -> list[OrderRecord]:
+        """Take all but the `keep` latest final orders out of the book; returns them."""
+        out = []
+        while len(self._final) > keep:
+            order = self._orders.pop(self._final.popleft(), None)
+            if order is not None:
+                out.append(order)
+        return out
 
     def __contains__(self, order_id: object) -> bool:
         return order_id in self._orders
@@ -169,6 +184,8 @@ class OrderBook:
         if order.order_id in self._orders:
             raise OrderError(f"order {order.order_id!r} is already in the book")
         self._orders[order.order_id] = order
+        if order.state.final:
+            self._final.append(order.order_id)
 
     def get(self, order_id: str) -> OrderRecord:
         try:

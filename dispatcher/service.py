@@ -492,7 +492,7 @@ def run_dispatcher(opts: DispatcherOptions, stop: threading.Event) -> int:
     clock = FleetClock(epoch=epoch, speed=speed)
     incarnation = secrets.token_hex(4)
     core = DispatcherCore(cfg, clock, roadmap, robot_starts(cfg, roadmap), snapshot,
-                          seed=opts.seed, incarnation=incarnation)
+                          seed=opts.seed, incarnation=incarnation, archive=journal)
     keys = FleetKeys(cfg.fleet)
     if not cache_is_warm():
         print(f"antfleet dispatcher: {COMPILE_NOTE}", flush=True)
