@@ -9,6 +9,11 @@ Topic globs follow Zenoh's key-expression wildcards: `*` is one chunk, `**` any
 number of chunks. A glob that starts with neither `antfleet/` nor `/` nor `**` is
 relative to the fleet prefix, so `robots/*/state` means `antfleet/*/robots/*/state`.
 
+Shared channels (see `fleetlog.record`): messages of the order-status channel and of the
+keyed channel are presented under their own keys, with the payload as received, so
+`entries("orders/o1/status")` and `messages(model=OrderStatus)` read them as if every key
+had its channel; `channel_topics()` alone shows the file's channels as they are.
+
 Times: `start_ns`/`end_ns` bound `log_time` (receive time, Unix ns, start
 inclusive, end exclusive). `LogEntry.fleet_time` is the message stamp in fleet
 seconds (the run's `publish_time`).
@@ -20,7 +25,7 @@ import json
 import math
 import os
 import re
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from functools import lru_cache
 from types import TracebackType
@@ -33,7 +38,14 @@ from mcap.summary import Summary
 from pydantic import BaseModel, ValidationError
 
 from fleetlog.errors import LogFormatError
-from fleetlog.record import RAW_ENCODING, LivelinessChange
+from fleetlog.record import (
+    KEY_FIELD_META,
+    KEYED_ENCODING,
+    RAW_ENCODING,
+    LivelinessChange,
+    schema_name,
+    unframe_keyed,
+)
 from fleetlog.scan import ScanReport, chunk_items, has_footer, open_run, scan_records
 from schemas.keys import parse_key
 from schemas.registry import model_for_key
@@ -42,10 +54,20 @@ M = TypeVar("M", bound=BaseModel)
 OnInvalid = Literal["skip", "raise"]
 
 
+MAX_LISTED_TOPICS = 200  # `format_info` lines: junk keys must not bury the rest
+
+
+def absolute_glob(pattern: str) -> str:
+    """A glob relative to the fleet prefix made absolute (`robots/*/state` ->
+    `antfleet/*/robots/*/state`); absolute ones as they are."""
+    if not pattern.startswith(("antfleet/", "/", "**")):
+        return "antfleet/*/" + pattern
+    return pattern
+
+
 def glob_regex(pattern: str) -> re.Pattern[str]:
     """Compile a Zenoh-style topic glob (`*` one chunk, `**` any chunks) to a regex."""
-    if not pattern.startswith(("antfleet/", "/", "**")):
-        pattern = "antfleet/*/" + pattern
+    pattern = absolute_glob(pattern)
     lead = "/" if pattern.startswith("/") else ""
     toks = pattern[len(lead):].split("/")
     if toks == ["**"]:
@@ -61,6 +83,31 @@ def glob_regex(pattern: str) -> re.Pattern[str]:
     return re.compile(f"^{out}$")
 
 
+def _chunk_regex(tok: str) -> re.Pattern[str]:
+    return re.compile(re.escape(tok).replace(r"\*", "[^/]*"))
+
+
+def globs_overlap(a: str, b: str) -> bool:
+    """True if some key could match both globs (used to pick shared channels: their topic is
+    the glob of the keys they hold). Errs on the side of True, never of False."""
+
+    def chunks(x: list[str], y: list[str]) -> bool:
+        if not x or not y:
+            return all(t == "**" for t in x + y)
+        if x[0] == "**":
+            return chunks(x[1:], y) or chunks(x, y[1:])
+        if y[0] == "**":
+            return chunks(x, y[1:]) or chunks(x[1:], y)
+        if "*" not in x[0] and "*" not in y[0]:
+            same = x[0] == y[0]
+        else:  # one chunk each: either is wild where the other is literal, or both are wild
+            same = ("*" in y[0] or bool(_chunk_regex(x[0]).fullmatch(y[0]))) and (
+                "*" in x[0] or bool(_chunk_regex(y[0]).fullmatch(x[0])))
+        return same and chunks(x[1:], y[1:])
+
+    return chunks(absolute_glob(a).split("/"), absolute_glob(b).split("/"))
+
+
 def model_for_topic(topic: str) -> type[BaseModel] | None:
     """The model a topic of a run holds (bus models, or LivelinessChange for tokens)."""
     parsed = parse_key(topic)
@@ -72,6 +119,60 @@ def model_for_topic(topic: str) -> type[BaseModel] | None:
 @lru_cache(maxsize=4096)
 def _cached_model(topic: str) -> type[BaseModel] | None:
     return model_for_topic(topic)
+
+
+def presented_schema(key: str, encoding: str) -> str | None:
+    """The schema name a key's own channel would have had (None for raw and unknown keys)."""
+    model = _cached_model(key) if encoding != RAW_ENCODING else None
+    return schema_name(model) if model is not None else None
+
+
+@dataclass(frozen=True, slots=True)
+class ChannelView:
+    """How one channel's messages are presented: as they are, or under their own keys."""
+
+    topic: str
+    encoding: str
+    schema: str | None
+    key_field: str = ""  # a shared channel whose payloads name their key in this field
+    keyed: bool = False  # the keyed channel: each message carries its key and encoding
+
+    @classmethod
+    def of(cls, ch: Channel, schema: Schema | None) -> ChannelView:
+        return cls(ch.topic, ch.message_encoding, schema.name if schema else None,
+                   ch.metadata.get(KEY_FIELD_META, ""), ch.message_encoding == KEYED_ENCODING)
+
+    @property
+    def shared(self) -> bool:
+        return self.keyed or bool(self.key_field)
+
+    def chosen(self, globs: list[str] | None, wanted: Callable[[str], bool]) -> bool:
+        """Whether to read this channel for `globs` (None: all)."""
+        if globs is None:
+            return True
+        if self.keyed:
+            return True  # any key may be on it, whatever fleet its topic names
+        if self.key_field:
+            return any(globs_overlap(g, self.topic) for g in globs)
+        return wanted(self.topic)
+
+    def entry(self, log_time: int, publish_time: int, data: bytes) -> LogEntry:
+        """The message as a LogEntry under its own key (a damaged shared message is
+        presented raw under the channel's topic rather than lost)."""
+        if not self.shared:
+            return LogEntry(self.topic, log_time, publish_time, data, self.encoding, self.schema)
+        try:
+            if self.keyed:
+                key, enc, payload = unframe_keyed(data)
+                return LogEntry(key, log_time, publish_time, payload, enc,
+                                presented_schema(key, enc))
+            ident = json.loads(data)[self.key_field]
+            if not isinstance(ident, str) or not ident or "/" in ident:
+                raise ValueError(f"bad {self.key_field}")
+            key = self.topic.replace("/*/", f"/{ident}/", 1)
+            return LogEntry(key, log_time, publish_time, data, self.encoding, self.schema)
+        except Exception:  # written by this package, so only damage gets here
+            return LogEntry(self.topic, log_time, publish_time, data, RAW_ENCODING, None)
 
 
 @dataclass(frozen=True, slots=True)
@@ -257,59 +358,64 @@ class RunReader:
         the recorder writes in receive order anyway). A scanned file is in file order."""
         if isinstance(topics, str):
             topics = [topics]
-        regexes = [glob_regex(t) for t in topics] if topics is not None else None
+        globs = list(topics) if topics is not None else None
+        regexes = [glob_regex(t) for t in globs] if globs is not None else None
 
         def wanted(topic: str) -> bool:
             return regexes is None or any(r.match(topic) for r in regexes)
 
+        for v, log, pub, data in self._raw_entries(globs, wanted, start_ns, end_ns,
+                                                   log_time_order):
+            e = v.entry(log, pub, data)
+            # A shared channel holds keys its topic does not name: those are filtered by key.
+            if not v.shared or wanted(e.topic):
+                yield e
+
+    def _raw_entries(self, globs: list[str] | None, wanted: Callable[[str], bool],
+                     start_ns: int | None, end_ns: int | None,
+                     log_time_order: bool) -> Iterator[tuple[ChannelView, int, int, bytes]]:
         if self._summary is not None:
             summary = self._summary
-            chosen = {c.id for c in summary.channels.values() if wanted(c.topic)}
+            views = {c.id: ChannelView.of(c, summary.schemas.get(c.schema_id))
+                     for c in summary.channels.values()}
+            chosen = {cid for cid, v in views.items() if v.chosen(globs, wanted)}
             if not chosen:
                 return
             if log_time_order:
                 with open_run(self.path) as f:
-                    topics_list = sorted({summary.channels[c].topic for c in chosen})
-                    for schema, channel, msg in self._seeking(f).iter_messages(
-                            topics=topics_list if regexes is not None else None,
+                    topics_list = sorted({views[c].topic for c in chosen})
+                    for _, channel, msg in self._seeking(f).iter_messages(
+                            topics=topics_list if globs is not None else None,
                             starting_at=start_ns, ending_before=end_ns):
-                        yield LogEntry(channel.topic, msg.log_time, msg.publish_time,
-                                       msg.data, channel.message_encoding,
-                                       schema.name if schema else None)
+                        yield views[channel.id], msg.log_time, msg.publish_time, msg.data
             else:
-                yield from self._indexed_file_order(summary, chosen, start_ns, end_ns)
+                for cid, log, pub, data in self._indexed_file_order(summary, chosen, start_ns,
+                                                                    end_ns):
+                    yield views[cid], log, pub, data
             return
         schemas: dict[int, Schema] = {}
-        channels: dict[int, Channel] = {}
-        keep: dict[int, bool] = {}
+        keep: dict[int, ChannelView | None] = {}
         for rec in self._scan():
             if isinstance(rec, Message):
-                ok = keep.get(rec.channel_id)
-                if not ok:
+                v = keep.get(rec.channel_id)
+                if v is None:
                     continue
                 if start_ns is not None and rec.log_time < start_ns:
                     continue
                 if end_ns is not None and rec.log_time >= end_ns:
                     continue
-                ch = channels[rec.channel_id]
-                sc = schemas.get(ch.schema_id)
-                yield LogEntry(ch.topic, rec.log_time, rec.publish_time, rec.data,
-                               ch.message_encoding, sc.name if sc else None)
+                yield v, rec.log_time, rec.publish_time, rec.data
             elif isinstance(rec, Channel):
-                channels[rec.id] = rec
-                keep[rec.id] = wanted(rec.topic)
+                v = ChannelView.of(rec, schemas.get(rec.schema_id))
+                keep[rec.id] = v if v.chosen(globs, wanted) else None
             elif isinstance(rec, Schema):
                 schemas[rec.id] = rec
 
     def _indexed_file_order(self, summary: Summary, chosen: set[int], start_ns: int | None,
-                            end_ns: int | None) -> Iterator[LogEntry]:
-        """Chunks in file order through the chunk index, parsed by `chunk_items`; chunks
-        whose message index shows none of the wanted channels are not even read."""
-        meta = {}
-        for cid in chosen:
-            ch = summary.channels[cid]
-            sc = summary.schemas.get(ch.schema_id)
-            meta[cid] = (ch.topic, ch.message_encoding, sc.name if sc else None)
+                            end_ns: int | None) -> Iterator[tuple[int, int, int, bytes]]:
+        """(channel id, log time, publish time, data) of the chosen channels' messages, chunk
+        by chunk in file order through the chunk index, parsed by `chunk_items`; chunks whose
+        message index shows none of the chosen channels are not even read."""
         lo = -1 if start_ns is None else start_ns
         hi = 1 << 64 if end_ns is None else end_ns
         with open_run(self.path) as f:
@@ -326,10 +432,8 @@ class RunReader:
                     raise LogFormatError(f"{self.path}: chunk at byte "
                                          f"{ci.chunk_start_offset}: {exc}") from None
                 for it in items:
-                    if isinstance(it, tuple):
-                        m = meta.get(it[0])
-                        if m is not None and lo <= it[2] < hi:
-                            yield LogEntry(m[0], it[2], it[3], it[4], m[1], m[2])
+                    if isinstance(it, tuple) and it[0] in chosen and lo <= it[2] < hi:
+                        yield it[0], it[2], it[3], it[4]
 
     @overload
     def messages(self, topics: str | Iterable[str] | None = ..., *, model: type[M],
@@ -411,15 +515,36 @@ def format_info(info: RunInfo, topics: bool = True) -> str:
     ]
     if info.messages:
         lines.append(f"start/end: {info.start_ns / 1e9:.3f} .. {info.end_ns / 1e9:.3f} (unix s)")
-    width = max((len(t) for t in info.topics), default=5)
+    shown = list(info.topics.values())[:MAX_LISTED_TOPICS] if topics else []
+    width = max((len(t.topic) for t in shown), default=5)
     lines.append(f"topics:    {len(info.topics)}")
-    for t in info.topics.values() if topics else ():
+    for t in shown:
         lines.append(f"  {t.topic:<{width}}  {t.count:>8} msgs  {t.rate_hz:8.2f} Hz  "
                      f"{t.schema or '(no schema)'}")
+    if len(shown) < len(info.topics) and topics:
+        lines.append(f"  ... and {len(info.topics) - len(shown)} more topics")
+    rec = info.metadata.get("recorder")
+    if rec is not None:
+        lines.append("recorder:  " + format_losses(rec))
     if info.metadata:
         lines.append("metadata:  " + ", ".join(sorted(info.metadata)))
     return "\n".join(lines)
 
 
-__all__ = ["LogEntry", "RunInfo", "RunReader", "TopicInfo", "TopicTally", "format_info",
-           "glob_regex", "model_for_topic", "run_info"]
+def format_losses(rec: dict[str, str]) -> str:
+    """The `recorder` metadata record in words: drops by topic class, failures, shared."""
+    try:
+        by_class = json.loads(rec.get("dropped_by_class", "{}"))
+    except ValueError:
+        by_class = None
+    detail = ", ".join(f"{k} {v}" for k, v in by_class.items()) if isinstance(by_class, dict) \
+        else ""
+    full = f"queue full: {detail}" if detail else "queue full"
+    return (f"{rec.get('dropped', '?')} dropped ({full}), {rec.get('failed', '?')} failed, "
+            f"{rec.get('underived', '?')} not derived, {rec.get('raw', '?')} raw, "
+            f"{rec.get('keyed', '?')} on the keyed channel")
+
+
+__all__ = ["ChannelView", "LogEntry", "MAX_LISTED_TOPICS", "RunInfo", "RunReader", "TopicInfo",
+           "TopicTally", "absolute_glob", "format_info", "format_losses", "glob_regex",
+           "globs_overlap", "model_for_topic", "presented_schema", "run_info"]
