@@ -10,7 +10,13 @@ from antfleet.signals import stop_event
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    p = sub.add_parser("record", help="record the fleet's bus traffic to an MCAP file")
+    p = sub.add_parser(
+        "record", help="record the fleet's bus traffic to an MCAP file",
+        description="Record everything under antfleet/<fleet>/** and its liveliness tokens. "
+        "A payload that is not JSON is kept raw; order statuses share one channel and keys "
+        "beyond the channel cap share the keyed one (readers get them back under their keys). "
+        "A backlog beyond the queue bound (10,000 samples or 64 MiB) is dropped and counted "
+        "by topic class: the last line and `antfleet log info` say how many.")
     p.add_argument("--out", required=True, metavar="RUN.mcap", help="run file to write")
     add_bus_args(p)
     p.add_argument("--config", metavar="fleet.toml", default=None,
