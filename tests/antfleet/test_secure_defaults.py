@@ -206,7 +206,9 @@ def test_the_shipped_router_carries_a_full_map_and_drops_larger(tmp_path: Path) 
 
     def put_and_wait(session: zenoh.Session, size: int, wait_s: float) -> bool:
         arrived.clear()
-        session.put("antfleet/bound/x", b"m" * size)
+        # BLOCK: under load the default (DROP) may shed a fragment of a large put.
+        session.put("antfleet/bound/x", b"m" * size,
+                    congestion_control=zenoh.CongestionControl.BLOCK)
         return arrived.wait(wait_s)
 
     try:
