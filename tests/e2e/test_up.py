@@ -13,7 +13,7 @@ import pytest
 from dispatcher.client import FleetClient
 from schemas.orders import Order, TaskSpec, TimeWindow
 from schemas.transport import SessionSettings
-from tests.procs import REPO, endpoint, free_port, spawn, stop, wait_for
+from tests.procs import REPO, endpoint, free_port, spawn, stop, wait_for, wait_port
 
 pytestmark = pytest.mark.e2e
 
@@ -25,11 +25,15 @@ def _cli(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str]
 
 def test_up_serves_orders_from_cli_and_client_and_records(tmp_path: Path) -> None:
     """Two orders (CLI --wait and FleetClient) complete; Ctrl-C finalises an analysable MCAP."""
-    ep = endpoint(free_port())
+    port = free_port()
+    ep = endpoint(port)
     mcap = tmp_path / "run.mcap"
     up = spawn(["up", "--robots", "2", "--speed", "20", "--listen", ep, "--record", str(mcap),
                 "--run-dir", str(tmp_path / "run"), "--quiet"], tmp_path / "up.log")
     try:
+        # A client gives up on a router that is not there within its connect timeout (5 s):
+        # wait for up's router first; a loaded machine takes seconds to start it.
+        wait_port(port, 60.0)
         with FleetClient(SessionSettings(connect=(ep,)), timeout=10.0) as client:
             def ready() -> bool:
                 try:
