@@ -15,6 +15,9 @@ LEASE_MS = 2000  # a frozen process's liveliness token drops after about this lo
 # Wall seconds a received stamp may be ahead of the receiver's clock (skew and latency).
 # In wall terms, so the limit does not shrink to nothing as the speed factor grows.
 FUTURE_STAMP_WALL_S = 0.5
+# Zenoh reassembles messages up to 1 GiB per link by default; antfleet's largest is the
+# map (8 MiB), so every session bounds it a little above that (the router does too).
+MAX_MESSAGE_SIZE = 10 * 1024 * 1024
 
 
 @dataclass(frozen=True)
@@ -37,6 +40,8 @@ class SessionSettings:
             ("transport/link/tx/lease", str(LEASE_MS)),
             ("transport/link/tx/keep_alive", "4"),
         ]
+        if not self.config_file:  # a file (TLS, ACL) decides its own bound
+            out.append(("transport/link/rx/max_message_size", str(MAX_MESSAGE_SIZE)))
         if self.connect:
             out.append(("connect/endpoints", json.dumps(list(self.connect))))
         if self.connect_timeout_s is not None:
@@ -52,7 +57,7 @@ class SessionSettings:
         return out
 
 
-__all__ = ["FUTURE_STAMP_WALL_S", "LEASE_MS", "Mode", "SessionSettings"]
+__all__ = ["FUTURE_STAMP_WALL_S", "LEASE_MS", "MAX_MESSAGE_SIZE", "Mode", "SessionSettings"]
 
 
 def open_session(settings: SessionSettings):  # type: ignore[no-untyped-def]
