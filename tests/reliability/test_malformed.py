@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
+import zenoh
 
 from schemas.config import FleetConfig, Kinematics, RobotConfig
 from schemas.fleet import FleetClock
@@ -94,7 +95,10 @@ def test_agent_refuses_malformed_plans_then_follows_a_good_one(router: str,
         with open_session(SessionSettings(connect=(router,))) as s:
             subs = [s.declare_subscriber(keys.robot_events("r1"), on_event),
                     s.declare_subscriber(keys.robot_state("r1"), on_state)]
-            pub = s.declare_publisher(keys.robot_plan("r1"))
+            # BLOCK, not the default DROP: on a busy machine zenoh may drop the 9 MB sample
+            # under congestion, and the agent can refuse only what reaches it.
+            pub = s.declare_publisher(keys.robot_plan("r1"),
+                                      congestion_control=zenoh.CongestionControl.BLOCK)
             wait_for(lambda: bool(states) and pub.matching_status.matching, 20,
                      "the agent's states and its plan subscription")
             good = timed_plan("r1", [(2.0, 5.0), (6.0, 5.0)], 0.0, clock.now() + 1.0, kin,
