@@ -16,7 +16,7 @@ import numpy as np
 from antfleet.fleetconf import effective_config, write_config
 from antfleet.launcher import FleetProcesses, LaunchPlan, free_tcp_endpoint
 from antfleet.readiness import wait_fleet_ready
-from dispatcher.client import ClientError, FleetClient, NoDispatcher, Refused
+from dispatcher.client import ClientError, FleetClient, Refused
 from schemas.fleet import FleetStatus
 from schemas.orders import Order, OrderState, TaskSpec, TimeWindow
 from schemas.transport import SessionSettings
@@ -134,7 +134,7 @@ def status_probe(cli: FleetClient) -> Callable[[float], FleetStatus | None]:
     def probe(timeout: float) -> FleetStatus | None:
         try:
             return cli.fleet_status(timeout=timeout)
-        except NoDispatcher:
+        except ClientError:  # no dispatcher yet, or a router restarting under it
             return None
 
     return probe

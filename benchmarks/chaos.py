@@ -31,11 +31,11 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from antfleet.demo import status_probe
 from antfleet.fleetconf import effective_config, write_config
 from antfleet.launcher import FleetProcesses, LaunchPlan, free_tcp_endpoint
 from antfleet.readiness import wait_fleet_ready
 from dispatcher.client import ClientError, FleetClient, Refused
-from schemas.fleet import FleetStatus
 from schemas.orders import Order, OrderStatus, TaskSpec, TimeWindow
 from schemas.transport import SessionSettings
 
@@ -178,7 +178,7 @@ def run(seed: int, out: Path, n_orders: int = 24, span_s: float = 40.0,
     try:
         with FleetClient(SessionSettings(connect=(plan.endpoint,)), cfg.fleet,
                          timeout=3.0) as cli:
-            wait_fleet_ready(fleet, _probe(cli), ROBOTS, lambda m: None, "chaos")
+            wait_fleet_ready(fleet, status_probe(cli), ROBOTS, lambda m: None, "chaos")
             stations = sorted(s.name for s in cli.fleet_map().stations
                               if not s.name.startswith("dock"))
             todo = orders(seed, n_orders, stations)
@@ -212,15 +212,6 @@ def run(seed: int, out: Path, n_orders: int = 24, span_s: float = 40.0,
     say(f"chaos seed {seed}: {res.accepted}/{res.orders} accepted, {res.completed} completed, "
         f"{res.done_twice} done twice, {res.stuck} stuck ({res.wall_s:.0f} s)")
     return res
-
-
-def _probe(cli: FleetClient) -> Any:
-    def probe(timeout: float) -> FleetStatus | None:
-        try:
-            return cli.fleet_status(timeout=timeout)
-        except ClientError:
-            return None
-    return probe
 
 
 def _follow(cli: FleetClient, ids: list[str], deadline: float) -> dict[str, OrderStatus]:
