@@ -722,7 +722,8 @@ class DispatcherCore:
         track.triggered = False
         track.suspect = True
         track.suspect_until = ev.now + self.config.dispatcher.suspect_s if ev.link_up else None
-        self.dirty = True
+        # No planning run now: its tasks are kept, and a run started here would still be
+        # going when the bound ends, delaying the one that moves them.
 
     def _gone(self, track: RobotTrack, now: float, out: _Out) -> None:
         """Suspect past its bound: its open tasks go back to the pool for the others."""
