@@ -43,7 +43,12 @@ def stop_event(grace_s: float | None = GRACE_S) -> threading.Event:
     ev = threading.Event()
 
     def _handler(signum: int, frame: object) -> None:
-        ev.set()  # only Event.set here: a handler runs between two bytecodes of anything
+        # Only Event.set (and a disposition) here: a handler runs between two bytecodes.
+        if signum == PARENT_GONE:
+            # The kernel repeats it per dying parent thread; at exit Python would restore
+            # the default action (terminate) for a late repeat, but leaves an ignore alone.
+            signal.signal(PARENT_GONE, signal.SIG_IGN)
+        ev.set()
 
     for sig in (*STOP_SIGNALS, PARENT_GONE):
         signal.signal(sig, _handler)

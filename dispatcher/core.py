@@ -305,8 +305,10 @@ class DispatcherCore:
 
     def __init__(self, config: FleetConfig, clock: FleetClock, roadmap: RoadmapLike,
                  starts: Mapping[str, Pose2D], snapshot: Snapshot | None = None,
-                 seed: int = 0, incarnation: str = "d0", archive: Archive | None = None) -> None:
+                 seed: int = 0, incarnation: str = "d0", archive: Archive | None = None,
+                 keep_final: int = KEEP_FINAL) -> None:
         self.config = config
+        self.keep_final = keep_final
         self.archive: Archive = archive if archive is not None else MemoryArchive()
         self.incarnation = incarnation  # this dispatcher process: in every plan_id
         self.clock = clock
@@ -401,7 +403,7 @@ class DispatcherCore:
     def _archive_final(self, order: OrderRecord) -> None:
         """`order` is final: note it, and move the oldest final ones out of memory."""
         self.book.note_final(order)
-        for old in self.book.evict(KEEP_FINAL):
+        for old in self.book.evict(self.keep_final):
             self.archive.add(ArchivedOrder(old.order_id, content_digest(old.content_key),
                                            old.accepted_at, old.state, old.outcome_reason()))
 

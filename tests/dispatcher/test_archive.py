@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from dispatcher.archive import KEEP_FINAL
 from dispatcher.core import CancelRequested, StatusQueried
 from dispatcher.journal import Journal
 from schemas.orders import (
@@ -35,11 +34,20 @@ def _reply(h: Harness) -> tuple[bool, bytes]:
     return r.ok, r.payload
 
 
-def test_the_book_keeps_open_orders_and_the_latest_final_ones() -> None:
+KEEP = 20  # the core's default is KEEP_FINAL (1,000); the rule is the same at any size
+
+
+def _harness() -> Harness:
     h = Harness.make(fast_fleet(2))
-    _churn(h, KEEP_FINAL + 200)
-    assert len(h.core.book) == KEEP_FINAL
-    assert "o0" not in h.core.book and f"o{KEEP_FINAL + 199}" in h.core.book
+    h.core.keep_final = KEEP
+    return h
+
+
+def test_the_book_keeps_open_orders_and_the_latest_final_ones() -> None:
+    h = _harness()
+    _churn(h, KEEP + 20)
+    assert len(h.core.book) == KEEP
+    assert "o0" not in h.core.book and f"o{KEEP + 19}" in h.core.book
 
 
 def _archived_answers(h: Harness) -> None:
@@ -60,8 +68,8 @@ def _archived_answers(h: Harness) -> None:
 
 
 def test_an_archived_order_is_still_answered_from_memory() -> None:
-    h = Harness.make(fast_fleet(2))
-    _churn(h, KEEP_FINAL + 10)
+    h = _harness()
+    _churn(h, KEEP + 10)
     _archived_answers(h)
 
 
@@ -75,10 +83,10 @@ def test_an_archived_order_is_answered_from_the_journal(tmp_path: Path) -> None:
     cfg = fast_fleet(2)
     rm = warehouse_roadmap(2)
     core = DispatcherCore(cfg, FleetClock(epoch=1e9, speed=cfg.speed), rm,
-                          robot_starts(cfg, rm), archive=j)
+                          robot_starts(cfg, rm), archive=j, keep_final=KEEP)
     h = Harness(core, journal=j)
-    _churn(h, KEEP_FINAL + 10)
+    _churn(h, KEEP + 10)
     _archived_answers(h)
-    snap = j.load()
-    assert len(snap.orders) == KEEP_FINAL  # a restart loads the latest final ones only
+    snap = j.load(keep_final=KEEP)
+    assert len(snap.orders) == KEEP  # a restart loads the latest final ones only
     j.close()
