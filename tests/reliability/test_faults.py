@@ -71,7 +71,7 @@ def _reassign_budget(cfg: FleetConfig) -> tuple[float, str]:
     being in other robots' plans, at `cfg.speed`, and how that figure is made up.
 
     Part of it is fleet time: a robot whose token dropped keeps its tasks for
-    `dispatcher.suspect_s` in case it comes back (0 in a dispatcher without it). The rest
+    `dispatcher.suspect_s` in case it comes back and says what it finished. The rest
     is wall time, so in fleet seconds it is multiplied by the speed factor:
     robot triggers wait for the next planning tick (`planning_tick_s`, wall); a run
     already under way finishes first, then the run that reassigns; each is out within
@@ -81,7 +81,7 @@ def _reassign_budget(cfg: FleetConfig) -> tuple[float, str]:
     tick and run are allowed.
     """
     d, aco = cfg.dispatcher, cfg.planner.aco
-    suspect = float(getattr(d, "suspect_s", 0.0))
+    suspect = d.suspect_s
     run = aco.time_limit_s + LATENCY_MARGIN_S
     wall = 2 * d.planning_tick_s + 3 * run
     return suspect + wall * cfg.speed, (f"{suspect:g} fleet s suspect + (2 ticks of "
@@ -117,9 +117,10 @@ def test_killed_and_frozen_agents_tasks_move_within_3s(tmp_path: Path) -> None:
     The fleet runs at REASSIGN_SPEED, not SPEED: most of the dispatcher's reaction is wall
     time (planning tick, planning runs), which the speed factor multiplies into fleet
     time. At x10, 3 fleet s are 0.3 wall s, less than the dispatcher's own schedule for a
-    tick and one run (0.35 s): there the figure measures the machine, not the product,
-    and is a benchmark's number. At REASSIGN_SPEED that schedule, with room for a run
-    overrunning once on a loaded machine, fits the target (checked below)."""
+    tick and one run (0.35 s) even before the suspect wait: there the figure measures the
+    machine, not the product, and is a benchmark's number. At REASSIGN_SPEED that
+    schedule, with room for a run overrunning once on a loaded machine, fits the target
+    (checked below)."""
     stations = ["s01", "s04", "s06", "s09", "s11", "s14", "s16", "s03", "s13"]
     with fleet(tmp_path, 3, REASSIGN_SPEED) as f:
         cfg = FleetConfig.model_validate_json(f.config.read_text())
@@ -180,14 +181,15 @@ def _recorded_since(run: Path, fleet_t: float) -> bool:
         return any(m.stamp > fleet_t for _, m in r.messages("robots/*/state", model=RobotState))
 
 
-def _flushed(run: Path, revisions: set[int], order_ids: list[str]) -> bool:
-    """The recorder's file, read as it is being written, holds plans of all `revisions`
-    and a final status of every order in `order_ids`."""
+def _unflushed(run: Path, revisions: set[int], order_ids: list[str]) -> list[str]:
+    """What of plans `revisions` and final statuses of `order_ids` the recorder's file, read
+    as it is being written, does not hold yet."""
     with RunReader(run) as r:
         plans = {m.revision for _, m in r.messages("robots/*/plan", model=Plan)}
         final = {m.order_id for _, m in r.messages("orders/*/status", model=OrderStatus)
                  if m.state.final}
-    return revisions <= plans and set(order_ids) <= final
+    return ([f"plan rev {v}" for v in sorted(revisions - plans)]
+            + [f"final status of {o}" for o in order_ids if o not in final])
 
 
 def test_router_restart_everyone_reconnects_and_killed_recorder_recovers(
@@ -230,13 +232,17 @@ def test_router_restart_everyone_reconnects_and_killed_recorder_recovers(
             f.client.submit(o)
         orders = before + after
         final = f.wait_final([o.order_id for o in orders], timeout=90)
-        seen_plans: set[int] = set()
+        # What the watcher has seen by now must reach the file; plans still coming need not.
+        seen_plans = {p.revision for _, p in f.watch.plans_after(t_rec_back)}
+        missing = [""]
 
         def flushed() -> bool:
-            seen_plans.clear()
-            seen_plans.update(p.revision for _, p in f.watch.plans_after(t_rec_back))
-            return _flushed(run, seen_plans, [o.order_id for o in orders])
-        wait_for(flushed, 20, "the recorder to flush every plan and final status seen")
+            missing[:] = _unflushed(run, seen_plans, [o.order_id for o in orders])
+            return not missing
+        try:
+            wait_for(flushed, 20, "the recorder to flush every plan and final status seen")
+        except AssertionError as exc:
+            raise AssertionError(f"{exc}; not in the file: {missing}") from None
         assert f.recorder is not None
         stop(f.recorder, signal.SIGKILL)
         print(f"router down {t_up - t_down:.2f} s; all tokens back {t_back - t_up:.2f} s "
