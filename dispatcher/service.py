@@ -166,6 +166,7 @@ class ProcessPlanner:
         fut.add_done_callback(finished)
 
     def close(self) -> None:
+        self._hurry.set()  # a run under way returns its best at once: shutdown waits for it
         self._pool.shutdown(wait=True, cancel_futures=True)
 
 

@@ -205,9 +205,13 @@ def test_replan_request_and_a_stalled_robot_get_new_revisions(tmp_path: Path,
                 robot_id=rid, kind=EventKind.REPLAN_REQUESTED, plan_id=rid, revision=rev,
                 reason="test").to_bytes())
             wait_for(lambda: f.watch.revisions(rid)[-1] > rev, 10, f"a new plan for {rid}")
-        rev = f.watch.revisions(rid)[-1]
-        wait_for(lambda: f.watch.revisions(rid)[-1] > rev, 30,
-                 f"a new plan for the stalled {rid}")
+        # Both robots stall, and the planner may move the order to the other one while
+        # they do: any new revision is a plan for a stalled robot.
+        def newest() -> int:
+            return max(f.watch.revisions(r)[-1] if f.watch.revisions(r) else -1
+                       for r in ("r1", "r2"))
+        rev = newest()
+        wait_for(lambda: newest() > rev, 30, "a new plan for a stalled robot")
         f.wait_final(["a"], timeout=40)
 
 

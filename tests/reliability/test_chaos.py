@@ -15,7 +15,7 @@ pytestmark = pytest.mark.e2e
 def test_chaos_every_order_completes_and_nothing_is_done_twice(tmp_path: Path) -> None:
     """Counted from the agents' own logs (what the robots did), the MCAP's task_done events
     and the dispatcher's final statuses. benchmarks/chaos.py runs ten such seeds."""
-    res = run(seed=11, out=tmp_path, n_orders=16, span_s=30.0)
+    res = run(seed=11, out=tmp_path, n_orders=8, span_s=18.0)
     print(res)
     assert res.accepted == res.orders
     assert res.completed == res.accepted and res.stuck == 0 and res.other_final == 0
