@@ -151,3 +151,14 @@ class Harness:
             if s.order_id == oid and (not out or out[-1] != s.state.value):
                 out.append(s.state.value)
         return out
+
+
+def planned(*tasks: tuple[str, float, float], n_robots: int = 2) -> tuple[Harness, str, str]:
+    """Live robots and order o1 planned: (harness, the robot holding its first task, another)."""
+    h = Harness.make(fast_fleet(n_robots))
+    h.all_alive()
+    h.submit(order("o1", *(tasks or (("s01", 0, 300),))))
+    h.tick(0.2)
+    rid = h.last_status("o1").tasks[0].robot_id
+    assert rid is not None
+    return h, rid, next(r for r in h.core.robots if r != rid)

@@ -6,17 +6,7 @@ from dispatcher.core import RobotAppeared, RobotLost, RobotStateReceived, Tick, 
 from dispatcher.journal import SaveEvent
 from schemas.orders import OrderState
 from schemas.robot import DoneTask, Pose2D, RobotMode, RobotState
-from tests.dispatcher.harness import Harness, fast_fleet, order
-
-
-def _planned(*tasks: tuple[str, float, float]) -> tuple[Harness, str, str]:
-    h = Harness.make(fast_fleet(2))
-    h.all_alive()
-    h.submit(order("o1", *(tasks or (("s01", 0, 300),))))
-    h.tick(0.2)
-    rid = h.last_status("o1").tasks[0].robot_id
-    assert rid is not None
-    return h, rid, ("r2" if rid == "r1" else "r1")
+from tests.dispatcher.harness import Harness, planned
 
 
 def _report(h: Harness, rid: str, *done: tuple[str, str, int], incarnation: str = "a1",
@@ -36,7 +26,7 @@ def _report(h: Harness, rid: str, *done: tuple[str, str, int], incarnation: str 
 def test_lost_robot_back_with_the_task_done_completes_it_once() -> None:
     """Plan T to A; A lost; A back; its state says T done, no event ever came: T completed
     once and never planned for B."""
-    h, a, b = _planned()
+    h, a, b = planned()
     h.feed(RobotLost(h.now, a))
     h.tick(0.2)
     h.feed(RobotAppeared(h.now, a))
@@ -51,7 +41,7 @@ def test_lost_robot_back_with_the_task_done_completes_it_once() -> None:
 
 
 def test_a_completion_is_journalled_once_however_often_it_is_listed() -> None:
-    h, a, _ = _planned()
+    h, a, _ = planned()
     written: list[SaveEvent] = []
     for _ in range(3):
         st = RobotState(stamp=h.now, robot_id=a, pose=Pose2D(x=1.0, y=1.0), speed=0.0,
@@ -66,7 +56,7 @@ def test_a_completion_is_journalled_once_however_often_it_is_listed() -> None:
 
 def test_the_next_plan_acknowledges_what_was_applied() -> None:
     """After a reconcile, plans to that robot carry done_ack (incarnation, seq)."""
-    h, a, _ = _planned(("s01", 0, 300), ("s16", 0, 300))
+    h, a, _ = planned(("s01", 0, 300), ("s16", 0, 300))
     _report(h, a, ("o1", "t0", 1))
     h.core.robots[a].triggered = True
     h.core.dirty = True
@@ -76,14 +66,14 @@ def test_the_next_plan_acknowledges_what_was_applied() -> None:
 
 
 def test_a_completion_of_a_task_never_given_to_the_robot_is_ignored() -> None:
-    h, a, b = _planned()
+    h, a, b = planned()
     _report(h, b, ("o1", "t0", 1))
     assert h.last_status("o1").state != OrderState.COMPLETED
 
 
 def test_a_new_agent_process_starts_its_sequence_again() -> None:
     """A restarted agent (new incarnation) counts from 1: its seq 1 is not taken as seen."""
-    h, a, _ = _planned(("s01", 0, 300), ("s16", 0, 300))
+    h, a, _ = planned(("s01", 0, 300), ("s16", 0, 300))
     other = next(t.task_id for t in h.last_status("o1").tasks if t.robot_id == a)
     _report(h, a, ("o1", other, 1), incarnation="old")
     rest = [t.task_id for t in h.last_status("o1").tasks if t.task_id != other]
@@ -97,7 +87,7 @@ def test_a_new_agent_process_starts_its_sequence_again() -> None:
 
 def test_suspect_keeps_its_tasks_then_they_move() -> None:
     """For suspect_s the lost robot's task is not planned for anyone; after it, it is."""
-    h, a, b = _planned()
+    h, a, b = planned()
     h.feed(RobotLost(h.now, a))
     bound = h.core.config.dispatcher.suspect_s
     assert h.core.next_due() == h.now + bound  # the service ticks then, not a period late
@@ -112,7 +102,7 @@ def test_suspect_keeps_its_tasks_then_they_move() -> None:
 def test_a_link_outage_is_not_a_lost_robot() -> None:
     """Every token dropped because the dispatcher's own router went: nobody is reassigned
     while the link is down, and only after the rejoin grace once it is back."""
-    h, a, b = _planned()
+    h, a, b = planned()
     for rid in (a, b):
         h.feed(RobotLost(h.now, rid, link_up=False))
     for _ in range(20):
@@ -133,7 +123,7 @@ def test_a_link_outage_is_not_a_lost_robot() -> None:
 
 def test_a_task_leaves_a_robot_only_once_it_drives_a_plan_without_it() -> None:
     """Hand-over on confirmation: B may not get T while A's state names a plan with T."""
-    h, a, b = _planned()
+    h, a, b = planned()
     plan_a = h.last_plan(a)
     _report(h, a, revision=plan_a.revision)  # A drives the plan holding T
     task = h.core.book.task("o1", "t0")
@@ -149,7 +139,7 @@ def test_a_task_leaves_a_robot_only_once_it_drives_a_plan_without_it() -> None:
 
 def test_a_refusal_named_in_the_state_triggers_a_replan() -> None:
     """The plan_rejected event was lost; the state's rejected_revision is heard instead."""
-    h, a, _ = _planned()
+    h, a, _ = planned()
     rev = h.last_plan(a).revision
     h.core.robots[a].triggered = False
     _report(h, a, rejected=(h.core.plan_id(a), rev))
@@ -158,6 +148,6 @@ def test_a_refusal_named_in_the_state_triggers_a_replan() -> None:
 
 def test_plan_ids_carry_the_dispatcher_incarnation() -> None:
     """A fresh dispatcher's plans differ in id, so agents take them even at revision 0."""
-    h, a, _ = _planned()
+    h, a, _ = planned()
     assert h.last_plan(a).plan_id == f"{a}.{h.core.incarnation}"
 

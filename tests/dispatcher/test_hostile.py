@@ -13,7 +13,7 @@ from schemas.common import MAX_PAYLOAD_BYTES
 from schemas.errors import DecodeError
 from schemas.orders import OrderRejected, RejectCode, TaskState
 from schemas.robot import EventKind, Plan, PlanTask, RobotEvent, RobotState, Waypoint
-from tests.dispatcher.harness import Harness, fast_fleet, order
+from tests.dispatcher.harness import Harness, fast_fleet, order, planned
 
 
 def _wps(n: int) -> list[Waypoint]:
@@ -73,12 +73,7 @@ def test_open_tasks_are_capped_with_a_clear_code() -> None:
 
 def test_task_events_only_for_the_robots_own_tasks_and_never_stamped_ahead() -> None:
     """A robot reporting another's task is ignored; a stamp from the future is clamped."""
-    h = Harness.make(fast_fleet(2))
-    h.all_alive()
-    h.submit(order("o1", ("s01", 0, 300)))
-    h.tick(0.2)
-    rid = h.last_status("o1").tasks[0].robot_id
-    other = "r2" if rid == "r1" else "r1"
+    h, rid, other = planned()
     bad = h.core.stats["bad_events"]
     h.event(other, EventKind.TASK_DONE, "o1", "t0")
     assert h.last_status("o1").tasks[0].state != TaskState.DONE
@@ -91,12 +86,7 @@ def test_task_events_only_for_the_robots_own_tasks_and_never_stamped_ahead() -> 
 
 def test_a_refusal_without_a_revision_counts_for_the_latest_plan() -> None:
     """An agent that cannot decode a plan (too large) cannot name its revision."""
-    h = Harness.make(fast_fleet(2))
-    h.all_alive()
-    h.submit(order("o1", ("s01", 0, 300)))
-    h.tick(0.2)
-    rid = h.last_status("o1").tasks[0].robot_id
-    assert rid is not None
+    h, rid, _ = planned()
     rev = h.last_plan(rid).revision
     h.event(rid, EventKind.PLAN_REJECTED)
     assert rev in h.core.robots[rid].refused
