@@ -893,13 +893,18 @@ class DispatcherCore:
             staged.append((rid, live, rb))
         for rid, live, rb in staged:
             keys = {(t.order_id, t.task_id) for t in rb.tasks}
-            holders = {h for k in keys if (h := self._holder_elsewhere(k, rid)) is not None}
-            if keys & held or holders:
-                # It would take a task from a robot that still drives a plan with it: both
-                # might serve it. Wait until that robot reports its plan without it.
-                for r in (rid, *holders):
+            holders = {k: h for k in keys if (h := self._holder_elsewhere(k, rid)) is not None}
+            contested = (keys & held) | set(holders)
+            if contested:
+                # It would take tasks from robots that still drive plans with them: both
+                # might serve them. It gets its plan without them now, and they follow
+                # once their holders report plans without them. Holding back its whole
+                # plan instead left two robots trading tasks each waiting for the other.
+                for r in (rid, *holders.values()):
                     self._trigger(r, ev.now, force=True)
-                continue
+                rb = Rebased(rb.waypoints, [t for t in rb.tasks
+                                            if (t.order_id, t.task_id) not in contested])
+                keys -= contested
             plan = fitted(self._plan_maker(rid, ev.now), rb.waypoints, rb.tasks)
             if len(plan.tasks) < len(rb.tasks):
                 self._trigger(rid, ev.now)  # cut to the horizon: plan the rest as it moves on

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from dispatcher.core import RobotAppeared, RobotLost, RobotStateReceived, Tick, _Out
+from dispatcher.core import PlanReady, RobotAppeared, RobotLost, RobotStateReceived, Tick, _Out
 from dispatcher.journal import SaveEvent
+from dispatcher.scheduler import PlannedTask, PlanningOutcome, RobotOutcome
 from schemas.orders import OrderState
-from schemas.robot import DoneTask, Pose2D, RobotMode, RobotState
-from tests.dispatcher.harness import Harness, planned
+from schemas.robot import DoneTask, Pose2D, RobotMode, RobotState, Waypoint
+from tests.dispatcher.harness import Harness, fast_fleet, order, planned
 
 
 def _report(h: Harness, rid: str, *done: tuple[str, str, int], incarnation: str = "a1",
@@ -151,3 +152,40 @@ def test_plan_ids_carry_the_dispatcher_incarnation() -> None:
     h, a, _ = planned()
     assert h.last_plan(a).plan_id == f"{a}.{h.core.incarnation}"
 
+
+
+def _outcome(h: Harness, given: dict[str, str]) -> PlanReady:
+    """A planning result giving each robot the task of order `given[robot]` at a station."""
+    robots = {}
+    for rid, oid in given.items():
+        task = h.core.book.task(oid, "t0")
+        assert task is not None
+        wps = (Waypoint(x=1.0, y=1.0, theta=0.0, t=h.now),
+               Waypoint(x=2.0, y=1.0, theta=0.0, t=h.now + 1.0))
+        robots[rid] = RobotOutcome(rid, wps, (PlannedTask(oid, "t0", 1, task.window, 1.0,
+                                                          h.now + 1.0),), True, None, 0)
+    return PlanReady(h.now, PlanningOutcome(h.now, robots))
+
+
+def test_two_robots_trading_tasks_do_not_wait_for_each_other() -> None:
+    """A holds a, B holds b, the planner swaps them: each gets its plan without the task
+    the other still holds (not no plan at all, which left both waiting for ever), and once
+    both report those plans the swap goes through. Nobody ever holds a task twice."""
+    h = Harness.make(fast_fleet(2))
+    h.all_alive()
+    h.inline_planning = False
+    h.submit(order("oa", ("s01", 0, 300)))
+    h.submit(order("ob", ("s16", 0, 300)))
+    h.pending.clear()
+    h.feed(_outcome(h, {"r1": "oa", "r2": "ob"}))
+    for rid in ("r1", "r2"):
+        _report(h, rid, revision=h.last_plan(rid).revision)
+    n = len(h.plans)
+    h.feed(_outcome(h, {"r1": "ob", "r2": "oa"}))
+    assert sorted(p.robot_id for p in h.plans[n:]) == ["r1", "r2"]
+    assert all(p.tasks == [] for p in h.plans[n:])
+    for rid in ("r1", "r2"):
+        _report(h, rid, revision=h.last_plan(rid).revision)
+    h.feed(_outcome(h, {"r1": "ob", "r2": "oa"}))
+    assert [t.order_id for t in h.last_plan("r1").tasks] == ["ob"]
+    assert [t.order_id for t in h.last_plan("r2").tasks] == ["oa"]
