@@ -12,7 +12,10 @@ The policy (Zenoh 1.x ACL, `default_permission: "deny"`):
   plans, robots' states, fleet status and the map and watches the alive tokens;
 - the dispatcher alone publishes plans, fleet status, order status and the map,
   and alone serves `orders/submit`, `orders/cancel` and `map`; it reads everything;
-- a client may query `orders/submit` / `orders/cancel` and read order and fleet status;
+- a client (identity `client-<id>`; `client` for the default client `local`) may query
+  only its own `orders/submit/<id>` / `orders/cancel/<id>` (the default client also the
+  bare keys), so the dispatcher can take the order's owner from the key; it reads
+  order and fleet status;
 - the recorder reads everything (samples and liveliness) and publishes nothing;
 - other routers (identity `router`, the router certificate) pass everything of the fleet.
 
@@ -37,7 +40,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from antfleet.router import MAX_MESSAGE_SIZE
-from schemas.keys import FleetKeys, check_id
+from schemas.keys import DEFAULT_CLIENT, FleetKeys, check_id
 
 Auth = Literal["tls", "usrpwd"]
 Flow = Literal["ingress", "egress"]
@@ -47,6 +50,7 @@ RECORDER = "recorder"
 CLIENT = "client"
 ROUTER = "router"
 ROBOT_PREFIX = "robot-"
+CLIENT_PREFIX = "client-"
 
 ADV = "@adv"
 
@@ -54,6 +58,12 @@ ADV = "@adv"
 def robot_identity(robot_id: str) -> str:
     """The certificate common name (or user name) of robot `robot_id`."""
     return ROBOT_PREFIX + check_id(robot_id, "robot_id")
+
+
+def client_identity(client_id: str) -> str:
+    """The certificate common name (or user name) of client `client_id`."""
+    check_id(client_id, "client_id")
+    return CLIENT if client_id == DEFAULT_CLIENT else f"{CLIENT_PREFIX}{client_id}"
 
 
 @dataclass(frozen=True)
@@ -127,8 +137,9 @@ def _adv(keys: Iterable[str]) -> tuple[str, ...]:
     return tuple(f"{k}/{ADV}/**" for k in keys)
 
 
-def fleet_roles(fleet: str, robot_ids: Sequence[str]) -> list[Role]:
-    """The roles of a fleet: dispatcher, recorder, client, other routers, one per robot."""
+def fleet_roles(fleet: str, robot_ids: Sequence[str],
+                client_ids: Sequence[str] = (DEFAULT_CLIENT,)) -> list[Role]:
+    """The roles of a fleet: dispatcher, recorder, other routers, one per client and robot."""
     k = FleetKeys(fleet)
     everything = k.all()
     dispatcher = Role(
@@ -137,16 +148,21 @@ def fleet_roles(fleet: str, robot_ids: Sequence[str]) -> list[Role]:
         subscribe=(everything,),
         tokens=(k.dispatcher_alive(),),
         watch=(everything,),
-        serve=(k.orders_submit(), k.orders_cancel(), k.map()),
+        serve=(k.orders_submit(), k.orders_cancel(), k.orders_submit("*"),
+               k.orders_cancel("*"), k.order_status(), k.map()),
     )
     recorder = Role(identity=RECORDER, subscribe=(everything,), watch=(everything,),
                     ask=(k.map(),))
-    client = Role(
-        identity=CLIENT,
-        subscribe=(k.order_status(), k.fleet_status(), k.robot_state()),
-        watch=(k.dispatcher_alive(), k.robot_alive()),
-        ask=(k.orders_submit(), k.orders_cancel(), k.map()),
-    )
+    clients = [
+        Role(
+            identity=client_identity(cid),
+            subscribe=(k.order_status(), k.fleet_status(), k.robot_state()),
+            watch=(k.dispatcher_alive(), k.robot_alive()),
+            ask=(*((k.orders_submit(), k.orders_cancel()) if cid == DEFAULT_CLIENT else ()),
+                 k.orders_submit(cid), k.orders_cancel(cid), k.order_status(), k.map()),
+        )
+        for cid in client_ids
+    ]
     router = Role(identity=ROUTER, everything=(everything,))
     robots = [
         Role(
@@ -160,23 +176,25 @@ def fleet_roles(fleet: str, robot_ids: Sequence[str]) -> list[Role]:
         for rid in robot_ids
     ]
     return [dataclasses.replace(r, discover=(everything,))
-            for r in (dispatcher, recorder, client, router, *robots)]
+            for r in (dispatcher, recorder, *clients, router, *robots)]
 
 
-def access_control(fleet: str, robot_ids: Sequence[str], auth: Auth = "tls") -> dict[str, object]:
+def access_control(fleet: str, robot_ids: Sequence[str], auth: Auth = "tls",
+                   client_ids: Sequence[str] = (DEFAULT_CLIENT,)) -> dict[str, object]:
     """The router's `access_control` block: default deny, one subject and policy per identity.
 
     With `auth="tls"` identities are certificate common names (`cert_common_names`,
     needs mTLS); with `"usrpwd"` they are user names (`usernames`).
     """
-    dup = sorted({r for r in robot_ids if list(robot_ids).count(r) > 1})
-    if dup:
-        raise ValueError(f"robot ids repeated: {dup}")
+    for what, ids in (("robot", robot_ids), ("client", client_ids)):
+        dup = sorted({r for r in ids if list(ids).count(r) > 1})
+        if dup:
+            raise ValueError(f"{what} ids repeated: {dup}")
     match_field = "cert_common_names" if auth == "tls" else "usernames"
     rules: list[dict[str, object]] = []
     subjects: list[dict[str, object]] = []
     policies: list[dict[str, object]] = []
-    for role in fleet_roles(fleet, robot_ids):
+    for role in fleet_roles(fleet, robot_ids, client_ids):
         rule_ids: list[str] = []
         for verb, steps, keys in role.grants():
             for flow in ("ingress", "egress"):
@@ -220,7 +238,8 @@ def tls_block(root_ca: str, certificate: str, private_key: str, *,
 
 def router_config(fleet: str, robot_ids: Sequence[str], listen: Sequence[str], *,
                   peers: Sequence[str] = (), auth: Auth = "tls", cert_dir: str = "certs",
-                  credentials_file: str = "credentials.txt") -> dict[str, object]:
+                  credentials_file: str = "credentials.txt",
+                  client_ids: Sequence[str] = (DEFAULT_CLIENT,)) -> dict[str, object]:
     """A whole router config: router mode, explicit endpoints, TLS or user/password, ACL.
 
     `peers` are other sites' routers to link with; they authenticate with the router
@@ -232,7 +251,7 @@ def router_config(fleet: str, robot_ids: Sequence[str], listen: Sequence[str], *
         "connect": {"endpoints": list(peers)},
         "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
         "timestamping": {"enabled": True},
-        "access_control": access_control(fleet, robot_ids, auth),
+        "access_control": access_control(fleet, robot_ids, auth, client_ids),
     }
     if auth == "tls":
         conf["transport"] = _transport(tls=tls_block(
@@ -274,13 +293,16 @@ def _transport(*, tls: dict[str, object] | None = None,
     return out
 
 
-def identities(robot_ids: Sequence[str]) -> list[str]:
+def identities(robot_ids: Sequence[str],
+               client_ids: Sequence[str] = (DEFAULT_CLIENT,)) -> list[str]:
     """Every identity that needs credentials, in a stable order."""
-    return [DISPATCHER, RECORDER, CLIENT, *(robot_identity(r) for r in robot_ids)]
+    return [DISPATCHER, RECORDER, *(client_identity(c) for c in client_ids),
+            *(robot_identity(r) for r in robot_ids)]
 
 
 __all__ = [
-    "CLIENT", "DISPATCHER", "RECORDER", "ROBOT_PREFIX", "ROUTER", "Auth", "Role", "Step",
-    "access_control", "fleet_roles", "identities", "identity_config", "robot_identity",
+    "CLIENT", "CLIENT_PREFIX", "DISPATCHER", "RECORDER", "ROBOT_PREFIX", "ROUTER", "Auth",
+    "Role", "Step", "access_control", "client_identity", "fleet_roles", "identities",
+    "identity_config", "robot_identity",
     "router_config", "tls_block",
 ]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from pathlib import Path
 
@@ -11,12 +12,22 @@ from antfleet.cli import EXIT_REFUSED, CliError
 from antfleet.common_args import add_bus_args, session_settings
 from dispatcher.client import CONNECT_TIMEOUT_S, FleetClient, OrderWatch, Refused
 from schemas.fleet import FleetStatus
+from schemas.keys import DEFAULT_CLIENT, check_id
 from schemas.orders import Order, OrderFile, OrderState, OrderStatus, TaskSpec, TimeWindow
+
+CLIENT_ENV = "ANTFLEET_CLIENT"
 
 
 def add_timeout_arg(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--timeout", type=float, default=CONNECT_TIMEOUT_S, metavar="S",
                         help="wall seconds to find a router and to get each reply (exit 3)")
+
+
+def add_client_arg(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--client", default=os.environ.get(CLIENT_ENV, DEFAULT_CLIENT),
+                        metavar="ID", help=f"who asks (${CLIENT_ENV}, default "
+                        f"{DEFAULT_CLIENT!r}): orders belong to the client that submitted "
+                        "them; with the secure deployment, the id its certificate is for")
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -32,6 +43,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     s.add_argument("--wait-timeout", type=float, default=600.0, metavar="S",
                    help="give up --wait after S wall seconds (exit 3)")
     add_timeout_arg(s)
+    add_client_arg(s)
     add_bus_args(s)
     s.set_defaults(func=_submit)
 
@@ -44,6 +56,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     c = sub.add_parser("cancel", help="cancel an order that is not done")
     c.add_argument("order_id")
     add_timeout_arg(c)
+    add_client_arg(c)
     add_bus_args(c)
     c.set_defaults(func=_cancel)
 
@@ -71,7 +84,8 @@ def orders_from_args(args: argparse.Namespace) -> list[Order]:
 
 def _client(args: argparse.Namespace) -> FleetClient:
     return FleetClient(session_settings(args), fleet=args.fleet or "default",
-                       timeout=args.timeout, connect_timeout=args.timeout)
+                       timeout=args.timeout, connect_timeout=args.timeout,
+                       client_id=check_id(getattr(args, "client", DEFAULT_CLIENT), "--client"))
 
 
 def _submit(args: argparse.Namespace) -> int:

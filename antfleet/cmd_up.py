@@ -11,12 +11,14 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from antfleet.acl import client_identity
 from antfleet.cmd_client import format_fleet_status
 from antfleet.fleetconf import effective_config, write_config
 from antfleet.launcher import FleetProcesses, LaunchError, LaunchPlan
 from antfleet.readiness import last_lines, wait_fleet_ready
 from antfleet.signals import stop_event
 from dispatcher.client import CONNECT_TIMEOUT_S, FleetClient
+from schemas.config import FleetConfig
 from schemas.errors import SchemaError
 from schemas.fleet import FleetStatus
 from schemas.keys import FleetKeys, check_id
@@ -71,7 +73,7 @@ def _run(args: argparse.Namespace) -> int:
     stop = stop_event(grace_s=None)  # fleet.stop() bounds each child's shutdown itself
     fleet = FleetProcesses(plan)
     if not plan.embedded_router:
-        check_fleet_absent(plan, fleet.zenoh_config_for("client"))
+        check_fleet_absent(plan, fleet.zenoh_config_for(watcher_identity(cfg)))
     print(f"antfleet up: {len(cfg.robots)} robots, speed x{cfg.speed:g}, bus {plan.endpoint}, "
           f"logs in {run_dir}", flush=True)
     fleet.start()
@@ -109,6 +111,11 @@ def check_fleet_absent(plan: LaunchPlan, zenoh_config: str | None) -> None:
             f"({', '.join(taken)} alive): stop it first, or start this one under another --fleet")
 
 
+def watcher_identity(cfg: FleetConfig) -> str:
+    """The identity `up` watches the fleet as: a client's (it only reads), the first one."""
+    return client_identity(cfg.client_ids()[0])
+
+
 def _offer(box: queue.Queue[bytes], item: bytes) -> None:
     """Enqueue from a zenoh callback without ever blocking it (drop when the view lags)."""
     try:
@@ -124,7 +131,7 @@ def _watch(fleet: FleetProcesses, plan: LaunchPlan, stop: threading.Event,
     Returns the names of the children that died."""
     box: queue.Queue[bytes] = queue.Queue(maxsize=16)
     reported: set[str] = set()
-    conf = fleet.zenoh_config_for("client")
+    conf = fleet.zenoh_config_for(watcher_identity(plan.config))
     settings = SessionSettings(connect=(plan.endpoint,), config_file=conf)
     with open_session(settings) as session:
         sub = session.declare_subscriber(

@@ -12,6 +12,7 @@ from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Protocol
 
+from schemas.config import DEFAULT_CLIENT
 from schemas.orders import OrderState
 
 KEEP_FINAL = 1000  # final orders kept whole in memory (status queries, republishing)
@@ -27,6 +28,7 @@ class ArchivedOrder:
     accepted_at: float
     state: OrderState
     reason: str | None = None
+    owner: str = DEFAULT_CLIENT
 
 
 class Archive(Protocol):

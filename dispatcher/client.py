@@ -16,7 +16,7 @@ from typing import Any
 
 from schemas.errors import SchemaError
 from schemas.fleet import FleetStatus, MapMessage
-from schemas.keys import FleetKeys
+from schemas.keys import DEFAULT_CLIENT, FleetKeys, check_id
 from schemas.orders import (
     CancelAccepted,
     CancelRequest,
@@ -65,8 +65,10 @@ class FleetClient:
     """A client session on one fleet's bus."""
 
     def __init__(self, settings: SessionSettings, fleet: str = "default",
-                 timeout: float = 5.0, connect_timeout: float = CONNECT_TIMEOUT_S) -> None:
+                 timeout: float = 5.0, connect_timeout: float = CONNECT_TIMEOUT_S,
+                 client_id: str = DEFAULT_CLIENT) -> None:
         self.keys = FleetKeys(fleet)
+        self.client_id = check_id(client_id, "client_id")  # the orders it submits are its own
         self.timeout = timeout
         if settings.connect_timeout_s is None:
             settings = dataclasses.replace(settings, connect_timeout_s=connect_timeout)
@@ -96,7 +98,7 @@ class FleetClient:
 
     def submit_raw(self, payload: bytes) -> OrderAccepted:
         """Send raw bytes to `orders/submit` (for tests of bad input)."""
-        ok, data = self._query(self.keys.orders_submit(), payload)
+        ok, data = self._query(self.keys.orders_submit(self.client_id), payload)
         if ok:
             return OrderAccepted.from_bytes(data)
         raise Refused(_rejection(data))
@@ -106,7 +108,7 @@ class FleetClient:
         return self.submit_raw(order.to_bytes())
 
     def cancel(self, order_id: str) -> CancelAccepted:
-        ok, data = self._query(self.keys.orders_cancel(),
+        ok, data = self._query(self.keys.orders_cancel(self.client_id),
                                CancelRequest(order_id=order_id).to_bytes())
         if ok:
             return CancelAccepted.from_bytes(data)

@@ -14,10 +14,13 @@ Replanning triggers: a new order, a cancel, an agent's replan request or
 conflict report, a rejected plan, a robot behind its plan by more than
 `dispatcher.behind_threshold_s`, a robot lost (its unfinished tasks go back to
 the pool) or appearing. Triggers set `dirty`; the next `Tick` batches them into
-one planning run. A new order or a cancel is `urgent` as well: planning starts at
-once when the planner is idle; otherwise the running run is hurried
-(`HurryPlanning`: it returns its best so far) and the next one starts on its
-result, so a customer's order waits neither for the tick nor for a full run.
+one planning run. A new order, a cancel or a lost robot's tasks are `urgent` as
+well: planning starts at once when the planner is idle; otherwise the running run
+is hurried (`HurryPlanning`: it returns its best so far) and the next one starts
+on its result, so the work waits neither for the tick nor for a full run. An
+urgent run is quick (`PlanningRequest.quick`: the ACO's first solutions, which
+insert the new tasks into the current sequences); a full run follows at the next
+tick and improves on it.
 """
 
 from __future__ import annotations
@@ -63,7 +66,7 @@ from dispatcher.scheduler import (
 from planner.errors import RoadmapError
 from planner.problem import RoadmapLike
 from schemas.common import ID_MAX_LENGTH
-from schemas.config import FleetConfig, RobotConfig
+from schemas.config import DEFAULT_CLIENT, FleetConfig, RobotConfig
 from schemas.errors import SchemaError
 from schemas.fleet import MAX_LISTED_ORDERS, FleetClock, FleetStatus, OpenOrder, RobotSummary
 from schemas.orders import (
@@ -112,6 +115,8 @@ class OrderSubmitted:
     now: float
     query: int
     payload: bytes
+    client: str | None = DEFAULT_CLIENT
+    """Who asks: the last chunk of the query's key (None: the key named no valid client)."""
 
 
 @dataclass(frozen=True)
@@ -119,6 +124,7 @@ class CancelRequested:
     now: float
     query: int
     payload: bytes
+    client: str | None = DEFAULT_CLIENT
 
 
 @dataclass(frozen=True)
@@ -323,7 +329,9 @@ class DispatcherCore:
         self.planning = False
         self.seed = seed
         self.rounds = 0
-        self.latency = 0.0  # fleet seconds from planning request to result, smoothed
+        # Fleet seconds from planning request to result, smoothed, for full and quick runs.
+        self.latency = {False: 0.0, True: 0.0}
+        self.quick = False  # the run under way is a quick one: a full run follows it
         self.last_status: float = -math.inf
         self.ticks = 0
         self.restored = False
@@ -398,14 +406,36 @@ class DispatcherCore:
         if a is None:
             return None
         return OrderStatus(stamp=_stamp(now), order_id=order_id, state=a.state,
-                           reason=a.reason, accepted_at=_stamp(a.accepted_at))
+                           reason=a.reason, accepted_at=_stamp(a.accepted_at), owner=a.owner)
 
     def _archive_final(self, order: OrderRecord) -> None:
         """`order` is final: note it, and move the oldest final ones out of memory."""
         self.book.note_final(order)
         for old in self.book.evict(self.keep_final):
             self.archive.add(ArchivedOrder(old.order_id, content_digest(old.content_key),
-                                           old.accepted_at, old.state, old.outcome_reason()))
+                                           old.accepted_at, old.state, old.outcome_reason(),
+                                           old.owner))
+
+    def _unknown_client(self, client: str | None) -> str | None:
+        """Why `client` may not submit or cancel at all, if it may not."""
+        if client is None:
+            return "the query's key must name one client: orders/submit/<client_id>"
+        listed = self.config.clients
+        if listed and all(c.client_id != client for c in listed):
+            return f"client {client!r} is not one of the fleet's clients (config 'clients')"
+        return None
+
+    def _owner(self, order_id: str) -> str | None:
+        """The client that submitted `order_id`, wherever the order is kept."""
+        o = self.book.find(order_id)
+        if o is not None:
+            return o.owner
+        a = self.archive.lookup(order_id)
+        return None if a is None else a.owner
+
+    def _may_cancel(self, client: str, owner: str) -> bool:
+        return client == owner or any(c.client_id == client and c.operator
+                                      for c in self.config.clients)
 
     def availability(self, now: float) -> list[RobotAvailability]:
         out = []
@@ -421,6 +451,12 @@ class DispatcherCore:
         return out
 
     def _submit(self, ev: OrderSubmitted, out: _Out) -> None:
+        forbidden = self._unknown_client(ev.client)
+        if forbidden is not None:
+            out.cmds.append(Reply(ev.query, False, OrderRejected(
+                stamp=_stamp(ev.now), code=RejectCode.FORBIDDEN, message=forbidden).to_bytes()))
+            return
+        assert ev.client is not None
         open_orders = sum(1 for _ in self.book.open_orders())
         d = self.config.dispatcher
         ctx = IntakeContext(
@@ -447,6 +483,12 @@ class DispatcherCore:
             return
         assert isinstance(res, Accepted)
         order = res.order
+        if res.duplicate and self._owner(order.order_id) != ev.client:
+            out.cmds.append(Reply(ev.query, False, OrderRejected(
+                stamp=stamp, order_id=order.order_id, code=RejectCode.DUPLICATE_ID,
+                message=f"order_id {order.order_id!r} was submitted by another client; "
+                        "choose another id").to_bytes()))
+            return
         if res.duplicate and order.order_id not in self.book:
             gone = self._archived_status(order.order_id, ev.now)  # archived: final long ago
             out.cmds.append(Reply(ev.query, True, OrderAccepted(
@@ -458,7 +500,7 @@ class DispatcherCore:
         else:
             # Stored canonical: at most what the model holds, whatever padding the payload had.
             rec = OrderRecord(order.order_id, order.to_bytes(), order.content_key(), ev.now,
-                              order.priority)
+                              order.priority, owner=ev.client)
             for spec in order.tasks:
                 rec.tasks[spec.task_id] = TaskRecord(
                     order.order_id, spec.task_id, spec.station, res.windows[spec.task_id],
@@ -479,12 +521,22 @@ class DispatcherCore:
             out.cmds.append(Reply(ev.query, False, OrderRejected(
                 stamp=stamp, order_id=oid, code=code, message=msg[:1024]).to_bytes()))
 
+        forbidden = self._unknown_client(ev.client)
+        if forbidden is not None:
+            refuse(RejectCode.FORBIDDEN, forbidden, None)
+            return
+        assert ev.client is not None
         try:
             req = CancelRequest.from_bytes(ev.payload)
         except SchemaError as exc:
             code = RejectCode.TOO_LARGE if "exceeds the limit" in str(exc) else \
                 RejectCode.MALFORMED
             refuse(code, str(exc), None)
+            return
+        owner = self._owner(req.order_id)
+        if owner is not None and not self._may_cancel(ev.client, owner):
+            refuse(RejectCode.FORBIDDEN, f"order {req.order_id!r} was submitted by client "
+                   f"{owner!r}: only it or an operator may cancel it", req.order_id)
             return
         order = self.book.find(req.order_id)
         if order is None:
@@ -820,10 +872,10 @@ class DispatcherCore:
                 out.cmds.append(HurryPlanning())
             return
         if self.dirty and self._ready():
-            req = self.planning_request(now)
+            req = self.planning_request(now, quick=self.urgent)
             if req is not None:
                 self.dirty = self.urgent = self.hurried = False
-                self.planning = True
+                self.planning, self.quick = True, req.quick
                 for t in self.robots.values():
                     t.triggered = False
                 out.cmds.append(StartPlanning(req))
@@ -835,8 +887,11 @@ class DispatcherCore:
         return all(t.state is not None for t in self.robots.values()
                    if t.alive and t.plan is not None)
 
-    def planning_request(self, now: float) -> PlanningRequest | None:
-        """The problem as it stands: alive robots and every open task not yet at a stop."""
+    def planning_request(self, now: float, quick: bool = False) -> PlanningRequest | None:
+        """The problem as it stands: alive robots and every open task not yet at a stop.
+
+        `quick`: something waits (an order, a lost robot's tasks); place it now and
+        improve at the next tick."""
         views = []
         for t in self.robots.values():
             if not t.alive:
@@ -857,13 +912,17 @@ class DispatcherCore:
             if task.robot_id is None or not self.robots[task.robot_id].suspect)
         self.rounds += 1
         return PlanningRequest(now, tuple(views), tasks, self.config.planner, self.clock.speed,
-                               seed=self.seed + self.rounds, observed_latency=self.latency)
+                               seed=self.seed + self.rounds,
+                               observed_latency=self.latency[quick], quick=quick)
 
     def _plan_ready(self, ev: PlanReady, out: _Out) -> None:
         self.planning = False
         outcome = ev.outcome
         took = max(0.0, ev.now - outcome.now)
-        self.latency = took if self.latency == 0.0 else 0.7 * self.latency + 0.3 * took
+        seen = self.latency[self.quick]
+        self.latency[self.quick] = took if seen == 0.0 else 0.7 * seen + 0.3 * took
+        if self.quick:
+            self.dirty = True  # the full run that improves on it, at the next tick
         in_service: dict[TaskKey, float] = {}
         for task in self.book.open_tasks():
             if task.state == TaskState.IN_SERVICE and task.started_at is not None:

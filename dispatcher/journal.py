@@ -26,6 +26,7 @@ from typing import IO
 
 from dispatcher.archive import KEEP_FINAL, ArchivedOrder
 from dispatcher.orders import OrderRecord, TaskRecord
+from schemas.config import DEFAULT_CLIENT
 from schemas.orders import OrderState, OutcomeCode, TaskState, TimeWindow
 from schemas.robot import Plan
 
@@ -34,7 +35,7 @@ CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS orders (
     order_id TEXT PRIMARY KEY, seq INTEGER NOT NULL, raw BLOB NOT NULL,
     content_key TEXT NOT NULL, accepted_at REAL NOT NULL, priority INTEGER NOT NULL,
-    state TEXT NOT NULL, reason TEXT);
+    state TEXT NOT NULL, reason TEXT, owner TEXT);
 CREATE TABLE IF NOT EXISTS tasks (
     order_id TEXT NOT NULL, task_id TEXT NOT NULL, pos INTEGER NOT NULL,
     station TEXT NOT NULL, earliest REAL NOT NULL, latest REAL NOT NULL,
@@ -159,11 +160,13 @@ class Journal:
         self._seq = self._db.execute("SELECT COALESCE(MAX(seq), -1) FROM orders").fetchone()[0]
 
     def _migrate(self) -> None:
-        """Journals written before tasks carried an outcome code gain the columns."""
-        cols = {row[1] for row in self._db.execute("PRAGMA table_info(tasks)")}
-        for col in ("code", "reason"):
-            if col not in cols:
-                self._db.execute(f"ALTER TABLE tasks ADD COLUMN {col} TEXT")
+        """Journals written before tasks carried an outcome code, or orders an owner, gain
+        the columns (an order without an owner is the default client's)."""
+        for table, new in (("tasks", ("code", "reason")), ("orders", ("owner",))):
+            cols = {row[1] for row in self._db.execute(f"PRAGMA table_info({table})")}
+            for col in new:
+                if col not in cols:
+                    self._db.execute(f"ALTER TABLE {table} ADD COLUMN {col} TEXT")
 
     def close(self) -> None:
         self._db.close()
@@ -195,9 +198,10 @@ class Journal:
             else:
                 seq = row[0]
             db.execute(
-                "INSERT OR REPLACE INTO orders VALUES (?,?,?,?,?,?,?,?)",
+                "INSERT OR REPLACE INTO orders (order_id, seq, raw, content_key, accepted_at,"
+                " priority, state, reason, owner) VALUES (?,?,?,?,?,?,?,?,?)",
                 (o.order_id, seq, o.raw, o.content_key, o.accepted_at, o.priority,
-                 o.state.value, o.reason))
+                 o.state.value, o.reason, o.owner))
             for pos, t in enumerate(o.tasks.values()):
                 self._save_task(t, pos)
         elif isinstance(op, SaveTask):
@@ -235,12 +239,13 @@ class Journal:
 
     def lookup(self, order_id: str) -> ArchivedOrder | None:
         """An order that left the dispatcher's memory, as the journal holds it (Archive)."""
-        row = self._db.execute("SELECT content_key, accepted_at, state, reason FROM orders "
-                               "WHERE order_id=?", (order_id,)).fetchone()
+        row = self._db.execute("SELECT content_key, accepted_at, state, reason, owner FROM "
+                               "orders WHERE order_id=?", (order_id,)).fetchone()
         if row is None:
             return None
         try:
-            return ArchivedOrder(order_id, row[0], float(row[1]), OrderState(row[2]), row[3])
+            return ArchivedOrder(order_id, row[0], float(row[1]), OrderState(row[2]), row[3],
+                                 row[4] or DEFAULT_CLIENT)
         except ValueError:
             return None
 
@@ -276,12 +281,13 @@ class Journal:
             except ValueError as exc:
                 raise JournalError(f"{self.path}: task {oid}/{tid} is unreadable: {exc}") from None
         for row in db.execute("SELECT order_id, raw, content_key, accepted_at, priority, state,"
-                              " reason FROM orders ORDER BY seq"):
-            oid, raw, ck, acc, prio, state, reason = row
+                              " reason, owner FROM orders ORDER BY seq"):
+            oid, raw, ck, acc, prio, state, reason, owner = row
             if oid not in wanted:
                 continue
             try:
-                rec = OrderRecord(oid, bytes(raw), ck, acc, prio, OrderState(state), reason)
+                rec = OrderRecord(oid, bytes(raw), ck, acc, prio, OrderState(state), reason,
+                                  owner=owner or DEFAULT_CLIENT)
             except ValueError as exc:
                 raise JournalError(f"{self.path}: order {oid} is unreadable: {exc}") from None
             rec.tasks = {t.task_id: t for t in tasks.get(oid, [])}

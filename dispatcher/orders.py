@@ -17,6 +17,7 @@ from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
+from schemas.config import DEFAULT_CLIENT
 from schemas.orders import (
     OrderState,
     OrderStatus,
@@ -91,6 +92,7 @@ class OrderRecord:
     state: OrderState = OrderState.ACCEPTED
     reason: str | None = None
     tasks: dict[str, TaskRecord] = field(default_factory=dict)
+    owner: str = DEFAULT_CLIENT  # the client that submitted it
 
     @property
     def code(self) -> OutcomeCode | None:
@@ -138,7 +140,7 @@ class OrderRecord:
             stamp=_fleet(stamp) or 0.0, order_id=self.order_id, state=self.state,
             reason=self.outcome_reason() if final_bad else self.reason,
             code=self.code if final_bad else None, accepted_at=_fleet(self.accepted_at),
-            tasks=[t.status() for t in self.tasks.values()])
+            owner=self.owner, tasks=[t.status() for t in self.tasks.values()])
 
 
 def _fleet(t: float | None) -> float | None:

@@ -33,6 +33,11 @@ from schemas.orders import TimeWindow
 from schemas.robot import Plan, PlanTask, Pose2D, RobotMode, RobotState, Waypoint
 
 LATENCY_MARGIN_S = 0.15  # wall seconds on top of the planner's limit until a plan is out
+# A quick run (something waits: a new order, a lost robot's tasks) stops the ACO after
+# its first solutions (the greedy ant and the warm start, each through local search,
+# which inserts what they lack) and at most this much more: it places the work now,
+# and a full run follows at the next tick to improve the plans.
+QUICK_LIMIT_S = 0.03
 LEAD_M = 0.4  # a moving robot's new plan starts this far ahead of where it is thought to be
 # (agents accept a plan starting within 0.75 m of them, ahead or behind)
 MAX_EXTRAPOLATE_M = 0.3  # how far on from its last report a moving robot is assumed to be
@@ -88,11 +93,19 @@ class PlanningRequest:
     margin: float = 0.1
     observed_latency: float = 0.0
     """Fleet seconds recent planning runs took from request to result (the core tracks it)."""
+    quick: bool = False
+    """Place the work now (QUICK_LIMIT_S); a full run improves it later."""
+
+    @property
+    def time_limit(self) -> float:
+        """Wall seconds the ACO may run."""
+        limit = self.planner.aco.time_limit_s
+        return min(limit, QUICK_LIMIT_S) if self.quick else limit
 
     @property
     def latency(self) -> float:
         """Fleet seconds until a plan computed now reaches the robots."""
-        configured = (self.planner.aco.time_limit_s + LATENCY_MARGIN_S) * self.speed
+        configured = (self.time_limit + LATENCY_MARGIN_S) * self.speed
         return max(configured, 1.25 * self.observed_latency)
 
 
@@ -221,7 +234,7 @@ def solve(req: PlanningRequest, roadmap: RoadmapLike,
                               tuple(requests), req.planner.weights, req.planner.turn_threshold_rad)
     warm = {rid: [ids[k] for k in c.later if k in ids] for rid, c in commits.items()}
     aco: AcoConfig = req.planner.aco
-    rules: list[StoppingRule] = [MaxRuntime(aco.time_limit_s), NoImprovement(aco.no_improvement)]
+    rules: list[StoppingRule] = [MaxRuntime(req.time_limit), NoImprovement(aco.no_improvement)]
     if hurry is not None:
         rules.append(StopWhen(hurry))
     result: PlanResult = plan(problem, FirstOf(*rules), seed=req.seed, params=aco, warm_start=warm)
@@ -449,8 +462,8 @@ def _from_lead_in(wps: list[Waypoint], tasks: list[PlannedTask], cut: int, state
 
 
 __all__ = [
-    "LATENCY_MARGIN_S", "OpenTask", "PlannedTask", "PlanningOutcome", "PlanningRequest",
-    "Rebased", "RobotOutcome", "RobotView", "TaskKey", "commit", "rebase", "solve",
+    "LATENCY_MARGIN_S", "QUICK_LIMIT_S", "OpenTask", "PlannedTask", "PlanningOutcome",
+    "PlanningRequest", "Rebased", "RobotOutcome", "RobotView", "TaskKey", "commit", "rebase", "solve",
 ]
 
 

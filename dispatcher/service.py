@@ -55,7 +55,7 @@ from planner.problem import RoadmapLike
 from planner.roadmap import Roadmap
 from schemas.config import FleetConfig
 from schemas.fleet import FleetClock
-from schemas.keys import FleetKeys, parse_key
+from schemas.keys import FleetKeys, client_of, parse_key
 from schemas.orders import OrderRejected, RejectCode
 from schemas.robot import Pose2D
 from schemas.transport import SessionSettings
@@ -267,8 +267,11 @@ class DispatcherService:
         if self.journal is not None and fresh:
             self.journal.write(self.core.initial_ops())
         k = self.keys
-        self.bus.serve(k.orders_submit(), lambda q: self._enqueue_query("submit", q))
-        self.bus.serve(k.orders_cancel(), lambda q: self._enqueue_query("cancel", q))
+        # `orders/submit/<client>`, and the bare key for the default client. With the
+        # secure deployment's ACL each client can reach only its own key.
+        for client in (None, "*"):
+            self.bus.serve(k.orders_submit(client), lambda q: self._enqueue_query("submit", q))
+            self.bus.serve(k.orders_cancel(client), lambda q: self._enqueue_query("cancel", q))
         self.bus.serve(k.order_status("*"), lambda q: self._enqueue_query("status", q))
         if self.map_payload is not None:
             payload = self.map_payload
@@ -296,7 +299,7 @@ class DispatcherService:
             self._qid += 1
             qid = self._qid
             self._queries[qid] = q
-        data = q.key if kind == "status" else q.payload
+        data = q.key if kind == "status" else (q.payload, client_of(q.key))
         self._inbox.put((kind, (qid, data, time.monotonic())))
 
     # --- loop ------------------------------------------------------------------------------
@@ -340,11 +343,11 @@ class DispatcherService:
         now = self.clock.now()
         ev: Event | None = None
         if kind == "submit":
-            qid, payload, _ = data
-            ev = OrderSubmitted(now, qid, payload)
+            qid, (payload, client), _ = data
+            ev = OrderSubmitted(now, qid, payload, client)
         elif kind == "cancel":
-            qid, payload, _ = data
-            ev = CancelRequested(now, qid, payload)
+            qid, (payload, client), _ = data
+            ev = CancelRequested(now, qid, payload, client)
         elif kind == "status":
             qid, key, _ = data
             parsed = parse_key(key)

@@ -8,10 +8,11 @@ import tomllib
 from pathlib import Path
 from typing import Annotated, Literal, Self
 
-from pydantic import Field, ValidationError, model_validator
+from pydantic import Field, ValidationError, field_validator, model_validator
 
 from schemas.common import Id, Positive, StrictModel, format_errors
 from schemas.errors import DecodeError, SchemaError
+from schemas.keys import DEFAULT_CLIENT, RESERVED_CLIENT_ID
 from schemas.mapspec import MapSpec, RoadmapSpec, WarehouseMapSpec
 from schemas.robot import Pose2D
 
@@ -113,6 +114,25 @@ class AgentConfig(StrictModel):
     safety_margin_m: Annotated[float, Field(ge=0.0, le=5.0, allow_inf_nan=False)] = 0.05
 
 
+class ClientConfig(StrictModel):
+    """A client allowed to submit and cancel orders (a WMS, an operator's console).
+
+    Its id is the last chunk of the keys it queries (`orders/submit/<client_id>`); the
+    router's ACL binds each id to one certificate (deploy/secure)."""
+
+    client_id: Id
+    operator: bool = False
+    """May cancel any client's orders, not only its own."""
+
+    @field_validator("client_id")
+    @classmethod
+    def _not_reserved(cls, v: str) -> str:
+        if v == RESERVED_CLIENT_ID:
+            raise ValueError(f"{v!r} is reserved (orders/submit/status is order 'submit's "
+                             "status key)")
+        return v
+
+
 class FleetConfig(StrictModel):
     """Everything a fleet's processes share; loaded from TOML."""
 
@@ -125,14 +145,21 @@ class FleetConfig(StrictModel):
     planner: PlannerConfig = PlannerConfig()
     dispatcher: DispatcherConfig = DispatcherConfig()
     agent: AgentConfig = AgentConfig()
+    clients: Annotated[list[ClientConfig], Field(max_length=1000)] = []
+    """Who may submit and cancel; empty: any client id (each owns what it submits)."""
 
     @model_validator(mode="after")
-    def _unique_robots(self) -> Self:
-        ids = [r.robot_id for r in self.robots]
-        dup = sorted({i for i in ids if ids.count(i) > 1})
-        if dup:
-            raise ValueError(f"robot_id repeated: {dup}")
+    def _unique_ids(self) -> Self:
+        for what, ids in (("robot_id", [r.robot_id for r in self.robots]),
+                          ("client_id", [c.client_id for c in self.clients])):
+            dup = sorted({i for i in ids if ids.count(i) > 1})
+            if dup:
+                raise ValueError(f"{what} repeated: {dup}")
         return self
+
+    def client_ids(self) -> list[str]:
+        """The configured clients, or the default one when none are."""
+        return [c.client_id for c in self.clients] or [DEFAULT_CLIENT]
 
     def robot(self, robot_id: str) -> RobotConfig:
         for r in self.robots:
@@ -170,7 +197,7 @@ def load_fleet_config(path: str | Path) -> FleetConfig:
 
 
 __all__ = [
-    "AcoConfig", "AgentConfig", "DispatcherConfig", "FleetConfig", "Footprint", "Kinematics",
+    "DEFAULT_CLIENT", "AcoConfig", "AgentConfig", "ClientConfig", "DispatcherConfig", "FleetConfig", "Footprint", "Kinematics",
     "ObjectiveWeights", "PlannerConfig", "Positive", "RobotConfig", "default_fleet",
     "load_fleet_config",
 ]

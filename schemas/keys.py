@@ -13,6 +13,8 @@ from schemas.common import ID_MAX_LENGTH, ID_PATTERN
 from schemas.errors import SchemaError
 
 ROOT = "antfleet"
+DEFAULT_CLIENT = "local"  # the client id of tools that name none (one machine, no ACL)
+RESERVED_CLIENT_ID = "status"  # orders/submit/status reads as order 'submit's status key
 _ID = re.compile(ID_PATTERN)
 
 
@@ -41,11 +43,13 @@ class FleetKeys:
     def all(self) -> str:
         return f"{self.prefix}/**"
 
-    def orders_submit(self) -> str:
-        return f"{self.prefix}/orders/submit"
+    def orders_submit(self, client: str | None = None) -> str:
+        """`orders/submit/<client>`; the bare `orders/submit` (None) is the default client's."""
+        return f"{self.prefix}/orders/submit{_client(client)}"
 
-    def orders_cancel(self) -> str:
-        return f"{self.prefix}/orders/cancel"
+    def orders_cancel(self, client: str | None = None) -> str:
+        """`orders/cancel/<client>`; the bare `orders/cancel` (None) is the default client's."""
+        return f"{self.prefix}/orders/cancel{_client(client)}"
 
     def order_status(self, order_id: str = "*") -> str:
         return f"{self.prefix}/orders/{_chunk(order_id, 'order_id')}/status"
@@ -79,6 +83,10 @@ def _chunk(value: str, what: str) -> str:
     return value if value == "*" else check_id(value, what)
 
 
+def _client(client: str | None) -> str:
+    return "" if client is None else "/" + _chunk(client, "client_id")
+
+
 @dataclass(frozen=True)
 class ParsedKey:
     """What a concrete key names: `kind` (e.g. "robot_state") and the entity id, if any."""
@@ -89,8 +97,8 @@ class ParsedKey:
 
 
 _PATTERNS: list[tuple[re.Pattern[str], str]] = [
-    (re.compile(rf"^{ROOT}/([^/]+)/orders/submit$"), "orders_submit"),
-    (re.compile(rf"^{ROOT}/([^/]+)/orders/cancel$"), "orders_cancel"),
+    (re.compile(rf"^{ROOT}/([^/]+)/orders/submit(?:/([^/]+))?$"), "orders_submit"),
+    (re.compile(rf"^{ROOT}/([^/]+)/orders/cancel(?:/([^/]+))?$"), "orders_cancel"),
     (re.compile(rf"^{ROOT}/([^/]+)/orders/([^/]+)/status$"), "order_status"),
     (re.compile(rf"^{ROOT}/([^/]+)/robots/([^/]+)/plan$"), "robot_plan"),
     (re.compile(rf"^{ROOT}/([^/]+)/robots/([^/]+)/state$"), "robot_state"),
@@ -107,9 +115,24 @@ def parse_key(key: str) -> ParsedKey | None:
     for pattern, kind in _PATTERNS:
         m = pattern.match(key)
         if m:
-            entity = m.group(2) if m.lastindex and m.lastindex >= 2 else None
+            entity = m.group(2) if m.lastindex and m.lastindex >= 2 else None  # client or id
             return ParsedKey(fleet=m.group(1), kind=kind, entity=entity)
     return None
 
 
-__all__ = ["FleetKeys", "ParsedKey", "check_id", "parse_key"]
+def client_of(key: str) -> str | None:
+    """The client a submit or cancel query's key names: the default client for the bare
+    key; None when it names none validly (a wildcard, a bad id, another kind of key)."""
+    parsed = parse_key(key)
+    if parsed is None or parsed.kind not in ("orders_submit", "orders_cancel"):
+        return None
+    if parsed.entity is None:
+        return DEFAULT_CLIENT
+    try:
+        client = check_id(parsed.entity, "client_id")
+    except SchemaError:
+        return None
+    return None if client == RESERVED_CLIENT_ID else client
+
+
+__all__ = ["DEFAULT_CLIENT", "RESERVED_CLIENT_ID", "FleetKeys", "ParsedKey", "check_id", "client_of", "parse_key"]

@@ -5,11 +5,12 @@ from __future__ import annotations
 from enum import StrEnum
 from typing import Annotated, Self
 
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from schemas.common import FleetSeconds, Id, Message, NonNegative, StrictModel, Text
 
 MAX_TASKS_PER_ORDER = 50
+RESERVED_ORDER_IDS = frozenset({"submit", "cancel"})  # see Order._not_reserved
 MAX_SERVICE_SECONDS = 3600.0
 
 
@@ -49,6 +50,14 @@ class Order(Message):
     absolute_time: bool = False
     priority: Annotated[int, Field(ge=0, le=10)] = 0
 
+    @field_validator("order_id")
+    @classmethod
+    def _not_reserved(cls, v: str) -> str:
+        if v in RESERVED_ORDER_IDS:
+            # orders/<id>/status would be orders/submit/status: a submission key
+            raise ValueError(f"{v!r} is reserved (its status key is a submission key)")
+        return v
+
     @model_validator(mode="after")
     def _unique_tasks(self) -> Self:
         seen: set[str] = set()
@@ -73,6 +82,7 @@ class RejectCode(StrEnum):
     """Why an order or a cancel was refused."""
 
     MALFORMED = "malformed"
+    FORBIDDEN = "forbidden"  # this client may not do that (not listed, not the order's owner)
     TOO_LARGE = "too_large"
     UNKNOWN_STATION = "unknown_station"
     UNREACHABLE_STATION = "unreachable_station"
@@ -191,6 +201,8 @@ class OrderStatus(Message):
     code: RejectCode | OutcomeCode | None = None
     # When the dispatcher accepted it: task windows minus this are the windows as submitted.
     accepted_at: FleetSeconds | None = None
+    owner: Id | None = None
+    """The client that submitted it (the last chunk of its submit key)."""
     tasks: Annotated[list[TaskStatus], Field(max_length=MAX_TASKS_PER_ORDER)] = []
 
 

@@ -4,10 +4,12 @@ r"""Write the secure Zenoh configs of a fleet: a router with mTLS + access contr
         [--listen tls/127.0.0.1:7447] [--connect tls/127.0.0.1:7447] [--auth tls|usrpwd] \
         [--peer-router tls/site-a.example:7447]
     .venv/bin/python deploy/secure/gen_acl.py --list-robots deploy/fleet.toml
+    .venv/bin/python deploy/secure/gen_acl.py --list-clients deploy/fleet.toml
 
-OUT_DIR gets `router.json5` (per-robot rules built by `antfleet.acl`) and one
-client-mode config per identity: `dispatcher.json5`, `recorder.json5`,
-`client.json5`, `robot-<id>.json5`; pass each to its process with `--zenoh-config`.
+OUT_DIR gets `router.json5` (per-robot and per-client rules built by `antfleet.acl`)
+and one client-mode config per identity: `dispatcher.json5`, `recorder.json5`,
+`client.json5` (or `client-<id>.json5` per listed `[[clients]]`), `robot-<id>.json5`;
+pass each to its process with `--zenoh-config`.
 Certificates come from `gen_certs.sh` (same identities); paths are written
 absolute so the configs work from any directory. With `--auth usrpwd` (no TLS)
 it also writes `credentials.txt` with fresh random passwords.
@@ -74,6 +76,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("config", help="fleet config (TOML or JSON)")
     p.add_argument("--list-robots", action="store_true",
                    help="print the fleet's robot ids, one a line, and exit")
+    p.add_argument("--list-clients", action="store_true",
+                   help="print the identities (certificate names) of the fleet's clients, "
+                        "one a line, and exit")
     p.add_argument("--certs", default="certs", help="directory written by gen_certs.sh")
     p.add_argument("--out", default=None, help="directory for the generated configs")
     p.add_argument("--listen", action="append", default=None,
@@ -94,11 +99,16 @@ def main(argv: list[str] | None = None) -> int:
         print(f"gen_acl: {exc}", file=sys.stderr)
         return 1
     robot_ids = [r.robot_id for r in cfg.robots]
+    client_ids = cfg.client_ids()
     if args.list_robots:
         print("\n".join(robot_ids))
         return 0
+    if args.list_clients:
+        print("\n".join(acl.client_identity(c) for c in client_ids))
+        return 0
     if args.out is None:
-        p.error("--out is required unless --list-robots")
+        p.error("--out is required unless --list-robots or --list-clients")
+    who_all = acl.identities(robot_ids, client_ids)
 
     out = Path(args.out)
     private_dir(out)
@@ -111,19 +121,20 @@ def main(argv: list[str] | None = None) -> int:
     passwords: dict[str, str] = {}
     credentials = out / "credentials.txt"
     if args.auth == "usrpwd":
-        passwords = {who: secrets.token_urlsafe(18) for who in acl.identities(robot_ids)}
+        passwords = {who: secrets.token_urlsafe(18) for who in who_all}
         # One `user:password` a line: the format of zenoh's usrpwd dictionary_file.
         write_private(credentials, "".join(f"{u}:{pw}\n" for u, pw in passwords.items()))
 
     _write(out / "router.json5",
            acl.router_config(cfg.fleet, robot_ids, listen, peers=args.peer_router,
                              auth=args.auth, cert_dir=certs,
-                             credentials_file=str(credentials.resolve())), header)
-    for who in acl.identities(robot_ids):
+                             credentials_file=str(credentials.resolve()),
+                             client_ids=client_ids), header)
+    for who in who_all:
         _write(out / f"{who}.json5",
                acl.identity_config(who, connect, auth=args.auth, cert_dir=certs,
                                    password=passwords.get(who)), header)
-    print(f"wrote router.json5 and {len(robot_ids) + 3} client configs to {out}")
+    print(f"wrote router.json5 and {len(who_all)} client configs to {out}")
     return 0
 
 

@@ -9,7 +9,10 @@
 #                                   (plus $ROUTER_SANS, e.g. ROUTER_SANS="DNS:site-a,IP:10.0.0.5")
 #   dispatcher.pem / .key           CN = dispatcher
 #   recorder.pem / .key             CN = recorder
-#   client.pem / .key               CN = client   (antfleet submit/status/cancel, FleetClient)
+#   client.pem / .key               CN = client   (the default client 'local': antfleet
+#                                   submit/status/cancel, FleetClient) when the fleet config
+#                                   lists no [[clients]]; else one per listed client:
+#   client-<id>.pem / .key          CN = client-<id> (pass --client <id> to the CLI)
 #   robot-<id>.pem / .key           CN = robot-<id>, one per robot of FLEET_CONFIG
 #                                   (default deploy/fleet.toml)
 #
@@ -36,6 +39,7 @@ command -v openssl >/dev/null || { echo "$0: openssl not found" >&2; exit 3; }
 
 # Robot ids come from the validated fleet config (one place that parses it).
 robots="$(cd "$repo" && "$PYTHON" "$here/gen_acl.py" --list-robots "$config")"
+clients="$(cd "$repo" && "$PYTHON" "$here/gen_acl.py" --list-clients "$config")"
 
 # Private from the first byte: directories 0700, files (keys above all) 0600.
 umask 077
@@ -77,7 +81,7 @@ subjectAltName=$sans"
 
 client_ext="$leaf_ext
 extendedKeyUsage=clientAuth"
-for who in dispatcher recorder client; do
+for who in dispatcher recorder $clients; do
   sign "$who" "$who" "$client_ext"
 done
 for rid in $robots; do
@@ -85,4 +89,4 @@ for rid in $robots; do
 done
 rm -f ca.srl
 
-echo "certificates for router, dispatcher, recorder, client and robots: $(echo $robots) in $out"
+echo "certificates for router, dispatcher, recorder, clients: $(echo $clients) and robots: $(echo $robots) in $out"

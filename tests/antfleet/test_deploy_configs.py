@@ -157,9 +157,10 @@ def test_gen_acl_lists_robots(capsys: pytest.CaptureFixture[str]) -> None:
     assert capsys.readouterr().out.split() == ["r1", "r2", "r3", "r4"]
 
 
-def _allowed(fleet: str, robots: list[str], message: str, flow: str) -> dict[str, set[str]]:
+def _allowed(fleet: str, robots: list[str], message: str, flow: str,
+             clients: tuple[str, ...] = ("local",)) -> dict[str, set[str]]:
     """identity -> key expressions it is allowed `message` on in `flow`."""
-    ac = acl.access_control(fleet, robots)
+    ac = acl.access_control(fleet, robots, client_ids=clients)
     rules = {r["id"]: r for r in ac["rules"]}  # type: ignore[attr-defined, index]
     out: dict[str, set[str]] = {}
     for policy in ac["policies"]:  # type: ignore[attr-defined]
@@ -192,6 +193,40 @@ def test_only_the_dispatcher_serves_orders() -> None:
     for key in (k.orders_submit(), k.orders_cancel()):
         assert {who for who, keys in serve.items() if key in keys} == {"dispatcher"}
         assert key in ask["client"] and key not in ask.get("robot-r1", set())
+
+
+def test_each_client_asks_only_on_its_own_keys() -> None:
+    """Listed clients: client-<id> may query orders/submit/<id> and orders/cancel/<id> and
+    nobody else's, nor the bare keys (the default client's); the dispatcher serves all."""
+    k = FleetKeys("f")
+    ask = _allowed("f", ["r1"], "query", "ingress", clients=("wms", "ops"))
+    serve = _allowed("f", ["r1"], "declare_queryable", "ingress", clients=("wms", "ops"))
+    assert "client" not in ask
+    for me, other in (("wms", "ops"), ("ops", "wms")):
+        mine = ask[f"client-{me}"]
+        assert {k.orders_submit(me), k.orders_cancel(me), k.order_status()} <= mine
+        assert not {k.orders_submit(other), k.orders_cancel(other), k.orders_submit(),
+                    k.orders_submit("*")} & mine
+    assert {k.orders_submit("*"), k.orders_cancel("*"), k.orders_submit(),
+            k.order_status()} <= serve["dispatcher"]
+
+
+def test_list_clients_names_the_certificates(capsys: pytest.CaptureFixture[str],
+                                             tmp_path: Path) -> None:
+    """--list-clients: `client` for a fleet that lists none, else client-<id> per client."""
+    gen_acl = _load_gen_acl()
+    assert gen_acl.main(["--list-clients", str(DEPLOY / "fleet.toml")]) == 0
+    assert capsys.readouterr().out.split() == ["client"]
+    listed = tmp_path / "fleet.toml"
+    listed.write_text((DEPLOY / "fleet.toml").read_text() + """
+[[clients]]
+client_id = "wms"
+[[clients]]
+client_id = "ops"
+operator = true
+""")
+    assert gen_acl.main(["--list-clients", str(listed)]) == 0
+    assert capsys.readouterr().out.split() == ["client-wms", "client-ops"]
 
 
 def test_recorder_subscribes_to_everything() -> None:

@@ -75,8 +75,9 @@ class Harness:
              snapshot: Snapshot | None = None, now: float = 0.0) -> Harness:
         cfg = cfg or fast_fleet(4)
         rm = warehouse_roadmap(len(cfg.robots))
+        # As the service wires it: with a journal, the journal is the archive.
         core = DispatcherCore(cfg, FleetClock(epoch=1e9, speed=cfg.speed), rm,
-                              robot_starts(cfg, rm), snapshot)
+                              robot_starts(cfg, rm), snapshot, archive=journal)
         return cls(core, journal, now)
 
     def feed(self, ev: Event) -> list[Command]:

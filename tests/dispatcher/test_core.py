@@ -9,6 +9,7 @@ from dispatcher.core import (
     RobotLost,
     RobotStateReceived,
 )
+from dispatcher.scheduler import QUICK_LIMIT_S
 from schemas.orders import OrderState, TaskState
 from schemas.robot import EventKind, Pose2D, RobotMode, RobotState
 from tests.dispatcher.harness import Harness, fast_fleet, order
@@ -226,6 +227,38 @@ def test_an_order_is_planned_at_once_when_the_planner_is_idle() -> None:
     h = _held_planning()
     h.submit(order("o1", ("s01", 0, 300)))
     assert len(h.pending) == 1 and h.core.planning
+    assert [t.task_id for t in h.pending[0].request.tasks] == ["t0"]
+
+
+def test_an_order_is_placed_by_a_quick_run_then_improved_by_a_full_one() -> None:
+    """Insertion first: the run a new order starts is quick; the tick after its result
+    starts a full run (the ACO's whole budget) over the same work; then nothing more."""
+    h = _held_planning()
+    h.submit(order("o1", ("s01", 0, 300)))
+    first = h.pending[0].request
+    assert first.quick and first.time_limit == QUICK_LIMIT_S < first.planner.aco.time_limit_s
+    h.run_planning()
+    assert h.last_status("o1").state == OrderState.PLANNED
+    h.tick(0.2)
+    assert len(h.pending) == 1 and not h.pending[0].request.quick
+    assert h.pending[0].request.time_limit == first.planner.aco.time_limit_s
+    h.run_planning()
+    h.tick(0.2)
+    assert h.pending == []
+
+
+def test_a_lost_robots_tasks_are_placed_by_a_quick_run() -> None:
+    """A robot gone past its suspect bound: its tasks wait, so the run that moves them is
+    quick, like a new order's."""
+    h = _held_planning()
+    h.submit(order("o1", ("s01", 0, 300)))
+    h.run_planning()
+    h.tick(0.2)
+    h.run_planning()
+    rid = _task_robot(h)
+    h.feed(RobotLost(h.now, rid))
+    h.tick(h.core.config.dispatcher.suspect_s)
+    assert len(h.pending) == 1 and h.pending[0].request.quick
     assert [t.task_id for t in h.pending[0].request.tasks] == ["t0"]
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 
@@ -28,7 +29,8 @@ def test_hurry_cuts_a_long_run_short() -> None:
     h.inline_planning = False
     stations = [f"s{i:02d}" for i in range(1, 13)]
     h.submit(order("o1", *((s, 0, 600) for s in stations)))
-    request = h.pending.pop().request
+    # A full run: the one a new order starts is quick (QUICK_LIMIT_S), never hurried.
+    request = dataclasses.replace(h.pending.pop().request, quick=False)
     rm = h.core.roadmap
     robot = cfg.robots[0]
     planner = ProcessPlanner(rm, robot.kinematics, robot.footprint)

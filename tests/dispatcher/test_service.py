@@ -98,7 +98,7 @@ def test_a_planning_result_is_handled_at_the_time_it_arrives() -> None:
     for st in statuses:
         first.setdefault(st.state, st.stamp)
     assert first[OrderState.PLANNED] > first[OrderState.ACCEPTED]  # planning took a while
-    assert svc.core.latency > 0.0  # request -> result, in fleet seconds
+    assert max(svc.core.latency.values()) > 0.0  # request -> result, in fleet seconds
 
 
 def test_garbage_on_robot_keys_is_ignored() -> None:

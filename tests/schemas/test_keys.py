@@ -6,6 +6,7 @@ import pytest
 
 from schemas import FleetKeys, model_for_key, parse_key
 from schemas.errors import SchemaError
+from schemas.keys import DEFAULT_CLIENT, client_of
 from schemas.robot import RobotState
 
 
@@ -17,6 +18,20 @@ def test_keys_follow_the_contract() -> None:
     assert k.robot_state() == "antfleet/f1/robots/*/state"
     assert k.robot_plan("r2") == "antfleet/f1/robots/r2/plan"
     assert k.all() == "antfleet/f1/**"
+    assert k.orders_submit("wms") == "antfleet/f1/orders/submit/wms"
+    assert k.orders_cancel("*") == "antfleet/f1/orders/cancel/*"
+
+
+def test_the_client_comes_from_the_key() -> None:
+    """The last chunk of a submit or cancel key is the client; the bare key is the default
+    client's; a wildcard, a reserved id or another kind of key names none."""
+    k = FleetKeys("f1")
+    assert client_of(k.orders_submit("wms")) == "wms"
+    assert client_of(k.orders_cancel("ops")) == "ops"
+    assert client_of(k.orders_submit()) == DEFAULT_CLIENT
+    for none in (k.orders_submit("*"), k.orders_submit("status"), k.robot_state("r1"),
+                 "antfleet/f1/orders/submit/a/b", "antfleet/f1/orders/submit/$x"):
+        assert client_of(none) is None, none
 
 
 def test_parse_and_registry() -> None:
