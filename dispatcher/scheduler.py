@@ -463,7 +463,8 @@ def _from_lead_in(wps: list[Waypoint], tasks: list[PlannedTask], cut: int, state
 
 __all__ = [
     "LATENCY_MARGIN_S", "QUICK_LIMIT_S", "OpenTask", "PlannedTask", "PlanningOutcome",
-    "PlanningRequest", "Rebased", "RobotOutcome", "RobotView", "TaskKey", "commit", "rebase", "solve",
+    "PlanningRequest", "Rebased", "RobotOutcome", "RobotView", "TaskKey", "commit", "rebase",
+    "solve",
 ]
 
 

@@ -197,7 +197,7 @@ def load_fleet_config(path: str | Path) -> FleetConfig:
 
 
 __all__ = [
-    "DEFAULT_CLIENT", "AcoConfig", "AgentConfig", "ClientConfig", "DispatcherConfig", "FleetConfig", "Footprint", "Kinematics",
-    "ObjectiveWeights", "PlannerConfig", "Positive", "RobotConfig", "default_fleet",
-    "load_fleet_config",
+    "DEFAULT_CLIENT", "AcoConfig", "AgentConfig", "ClientConfig", "DispatcherConfig",
+    "FleetConfig", "Footprint", "Kinematics", "ObjectiveWeights", "PlannerConfig", "Positive",
+    "RobotConfig", "default_fleet", "load_fleet_config",
 ]

@@ -135,4 +135,5 @@ def client_of(key: str) -> str | None:
     return None if client == RESERVED_CLIENT_ID else client
 
 
-__all__ = ["DEFAULT_CLIENT", "RESERVED_CLIENT_ID", "FleetKeys", "ParsedKey", "check_id", "client_of", "parse_key"]
+__all__ = ["DEFAULT_CLIENT", "RESERVED_CLIENT_ID", "FleetKeys", "ParsedKey", "check_id",
+           "client_of", "parse_key"]
