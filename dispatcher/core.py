@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 from typing import TypeVar
 
 from dispatcher.archive import KEEP_FINAL, Archive, ArchivedOrder, MemoryArchive
+from dispatcher.deadlock import Deadlock, WaitFor
 from dispatcher.intake import (
     Accepted,
     IntakeContext,
@@ -53,6 +54,7 @@ from dispatcher.journal import (
 )
 from dispatcher.orders import OrderBook, OrderRecord, TaskRecord
 from dispatcher.plan_bounds import fitted
+from dispatcher.retreat import retreat
 from dispatcher.scheduler import (
     OpenTask,
     PlannedTask,
@@ -87,6 +89,7 @@ from schemas.robot import (
     PlanTask,
     Pose2D,
     RobotEvent,
+    RobotMode,
     RobotState,
     Waypoint,
 )
@@ -95,6 +98,8 @@ from schemas.transport import FUTURE_STAMP_WALL_S
 MALFORMED_ORDER_ID = "_malformed"
 """Status key chunk for submissions that carry no usable order id."""
 PLANS_KEPT = 8  # sent plans remembered per robot, to read states that refer to older ones
+RETREAT_MARGIN_M = 0.2  # a backed-off robot's clearance from the others, on top of radii
+AHEAD_WAYPOINTS = 60  # of another robot's plan kept clear when backing off (~30 m)
 SETTLE_TICKS = 10  # after a restart, ticks to wait for robot states before planning anyway
 DELIVERY_S = 0.05  # wall seconds from handling a plan result to the agent having the plan
 # Wall seconds after the dispatcher's own link comes back for the robots' tokens to be seen
@@ -229,8 +234,15 @@ class HurryPlanning:
     """Ask the running planning run to return its best so far (an order is waiting)."""
 
 
+@dataclass(frozen=True)
+class Notice:
+    """A line for the dispatcher's log (a deadlock found and how it was broken)."""
+
+    text: str
+
+
 Command = (Persist | Reply | PublishStatus | PublishPlan | PublishFleetStatus | StartPlanning
-           | HurryPlanning)
+           | HurryPlanning | Notice)
 C = TypeVar("C")
 
 
@@ -336,7 +348,11 @@ class DispatcherCore:
         self.ticks = 0
         self.restored = False
         self.stats: dict[str, int] = {"bad_states": 0, "bad_events": 0, "plans": 0,
-                                      "plan_failures": 0}
+                                      "plan_failures": 0, "deadlocks_resolved": 0,
+                                      "deadlocks_unresolved": 0}
+        self.waitfor = WaitFor()
+        self.yielding: dict[str, float] = {}  # robot backing off -> fleet time it yields until
+        self.deadlocks_seen: dict[tuple[str, ...], float] = {}  # unresolved: when last told
         if snapshot is not None:
             self._restore(snapshot)
 
@@ -623,6 +639,8 @@ class DispatcherCore:
         if track.state is not None and st.stamp < track.state.stamp:
             return
         track.state = st
+        if st.mode != RobotMode.BLOCKED:
+            self.waitfor.clear(ev.robot_id)
         self._reconcile(track, st, ev.now, out)
         self._refused_in_state(track, st, ev.now)
         plan, reached = track.driving()
@@ -740,6 +758,10 @@ class DispatcherCore:
                 self._order_changed(task.order_id, ev.now, out)
         elif kind == EventKind.REPLAN_REQUESTED:
             self._trigger(e.robot_id, ev.now, force=True)
+            if e.conflict is not None:
+                for other in e.conflict.robots:
+                    if other != e.robot_id and other in self.robots:
+                        self.waitfor.blocked(e.robot_id, other, t, e.conflict.x, e.conflict.y)
         elif kind == EventKind.CONFLICT_DETECTED:
             for rid in ([e.robot_id] + (list(e.conflict.robots) if e.conflict else [])):
                 self._trigger(rid, ev.now)
@@ -774,6 +796,7 @@ class DispatcherCore:
             return
         track.alive = False
         track.triggered = False
+        self.waitfor.clear(ev.robot_id)
         track.suspect = True
         track.suspect_until = ev.now + self.config.dispatcher.suspect_s if ev.link_up else None
         # No planning run now: its tasks are kept, and a run started here would still be
@@ -814,6 +837,61 @@ class DispatcherCore:
             elif now >= t.suspect_until:
                 self._gone(t, now, out)
 
+    # --- traffic deadlocks ---------------------------------------------------------------
+
+    def _yields(self, track: RobotTrack, now: float) -> bool:
+        """The robot is backing off from a deadlock: it keeps its plan for `yield_s`."""
+        return self.yielding.get(track.robot_id, -math.inf) > now
+
+    def _deadlocks(self, now: float, out: _Out) -> None:
+        """Break each deadlock of the wait-for graph: one of its robots backs off."""
+        cfg = self.config.dispatcher
+        for rid, until in list(self.yielding.items()):
+            if now >= until:
+                del self.yielding[rid]
+                self._trigger(rid, now, force=True)  # back to its work
+        for d in self.waitfor.deadlocks(now, cfg.deadlock_s):
+            if any(self.yielding.get(r, -math.inf) > now for r in d.robots):
+                continue  # being broken already
+            who = self._back_off(d, now, out)
+            for r in d.robots:
+                self.waitfor.clear(r)
+                self._trigger(r, now, force=True)
+            if who is not None:
+                self.stats["deadlocks_resolved"] += 1
+                out.cmds.append(Notice(f"deadlock: {d.describe()}; {who} backs off"))
+            elif now - self.deadlocks_seen.get(d.robots, -math.inf) >= cfg.yield_s:
+                self.deadlocks_seen[d.robots] = now
+                self.stats["deadlocks_unresolved"] += 1
+                out.cmds.append(Notice(f"deadlock: {d.describe()}; no robot of it can "
+                                       "back off"))
+
+    def _back_off(self, d: Deadlock, now: float, out: _Out) -> str | None:
+        """Send one robot of `d` to a free node off the others' way; its id, or None.
+
+        Robots with nothing to do go first (one parked in the way), then the lowest right
+        of way. A robot serving a task is never moved. Its plan carries no task: its
+        tasks go back to the planner, which may give them to it again from where it is."""
+        tracks = [self.robots[r] for r in d.robots if self.robots[r].alive]
+        for t in sorted(tracks, key=lambda t: (_busy(t), t.config.priority, t.robot_id)):
+            st = t.state
+            others = [o for o in tracks if o is not t]
+            if st is None or st.mode == RobotMode.SERVING or not others:
+                continue
+            clearance = t.config.footprint.bounding_radius + RETREAT_MARGIN_M + max(
+                o.config.footprint.bounding_radius for o in others)
+            path = retreat(self.roadmap, (st.pose.x, st.pose.y, st.pose.theta), now,
+                           t.config.kinematics, [(o.pose.x, o.pose.y) for o in others],
+                           [p for o in others for p in _ahead(o)], clearance,
+                           self.config.dispatcher.yield_s)
+            if path is None:
+                continue
+            self._send(t, self._plan_maker(t.robot_id, now)(
+                [Waypoint(x=p.x, y=p.y, theta=p.theta, t=_stamp(p.t)) for p in path], []), out)
+            self.yielding[t.robot_id] = now + self.config.dispatcher.yield_s
+            return t.robot_id
+        return None
+
     def _send(self, track: RobotTrack, plan: Plan, out: _Out) -> None:
         if track.incarnation is not None:
             plan = plan.model_copy(update={"done_ack": DoneAck(
@@ -843,6 +921,7 @@ class DispatcherCore:
                         task.robot_id == t.robot_id for task in self.book.open_tasks())):
                     self._lost(RobotLost(ev.now, t.robot_id), out)
         self._suspects(ev.now, ev.link_up, out)
+        self._deadlocks(ev.now, out)
         for task in self.book.expire(ev.now):
             out.ops.append(SaveTask(task))
             self._order_changed(task.order_id, ev.now, out)
@@ -901,8 +980,8 @@ class DispatcherCore:
                 robot_id=t.robot_id, kinematics=t.config.kinematics,
                 footprint=t.config.footprint, pose=t.pose, plan=plan, reached=reached,
                 lag=t.lag, priority=t.config.priority, triggered=t.triggered,
-                home=(t.start.x, t.start.y)))
-        if not views:
+                home=(t.start.x, t.start.y), frozen=self._yields(t, now)))
+        if all(v.frozen for v in views):
             return None
         # A suspect robot's tasks stay its own until it is back or known to be gone.
         tasks = tuple(
@@ -1032,7 +1111,9 @@ class DispatcherCore:
                 revision=t.plan.revision if t.plan else None))
         return FleetStatus(stamp=_stamp(now), fleet=self.config.fleet, clock=self.clock,
                            robots=robots, orders_by_state=self.book.counts_by_state(),
-                           open_orders=open_orders_listed(self.book.open_orders()))
+                           open_orders=open_orders_listed(self.book.open_orders()),
+                           deadlocks_resolved=self.stats["deadlocks_resolved"],
+                           deadlocks_unresolved=self.stats["deadlocks_unresolved"])
 
 
 def open_orders_listed(orders: Iterable[OrderRecord]) -> list[OpenOrder]:
@@ -1051,6 +1132,20 @@ def open_orders_listed(orders: Iterable[OrderRecord]) -> list[OpenOrder]:
             accepted_at=_stamp(o.accepted_at)))
     rows.sort(key=lambda r: (r.due, r.order_id))
     return rows[:MAX_LISTED_ORDERS]
+
+
+def _busy(track: RobotTrack) -> bool:
+    """The robot's plan still has a task ahead of it."""
+    plan, reached = track.driving()
+    return plan is not None and any(t.waypoint_index >= reached for t in plan.tasks)
+
+
+def _ahead(track: RobotTrack, n: int = AHEAD_WAYPOINTS) -> list[tuple[float, float]]:
+    """Where the robot drives next: its plan's next `n` waypoints."""
+    plan, reached = track.driving()
+    if plan is None:
+        return []
+    return [(w.x, w.y) for w in plan.waypoints[max(reached, 0):max(reached, 0) + n]]
 
 
 def _has(plan: Plan, key: tuple[str, str]) -> bool:

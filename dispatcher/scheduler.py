@@ -65,6 +65,8 @@ class RobotView:
     """The robot must get a new plan (it asked, or fell behind)."""
     home: tuple[float, float] | None = None
     """Where the robot parks when its tasks are done (its start), off the stations."""
+    frozen: bool = False
+    """Backing off from a deadlock: it keeps its plan as it is and is given no task."""
 
 
 @dataclass(frozen=True)
@@ -221,7 +223,8 @@ def solve(req: PlanningRequest, roadmap: RoadmapLike,
 
     `hurry()` turning true stops the ACO at its next iteration with its best so far."""
     open_tasks = {t.key: t for t in req.tasks}
-    commits = {v.robot_id: commit(v, open_tasks, req.now, req.latency) for v in req.robots}
+    commits = {v.robot_id: commit(v, open_tasks, req.now, req.latency) for v in req.robots
+               if not v.frozen}
     committed = {ot.key for c in commits.values() for ot, _ in c.prefix_tasks}
     committed |= {k for c in commits.values() for k in c.passed}
     free = [t for t in req.tasks if t.key not in committed]
@@ -240,7 +243,8 @@ def solve(req: PlanningRequest, roadmap: RoadmapLike,
     result: PlanResult = plan(problem, FirstOf(*rules), seed=req.seed, params=aco, warm_start=warm)
 
     views = {v.robot_id: v for v in req.robots}
-    staged: dict[str, tuple[list[TimedPoint], list[tuple[OpenTask, int]], bool, int]] = {}
+    staged: dict[str, tuple[list[TimedPoint], list[tuple[OpenTask, int]], bool, int]] = {
+        v.robot_id: ([], [], False, 0) for v in req.robots if v.frozen and v.plan is not None}
     for rid, c in commits.items():
         route = result.routes.get(rid)
         rwps = list(route.waypoints) if route is not None else []
@@ -297,8 +301,9 @@ def solve(req: PlanningRequest, roadmap: RoadmapLike,
         view = views[rid]
         outcomes[rid] = RobotOutcome(
             rid, waypoints, planned, changed or rp.waits > 0,
-            view.plan.revision if view.plan is not None else None, commits[rid].base_index,
-            max(len(commits[rid].prefix) - 1, 0))
+            view.plan.revision if view.plan is not None else None,
+            commits[rid].base_index if rid in commits else max(view.reached, 0),
+            max(len(commits[rid].prefix) - 1, 0) if rid in commits else 0)
     unserved = {back[tid]: reason for tid, reason in result.unserved.items()}
     return PlanningOutcome(req.now, outcomes, unserved, result.seconds, res.waits,
                            res.unresolved)

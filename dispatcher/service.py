@@ -32,6 +32,7 @@ from dispatcher.core import (
     DispatcherCore,
     Event,
     HurryPlanning,
+    Notice,
     OrderSubmitted,
     Persist,
     PlanFailed,
@@ -420,6 +421,8 @@ class DispatcherService:
                 self.planner.submit(c.request, lambda ev: self._inbox.put(("planned", ev)))
             elif isinstance(c, HurryPlanning):
                 self.planner.hurry()
+            elif isinstance(c, Notice):
+                _log(c.text)
 
     def _reply(self, qid: int, ok: bool, payload: bytes) -> None:
         with self._qlock:

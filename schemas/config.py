@@ -104,6 +104,11 @@ class DispatcherConfig(StrictModel):
     # frozen robot; a killed one is gone at once. The target for reassignment is 3 fleet s
     # after the drop, planning included (benchmarks/chaos.py measures it).
     suspect_s: Annotated[float, Field(ge=0.0, le=600.0, allow_inf_nan=False)] = 0.5
+    # Fleet s a robot may stay blocked by the same robot before that counts as a deadlock
+    # (a cycle of blocked robots counts at once); then one robot of it backs off to a free
+    # node and the others have right of way for `yield_s` (dispatcher/deadlock.py).
+    deadlock_s: Annotated[float, Field(gt=0.0, le=3600.0, allow_inf_nan=False)] = 8.0
+    yield_s: Annotated[float, Field(gt=0.0, le=3600.0, allow_inf_nan=False)] = 10.0
 
 
 class AgentConfig(StrictModel):

@@ -61,6 +61,10 @@ class FleetStatus(Message):
     orders_by_state: dict[str, int] = {}
     # The open orders that are due first (at most MAX_LISTED_ORDERS of them).
     open_orders: Annotated[list[OpenOrder], Field(max_length=MAX_LISTED_ORDERS)] = []
+    # Traffic deadlocks since the dispatcher started: broken by a robot backing off, and
+    # those where no robot of it had anywhere to go.
+    deadlocks_resolved: Annotated[int, Field(ge=0)] = 0
+    deadlocks_unresolved: Annotated[int, Field(ge=0)] = 0
 
 
 class Station(StrictModel):

@@ -1,0 +1,124 @@
+"""Traffic deadlocks: the wait-for graph finds them; one robot backs off; it is counted."""
+
+from __future__ import annotations
+
+import math
+
+from dispatcher.core import Notice, RobotEventReceived, RobotStateReceived, Tick, commands_of
+from dispatcher.deadlock import WaitFor
+from dispatcher.retreat import retreat
+from schemas.robot import Conflict, EventKind, Pose2D, RobotEvent, RobotMode, RobotState
+from tests.dispatcher.harness import Harness, fast_fleet, warehouse_roadmap
+
+
+def test_a_cycle_is_a_deadlock_at_once_and_reported_once() -> None:
+    w = WaitFor()
+    w.blocked("r2", "r1", 5.0, 1.0, 2.0)
+    w.blocked("r1", "r2", 6.0, 1.0, 2.0)
+    w.blocked("r3", "r1", 6.0, 3.0, 3.0)  # behind the cycle, not in it, not stuck yet
+    [d] = w.deadlocks(6.0, stuck_s=8.0)
+    assert (d.robots, d.kind, d.since) == (("r1", "r2"), "cycle", 6.0)
+    assert "r1 -> r2" in d.describe()
+
+
+def test_three_robots_around_a_crossing_are_one_cycle() -> None:
+    w = WaitFor()
+    for a, b in (("r1", "r2"), ("r2", "r3"), ("r3", "r1")):
+        w.blocked(a, b, 0.0, 0.0, 0.0)
+    assert [d.robots for d in w.deadlocks(0.0, 8.0)] == [("r1", "r2", "r3")]
+
+
+def test_a_robot_stuck_behind_another_for_too_long_is_a_deadlock() -> None:
+    """The wait counts from the first report naming that blocker, not the latest."""
+    w = WaitFor()
+    w.blocked("r1", "r2", 0.0, 0.0, 0.0)
+    w.blocked("r1", "r2", 5.0, 0.0, 0.0)
+    assert w.deadlocks(7.9, 8.0) == []
+    [d] = w.deadlocks(8.0, 8.0)
+    assert (d.robots, d.kind, d.since) == (("r1", "r2"), "stuck", 0.0)
+    w.blocked("r1", "r3", 8.5, 0.0, 0.0)  # another blocker: the wait starts again
+    assert w.deadlocks(9.0, 8.0) == []
+    w.clear("r1")
+    assert w.edges == {}
+
+
+def test_retreat_goes_to_the_nearest_node_clear_of_the_others() -> None:
+    """Back off as little as possible: to the nearest node at least `clearance` from where
+    the other robot is and will drive, never through it; then hold."""
+    rm = warehouse_roadmap(2)
+    x, y = rm.positions[rm.station_node("s01")]
+    other = (float(x) + 0.5, float(y))
+    ahead = [(float(x) + 0.5 - 0.5 * k, float(y)) for k in range(6)]  # it drives through us
+    kin = fast_fleet(2).robots[0].kinematics
+    path = retreat(rm, (float(x), float(y), 0.0), 10.0, kin, [other], ahead, 0.9, 4.0)
+    assert path is not None
+    end = path[-1]
+    assert min(math.hypot(end.x - px, end.y - py) for px, py in [other, *ahead]) >= 0.9
+    assert end.t - path[-2].t == 4.0 and path[0].t == 10.0
+    assert all(math.hypot(p.x - other[0], p.y - other[1]) >= 0.9 or p is path[0]
+               for p in path)
+    assert retreat(rm, (float(x), float(y), 0.0), 10.0, kin, [(x + 5.0, y)], [], 0.9, 4.0) \
+        is None  # not in its way: nothing to back off from
+
+
+def _blocked(h: Harness, rid: str, by: str) -> None:
+    pose = h.core.robots[rid].pose
+    st = RobotState(stamp=h.now, robot_id=rid, pose=pose, speed=0.0, mode=RobotMode.BLOCKED)
+    h.feed(RobotStateReceived(h.now, rid, st.to_bytes()))
+    e = RobotEvent(stamp=h.now, robot_id=rid, kind=EventKind.REPLAN_REQUESTED,
+                   conflict=Conflict(robots=[rid, by], x=pose.x, y=pose.y, t=h.now))
+    h.feed(RobotEventReceived(h.now, rid, e.to_bytes()))
+
+
+def _place(h: Harness, rid: str, x: float, y: float) -> None:
+    st = RobotState(stamp=h.now, robot_id=rid, pose=Pose2D(x=x, y=y), speed=0.0,
+                    mode=RobotMode.IDLE)
+    h.feed(RobotStateReceived(h.now, rid, st.to_bytes()))
+
+
+def test_two_robots_head_on_one_backs_off_and_yields() -> None:
+    """r1 and r2 face each other, each blocked by the other: at the next tick one of them
+    (the lower right of way, r1) gets a plan to a free node and holds there; planning
+    keeps that plan as it is for `yield_s` (frozen), then plans r1 again; the deadlock is
+    counted and logged."""
+    h = Harness.make(fast_fleet(2))
+    h.all_alive()
+    rm = h.core.roadmap
+    x, y = (float(v) for v in rm.positions[rm.station_node("s01")])
+    _place(h, "r1", x, y)
+    _place(h, "r2", x + 0.6, y)
+    _blocked(h, "r1", "r2")
+    _blocked(h, "r2", "r1")
+    n = len(h.plans)
+    cmds = h.feed(Tick(h.now))
+    notes = [c.text for c in commands_of(Notice, cmds)]
+    assert len(notes) == 1 and "cycle of r1 -> r2" in notes[0] and "r1 backs off" in notes[0]
+    r1_plans = [p for p in h.plans[n:] if p.robot_id == "r1"]
+    assert len(r1_plans) == 1  # the planning run that followed kept it
+    end = r1_plans[0].waypoints[-1]
+    assert math.hypot(end.x - (x + 0.6), end.y - y) >= 0.9 and r1_plans[0].tasks == []
+    assert h.core.fleet_status(h.now).deadlocks_resolved == 1
+    req = h.core.planning_request(h.now)
+    assert req is not None
+    assert {v.robot_id: v.frozen for v in req.robots} == {"r1": True, "r2": False}
+    h.tick(h.core.config.dispatcher.yield_s)
+    assert not h.core.yielding and h.last_plan("r1") is not r1_plans[0]  # planned again
+
+
+def test_a_deadlock_nobody_can_back_off_from_is_counted_not_repeated() -> None:
+    """Both robots serving (never moved): counted once per `yield_s`, logged, and both
+    replanned (nobody backs off)."""
+    h = Harness.make(fast_fleet(2))
+    h.all_alive()
+    for rid in ("r1", "r2"):
+        h.feed(RobotStateReceived(h.now, rid, RobotState(
+            stamp=h.now, robot_id=rid, pose=h.core.robots[rid].pose, speed=0.0,
+            mode=RobotMode.SERVING).to_bytes()))
+    h.core.waitfor.blocked("r1", "r2", h.now, 0.0, 0.0)
+    h.core.waitfor.blocked("r2", "r1", h.now, 0.0, 0.0)
+    notes = commands_of(Notice, h.feed(Tick(h.now)))
+    assert len(notes) == 1 and "no robot of it can back off" in notes[0].text
+    h.core.waitfor.blocked("r1", "r2", h.now, 0.0, 0.0)
+    h.core.waitfor.blocked("r2", "r1", h.now, 0.0, 0.0)
+    assert commands_of(Notice, h.feed(Tick(h.now + 1.0))) == []
+    assert h.core.stats["deadlocks_unresolved"] == 1 and not h.core.yielding
