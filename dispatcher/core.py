@@ -54,7 +54,7 @@ from dispatcher.journal import (
 )
 from dispatcher.orders import OrderBook, OrderRecord, TaskRecord
 from dispatcher.plan_bounds import fitted
-from dispatcher.retreat import retreat
+from dispatcher.retreat import Peer, retreat
 from dispatcher.scheduler import (
     OpenTask,
     PlannedTask,
@@ -349,7 +349,8 @@ class DispatcherCore:
         self.restored = False
         self.stats: dict[str, int] = {"bad_states": 0, "bad_events": 0, "plans": 0,
                                       "plan_failures": 0, "deadlocks_resolved": 0,
-                                      "deadlocks_unresolved": 0}
+                                      "deadlocks_unresolved": 0, "plans_not_rebased": 0,
+                                      "plans_without_contested": 0, "runs_quick": 0, "runs_full": 0}
         self.waitfor = WaitFor()
         self.yielding: dict[str, float] = {}  # robot backing off -> fleet time it yields until
         self.deadlocks_seen: dict[tuple[str, ...], float] = {}  # unresolved: when last told
@@ -880,10 +881,11 @@ class DispatcherCore:
                 continue
             clearance = t.config.footprint.bounding_radius + RETREAT_MARGIN_M + max(
                 o.config.footprint.bounding_radius for o in others)
+            peers = [Peer(o.config.footprint, (o.pose.x, o.pose.y, o.pose.theta),
+                          tuple(_ahead(o))) for o in others]
             path = retreat(self.roadmap, (st.pose.x, st.pose.y, st.pose.theta), now,
-                           t.config.kinematics, [(o.pose.x, o.pose.y) for o in others],
-                           [p for o in others for p in _ahead(o)], clearance,
-                           self.config.dispatcher.yield_s)
+                           t.config.kinematics, t.config.footprint, peers, clearance,
+                           self.config.agent.safety_margin_m, self.config.dispatcher.yield_s)
             if path is None:
                 continue
             self._send(t, self._plan_maker(t.robot_id, now)(
@@ -955,6 +957,7 @@ class DispatcherCore:
             if req is not None:
                 self.dirty = self.urgent = self.hurried = False
                 self.planning, self.quick = True, req.quick
+                self.stats["runs_quick" if req.quick else "runs_full"] += 1
                 for t in self.robots.values():
                     t.triggered = False
                 out.cmds.append(StartPlanning(req))
@@ -1022,6 +1025,7 @@ class DispatcherCore:
             rb = rebase(dataclasses.replace(ro, tasks=tuple(live)), track.state, ev.now,
                         in_service, delivery=DELIVERY_S * self.clock.speed)
             if rb is None or not rb.waypoints:
+                self.stats["plans_not_rebased"] += 1
                 self._trigger(rid, ev.now, force=True)
                 # It keeps driving its current plan: those tasks stay its own this round.
                 driven, _ = track.driving()
@@ -1038,6 +1042,7 @@ class DispatcherCore:
                 # might serve them. It gets its plan without them now, and they follow
                 # once their holders report plans without them. Holding back its whole
                 # plan instead left two robots trading tasks each waiting for the other.
+                self.stats["plans_without_contested"] += 1
                 for r in (rid, *holders.values()):
                     self._trigger(r, ev.now, force=True)
                 rb = Rebased(rb.waypoints, [t for t in rb.tasks

@@ -5,12 +5,21 @@ over the roadmap to the nearest node at least `clearance` from every point the
 other robots of the deadlock occupy or will drive through next, without passing
 through any of them, and holds there. Nodes are ranked by path length from the
 robot, so it backs off as little as it can.
+
+A retreat is offered only if the robot's agent will drive it: its safety layer
+(`robot_agent.core`, the rule mirrored here with the same footprint test) stops
+any move that sweeps into a peer's footprint grown by the safety margin, except
+one that moves away from a peer it is already too close to. A robot jammed
+against another often cannot even turn in place (seen in benchmarks/dense.py:
+the robot chosen backed off 70 times without moving); then another robot of the
+deadlock must go.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import networkx as nx
 import numpy as np
@@ -18,18 +27,39 @@ import numpy as np
 from planner.errors import PlannerError
 from planner.motion import TimedPoint, time_path
 from planner.problem import RoadmapLike
-from schemas.config import Kinematics
+from robot_agent.conflicts import PoseT, overlap, swept
+from schemas.config import Footprint, Kinematics
 
 MAX_RETREAT_M = 15.0  # farther than this is no back-off but a trip: let the planner decide
 
 Point = tuple[float, float]
 
 
-def retreat(roadmap: RoadmapLike, pose: tuple[float, float, float], now: float,
-            kin: Kinematics, others_now: Sequence[Point], others_ahead: Sequence[Point],
-            clearance: float, hold_s: float) -> list[TimedPoint] | None:
-    """The timed drive from `pose` to the nearest node clear of the others, then a hold
-    of `hold_s`; None when every such node is out of reach (or the robot is clear)."""
+@dataclass(frozen=True)
+class Peer:
+    """Another robot of the deadlock: where it stands and where it drives next."""
+
+    footprint: Footprint
+    pose: PoseT
+    ahead: tuple[Point, ...] = ()
+
+
+def retreat(roadmap: RoadmapLike, pose: PoseT, now: float, kin: Kinematics,
+            footprint: Footprint, peers: Sequence[Peer], clearance: float, margin: float,
+            hold_s: float) -> list[TimedPoint] | None:
+    """The timed drive from `pose` to the nearest node clear of the `peers`, then a hold
+    of `hold_s`; None when the robot is clear already, or no such node is in reach by a
+    path its agent would drive (safety `margin`)."""
+    path = _retreat_path(roadmap, pose, now, kin, [(p.pose[0], p.pose[1]) for p in peers],
+                         [a for p in peers for a in p.ahead], clearance, hold_s)
+    if path is None or not drivable(pose, path, footprint, peers, margin):
+        return None
+    return path
+
+
+def _retreat_path(roadmap: RoadmapLike, pose: PoseT, now: float, kin: Kinematics,
+                  others_now: Sequence[Point], others_ahead: Sequence[Point],
+                  clearance: float, hold_s: float) -> list[TimedPoint] | None:
     try:
         start = roadmap.nearest_node(pose[0], pose[1])
     except PlannerError:
@@ -59,10 +89,40 @@ def retreat(roadmap: RoadmapLike, pose: tuple[float, float, float], now: float,
     return [*timed, TimedPoint(end.x, end.y, end.theta, end.t + hold_s)]
 
 
+def drivable(pose: PoseT, path: Sequence[TimedPoint], fp: Footprint, peers: Sequence[Peer],
+              margin: float) -> bool:
+    """The agent's safety rule allows every move of `path` near the peers' current poses:
+    turn in place at each point, then drive to the next, never sweeping into a peer
+    unless moving away from one it is already too close to."""
+    poses: list[PoseT] = [pose]
+    for u, v in zip(path, path[1:], strict=False):
+        heading = math.atan2(v.y - u.y, v.x - u.x) if math.hypot(v.x - u.x, v.y - u.y) > 1e-6 \
+            else poses[-1][2]
+        poses += [(u.x, u.y, heading), (v.x, v.y, heading)]
+    for a, b in zip(poses, poses[1:], strict=False):
+        if a == b:
+            continue
+        for p in peers:
+            q = p.pose
+            reach = fp.bounding_radius + p.footprint.bounding_radius + margin
+            if min(_dist(a, q), _dist(b, q)) > reach + _dist(a, b):
+                continue
+            if not any(overlap(fp, s, p.footprint, q, margin) for s in swept(a, b)):
+                continue
+            if overlap(fp, a, p.footprint, q, margin) and _dist(b, q) > _dist(a, q):
+                continue  # already too close: moving away is allowed
+            return False
+    return True
+
+
+def _dist(a: PoseT, b: PoseT) -> float:
+    return math.hypot(a[0] - b[0], a[1] - b[1])
+
+
 def _gaps(pos: np.ndarray, pts: np.ndarray) -> np.ndarray:
     """Per node, the distance to the nearest of `pts`."""
     d = np.hypot(pos[:, None, 0] - pts[None, :, 0], pos[:, None, 1] - pts[None, :, 1])
     return np.asarray(d.min(axis=1))
 
 
-__all__ = ["MAX_RETREAT_M", "retreat"]
+__all__ = ["MAX_RETREAT_M", "Peer", "drivable", "retreat"]

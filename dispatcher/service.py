@@ -526,6 +526,7 @@ def run_dispatcher(opts: DispatcherOptions, stop: threading.Event) -> int:
             service.close()
             bus.close()
             _log(f"loop time per event: {service.stats.summary()}")
+            _log("core: " + ", ".join(f"{k}={v}" for k, v in sorted(service.core.stats.items())))
     print("antfleet dispatcher stopped", file=sys.stderr, flush=True)
     return 0
 

@@ -6,7 +6,8 @@ import math
 
 from dispatcher.core import Notice, RobotEventReceived, RobotStateReceived, Tick, commands_of
 from dispatcher.deadlock import WaitFor
-from dispatcher.retreat import retreat
+from dispatcher.retreat import Peer, drivable, retreat
+from planner.motion import TimedPoint
 from schemas.robot import Conflict, EventKind, Pose2D, RobotEvent, RobotMode, RobotState
 from tests.dispatcher.harness import Harness, fast_fleet, warehouse_roadmap
 
@@ -46,19 +47,35 @@ def test_retreat_goes_to_the_nearest_node_clear_of_the_others() -> None:
     """Back off as little as possible: to the nearest node at least `clearance` from where
     the other robot is and will drive, never through it; then hold."""
     rm = warehouse_roadmap(2)
-    x, y = rm.positions[rm.station_node("s01")]
-    other = (float(x) + 0.5, float(y))
-    ahead = [(float(x) + 0.5 - 0.5 * k, float(y)) for k in range(6)]  # it drives through us
+    x, y = (float(v) for v in rm.positions[rm.station_node("s01")])
+    fp = fast_fleet(2).robots[0].footprint
     kin = fast_fleet(2).robots[0].kinematics
-    path = retreat(rm, (float(x), float(y), 0.0), 10.0, kin, [other], ahead, 0.9, 4.0)
+    ahead = tuple((x + 1.0 - 0.5 * k, y) for k in range(6))  # it drives through us
+    peer = Peer(fp, (x + 1.0, y, math.pi), ahead)
+    path = retreat(rm, (x, y, 0.0), 10.0, kin, fp, [peer], 0.9, 0.05, 4.0)
     assert path is not None
     end = path[-1]
-    assert min(math.hypot(end.x - px, end.y - py) for px, py in [other, *ahead]) >= 0.9
+    assert min(math.hypot(end.x - px, end.y - py) for px, py in [peer.pose[:2], *ahead]) >= 0.9
     assert end.t - path[-2].t == 4.0 and path[0].t == 10.0
-    assert all(math.hypot(p.x - other[0], p.y - other[1]) >= 0.9 or p is path[0]
-               for p in path)
-    assert retreat(rm, (float(x), float(y), 0.0), 10.0, kin, [(x + 5.0, y)], [], 0.9, 4.0) \
-        is None  # not in its way: nothing to back off from
+    far = Peer(fp, (x + 5.0, y, 0.0))
+    assert retreat(rm, (x, y, 0.0), 10.0, kin, fp, [far], 0.9, 0.05, 4.0) is None  # clear
+
+
+def test_a_path_the_agent_would_refuse_is_no_retreat() -> None:
+    """The agent's safety rule, mirrored: turning in place into a peer's footprint (grown
+    by the margin) is refused; driving straight away from it, or turning far from it, is
+    not."""
+    fp = fast_fleet(2).robots[0].footprint  # 0.6 x 0.4 m
+    peer = Peer(fp, (0.0, 0.5, 0.0))  # side by side, 0.1 m apart: fine until one turns
+
+    def pts(*xy: tuple[float, float]) -> list[TimedPoint]:
+        return [TimedPoint(px, py, 0.0, float(i)) for i, (px, py) in enumerate(xy)]
+
+    assert not drivable((0.0, 0.0, 0.0), pts((0.0, 0.0), (0.0, -2.0)), fp, [peer], 0.05)
+    assert drivable((0.0, 0.0, 0.0), pts((0.0, 0.0), (2.0, 0.0), (2.0, -2.0)), fp, [peer],
+                    0.05)
+    jammed = Peer(fp, (0.0, 0.42, 0.0))  # already within the margin
+    assert drivable((0.0, 0.0, -math.pi / 2), pts((0.0, 0.0), (0.0, -2.0)), fp, [jammed], 0.05)
 
 
 def _blocked(h: Harness, rid: str, by: str) -> None:
@@ -86,7 +103,7 @@ def test_two_robots_head_on_one_backs_off_and_yields() -> None:
     rm = h.core.roadmap
     x, y = (float(v) for v in rm.positions[rm.station_node("s01")])
     _place(h, "r1", x, y)
-    _place(h, "r2", x + 0.6, y)
+    _place(h, "r2", x + 0.8, y)  # 0.2 m apart, nose to nose: room to turn, not to pass
     _blocked(h, "r1", "r2")
     _blocked(h, "r2", "r1")
     n = len(h.plans)
@@ -96,7 +113,7 @@ def test_two_robots_head_on_one_backs_off_and_yields() -> None:
     r1_plans = [p for p in h.plans[n:] if p.robot_id == "r1"]
     assert len(r1_plans) == 1  # the planning run that followed kept it
     end = r1_plans[0].waypoints[-1]
-    assert math.hypot(end.x - (x + 0.6), end.y - y) >= 0.9 and r1_plans[0].tasks == []
+    assert math.hypot(end.x - (x + 0.8), end.y - y) >= 0.9 and r1_plans[0].tasks == []
     assert h.core.fleet_status(h.now).deadlocks_resolved == 1
     req = h.core.planning_request(h.now)
     assert req is not None
