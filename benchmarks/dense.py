@@ -29,6 +29,8 @@ class DenseResult:
     seed: int
     orders: int = 0
     completed: int = 0
+    late: int = 0
+    failed: int = 0
     unfinished: int = 0
     longest_blocked_s: float = 0.0
     longest_blocked_robot: str = ""
@@ -76,6 +78,8 @@ def run(seed: int, out: Path) -> DenseResult:
                        seed=seed, timeout_s=120.0, log=lambda m: None)
     res.orders = len(outcome.final_states)
     res.completed = sum(1 for s in outcome.final_states.values() if s == "completed")
+    res.late = sum(1 for s in outcome.final_states.values() if s == "late")
+    res.failed = sum(1 for s in outcome.final_states.values() if s == "failed")
     res.unfinished = sum(1 for s in outcome.final_states.values() if s == "unfinished")
     stretches = blocked_stretches(outcome.mcap)
     if stretches:
@@ -107,7 +111,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         for i in range(args.runs):
             r = run(args.seed + i, OUT_DIR / "dense")
-            print(f"dense seed {r.seed}: {r.completed}/{r.orders} completed, longest blocked "
+            print(f"dense seed {r.seed}: {r.completed}/{r.orders} completed ({r.late} late, "
+                  f"{r.failed} failed, {r.unfinished} unfinished), longest blocked "
                   f"{r.longest_blocked_s:.1f} fleet s ({r.longest_blocked_robot}), deadlocks "
                   f"{r.deadlocks_resolved} resolved / {r.deadlocks_unresolved} not "
                   f"({r.wall_s:.0f} s)", flush=True)
@@ -115,7 +120,8 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         for p in busy:
             p.terminate()
-    print_table(rows, ["seed", "orders", "completed", "unfinished", "longest_blocked_s",
+    print_table(rows, ["seed", "orders", "completed", "late", "failed", "unfinished",
+                       "longest_blocked_s",
                        "longest_blocked_robot", "deadlocks_resolved", "deadlocks_unresolved",
                        "wall_s"])
     worst = max((r["longest_blocked_s"] for r in rows), default=0.0)
