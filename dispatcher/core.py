@@ -100,6 +100,7 @@ MALFORMED_ORDER_ID = "_malformed"
 PLANS_KEPT = 8  # sent plans remembered per robot, to read states that refer to older ones
 RETREAT_MARGIN_M = 0.2  # a backed-off robot's clearance from the others, on top of radii
 AHEAD_WAYPOINTS = 60  # of another robot's plan kept clear when backing off (~30 m)
+IMPROVE_AFTER_WALL_S = 0.5  # quiet time after a quick run before the full run that improves it
 SETTLE_TICKS = 10  # after a restart, ticks to wait for robot states before planning anyway
 DELIVERY_S = 0.05  # wall seconds from handling a plan result to the agent having the plan
 # Wall seconds after the dispatcher's own link comes back for the robots' tokens to be seen
@@ -344,6 +345,10 @@ class DispatcherCore:
         # Fleet seconds from planning request to result, smoothed, for full and quick runs.
         self.latency = {False: 0.0, True: 0.0}
         self.quick = False  # the run under way is a quick one: a full run follows it
+        # The full run after a quick one waits until then (fleet time), unless a robot
+        # asks for a plan: under a stream of orders it would mostly be hurried anyway,
+        # and the next order would wait for it to stop.
+        self.improve_at = -math.inf
         self.last_status: float = -math.inf
         self.ticks = 0
         self.restored = False
@@ -952,6 +957,9 @@ class DispatcherCore:
                 self.hurried = True
                 out.cmds.append(HurryPlanning())
             return
+        if self.dirty and not self.urgent and now < self.improve_at and not any(
+                t.triggered for t in self.robots.values()):
+            return  # only the improvement is due: it waits for a pause in the orders
         if self.dirty and self._ready():
             req = self.planning_request(now, quick=self.urgent)
             if req is not None:
@@ -1004,7 +1012,8 @@ class DispatcherCore:
         seen = self.latency[self.quick]
         self.latency[self.quick] = took if seen == 0.0 else 0.7 * seen + 0.3 * took
         if self.quick:
-            self.dirty = True  # the full run that improves on it, at the next tick
+            self.dirty = True  # the full run that improves on it, once orders pause
+            self.improve_at = ev.now + IMPROVE_AFTER_WALL_S * self.clock.speed
         in_service: dict[TaskKey, float] = {}
         for task in self.book.open_tasks():
             if task.state == TaskState.IN_SERVICE and task.started_at is not None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dispatcher.core import (
+    IMPROVE_AFTER_WALL_S,
     OrderSubmitted,
     PlanFailed,
     RobotAppeared,
@@ -231,8 +232,8 @@ def test_an_order_is_planned_at_once_when_the_planner_is_idle() -> None:
 
 
 def test_an_order_is_placed_by_a_quick_run_then_improved_by_a_full_one() -> None:
-    """Insertion first: the run a new order starts is quick; the tick after its result
-    starts a full run (the ACO's whole budget) over the same work; then nothing more."""
+    """Insertion first: the run a new order starts is quick; once orders pause for
+    IMPROVE_AFTER_WALL_S a full run (the ACO's whole budget) improves on it; then nothing."""
     h = _held_planning()
     h.submit(order("o1", ("s01", 0, 300)))
     first = h.pending[0].request
@@ -240,11 +241,24 @@ def test_an_order_is_placed_by_a_quick_run_then_improved_by_a_full_one() -> None
     h.run_planning()
     assert h.last_status("o1").state == OrderState.PLANNED
     h.tick(0.2)
+    assert h.pending == []  # still within the pause it waits for
+    h.tick(IMPROVE_AFTER_WALL_S * h.core.clock.speed)
     assert len(h.pending) == 1 and not h.pending[0].request.quick
     assert h.pending[0].request.time_limit == first.planner.aco.time_limit_s
     h.run_planning()
-    h.tick(0.2)
+    h.tick(1.0)
     assert h.pending == []
+
+
+def test_a_robot_asking_for_a_plan_does_not_wait_for_the_pause() -> None:
+    """The improvement waits for a pause in the orders; a replan request does not."""
+    h = _held_planning()
+    h.submit(order("o1", ("s01", 0, 300)))
+    h.run_planning()
+    rid = _task_robot(h)
+    h.event(rid, EventKind.REPLAN_REQUESTED)
+    h.tick(0.2)
+    assert len(h.pending) == 1
 
 
 def test_a_lost_robots_tasks_are_placed_by_a_quick_run() -> None:
