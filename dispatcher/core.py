@@ -19,8 +19,8 @@ well: planning starts at once when the planner is idle; otherwise the running ru
 is hurried (`HurryPlanning`: it returns its best so far) and the next one starts
 on its result, so the work waits neither for the tick nor for a full run. An
 urgent run is quick (`PlanningRequest.quick`: the ACO's first solutions, which
-insert the new tasks into the current sequences); a full run follows at the next
-tick and improves on it.
+insert the new tasks into the current sequences); a full run improves on it once
+the urgent work pauses (IMPROVE_AFTER_WALL_S), or at once when a robot asks.
 """
 
 from __future__ import annotations

@@ -36,7 +36,7 @@ LATENCY_MARGIN_S = 0.15  # wall seconds on top of the planner's limit until a pl
 # A quick run (something waits: a new order, a lost robot's tasks) stops the ACO after
 # its first solutions (the greedy ant and the warm start, each through local search,
 # which inserts what they lack) and at most this much more: it places the work now,
-# and a full run follows at the next tick to improve the plans.
+# and a full run follows, once urgent work pauses, to improve the plans.
 QUICK_LIMIT_S = 0.03
 LEAD_M = 0.4  # a moving robot's new plan starts this far ahead of where it is thought to be
 # (agents accept a plan starting within 0.75 m of them, ahead or behind)
