@@ -100,6 +100,7 @@ MALFORMED_ORDER_ID = "_malformed"
 PLANS_KEPT = 8  # sent plans remembered per robot, to read states that refer to older ones
 RETREAT_MARGIN_M = 0.2  # a backed-off robot's clearance from the others, on top of radii
 AHEAD_WAYPOINTS = 60  # of another robot's plan kept clear when backing off (~30 m)
+RETREAT_PEERS = 8  # robots of a deadlock a backing-off robot keeps clear of (the nearest)
 IMPROVE_AFTER_WALL_S = 0.5  # quiet time after a quick run before the full run that improves it
 SETTLE_TICKS = 10  # after a restart, ticks to wait for robot states before planning anyway
 DELIVERY_S = 0.05  # wall seconds from handling a plan result to the agent having the plan
@@ -881,7 +882,10 @@ class DispatcherCore:
         tracks = [self.robots[r] for r in d.robots if self.robots[r].alive]
         for t in sorted(tracks, key=lambda t: (_busy(t), t.config.priority, t.robot_id)):
             st = t.state
-            others = [o for o in tracks if o is not t]
+            # The nearest few: a cycle of many robots must not make one search cost many.
+            others = sorted((o for o in tracks if o is not t),
+                            key=lambda o: math.hypot(o.pose.x - t.pose.x,
+                                                     o.pose.y - t.pose.y))[:RETREAT_PEERS]
             if st is None or st.mode == RobotMode.SERVING or not others:
                 continue
             clearance = t.config.footprint.bounding_radius + RETREAT_MARGIN_M + max(
