@@ -499,6 +499,9 @@ def compute_legs(roadmap: RoadmapLike, sources: Sequence[Endpoint],
     return out
 
 
+_MISSING = object()
+
+
 def _hkey(h: float) -> int:
     return round(h * 1e6)
 
@@ -508,14 +511,18 @@ def _station_leg(cache: _RoadmapCache, kin: Kinematics, src: Endpoint, heading: 
     """Fastest leg from station `src` standing with `heading` (None: free) to `target`."""
     key = ("after", kin, src.node, None if heading is None else _hkey(heading), target,
            threshold)
-    if key not in cache.legs:
-        if len(cache.legs) >= 64 * _MAX_SEARCHES:
-            cache.legs.pop(next(iter(cache.legs)))
-        path = _backward(cache, kin, target).path_from(src.node, heading, kin)
-        start = Endpoint(src.node, src.x, src.y, heading)
-        cache.legs[key] = (None if path is None
-                           else _make_leg(cache.lattice, start, path, kin, threshold))
-    return cache.legs[key]
+    # One look-up on a hit: the key's hash (a pydantic model's among it) is most of the
+    # cost of a leg table built from a warm cache (about 10,000 look-ups a table).
+    leg = cache.legs.get(key, _MISSING)
+    if leg is not _MISSING:
+        return leg  # type: ignore[return-value]
+    if len(cache.legs) >= 64 * _MAX_SEARCHES:
+        cache.legs.pop(next(iter(cache.legs)))
+    path = _backward(cache, kin, target).path_from(src.node, heading, kin)
+    start = Endpoint(src.node, src.x, src.y, heading)
+    made = None if path is None else _make_leg(cache.lattice, start, path, kin, threshold)
+    cache.legs[key] = made
+    return made
 
 
 @dataclass(frozen=True)
