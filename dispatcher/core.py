@@ -33,6 +33,7 @@ from typing import TypeVar
 
 from dispatcher.archive import KEEP_FINAL, Archive, ArchivedOrder, MemoryArchive
 from dispatcher.deadlock import Deadlock, WaitFor
+from dispatcher.horizon import within_horizon
 from dispatcher.intake import (
     Accepted,
     IntakeContext,
@@ -350,6 +351,7 @@ class DispatcherCore:
         # asks for a plan: under a stream of orders it would mostly be hurried anyway,
         # and the next order would wait for it to stop.
         self.improve_at = -math.inf
+        self.pooled = 0  # pending tasks the last run left out of its horizon
         self.last_status: float = -math.inf
         self.ticks = 0
         self.restored = False
@@ -717,6 +719,8 @@ class DispatcherCore:
         out.ops.append(SaveEvent(robot_id, "task_done_inferred" if inferred else "task_done",
                                  task.order_id, task.task_id, now))
         self._order_changed(task.order_id, now, out)
+        if self.pooled:
+            self.dirty = True  # room in the horizon: a pooled task comes in
 
     def _order_changed(self, order_id: str, now: float, out: _Out) -> None:
         """Recompute and publish the order's status (the task tables already changed)."""
@@ -999,11 +1003,14 @@ class DispatcherCore:
         if all(v.frozen for v in views):
             return None
         # A suspect robot's tasks stay its own until it is back or known to be gone.
+        live = (task for task in self.book.open_tasks()
+                if task.robot_id is None or not self.robots[task.robot_id].suspect)
+        chosen, self.pooled = within_horizon(
+            live, len(views), self.config.dispatcher.horizon_tasks_per_robot)
         tasks = tuple(
             OpenTask(task.order_id, task.task_id, task.station, task.window, task.service_time,
                      task.robot_id, task.at_risk)
-            for task in self.book.open_tasks()
-            if task.robot_id is None or not self.robots[task.robot_id].suspect)
+            for task in chosen)
         self.rounds += 1
         return PlanningRequest(now, tuple(views), tasks, self.config.planner, self.clock.speed,
                                seed=self.seed + self.rounds,

@@ -1,0 +1,54 @@
+"""A planning run sees the held tasks and the pending ones due first, not the whole backlog."""
+
+from __future__ import annotations
+
+from dispatcher.core import PlanFailed
+from dispatcher.horizon import MIN_TASKS, within_horizon
+from dispatcher.orders import TaskRecord
+from schemas.orders import OrderState, TimeWindow
+from schemas.robot import EventKind
+from tests.dispatcher.harness import Harness, fast_fleet, order
+
+
+def _task(i: int, latest: float, robot: str | None = None) -> TaskRecord:
+    return TaskRecord(f"o{i}", "t0", "s01", TimeWindow(earliest=0.0, latest=latest),
+                      robot_id=robot)
+
+
+def test_a_small_backlog_is_planned_whole() -> None:
+    tasks = [_task(i, 100.0 + i) for i in range(MIN_TASKS)]
+    assert within_horizon(tasks, robots=2, per_robot=5) == (tasks, 0)
+
+
+def test_held_tasks_always_and_the_pending_ones_due_first() -> None:
+    """Cap max(MIN_TASKS, robots x per_robot); held tasks count against it."""
+    held = [_task(100 + i, 900.0, robot="r1") for i in range(5)]
+    pending = [_task(i, 500.0 - i) for i in range(40)]  # o39 is due first
+    chosen, pooled = within_horizon(held + pending, robots=2, per_robot=10)
+    assert pooled == 40 - (MIN_TASKS - 5)
+    assert held == chosen[:5]
+    assert {t.order_id for t in chosen[5:]} == {f"o{i}" for i in range(39, 39 - 15, -1)}
+
+
+def test_pooled_tasks_come_in_as_robots_free_up() -> None:
+    """25 pending orders, 2 robots, 1 task each past the minimum: runs plan the 20 due
+    first and the rest wait, accepted; a finished task makes room, and the next run takes
+    the next one due."""
+    h = Harness.make(fast_fleet(2, horizon_tasks_per_robot=1))
+    h.all_alive()
+    h.inline_planning = False  # the backlog arrives before any run ends
+    for i in range(25):
+        h.submit(order(f"o{i:02d}", ("s01", 0, 1000 - i)))  # o24 is due first
+    h.pending.clear()
+    h.feed(PlanFailed(h.now, "the first run is dropped"))
+    h.inline_planning = True
+    h.tick(1.0)
+    assert h.core.pooled == 5
+    planned = {s.order_id for s in h.statuses if s.state == OrderState.PLANNED}
+    assert planned == {f"o{i:02d}" for i in range(5, 25)}
+    assert h.last_status("o04").state == OrderState.ACCEPTED  # pooled: accepted, waiting
+    done = h.last_status("o24").tasks[0]
+    assert done.robot_id is not None
+    h.event(done.robot_id, EventKind.TASK_DONE, "o24", "t0")
+    h.tick(1.0)
+    assert h.last_status("o04").state == OrderState.PLANNED and h.core.pooled == 4
