@@ -3,11 +3,10 @@
 Each run plans every task it is given (legs between every pair of them, the ACO
 over all of them), so its cost grew with the backlog: a thousand open orders made
 every new order wait for a run over a thousand tasks (issue 17). A run now sees
-the tasks robots already hold (their plans must keep them) and, up to
-`per_robot` tasks per live robot (at least MIN_TASKS in all), the pending ones
-due first (earliest `latest`, then earliest `earliest`, then id). The rest stay
-pooled, pending and accepted, and come in as robots free up; the core plans
-again while some are pooled.
+the tasks robots already hold (their plans must keep them) and, up to `per_robot`
+tasks per live robot (at least MIN_TASKS in all, held ones counted), the pending
+ones due first (earliest `latest`, then earliest `earliest`, then id). The rest
+stay pooled, pending and accepted, and come in as tasks finish.
 """
 
 from __future__ import annotations

@@ -107,9 +107,10 @@ class DispatcherConfig(StrictModel):
     # Fleet s a robot may stay blocked by the same robot before that counts as a deadlock
     # (a cycle of blocked robots counts at once); then one robot of it backs off to a free
     # node and the others have right of way for `yield_s` (dispatcher/deadlock.py).
-    # Pending tasks a planning run sees per live robot (at least 20 in all), due first;
+    # Tasks a planning run sees per live robot (at least 20 in all): held ones, then the
+    # pending ones due first; 5 starved the demo (a robot held 18, new orders waited);
     # the rest wait, accepted, until robots free up (dispatcher/horizon.py).
-    horizon_tasks_per_robot: Annotated[int, Field(ge=1, le=10_000)] = 5
+    horizon_tasks_per_robot: Annotated[int, Field(ge=1, le=10_000)] = 25
     deadlock_s: Annotated[float, Field(gt=0.0, le=3600.0, allow_inf_nan=False)] = 8.0
     yield_s: Annotated[float, Field(gt=0.0, le=3600.0, allow_inf_nan=False)] = 10.0
 

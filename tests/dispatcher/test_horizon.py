@@ -31,7 +31,7 @@ def test_held_tasks_always_and_the_pending_ones_due_first() -> None:
 
 
 def test_pooled_tasks_come_in_as_robots_free_up() -> None:
-    """25 pending orders, 2 robots, 1 task each past the minimum: runs plan the 20 due
+    """25 pending orders, 2 robots, 1 task each (the minimum of 20 rules): runs plan the 20 due
     first and the rest wait, accepted; a finished task makes room, and the next run takes
     the next one due."""
     h = Harness.make(fast_fleet(2, horizon_tasks_per_robot=1))
