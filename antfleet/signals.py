@@ -22,6 +22,11 @@ import time
 from antfleet.orphan import PARENT_GONE
 
 GRACE_S = 30.0
+# When the parent died (PARENT_GONE) nobody waits for an orderly stop, and nothing may
+# outlive its parent by more than 5 s: the grace is this, not GRACE_S. An agent whose
+# router went down with the parent was seen stuck in its stop for longer than 5 s
+# (about 1 run in 8 of tests/e2e/test_up_owns_fleet.py).
+ORPHAN_GRACE_S = 3.0
 # SIGHUP too: a closed terminal must stop a fleet in order, not orphan it.
 STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP")
                      if hasattr(signal, n))
@@ -69,16 +74,21 @@ def _watchdog(fd: int, ev: threading.Event, grace_s: float) -> None:
         signal.pthread_sigmask(signal.SIG_BLOCK, {*STOP_SIGNALS, PARENT_GONE})
     stops = 0
     deadline: float | None = None
+    allowed = grace_s
     while True:
         left = None if deadline is None else max(0.0, deadline - time.monotonic())
         ready, _, _ = select.select([fd], [], [], left)
         if not ready:
-            _force(f"shutdown still not finished {grace_s:g} s after the stop signal")
+            _force(f"shutdown still not finished {allowed:g} s after the stop signal")
         for signum in os.read(fd, 64):
             if signum == PARENT_GONE:
                 # The kernel repeats it once per dying parent thread: a stop, never a force.
                 ev.set()
                 stops = max(stops, 1)
+                if allowed > ORPHAN_GRACE_S:
+                    allowed = ORPHAN_GRACE_S
+                    soon = time.monotonic() + allowed
+                    deadline = soon if deadline is None else min(deadline, soon)
             elif signum in STOP_SIGNALS:
                 stops += 1
                 ev.set()
@@ -87,4 +97,4 @@ def _watchdog(fd: int, ev: threading.Event, grace_s: float) -> None:
             else:
                 continue
             if deadline is None:
-                deadline = time.monotonic() + grace_s
+                deadline = time.monotonic() + allowed

@@ -98,6 +98,19 @@ def test_parent_death_signal_repeated_is_not_a_second_signal() -> None:
     assert proc.returncode == 0 and "stopped" in out and err == ""
 
 
+def test_an_orphan_stop_that_hangs_ends_within_the_orphan_grace() -> None:
+    """PARENT_GONE, then a stop that never finishes: out after ORPHAN_GRACE_S, not the
+    60 s grace (nothing may outlive its parent by more than 5 s)."""
+    from antfleet.orphan import PARENT_GONE
+    from antfleet.signals import ORPHAN_GRACE_S
+
+    proc = _start(STUCK.format(grace=60.0))
+    proc.send_signal(PARENT_GONE)
+    _, err = proc.communicate(timeout=20)
+    assert proc.returncode == FORCED_EXIT
+    assert f"not finished {ORPHAN_GRACE_S:g} s after the stop signal" in err
+
+
 def test_orderly_stop_is_not_cut_short() -> None:
     """A stop that finishes exits normally (0); the watchdog leaves with the process."""
     proc = _start(CLEAN)
