@@ -861,6 +861,8 @@ class DispatcherCore:
             if now >= until:
                 del self.yielding[rid]
                 self._trigger(rid, now, force=True)  # back to its work
+        self.deadlocks_seen = {k: t for k, t in self.deadlocks_seen.items()
+                               if now - t < cfg.yield_s}  # only recent ones throttle
         for d in self.waitfor.deadlocks(now, cfg.deadlock_s):
             if any(self.yielding.get(r, -math.inf) > now for r in d.robots):
                 continue  # being broken already

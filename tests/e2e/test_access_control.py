@@ -10,7 +10,6 @@ nothing cannot fake a pass.
 
 from __future__ import annotations
 
-import os
 import shutil
 import subprocess
 import sys
@@ -26,6 +25,7 @@ import pytest
 
 from schemas.keys import FleetKeys
 from schemas.transport import SessionSettings, open_session
+from tests.e2e.secure import secure_router
 from tests.procs import REPO, free_port, spawn, stop, wait_for, wait_port
 
 pytestmark = [
@@ -62,26 +62,8 @@ class SecureFleet:
 def secure_fleet(tmp_path_factory: pytest.TempPathFactory) -> Iterator[SecureFleet]:
     """Certs + ACL for a 2-robot fleet, and a real router enforcing them on tls/127.0.0.1."""
     tmp = tmp_path_factory.mktemp("secure")
-    config = tmp / "fleet.toml"
-    config.write_text(FLEET_TOML)
-    env = {**os.environ, "PYTHON": sys.executable}
-    subprocess.run(["bash", str(REPO / "deploy/secure/gen_certs.sh"), str(tmp / "certs"),
-                    str(config)], check=True, cwd=REPO, env=env, capture_output=True, timeout=60)
-    port = free_port()
-    endpoint = f"tls/127.0.0.1:{port}"
-    subprocess.run([sys.executable, str(REPO / "deploy/secure/gen_acl.py"), str(config),
-                    "--certs", str(tmp / "certs"), "--out", str(tmp / "conf"),
-                    "--listen", endpoint, "--connect", endpoint],
-                   check=True, cwd=REPO, capture_output=True, timeout=60)
-    # --listen equals the file's listen endpoint: `antfleet router` replaces the file's
-    # listen/endpoints with its --listen value.
-    proc = spawn(["router", "--listen", endpoint, "--zenoh-config",
-                  str(tmp / "conf" / "router.json5")], tmp / "router.log")
-    try:
-        wait_port(port)
+    with secure_router(tmp, FLEET_TOML) as endpoint:
         yield SecureFleet(endpoint, tmp / "conf")
-    finally:
-        stop(proc)
 
 
 @dataclass

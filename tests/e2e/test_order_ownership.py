@@ -8,10 +8,7 @@ Each client connects with its own certificate through `FleetClient`.
 
 from __future__ import annotations
 
-import os
 import shutil
-import subprocess
-import sys
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,7 +18,8 @@ import pytest
 from dispatcher.client import FleetClient, NoDispatcher, Refused
 from schemas.orders import Order, OrderState, RejectCode, TaskSpec, TimeWindow
 from schemas.transport import SessionSettings
-from tests.procs import REPO, free_port, spawn, stop, wait_port
+from tests.e2e.secure import secure_router
+from tests.procs import spawn, stop
 
 pytestmark = [
     pytest.mark.e2e,
@@ -61,29 +59,14 @@ class OwnedFleet:
 @pytest.fixture(scope="module")
 def owned(tmp_path_factory: pytest.TempPathFactory) -> Iterator[OwnedFleet]:
     tmp = tmp_path_factory.mktemp("owned")
-    config = tmp / "fleet.toml"
-    config.write_text(FLEET_TOML)
-    env = {**os.environ, "PYTHON": sys.executable}
-    subprocess.run(["bash", str(REPO / "deploy/secure/gen_certs.sh"), str(tmp / "certs"),
-                    str(config)], check=True, cwd=REPO, env=env, capture_output=True, timeout=60)
-    endpoint = f"tls/127.0.0.1:{free_port()}"
-    subprocess.run([sys.executable, str(REPO / "deploy/secure/gen_acl.py"), str(config),
-                    "--certs", str(tmp / "certs"), "--out", str(tmp / "conf"),
-                    "--listen", endpoint, "--connect", endpoint],
-                   check=True, cwd=REPO, capture_output=True, timeout=60)
-    router = spawn(["router", "--listen", endpoint, "--zenoh-config",
-                    str(tmp / "conf" / "router.json5")], tmp / "router.log")
-    dispatcher = None
-    try:
-        wait_port(int(endpoint.rsplit(":", 1)[1]))
-        dispatcher = spawn(["dispatcher", "--config", str(config), "--connect", endpoint,
-                            "--zenoh-config", str(tmp / "conf" / "dispatcher.json5")],
+    with secure_router(tmp, FLEET_TOML) as endpoint:
+        dispatcher = spawn(["dispatcher", "--config", str(tmp / "fleet.toml"), "--connect",
+                            endpoint, "--zenoh-config", str(tmp / "conf" / "dispatcher.json5")],
                            tmp / "dispatcher.log")
-        yield OwnedFleet(endpoint, tmp / "conf")
-    finally:
-        if dispatcher is not None:
+        try:
+            yield OwnedFleet(endpoint, tmp / "conf")
+        finally:
             stop(dispatcher)
-        stop(router)
 
 
 def _order(oid: str) -> Order:
