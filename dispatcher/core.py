@@ -904,7 +904,8 @@ class DispatcherCore:
             if path is None:
                 continue
             self._send(t, self._plan_maker(t.robot_id, now)(
-                [Waypoint(x=p.x, y=p.y, theta=p.theta, t=_stamp(p.t)) for p in path], []), out)
+                [Waypoint(x=p.x, y=p.y, theta=p.theta, t=_stamp(p.t), reverse=p.reverse)
+                 for p in path], []), out)
             self.yielding[t.robot_id] = now + self.config.dispatcher.yield_s
             return t.robot_id
         return None

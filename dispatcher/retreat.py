@@ -11,14 +11,15 @@ A retreat is offered only if the robot's agent will drive it: its safety layer
 any move that sweeps into a peer's footprint grown by the safety margin, except
 one that moves away from a peer it is already too close to. A robot jammed
 against another often cannot even turn in place (seen in benchmarks/dense.py:
-the robot chosen backed off 70 times without moving); then another robot of the
-deadlock must go.
+the robot chosen backed off 70 times without moving), so it backs away rear
+first (`Waypoint.reverse`) where that needs less turning; if it still cannot,
+another robot of the deadlock must go.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import networkx as nx
@@ -31,6 +32,7 @@ from robot_agent.conflicts import PoseT, overlap, swept
 from schemas.config import Footprint, Kinematics
 
 MAX_RETREAT_M = 15.0  # farther than this is no back-off but a trip: let the planner decide
+MAX_CANDIDATES = 24  # clear nodes tried, nearest first, for one its agent will drive
 
 Point = tuple[float, float]
 
@@ -49,21 +51,24 @@ def retreat(roadmap: RoadmapLike, pose: PoseT, now: float, kin: Kinematics,
             hold_s: float) -> list[TimedPoint] | None:
     """The timed drive from `pose` to the nearest node clear of the `peers`, then a hold
     of `hold_s`; None when the robot is clear already, or no such node is in reach by a
-    path its agent would drive (safety `margin`)."""
-    path = _retreat_path(roadmap, pose, now, kin, [(p.pose[0], p.pose[1]) for p in peers],
-                         [a for p in peers for a in p.ahead], clearance, hold_s)
-    if path is None or not drivable(pose, path, footprint, peers, margin):
-        return None
-    return path
+    path its agent would drive (safety `margin`). A nearer node whose path the agent
+    would refuse (a diagonal start needs a turn) gives way to a farther one (straight
+    back)."""
+    for path in _retreat_paths(roadmap, pose, now, kin, [(p.pose[0], p.pose[1]) for p in peers],
+                               [a for p in peers for a in p.ahead], clearance, hold_s):
+        if drivable(pose, path, footprint, peers, margin):
+            return path
+    return None
 
 
-def _retreat_path(roadmap: RoadmapLike, pose: PoseT, now: float, kin: Kinematics,
-                  others_now: Sequence[Point], others_ahead: Sequence[Point],
-                  clearance: float, hold_s: float) -> list[TimedPoint] | None:
+def _retreat_paths(roadmap: RoadmapLike, pose: PoseT, now: float, kin: Kinematics,
+                   others_now: Sequence[Point], others_ahead: Sequence[Point],
+                   clearance: float, hold_s: float) -> Iterator[list[TimedPoint]]:
+    """Timed paths to the clear nodes, nearest first (none when already clear)."""
     try:
         start = roadmap.nearest_node(pose[0], pose[1])
     except PlannerError:
-        return None
+        return
     pos = np.asarray(roadmap.positions)
     avoid = np.asarray(list(others_now) + list(others_ahead), dtype=float).reshape(-1, 2)
     if avoid.shape[0] == 0:
@@ -77,27 +82,28 @@ def _retreat_path(roadmap: RoadmapLike, pose: PoseT, now: float, kin: Kinematics
     dist, paths = nx.single_source_dijkstra(graph, start, cutoff=MAX_RETREAT_M,
                                             weight="length")
     if gap[start] >= clearance:
-        return None  # it is not in their way: backing off would not help
-    clear = [n for n in dist if gap[n] >= clearance]
-    if not clear:
-        return None
-    goal = min(clear, key=lambda n: (dist[n], n))
-    xy = np.vstack([[pose[0], pose[1]], pos[np.asarray(paths[goal], dtype=np.int64)]])
-    keep = np.r_[True, np.hypot(*(xy[1:] - xy[:-1]).T) > 1e-6]
-    timed = time_path(xy[keep], pose[2], now, kin)
-    end = timed[-1]
-    return [*timed, TimedPoint(end.x, end.y, end.theta, end.t + hold_s)]
+        return  # it is not in their way: backing off would not help
+    clear = sorted((n for n in dist if gap[n] >= clearance), key=lambda n: (dist[n], n))
+    for goal in clear[:MAX_CANDIDATES]:
+        xy = np.vstack([[pose[0], pose[1]], pos[np.asarray(paths[goal], dtype=np.int64)]])
+        keep = np.r_[True, np.hypot(*(xy[1:] - xy[:-1]).T) > 1e-6]
+        timed = time_path(xy[keep], pose[2], now, kin, allow_reverse=True)
+        end = timed[-1]
+        yield [*timed, TimedPoint(end.x, end.y, end.theta, end.t + hold_s, end.reverse)]
 
 
 def drivable(pose: PoseT, path: Sequence[TimedPoint], fp: Footprint, peers: Sequence[Peer],
               margin: float) -> bool:
     """The agent's safety rule allows every move of `path` near the peers' current poses:
-    turn in place at each point, then drive to the next, never sweeping into a peer
-    unless moving away from one it is already too close to."""
+    turn in place at each point, then drive to the next (rear first when marked
+    `reverse`), never sweeping into a peer unless moving away from one it is
+    already too close to."""
     poses: list[PoseT] = [pose]
     for u, v in zip(path, path[1:], strict=False):
         heading = math.atan2(v.y - u.y, v.x - u.x) if math.hypot(v.x - u.x, v.y - u.y) > 1e-6 \
             else poses[-1][2]
+        if v.reverse:
+            heading = math.remainder(heading + math.pi, 2 * math.pi)
         poses += [(u.x, u.y, heading), (v.x, v.y, heading)]
     for a, b in zip(poses, poses[1:], strict=False):
         if a == b:

@@ -160,7 +160,7 @@ class _Commit:
 
 
 def _timed(w: Waypoint, lag: float = 0.0) -> TimedPoint:
-    return TimedPoint(w.x, w.y, w.theta, w.t + lag)
+    return TimedPoint(w.x, w.y, w.theta, w.t + lag, w.reverse)
 
 
 def commit(view: RobotView, open_tasks: Mapping[TaskKey, OpenTask], now: float,
@@ -293,7 +293,8 @@ def solve(req: PlanningRequest, roadmap: RoadmapLike,
     for rid in order:
         _, tasks, changed, _ = staged[rid]
         rp = res.paths[rid]
-        waypoints = tuple(Waypoint(x=w.x, y=w.y, theta=w.theta, t=min(max(w.t, 0.0), 1e9))
+        waypoints = tuple(Waypoint(x=w.x, y=w.y, theta=w.theta, t=min(max(w.t, 0.0), 1e9),
+                                   reverse=w.reverse)
                           for w in rp.waypoints)
         planned = tuple(
             PlannedTask(ot.order_id, ot.task_id, i, ot.window, ot.service_time, eta)

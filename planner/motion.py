@@ -94,6 +94,8 @@ class TimedPoint:
     y: float
     theta: float
     t: float
+    reverse: bool = False
+    """Reached rear first: the body faces `theta`, opposite to the direction of travel."""
 
 
 def heading(p: np.ndarray, q: np.ndarray) -> float:
@@ -101,14 +103,17 @@ def heading(p: np.ndarray, q: np.ndarray) -> float:
 
 
 def time_path(
-    xy: np.ndarray, start_theta: float, start_time: float, kin: Kinematics
+    xy: np.ndarray, start_theta: float, start_time: float, kin: Kinematics,
+    allow_reverse: bool = False,
 ) -> list[TimedPoint]:
     """Schedule a polyline: turn in place at each corner, drive each straight run rest to rest.
 
     Points inside a straight run get the time the trapezoid reaches them, so a
     reservation table sees where the robot really is. The heading of a point is
     the heading the robot has when it arrives there (the first point keeps
-    `start_theta`; the robot turns there before leaving).
+    `start_theta`; the robot turns there before leaving). With `allow_reverse`
+    a run is driven rear first when that needs less turning (a robot backing
+    away from a jam, where it may have no room to turn).
     """
     pts = np.asarray(xy, dtype=float)
     if len(pts) == 0:
@@ -124,8 +129,10 @@ def time_path(
             i += 1
             continue
         h = heading(pts[i], pts[i + 1])
-        t += rotation_time(h - theta, kin)
-        theta = h
+        back = allow_reverse and abs(wrap_angle(h + math.pi - theta)) < abs(wrap_angle(h - theta))
+        face = wrap_angle(h + math.pi) if back else h
+        t += rotation_time(face - theta, kin)
+        theta = face
         # Extend the run while the direction stays the same.
         j = i + 1
         while j < n - 1 and not np.allclose(pts[j], pts[j + 1]) and \
@@ -136,7 +143,7 @@ def time_path(
         cum = np.cumsum(seg)
         for k in range(i + 1, j + 1):
             tk = t + time_at_distance(float(cum[k - i - 1]), length, kin)
-            out.append(TimedPoint(float(pts[k, 0]), float(pts[k, 1]), theta, tk))
+            out.append(TimedPoint(float(pts[k, 0]), float(pts[k, 1]), theta, tk, back))
         t += run_time(length, kin)
         i = j
     return out

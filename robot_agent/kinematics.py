@@ -2,7 +2,8 @@
 
 A plan is cut into legs: the robot stands at a stop point, leaves when fleet
 time reaches the `t` of the last waypoint there (and its service is done),
-turns in place, then drives one straight run rest to rest. Runs end at
+turns in place, then drives one straight run rest to rest (rear first to a
+waypoint marked `reverse`). Runs end at
 corners, at holds (repeated points) and at task waypoints, exactly where
 `planner.motion.time_path` makes the robot stop, so an undisturbed robot is
 at every waypoint at its planned `t`.
@@ -108,6 +109,7 @@ class Leg:
     `hold_index` is that waypoint's index (None for lead-in and braking legs),
     `end_index` the waypoint reached at the end (None for a braking leg), and
     `marks` the (waypoint index, distance) of every waypoint inside the run.
+    `reverse`: driven rear first, the body facing `heading` + pi (`facing`).
     """
 
     x0: float
@@ -118,6 +120,12 @@ class Leg:
     hold_index: int | None
     end_index: int | None
     marks: tuple[tuple[int, float], ...] = ()
+    reverse: bool = False
+
+    @property
+    def facing(self) -> float:
+        """The body's heading on this leg."""
+        return wrap_angle(self.heading + math.pi) if self.reverse else self.heading
 
     def point(self, s: float) -> tuple[float, float]:
         return (self.x0 + s * math.cos(self.heading), self.y0 + s * math.sin(self.heading))
@@ -213,12 +221,13 @@ def _plan_legs(plan: Plan, task_indices: set[int]) -> tuple[Leg, ...]:
         if b == n - 1:
             break
         h = math.atan2(wps[b + 1].y - wps[b].y, wps[b + 1].x - wps[b].x)
+        back = wps[b + 1].reverse
         marks: list[tuple[int, float]] = []
         s = math.hypot(wps[b + 1].x - wps[b].x, wps[b + 1].y - wps[b].y)
         marks.append((b + 1, s))
         j = b + 1
         # Extend the straight run as planner.motion.time_path does; a task point always stops.
-        while j < n - 1 and j not in task_indices \
+        while j < n - 1 and j not in task_indices and wps[j + 1].reverse == back \
                 and not _same(wps[j].x, wps[j].y, wps[j + 1].x, wps[j + 1].y):
             hj = math.atan2(wps[j + 1].y - wps[j].y, wps[j + 1].x - wps[j].x)
             if abs(wrap_angle(hj - h)) >= HEADING_EPS:
@@ -226,7 +235,7 @@ def _plan_legs(plan: Plan, task_indices: set[int]) -> tuple[Leg, ...]:
             s += math.hypot(wps[j + 1].x - wps[j].x, wps[j + 1].y - wps[j].y)
             j += 1
             marks.append((j, s))
-        legs.append(Leg(wps[b].x, wps[b].y, h, s, wps[b].t, b, j, tuple(marks)))
+        legs.append(Leg(wps[b].x, wps[b].y, h, s, wps[b].t, b, j, tuple(marks), back))
         i = j
     return tuple(legs)
 
@@ -407,12 +416,12 @@ def advance(state: MotionState, t: float, kin: Kinematics,
         if st.phase == Phase.ROTATE:
             if gate != "go":
                 return replace(st, t=t, t0=t, theta0=st.theta, speed=0.0), events
-            dtheta = wrap_angle(leg.heading - st.theta0)
+            dtheta = wrap_angle(leg.facing - st.theta0)
             t_end = st.t0 + rotation_time(dtheta, kin)
             if t < t_end:
                 theta = st.theta0 + math.copysign(kin.rotation_rate * (t - st.t0), dtheta)
                 return replace(st, t=t, theta=theta, speed=0.0), events
-            st = replace(st, t=t_end, theta=leg.heading, phase=Phase.RUN, t0=t_end, s0=0.0,
+            st = replace(st, t=t_end, theta=leg.facing, phase=Phase.RUN, t0=t_end, s0=0.0,
                          profile=RunProfile.build(leg.length, 0.0, kin), braking=False)
             continue
         # RUN
@@ -436,7 +445,7 @@ def advance(state: MotionState, t: float, kin: Kinematics,
             s, v = st.profile.at(t - st.t0)
             s += st.s0
             x, y = leg.point(s)
-            return replace(st, t=t, x=x, y=y, theta=leg.heading, speed=v,
+            return replace(st, t=t, x=x, y=y, theta=leg.facing, speed=v,
                            waypoint_index=_passed(leg, s, st.waypoint_index)), events
         s_end = st.s0 + st.profile.length
         if st.braking and s_end < leg.length - STOP_EPS:
@@ -478,7 +487,7 @@ def _passed(leg: Leg, s: float, current: int) -> int:
 
 def _arrive(st: MotionState, leg: Leg, t_arr: float, events: list[MotionEvent]) -> MotionState:
     x, y = leg.point(leg.length)
-    st = replace(st, t=t_arr, x=x, y=y, theta=leg.heading, speed=0.0, phase=Phase.HOLD,
+    st = replace(st, t=t_arr, x=x, y=y, theta=leg.facing, speed=0.0, phase=Phase.HOLD,
                  leg=st.leg + 1, profile=None, braking=False, s0=0.0)
     if leg.end_index is None or st.plan is None:
         return st
@@ -537,10 +546,10 @@ def predict(state: MotionState, times: list[float],
                 and t < st.t0 + st.profile.duration:
             leg = legs[st.leg]
             x, y = leg.point(st.s0 + st.profile.at(t - st.t0)[0])
-            out.append((x, y, leg.heading))
+            out.append((x, y, leg.facing))
             continue
         if t >= st.t and st.phase == Phase.ROTATE:
-            dtheta = wrap_angle(legs[st.leg].heading - st.theta0)
+            dtheta = wrap_angle(legs[st.leg].facing - st.theta0)
             if t < st.t0 + rotation_time(dtheta, kin):
                 out.append((st.x, st.y,
                             st.theta0 + math.copysign(kin.rotation_rate * (t - st.t0), dtheta)))

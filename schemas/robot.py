@@ -23,12 +23,16 @@ class Pose2D(StrictModel):
 
 
 class Waypoint(StrictModel):
-    """A pose the robot must reach no earlier than fleet time `t`."""
+    """A pose the robot must reach no earlier than fleet time `t`.
+
+    `reverse`: the robot drives to this point rear first (its body faces away
+    from the direction of travel), as a robot backing out of a jam must."""
 
     x: Finite
     y: Finite
     theta: Finite
     t: FleetSeconds
+    reverse: bool = False
 
 
 class PlanTask(StrictModel):

@@ -139,3 +139,21 @@ def test_a_deadlock_nobody_can_back_off_from_is_counted_not_repeated() -> None:
     h.core.waitfor.blocked("r2", "r1", h.now, 0.0, 0.0)
     assert commands_of(Notice, h.feed(Tick(h.now + 1.0))) == []
     assert h.core.stats["deadlocks_unresolved"] == 1 and not h.core.yielding
+
+
+def test_a_robot_nose_to_nose_backs_out_rear_first() -> None:
+    """Jammed 0.1 m nose to nose in a straight stretch, the robot cannot turn in place
+    (its corners would sweep into the peer), but it can back straight out: the retreat
+    drives rear first (`reverse`), body heading unchanged, and the agent's rule allows it."""
+    rm = warehouse_roadmap(2)
+    x, y = (float(v) for v in rm.positions[rm.station_node("s01")])
+    fp = fast_fleet(2).robots[0].footprint  # 0.6 x 0.4 m
+    kin = fast_fleet(2).robots[0].kinematics
+    ahead = tuple((x + 0.7 - 0.5 * k, y) for k in range(4))  # it drives on through us
+    peer = Peer(fp, (x + 0.7, y, math.pi), ahead)
+    path = retreat(rm, (x, y, 0.0), 0.0, kin, fp, [peer], 0.9, 0.05, 4.0)
+    assert path is not None
+    moves = [(u, v) for u, v in zip(path, path[1:]) if math.hypot(v.x - u.x, v.y - u.y) > 1e-6]
+    assert moves and moves[0][1].reverse and moves[0][1].theta == 0.0
+    assert moves[0][1].x < x  # backwards, away from the peer
+    assert path[1].t - path[0].t < 2.0  # no half turn first (pi / rotation rate)

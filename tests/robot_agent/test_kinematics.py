@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
-from planner.motion import distance_at_time, rotation_time, run_time
+from planner.motion import distance_at_time, rotation_time, run_time, time_path
 from robot_agent.kinematics import MotionState, Phase, RunProfile, advance, predict, scaled
 from schemas.config import Kinematics
-from schemas.robot import RobotMode
+from schemas.robot import Plan, RobotMode, Waypoint
 from tests.robot_agent.helpers import timed_plan
 
 KIN = Kinematics(max_speed=1.0, max_accel=1.0, max_decel=1.0, rotation_rate=math.pi / 2)
@@ -203,3 +204,25 @@ def test_waypoint_index_during_a_hold_follows_the_schedule() -> None:
     assert at.waypoint_index == 2
     at, _ = advance(at, wps[3].t + 0.01, KIN)
     assert at.waypoint_index == 3 and at.phase != Phase.HOLD
+
+
+def test_a_reverse_waypoint_is_reached_rear_first_without_turning() -> None:
+    """Backing out (`Waypoint.reverse`): a robot facing east drives 2 m west with its body
+    still facing east, at the times `time_path(allow_reverse=True)` planned, no rotation;
+    a corner after the reversed run turns the body, not the direction of travel."""
+    pts = np.asarray([(4.0, 1.0), (2.0, 1.0), (2.0, 3.0)])
+    timed = time_path(pts, 0.0, 0.0, KIN, allow_reverse=True)
+    assert [p.reverse for p in timed] == [False, True, False]
+    assert timed[1].t == pytest.approx(run_time(2.0, KIN))  # no turn before backing
+    assert timed[1].theta == pytest.approx(0.0)
+    plan = Plan(robot_id="r1", plan_id="p1", revision=0, waypoints=[
+        Waypoint(x=p.x, y=p.y, theta=p.theta, t=p.t, reverse=p.reverse) for p in timed])
+    st = MotionState.adopt(plan, MotionState.idle(4.0, 1.0, 0.0, 0.0), 0.0, KIN)
+    mid, _ = advance(st, timed[1].t / 2, KIN)
+    assert mid.x < 4.0 - 0.1 and mid.theta == pytest.approx(0.0) and mid.speed > 0.0
+    at, _ = advance(st, timed[1].t, KIN)
+    assert (at.x, at.y, at.theta) == pytest.approx((2.0, 1.0, 0.0))
+    end, _ = advance(st, timed[2].t, KIN)
+    assert (end.x, end.y, end.theta) == pytest.approx((2.0, 3.0, math.pi / 2))
+    assert predict(st, [timed[1].t / 2], KIN)[0][2] == pytest.approx(0.0)
+    assert not any(p.reverse for p in time_path(pts, 0.0, 0.0, KIN))  # forward by default
