@@ -327,7 +327,7 @@ class DispatcherCore:
     def __init__(self, config: FleetConfig, clock: FleetClock, roadmap: RoadmapLike,
                  starts: Mapping[str, Pose2D], snapshot: Snapshot | None = None,
                  seed: int = 0, incarnation: str = "d0", archive: Archive | None = None,
-                 keep_final: int = KEEP_FINAL) -> None:
+                 keep_final: int = KEEP_FINAL, parks: Mapping[str, Pose2D] | None = None) -> None:
         self.config = config
         self.keep_final = keep_final
         self.archive: Archive = archive if archive is not None else MemoryArchive()
@@ -337,6 +337,7 @@ class DispatcherCore:
         self.travel = TravelTable(roadmap.graph, roadmap.stations)
         self.book = OrderBook()
         self.robots = {r.robot_id: RobotTrack(r, starts[r.robot_id]) for r in config.robots}
+        self.parks = dict(parks if parks is not None else starts)  # where idle robots wait
         self.revision = -1
         self.dirty = False
         self.urgent = False  # an order or cancel waits: plan without waiting for the tick
@@ -1002,7 +1003,8 @@ class DispatcherCore:
                 robot_id=t.robot_id, kinematics=t.config.kinematics,
                 footprint=t.config.footprint, pose=t.pose, plan=plan, reached=reached,
                 lag=t.lag, priority=t.config.priority, triggered=t.triggered,
-                home=(t.start.x, t.start.y), frozen=self._yields(t, now)))
+                home=(self.parks[t.robot_id].x, self.parks[t.robot_id].y),
+                frozen=self._yields(t, now)))
         if all(v.frozen for v in views):
             return None
         # A suspect robot's tasks stay its own until it is back or known to be gone.

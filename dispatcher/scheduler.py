@@ -64,7 +64,7 @@ class RobotView:
     triggered: bool = False
     """The robot must get a new plan (it asked, or fell behind)."""
     home: tuple[float, float] | None = None
-    """Where the robot parks when its tasks are done (its start), off the stations."""
+    """Where the robot parks when its tasks are done (`RobotConfig.park`), off the stations."""
     frozen: bool = False
     """Backing off from a deadlock: it keeps its plan as it is and is given no task."""
 
@@ -263,7 +263,8 @@ def solve(req: PlanningRequest, roadmap: RoadmapLike,
             wps += home_leg(roadmap, wps[-1], view.home, view.kinematics)
         old = _old_sequence(view, open_tasks)
         new = [ot.key for ot, _ in tasks]
-        changed = view.triggered or new != old
+        # A new destination counts too: an idle robot sent to its park has no new task.
+        changed = view.triggered or new != old or not _same(wps[-1], _destination(view))
         staged[rid] = (wps, tasks, changed, offset)
 
     order = sorted(staged, key=lambda r: (staged[r][2], -views[r].priority, r))
@@ -331,6 +332,13 @@ def home_leg(roadmap: RoadmapLike, last: TimedPoint, home: tuple[float, float],
         xy = xy[1:]
     pts = np.vstack([[last.x, last.y], xy])
     return time_path(pts, last.theta, last.t, kin)[1:]
+
+
+def _destination(view: RobotView) -> Waypoint | TimedPoint:
+    """Where the robot's current plan leaves it (where it stands, without one)."""
+    if view.plan is not None and view.plan.waypoints:
+        return view.plan.waypoints[-1]
+    return TimedPoint(view.pose.x, view.pose.y, view.pose.theta, 0.0)
 
 
 def _old_sequence(view: RobotView, open_tasks: Mapping[TaskKey, OpenTask]) -> list[TaskKey]:

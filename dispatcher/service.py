@@ -51,7 +51,7 @@ from dispatcher.core import (
 )
 from dispatcher.journal import Journal, Snapshot
 from dispatcher.scheduler import PlanningRequest, solve, warm_up
-from planner.errors import PlannerError
+from planner.errors import PlannerError, RoadmapError
 from planner.problem import RoadmapLike
 from planner.roadmap import Roadmap
 from schemas.config import FleetConfig
@@ -450,7 +450,7 @@ class DispatcherService:
 
 __all__ = ["DispatcherConflict", "DispatcherOptions", "DispatcherService", "InlinePlanner",
            "PlannerRunner", "ProcessPlanner", "ServiceStats", "check_alone", "open_journal",
-           "robot_starts", "run_dispatcher"]
+           "robot_parks", "robot_starts", "run_dispatcher"]
 
 
 # --- the process ---------------------------------------------------------------------------
@@ -468,14 +468,25 @@ class DispatcherOptions:
 
 def robot_starts(config: FleetConfig, roadmap: Roadmap) -> dict[str, Pose2D]:
     """Each robot's configured start pose (a station name becomes its node, heading 0)."""
-    out = {}
-    for r in config.robots:
-        if isinstance(r.start, Pose2D):
-            out[r.robot_id] = r.start
-        else:
-            x, y = roadmap.station_xy(r.start)
-            out[r.robot_id] = Pose2D(x=x, y=y, theta=0.0)
-    return out
+    return {r.robot_id: _place(roadmap, r.start, f"robots.{i}.start")
+            for i, r in enumerate(config.robots)}
+
+
+def robot_parks(config: FleetConfig, roadmap: Roadmap) -> dict[str, Pose2D]:
+    """Where each robot waits with nothing to do: its `park`, else its start."""
+    return {r.robot_id: _place(roadmap, r.park if r.park is not None else r.start,
+                               f"robots.{i}.{'start' if r.park is None else 'park'}")
+            for i, r in enumerate(config.robots)}
+
+
+def _place(roadmap: Roadmap, where: Pose2D | str, field: str) -> Pose2D:
+    if isinstance(where, Pose2D):
+        return where
+    try:
+        x, y = roadmap.station_xy(where)
+    except RoadmapError as exc:
+        raise RoadmapError(f"{field}: {exc}") from None
+    return Pose2D(x=x, y=y, theta=0.0)
 
 
 def run_dispatcher(opts: DispatcherOptions, stop: threading.Event) -> int:
@@ -499,7 +510,8 @@ def run_dispatcher(opts: DispatcherOptions, stop: threading.Event) -> int:
     clock = FleetClock(epoch=epoch, speed=speed)
     incarnation = secrets.token_hex(4)
     core = DispatcherCore(cfg, clock, roadmap, robot_starts(cfg, roadmap), snapshot,
-                          seed=opts.seed, incarnation=incarnation, archive=journal)
+                          seed=opts.seed, incarnation=incarnation, archive=journal,
+                          parks=robot_parks(cfg, roadmap))
     keys = FleetKeys(cfg.fleet)
     if not cache_is_warm():
         print(f"antfleet dispatcher: {COMPILE_NOTE}", flush=True)

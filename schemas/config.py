@@ -44,10 +44,15 @@ class Footprint(StrictModel):
 
 
 class RobotConfig(StrictModel):
-    """One robot: id, start (a pose or a station name), kinematics, footprint, yield priority."""
+    """One robot: id, start (a pose or a station name), kinematics, footprint, yield priority.
+
+    `park`: where it waits with nothing to do (a pose or a station/dock name that
+    blocks no aisle); its start when not given. An idle robot elsewhere is sent
+    there, and moved aside when it stands in another's way."""
 
     robot_id: Id
     start: Pose2D | Id
+    park: Pose2D | Id | None = None
     kinematics: Kinematics = Kinematics()
     footprint: Footprint = Footprint()
     priority: Annotated[int, Field(ge=0, le=1000)] = 0

@@ -26,7 +26,7 @@ from dispatcher.core import (
 )
 from dispatcher.journal import Journal, Snapshot
 from dispatcher.scheduler import solve
-from dispatcher.service import robot_starts
+from dispatcher.service import robot_parks, robot_starts
 from planner.maps import load_map
 from planner.roadmap import Roadmap, build_roadmap
 from schemas.config import AcoConfig, FleetConfig, default_fleet
@@ -77,7 +77,8 @@ class Harness:
         rm = warehouse_roadmap(len(cfg.robots))
         # As the service wires it: with a journal, the journal is the archive.
         core = DispatcherCore(cfg, FleetClock(epoch=1e9, speed=cfg.speed), rm,
-                              robot_starts(cfg, rm), snapshot, archive=journal)
+                              robot_starts(cfg, rm), snapshot, archive=journal,
+                              parks=robot_parks(cfg, rm))
         return cls(core, journal, now)
 
     def feed(self, ev: Event) -> list[Command]:

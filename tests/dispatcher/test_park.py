@@ -1,0 +1,50 @@
+"""Idle robots wait at their park (`RobotConfig.park`), not wherever they stopped."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from dispatcher.service import robot_parks
+from planner.errors import RoadmapError
+from schemas.config import RobotConfig
+from tests.dispatcher.harness import Harness, fast_fleet, warehouse_roadmap
+
+
+def _parked_fleet() -> Harness:
+    cfg = fast_fleet(2)
+    robots = [cfg.robots[0].model_copy(update={"park": "s05"}), cfg.robots[1]]
+    h = Harness.make(cfg.model_copy(update={"robots": robots}))
+    h.all_alive()
+    h.tick(0.1)
+    return h
+
+
+def test_an_idle_robot_away_from_its_park_is_sent_there_with_no_task() -> None:
+    h = _parked_fleet()
+    rm = h.core.roadmap
+    px, py = rm.station_xy("s05")
+    r1 = h.last_plan("r1")
+    end = r1.waypoints[-1]
+    assert math.hypot(end.x - px, end.y - py) < 1e-6 and r1.tasks == []
+    assert [p for p in h.plans if p.robot_id == "r2"] == [] or \
+        len(h.last_plan("r2").waypoints) <= 1  # r2 is at its park already: it stays
+
+
+def test_a_robot_at_its_park_is_not_sent_again() -> None:
+    h = _parked_fleet()
+    px, py = h.core.roadmap.station_xy("s05")
+    r1 = h.last_plan("r1")
+    h.state("r1", px, py, revision=r1.revision, index=len(r1.waypoints) - 1)
+    n = len(h.plans)
+    h.tick(1.0)
+    h.tick(1.0)
+    assert [p for p in h.plans[n:] if p.robot_id == "r1"] == []
+
+
+def test_an_unknown_park_names_the_field() -> None:
+    cfg = fast_fleet(2)
+    robots = [cfg.robots[0], RobotConfig(robot_id="r2", start="dock2", park="nowhere")]
+    with pytest.raises(RoadmapError, match=r"robots\.1\.park: unknown station 'nowhere'"):
+        robot_parks(cfg.model_copy(update={"robots": robots}), warehouse_roadmap(2))
