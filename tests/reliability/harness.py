@@ -21,6 +21,7 @@ from typing import Any
 
 from dispatcher.client import FleetClient, NoDispatcher
 from schemas.common import Message
+from schemas.config import FleetConfig
 from schemas.keys import FleetKeys, parse_key
 from schemas.orders import Order, OrderStatus, TaskSpec, TimeWindow
 from schemas.robot import EventKind, Plan, RobotEvent, RobotState
@@ -29,8 +30,14 @@ from tests.procs import endpoint, free_port, spawn, stop, wait_for, wait_port, w
 
 FLEET = "faults"
 KEYS = FleetKeys(FLEET)
-def write_config(tmp: Path, n_robots: int, speed: float) -> Path:
-    return write_fast_fleet(tmp, FLEET, n_robots, speed)
+def write_config(tmp: Path, n_robots: int, speed: float,
+                 config: FleetConfig | None = None) -> Path:
+    """The fleet file: the fast fleet at the docks, or `config` as given."""
+    if config is None:
+        return write_fast_fleet(tmp, FLEET, n_robots, speed)
+    path = tmp / "fleet.json"
+    path.write_text(config.model_dump_json())
+    return path
 
 
 def order(oid: str, *stations: str, service: float = 2.0, latest: float = 600.0) -> Order:
@@ -194,10 +201,14 @@ class Fleet:
 
 
 @contextmanager
-def fleet(tmp: Path, n_robots: int, speed: float) -> Iterator[Fleet]:
-    """Router, dispatcher and one agent per robot, all alive; everything stopped on exit."""
+def fleet(tmp: Path, n_robots: int, speed: float, config: FleetConfig | None = None,
+          record: Path | None = None) -> Iterator[Fleet]:
+    """Router, dispatcher and one agent per robot, all alive; everything stopped on exit.
+
+    `config` replaces the fast fleet at the docks (its fleet name must be FLEET);
+    `record` starts a recorder into that file before the dispatcher."""
     port = free_port()
-    cfg = write_config(tmp, n_robots, speed)
+    cfg = write_config(tmp, n_robots, speed, config)
     f: Fleet | None = None
     subs: list[Any] = []
     procs: list[subprocess.Popen[bytes]] = []
@@ -211,11 +222,15 @@ def fleet(tmp: Path, n_robots: int, speed: float) -> Iterator[Fleet]:
             client = FleetClient(SessionSettings(connect=(endpoint(port),)), fleet=FLEET,
                                  timeout=20.0)
             f = Fleet(tmp, port, cfg, time.time(), speed, watch, client, router=router)
+            robots = [r.robot_id for r in config.robots] if config is not None \
+                else [f"r{i + 1}" for i in range(n_robots)]
             try:
+                if record is not None:
+                    f.start_recorder(record)
                 f.start_dispatcher()
-                for i in range(n_robots):
-                    f.start_agent(f"r{i + 1}")
-                f.wait_alive([f"r{i + 1}" for i in range(n_robots)])
+                for rid in robots:
+                    f.start_agent(rid)
+                f.wait_alive(robots)
                 yield f
             except BaseException:
                 print(f.log())

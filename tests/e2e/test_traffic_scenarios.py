@@ -1,0 +1,100 @@
+"""Traffic that must not lock up, end to end (issue 16): real agents, checked from the MCAP.
+
+Each robot starts in another's way and parks elsewhere, so the fleet must untangle
+itself: prioritised plans with holds where they suffice, the run-time deadlock
+recovery (a wait-for cycle or a robot stuck too long makes one robot back off,
+rear first when it has no room to turn) where they do not.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+from schemas.config import FleetConfig, RobotConfig
+from schemas.mapspec import WarehouseMapSpec
+from schemas.orders import Order, OrderState
+from tests.reliability.harness import order
+from tests.e2e.traffic import pose, scenario_config, separation, wait_parked, write_grid_map
+from tests.procs import write_fast_fleet
+from tests.reliability.harness import FLEET, fleet
+
+SPEED = 4.0
+BUDGET_FLEET_S = 240.0  # a few deadlock rounds (each: detection, back-off, 10 s yield) and drives
+
+
+def _run(tmp_path: Path, cfg: FleetConfig, orders: Sequence[Order] = (),
+         budget: float = BUDGET_FLEET_S) -> None:
+    """Run the fleet until every order is final and every robot parked; check the MCAP."""
+    run = tmp_path / "run.mcap"
+    with fleet(tmp_path, len(cfg.robots), cfg.speed, config=cfg, record=run) as f:
+        for o in orders:
+            f.client.submit(o)
+        took = wait_parked(f, cfg, budget, [o.order_id for o in orders])
+        print(f"all parked after {took:.1f} fleet s")
+        for o in orders:
+            last = f.watch.last(o.order_id)
+            assert last is not None and last.state == OrderState.COMPLETED, last
+    sep = separation(run, cfg)
+    print(f"{sep.checks} pairwise checks, closest centres {sep.closest_m:.2f} m")
+    assert sep.overlaps == (), sep.overlaps[:5]
+    assert sep.checks > 100
+
+
+def test_head_on_swap_in_a_one_lane_aisle(tmp_path: Path) -> None:
+    """Two rooms joined by an aisle one robot wide. r1 and r2 stand nose to nose in it,
+    each parked in the room behind the other: waiting cannot solve it, one must back out
+    of the aisle into its room and let the other by."""
+    m = write_grid_map(tmp_path / "aisle.map", 16.0, 5.5,
+                       [(0.25, 0.25, 4.25, 5.25), (11.75, 0.25, 15.75, 5.25),
+                        (4.25, 2.25, 11.75, 3.25)])
+    cfg = scenario_config(m, [
+        RobotConfig(robot_id="r1", start=pose(7.25, 2.75), park=pose(14.25, 2.75)),
+        RobotConfig(robot_id="r2", start=pose(8.75, 2.75, math.pi), park=pose(1.75, 2.75)),
+    ], SPEED)
+    _run(tmp_path, cfg)
+
+
+def test_four_robots_enter_a_crossing_at_once(tmp_path: Path) -> None:
+    """A plus of 3 m wide aisles; one robot at the end of each arm, parked at the end of
+    the opposite one: all four reach the centre together, two pairs head-on."""
+    m = write_grid_map(tmp_path / "plus.map", 15.0, 15.0,
+                       [(0.25, 5.75, 14.75, 8.75), (5.75, 0.25, 8.75, 14.75)])
+    c = 7.25
+    ends = {"n": (c, 13.25, -math.pi / 2), "s": (c, 1.25, math.pi / 2),
+            "e": (13.25, c, math.pi), "w": (1.25, c, 0.0)}
+    opposite = {"n": "s", "s": "n", "e": "w", "w": "e"}
+    cfg = scenario_config(m, [
+        RobotConfig(robot_id=f"r{i + 1}", start=pose(*ends[k]),
+                    park=pose(*ends[opposite[k]][:2]))
+        for i, k in enumerate(("n", "e", "s", "w"))], SPEED)
+    _run(tmp_path, cfg)
+
+
+def test_a_robot_parked_on_the_only_route_moves_aside(tmp_path: Path) -> None:
+    """r2 parks in the middle of the only corridor between two rooms; r1 must get through
+    it to its park in the far room. r2 has nothing to do and stands still, so waiting
+    never ends: it is moved aside into the far room, then goes back to its park."""
+    m = write_grid_map(tmp_path / "corridor.map", 16.0, 5.5,
+                       [(0.25, 0.25, 4.25, 5.25), (11.75, 0.25, 15.75, 5.25),
+                        (4.25, 2.25, 11.75, 3.25)])
+    cfg = scenario_config(m, [
+        RobotConfig(robot_id="r1", start=pose(1.75, 2.75), park=pose(14.25, 2.75)),
+        RobotConfig(robot_id="r2", start=pose(8.25, 2.75)),
+    ], SPEED)
+    _run(tmp_path, cfg)
+
+
+def test_eight_robots_on_the_paper_map_cross_over(tmp_path: Path) -> None:
+    """The paper's warehouse with eight robots at its docks, each parked at the dock
+    mirrored across the row, and an order per robot at the stations: every robot crosses
+    the others' way, out and back."""
+    base = FleetConfig.model_validate_json(write_fast_fleet(tmp_path, FLEET, 8, 8.0)
+                                           .read_text())
+    robots = [r.model_copy(update={"park": f"dock{8 - i}"}) for i, r in enumerate(base.robots)]
+    cfg = base.model_copy(update={"robots": robots, "map": WarehouseMapSpec(docks=8)})
+    stations = ["s01", "s04", "s07", "s10", "s02", "s05", "s08", "s11"]
+    budget = 3 * BUDGET_FLEET_S  # 226 fleet s at x4 on an idle machine
+    _run(tmp_path, cfg, [order(f"o{i + 1}", s, latest=budget) for i, s in enumerate(stations)],
+         budget)
