@@ -359,6 +359,7 @@ class DispatcherCore:
         self.stats: dict[str, int] = {"bad_states": 0, "bad_events": 0, "plans": 0,
                                       "plan_failures": 0, "deadlocks_resolved": 0,
                                       "deadlocks_unresolved": 0, "plans_not_rebased": 0,
+                                      "made_way": 0,
                                       "plans_without_contested": 0, "runs_quick": 0, "runs_full": 0}
         self.waitfor = WaitFor()
         self.yielding: dict[str, float] = {}  # robot backing off -> fleet time it yields until
@@ -888,28 +889,57 @@ class DispatcherCore:
         tasks go back to the planner, which may give them to it again from where it is."""
         tracks = [self.robots[r] for r in d.robots if self.robots[r].alive]
         for t in sorted(tracks, key=lambda t: (_busy(t), t.config.priority, t.robot_id)):
-            st = t.state
             # The nearest few: a cycle of many robots must not make one search cost many.
             others = sorted((o for o in tracks if o is not t),
                             key=lambda o: math.hypot(o.pose.x - t.pose.x,
                                                      o.pose.y - t.pose.y))[:RETREAT_PEERS]
-            if st is None or st.mode == RobotMode.SERVING or not others:
-                continue
-            clearance = t.config.footprint.bounding_radius + RETREAT_MARGIN_M + max(
-                o.config.footprint.bounding_radius for o in others)
             peers = [Peer(o.config.footprint, (o.pose.x, o.pose.y, o.pose.theta),
                           tuple(_ahead(o))) for o in others]
-            path = retreat(self.roadmap, (st.pose.x, st.pose.y, st.pose.theta), now,
-                           t.config.kinematics, t.config.footprint, peers, clearance,
-                           self.config.agent.safety_margin_m, self.config.dispatcher.yield_s)
-            if path is None:
-                continue
-            self._send(t, self._plan_maker(t.robot_id, now)(
-                [Waypoint(x=p.x, y=p.y, theta=p.theta, t=_stamp(p.t), reverse=p.reverse)
-                 for p in path], []), out)
-            self.yielding[t.robot_id] = now + self.config.dispatcher.yield_s
-            return t.robot_id
+            if others and self._step_aside(t, others, peers, now, out):
+                return t.robot_id
         return None
+
+    def _step_aside(self, t: RobotTrack, others: Sequence[RobotTrack], peers: Sequence[Peer],
+                    now: float, out: _Out) -> bool:
+        """Send `t` to the nearest node clear of `peers` and keep it there for `yield_s`;
+        False when it is serving or has no such retreat."""
+        st = t.state
+        if st is None or st.mode == RobotMode.SERVING:
+            return False
+        clearance = t.config.footprint.bounding_radius + RETREAT_MARGIN_M + max(
+            o.config.footprint.bounding_radius for o in others)
+        path = retreat(self.roadmap, (st.pose.x, st.pose.y, st.pose.theta), now,
+                       t.config.kinematics, t.config.footprint, peers, clearance,
+                       self.config.agent.safety_margin_m, self.config.dispatcher.yield_s)
+        if path is None:
+            return False
+        self._send(t, self._plan_maker(t.robot_id, now)(
+            [Waypoint(x=p.x, y=p.y, theta=p.theta, t=_stamp(p.t), reverse=p.reverse)
+             for p in path], []), out)
+        self.yielding[t.robot_id] = now + self.config.dispatcher.yield_s
+        return True
+
+    def _make_way(self, outcome: PlanningOutcome, now: float, out: _Out) -> None:
+        """Move each idle robot the reservations found parked on another's new path.
+
+        Waiting behind it would never end (it stands there for good), and the wait-for
+        graph would see it only once the robot behind had been stuck for `deadlock_s`."""
+        for u in outcome.unresolved:
+            mover, idle = self.robots.get(u.robot_id), self.robots.get(u.other)
+            ro = outcome.robots.get(u.robot_id)
+            if mover is None or idle is None or ro is None or not idle.alive \
+                    or _busy(idle) or self._yields(idle, now) or not u.parked:
+                continue
+            # Where it drives until it meets the idle robot, and on for as far again as a
+            # backing-off robot keeps clear of.
+            met = next((i for i, w in enumerate(ro.waypoints) if w.t > u.t), len(ro.waypoints))
+            ahead = tuple((w.x, w.y) for w in ro.waypoints[:met + AHEAD_WAYPOINTS])
+            peer = Peer(mover.config.footprint, (mover.pose.x, mover.pose.y, mover.pose.theta),
+                        ahead)
+            if self._step_aside(idle, [mover], [peer], now, out):
+                self.stats["made_way"] += 1
+                out.cmds.append(Notice(f"{u.other} is parked in {u.robot_id}'s way at "
+                                       f"({u.x:.1f}, {u.y:.1f}): it moves aside"))
 
     def _send(self, track: RobotTrack, plan: Plan, out: _Out) -> None:
         if track.incarnation is not None:
@@ -1100,6 +1130,7 @@ class DispatcherCore:
                     touched.add(task.order_id)
         for oid in sorted(touched):
             self._order_changed(oid, ev.now, out)
+        self._make_way(outcome, ev.now, out)
         if self.urgent:
             # orders came in while this run was under way: plan them now, not at the tick
             self._maybe_plan(ev.now, out)

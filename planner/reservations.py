@@ -99,6 +99,8 @@ class Unresolved:
     x: float
     y: float
     reason: str
+    parked: bool = False
+    """`other` stands there for good (after its last waypoint): it must be moved."""
 
 
 @dataclass(frozen=True)
@@ -274,7 +276,7 @@ def resolve(paths: Sequence[RobotPath], margin: float = 0.1, dt: float = 0.1,
                 why = f"gave up after {waits} holds ({wps[-1].t - base_end:.1f} s of delay)"
             if why:
                 unresolved.append(Unresolved(path.robot_id, other, tc, float(pos[0]),
-                                             float(pos[1]), why))
+                                             float(pos[1]), why, static_other))
                 break
             assert g is not None
             depart = max(w.t for w, k in zip(wps, group_of, strict=True) if k == g)

@@ -8,6 +8,8 @@ import pytest
 
 from dispatcher.service import robot_parks
 from planner.errors import RoadmapError
+from dispatcher.core import Notice, PlanReady, Tick, commands_of
+from dispatcher.scheduler import solve
 from schemas.config import RobotConfig
 from tests.dispatcher.harness import Harness, fast_fleet, warehouse_roadmap
 
@@ -48,3 +50,29 @@ def test_an_unknown_park_names_the_field() -> None:
     robots = [cfg.robots[0], RobotConfig(robot_id="r2", start="dock2", park="nowhere")]
     with pytest.raises(RoadmapError, match=r"robots\.1\.park: unknown station 'nowhere'"):
         robot_parks(cfg.model_copy(update={"robots": robots}), warehouse_roadmap(2))
+
+
+def test_an_idle_robot_parked_on_anothers_path_moves_aside_at_once() -> None:
+    """r1 is sent to its park past r2, which stands idle on the straight line between:
+    the reservations find r2 parked in the way, and r2 is sent aside at once (not after
+    r1 has been stuck behind it for `deadlock_s`), clear of r1's path, for `yield_s`."""
+    cfg = fast_fleet(2)
+    robots = [cfg.robots[0].model_copy(update={"park": "dock3"}), cfg.robots[1]]
+    h = Harness.make(cfg.model_copy(update={"robots": robots}))
+    rm = h.core.roadmap
+    (x1, y1), (x2, y2), (x3, y3) = (rm.station_xy(f"dock{i}") for i in (1, 2, 3))
+    assert abs(y1 - y2) < 1e-6 and abs(y2 - y3) < 1e-6 and x1 < x2 < x3  # one line
+    h.all_alive()
+    h.state("r1", x1, y1)
+    h.state("r2", x2, y2)
+    h.inline_planning = False
+    h.feed(Tick(h.now + 0.1))
+    (start,) = h.pending
+    h.pending.clear()
+    cmds = h.feed(PlanReady(h.now, solve(start.request, rm)))
+    notes = [c.text for c in commands_of(Notice, cmds)]
+    assert any("r2 is parked in r1's way" in n for n in notes), notes
+    assert h.core.stats["made_way"] == 1 and "r2" in h.core.yielding
+    end = h.last_plan("r2").waypoints[-1]
+    route = h.last_plan("r1").waypoints
+    assert min(math.hypot(end.x - w.x, end.y - w.y) for w in route) >= 0.9
