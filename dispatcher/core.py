@@ -44,6 +44,7 @@ from dispatcher.intake import (
     content_digest,
     review,
 )
+from dispatcher.joint import Mover, joint_plan
 from dispatcher.journal import (
     JournalOp,
     SaveEvent,
@@ -102,6 +103,9 @@ PLANS_KEPT = 8  # sent plans remembered per robot, to read states that refer to 
 RETREAT_MARGIN_M = 0.2  # a backed-off robot's clearance from the others, on top of radii
 AHEAD_WAYPOINTS = 60  # of another robot's plan kept clear when backing off (~30 m)
 RETREAT_PEERS = 8  # robots of a deadlock a backing-off robot keeps clear of (the nearest)
+JOINT_GOAL_M = 4.0  # a joint plan takes each jammed robot this far on along its plan
+JOINT_NEAR_M = 3.0  # idle robots this near a jammed one may be moved by its joint plan
+JOINT_IDLE = 1  # at most this many: the joint search branches per robot
 IMPROVE_AFTER_WALL_S = 0.5  # quiet time after a quick run before the full run that improves it
 SETTLE_TICKS = 10  # after a restart, ticks to wait for robot states before planning anyway
 DELIVERY_S = 0.05  # wall seconds from handling a plan result to the agent having the plan
@@ -359,7 +363,7 @@ class DispatcherCore:
         self.stats: dict[str, int] = {"bad_states": 0, "bad_events": 0, "plans": 0,
                                       "plan_failures": 0, "deadlocks_resolved": 0,
                                       "deadlocks_unresolved": 0, "plans_not_rebased": 0,
-                                      "made_way": 0,
+                                      "made_way": 0, "joint_plans": 0,
                                       "plans_without_contested": 0, "runs_quick": 0, "runs_full": 0}
         self.waitfor = WaitFor()
         self.yielding: dict[str, float] = {}  # robot backing off -> fleet time it yields until
@@ -868,11 +872,16 @@ class DispatcherCore:
         for d in self.waitfor.deadlocks(now, cfg.deadlock_s):
             if any(self.yielding.get(r, -math.inf) > now for r in d.robots):
                 continue  # being broken already
-            who = self._back_off(d, now, out)
+            joint = self._joint(d, now, out)
+            who = None if joint is not None else self._back_off(d, now, out)
             for r in d.robots:
                 self.waitfor.clear(r)
                 self._trigger(r, now, force=True)
-            if who is not None:
+            if joint is not None:
+                self.stats["deadlocks_resolved"] += 1
+                self.stats["joint_plans"] += 1
+                out.cmds.append(Notice(f"deadlock: {d.describe()}; joint plan for {joint}"))
+            elif who is not None:
                 self.stats["deadlocks_resolved"] += 1
                 out.cmds.append(Notice(f"deadlock: {d.describe()}; {who} backs off"))
             elif now - self.deadlocks_seen.get(d.robots, -math.inf) >= cfg.yield_s:
@@ -880,6 +889,42 @@ class DispatcherCore:
                 self.stats["deadlocks_unresolved"] += 1
                 out.cmds.append(Notice(f"deadlock: {d.describe()}; no robot of it can "
                                        "back off"))
+
+    def _joint(self, d: Deadlock, now: float, out: _Out) -> str | None:
+        """Plan the deadlock's robots together (`dispatcher.joint`), with the idle robots
+        near them free to step aside; each keeps its joint plan, frozen, to its end.
+        What the plan was for ("r1, r2 (+r5) in 6 steps of 3.5 s"), or None."""
+        tracks = [self.robots[r] for r in d.robots if self.robots[r].alive]
+        if len(tracks) < 2 or any(t.state is None or t.state.mode == RobotMode.SERVING
+                                  for t in tracks):
+            return None
+        near = [o for o in self.robots.values() if o.alive and o not in tracks
+                and o.state is not None and min(math.hypot(o.pose.x - t.pose.x,
+                                                           o.pose.y - t.pose.y)
+                                                for t in tracks) <= JOINT_NEAR_M]
+        idle = [o for o in near if not _busy(o) and not self._yields(o, now)
+                and o.state is not None and o.state.mode == RobotMode.IDLE][:JOINT_IDLE]
+        movers = [Mover(t.robot_id, (t.pose.x, t.pose.y, t.pose.theta), _goal_ahead(t),
+                        t.config.kinematics, t.config.footprint.bounding_radius)
+                  for t in tracks]
+        movers += [Mover(o.robot_id, (o.pose.x, o.pose.y, o.pose.theta), (o.pose.x, o.pose.y),
+                         o.config.kinematics, o.config.footprint.bounding_radius)
+                   for o in idle]
+        obstacles = [(o.pose.x, o.pose.y, o.config.footprint.bounding_radius)
+                     for o in near if o not in idle]
+        start = now + DELIVERY_S * self.clock.speed
+        jp = joint_plan(self.roadmap, movers, obstacles, start, RETREAT_MARGIN_M)
+        if jp is None:
+            return None
+        for m in movers:
+            t = self.robots[m.robot_id]
+            self._send(t, self._plan_maker(t.robot_id, now)(
+                [Waypoint(x=p.x, y=p.y, theta=p.theta, t=_stamp(p.t), reverse=p.reverse)
+                 for p in jp.paths[m.robot_id]], []), out)
+            self.yielding[t.robot_id] = jp.ends
+        extra = f" (+{', '.join(o.robot_id for o in idle)})" if idle else ""
+        return (f"{', '.join(t.robot_id for t in tracks)}{extra} in {jp.steps} steps of "
+                f"{jp.step_s:.1f} s")
 
     def _back_off(self, d: Deadlock, now: float, out: _Out) -> str | None:
         """Send one robot of `d` to a free node off the others' way; its id, or None.
@@ -1199,6 +1244,25 @@ def _busy(track: RobotTrack) -> bool:
     """The robot's plan still has a task ahead of it."""
     plan, reached = track.driving()
     return plan is not None and any(t.waypoint_index >= reached for t in plan.tasks)
+
+
+def _goal_ahead(track: RobotTrack) -> tuple[float, float]:
+    """Where a jammed robot's joint plan takes it: `JOINT_GOAL_M` on along its plan (the
+    plan's end if nearer; where it stands without one)."""
+    here = (track.pose.x, track.pose.y)
+    ahead = _ahead(track)
+    if not ahead:
+        return here
+    # From the plan's point nearest the robot: a report may lag behind where it stands.
+    k = min(range(len(ahead)), key=lambda i: math.hypot(ahead[i][0] - here[0],
+                                                        ahead[i][1] - here[1]))
+    run = 0.0
+    for p in ahead[k:]:
+        run += math.hypot(p[0] - here[0], p[1] - here[1])
+        here = p
+        if run >= JOINT_GOAL_M:
+            break
+    return here
 
 
 def _ahead(track: RobotTrack, n: int = AHEAD_WAYPOINTS) -> list[tuple[float, float]]:

@@ -153,7 +153,41 @@ def test_a_robot_nose_to_nose_backs_out_rear_first() -> None:
     peer = Peer(fp, (x + 0.7, y, math.pi), ahead)
     path = retreat(rm, (x, y, 0.0), 0.0, kin, fp, [peer], 0.9, 0.05, 4.0)
     assert path is not None
-    moves = [(u, v) for u, v in zip(path, path[1:]) if math.hypot(v.x - u.x, v.y - u.y) > 1e-6]
+    moves = [(u, v) for u, v in zip(path, path[1:], strict=False)
+             if math.hypot(v.x - u.x, v.y - u.y) > 1e-6]
     assert moves and moves[0][1].reverse and moves[0][1].theta == 0.0
     assert moves[0][1].x < x  # backwards, away from the peer
     assert path[1].t - path[0].t < 2.0  # no half turn first (pi / rotation rate)
+
+
+def test_two_robots_head_on_with_plans_get_a_joint_plan() -> None:
+    """r1 and r2 drive head-on along the docks' row to each other's dock and block each
+    other: the deadlock is solved by one joint plan (both robots, no tasks, frozen until
+    it ends), counted and logged, not by one robot backing off."""
+    cfg = fast_fleet(2)
+    robots = [cfg.robots[0].model_copy(update={"park": "dock3"}),
+              cfg.robots[1].model_copy(update={"start": "dock3", "park": "dock1"})]
+    h = Harness.make(cfg.model_copy(update={"robots": robots}))
+    rm = h.core.roadmap
+    (x1, y1), (x3, _) = rm.station_xy("dock1"), rm.station_xy("dock3")
+    h.all_alive()
+    h.tick(0.1)
+    mid = (x1 + x3) / 2
+    for rid, x in (("r1", mid - 0.5), ("r2", mid + 0.5)):  # met half way, 1 m apart
+        plan = h.last_plan(rid)
+        at = min(range(len(plan.waypoints)), key=lambda i: abs(plan.waypoints[i].x - x))
+        h.state(rid, x, y1, revision=plan.revision, index=at, mode=RobotMode.BLOCKED)
+    _blocked(h, "r1", "r2")
+    _blocked(h, "r2", "r1")
+    n = len(h.plans)
+    notes = [c.text for c in commands_of(Notice, h.feed(Tick(h.now)))]
+    assert len(notes) == 1 and "joint plan for r1, r2" in notes[0], notes
+    joint = {p.robot_id: p for p in h.plans[n:]}
+    assert set(joint) == {"r1", "r2"} and all(p.tasks == [] for p in joint.values())
+    ends = {p.waypoints[-1].t for p in joint.values()}
+    assert len(ends) == 1 and h.core.yielding == {"r1": ends.pop(), "r2": h.core.yielding["r1"]}
+    assert h.core.stats["joint_plans"] == 1
+    assert h.core.fleet_status(h.now).deadlocks_resolved == 1
+    # Each ends nearer its own park than it started: they got past each other.
+    r1_end, r2_end = joint["r1"].waypoints[-1], joint["r2"].waypoints[-1]
+    assert r1_end.x > mid + 0.5 and r2_end.x < mid - 0.5

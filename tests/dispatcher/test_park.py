@@ -6,10 +6,10 @@ import math
 
 import pytest
 
-from dispatcher.service import robot_parks
-from planner.errors import RoadmapError
 from dispatcher.core import Notice, PlanReady, Tick, commands_of
 from dispatcher.scheduler import solve
+from dispatcher.service import robot_parks
+from planner.errors import RoadmapError
 from schemas.config import RobotConfig
 from tests.dispatcher.harness import Harness, fast_fleet, warehouse_roadmap
 

@@ -15,10 +15,9 @@ from pathlib import Path
 from schemas.config import FleetConfig, RobotConfig
 from schemas.mapspec import WarehouseMapSpec
 from schemas.orders import Order, OrderState
-from tests.reliability.harness import order
 from tests.e2e.traffic import pose, scenario_config, separation, wait_parked, write_grid_map
 from tests.procs import write_fast_fleet
-from tests.reliability.harness import FLEET, fleet
+from tests.reliability.harness import FLEET, fleet, order
 
 SPEED = 4.0
 BUDGET_FLEET_S = 240.0  # a few deadlock rounds (each: detection, back-off, 10 s yield) and drives

@@ -230,3 +230,20 @@ def test_movingai_warehouse_instance() -> None:
     cache = DistanceCache(problem.graph)
     assert result.sum_of_costs is not None
     assert result.sum_of_costs >= sum(cache.to(a.goal)[a.start] for a in problem.agents)
+
+
+def test_joint_astar_solves_a_bay_swap_no_priority_order_can() -> None:
+    """A line 0-1-2-3-4 with a bay 5 off node 2; a goes 1 -> 4, b goes 3 -> 0. Whichever
+    agent PBS puts on top drives straight on, and the other cannot reach the bay in
+    time; the joint search lets one wait while the other steps into the bay."""
+    from planner.mapf import first_conflict
+    from planner.mapf.joint_astar import joint_astar
+
+    g = nx.Graph([(0, 1), (1, 2), (2, 3), (3, 4), (2, 5)])
+    problem, _ = from_networkx(g, [("a", 1, 4), ("b", 3, 0)])
+    assert not pbs(problem).solved
+    res = joint_astar(problem)
+    assert res.solved and res.paths is not None
+    a, b = res.paths["a"], res.paths["b"]
+    assert (a[0], a[-1], b[0], b[-1]) == (1, 4, 3, 0) and (5 in a) != (5 in b)
+    assert first_conflict(problem, [a, b]) is None

@@ -1,0 +1,163 @@
+"""A joint plan for robots in a traffic deadlock: PBS on the roadmap around them (pure).
+
+Backing one robot off (`dispatcher.retreat`) needs a free node off the others'
+way; in a crowded jam there is none, or the one robot that could go has no room
+to turn. Then the robots must move together: some side-step into free nodes,
+some back up, one passes. That is multi-agent path finding, solved here by
+joint-state A* on the roadmap's nodes near the jam (`planner.mapf.joint_astar`:
+complete, for two or three robots), else priority-based search
+(`planner.mapf.pbs`, as RHCR does in lifelong warehouses).
+
+- **Who takes part**: the deadlock's robots, each going to a goal a few metres on
+  along its plan, and the idle robots near it, each going back to where it
+  stands (so PBS may move them aside and back). Robots that serve or drive
+  their own plans nearby are obstacles: their nodes are taken out of the graph.
+- **Discrete model**: one step is one roadmap edge or a wait; two robots may
+  not stand on nodes closer than their radii plus a margin, nor swap ends of an
+  edge (`planner.mapf.problem`).
+- **Timed plans**: a step lasts `step_s`, long enough for the slowest robot to
+  turn half round and drive the longest edge, so each robot is at its node by
+  the step's end whatever it did; each move departs at the start of its step
+  (the plan holds until then), rear first where that needs less turning.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.errors import PlannerError
+from planner.mapf import Budget, MapfAgent, MapfError, MapfProblem, pbs
+from planner.mapf.joint_astar import joint_astar
+from planner.motion import TimedPoint, rotation_time, run_time, time_path
+from planner.problem import RoadmapLike
+from schemas.config import Kinematics
+
+AREA_M = 6.0  # roadmap nodes this far around the robots' starts and goals form the graph
+MAX_STEPS = 80
+MAX_NODES = 64  # PBS high-level nodes
+JOINT_AGENTS = 3  # joint-state A* branches (degree + 1)^k: only for a few robots
+BUDGET_S = 0.1  # wall seconds: the core waits for it (jams are rare)
+
+
+@dataclass(frozen=True)
+class Mover:
+    """A robot of the joint plan: where it stands, where it must get (x, y)."""
+
+    robot_id: str
+    pose: tuple[float, float, float]
+    goal: tuple[float, float]
+    kinematics: Kinematics
+    radius: float
+
+
+@dataclass(frozen=True)
+class JointPlan:
+    paths: dict[str, list[TimedPoint]]
+    steps: int
+    step_s: float
+    ends: float
+    """Fleet time the last robot is done."""
+
+
+def joint_plan(roadmap: RoadmapLike, movers: Sequence[Mover],
+               obstacles: Sequence[tuple[float, float, float]], now: float, margin: float,
+               budget_s: float = BUDGET_S) -> JointPlan | None:
+    """Conflict-free timed paths taking every mover to its goal, or None (no solution in
+    the budget, or the robots stand too close to map onto separate nodes).
+
+    `obstacles` are other robots near by, (x, y, radius): their nodes are not used."""
+    pos = np.asarray(roadmap.positions, dtype=float)
+    try:
+        starts = [roadmap.nearest_node(m.pose[0], m.pose[1]) for m in movers]
+        goals = [roadmap.nearest_node(*m.goal) for m in movers]
+    except PlannerError:
+        return None
+    local = _area(pos, [pos[n] for n in starts + goals], AREA_M)
+    reach = 2 * max(m.radius for m in movers) + margin
+    blocked = _blocked(pos, local, obstacles, max(m.radius for m in movers) + margin)
+    index = {int(n): k for k, n in enumerate(local)}
+    if any(index.get(n) is None for n in starts + goals) or blocked & set(starts + goals):
+        return None
+    if starts == goals:
+        return None  # nobody has anywhere to go: not a plan
+    graph = tuple(tuple(index[u] for u in roadmap.graph.neighbors(int(n))
+                        if u in index and u not in blocked) if int(n) not in blocked else ()
+                  for n in local)
+    conflicts = _conflicts(pos[local], reach)
+    try:
+        problem = MapfProblem(graph, tuple(MapfAgent(m.robot_id, index[s], index[g])
+                                           for m, s, g in zip(movers, starts, goals,
+                                                              strict=True)),
+                              conflicts, None, MAX_STEPS)
+    except MapfError:
+        return None  # too close to tell apart on the lattice, or two goals on one node
+    result = None
+    if len(movers) <= JOINT_AGENTS:
+        # Complete: PBS's top robot never waits, so a jam where the one that passes
+        # must first let the other step aside has no priority ordering at all.
+        result = joint_astar(problem, seconds=budget_s / 2)
+    if result is None or not result.solved:
+        result = pbs(problem, Budget(max_nodes=MAX_NODES, seconds=budget_s / 2))
+    if not result.solved or result.paths is None:
+        return None
+    step_s = _step_s(roadmap, movers)
+    steps = max(len(p) for p in result.paths.values())
+    ends = now + (steps + 1) * step_s
+    paths = {m.robot_id: _timed(m, [pos[local[v]] for v in result.paths[m.robot_id]], now,
+                                step_s, ends)
+             for m in movers}
+    return JointPlan(paths, steps, step_s, ends)
+
+
+def _area(pos: np.ndarray, around: Sequence[np.ndarray], r: float) -> np.ndarray:
+    pts = np.asarray(around, dtype=float).reshape(-1, 2)
+    d = np.hypot(pos[:, None, 0] - pts[None, :, 0], pos[:, None, 1] - pts[None, :, 1])
+    return np.flatnonzero(d.min(axis=1) <= r)
+
+
+def _blocked(pos: np.ndarray, local: np.ndarray, obstacles: Sequence[tuple[float, float, float]],
+             r: float) -> set[int]:
+    out: set[int] = set()
+    for x, y, radius in obstacles:
+        d = np.hypot(pos[local, 0] - x, pos[local, 1] - y)
+        out.update(int(n) for n in local[d < radius + r])
+    return out
+
+
+def _conflicts(pos: np.ndarray, reach: float) -> tuple[tuple[int, ...], ...]:
+    d = np.hypot(pos[:, None, 0] - pos[None, :, 0], pos[:, None, 1] - pos[None, :, 1])
+    return tuple(tuple(int(u) for u in np.flatnonzero(row < reach)) for row in d)
+
+
+def _step_s(roadmap: RoadmapLike, movers: Sequence[Mover]) -> float:
+    """Long enough for every mover to turn half round, then drive the longest edge."""
+    longest = max((float(d) for _, _, d in roadmap.graph.edges(data="length")), default=1.0)
+    return max(rotation_time(math.pi, m.kinematics) + run_time(longest, m.kinematics)
+               for m in movers) + 0.1
+
+
+def _timed(m: Mover, nodes: Sequence[np.ndarray], now: float, step_s: float, ends: float
+           ) -> list[TimedPoint]:
+    """Drive to the first node in step 0, then each move at the start of its step; hold
+    at the goal until the joint plan `ends`."""
+    x, y, theta = m.pose
+    out = [TimedPoint(x, y, theta, now)]
+    for k, xy in enumerate(nodes):
+        last = out[-1]
+        if math.hypot(xy[0] - last.x, xy[1] - last.y) > 1e-6:
+            depart = now + k * step_s
+            if depart > last.t:
+                out.append(TimedPoint(last.x, last.y, last.theta, depart, last.reverse))
+            leg = time_path(np.asarray([[last.x, last.y], xy]), last.theta, out[-1].t,
+                            m.kinematics, allow_reverse=True)
+            out += leg[1:]
+    end = out[-1]
+    out.append(TimedPoint(end.x, end.y, end.theta, ends, end.reverse))
+    return out
+
+
+__all__ = ["JointPlan", "Mover", "joint_plan"]

@@ -1,0 +1,68 @@
+"""Joint plans for jammed robots: PBS on the roadmap, turned into timed plans (pure)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from dispatcher.joint import Mover, joint_plan
+from planner.movingai import read_movingai
+from planner.reservations import positions
+from planner.roadmap import Roadmap, build_roadmap
+from schemas.config import Footprint, Kinematics
+from schemas.mapspec import RoadmapSpec
+from tests.e2e.traffic import RES, write_grid_map
+
+KIN = Kinematics()
+FP = Footprint()
+ROOMS = [(0.25, 2.25, 11.75, 3.25)]  # one lane, 11.5 m
+POCKET = (5.75, 3.25, 6.75, 4.75)  # a bay beside the lane, one robot deep
+
+
+def _roadmap(tmp_path: Path, free: list[tuple[float, float, float, float]]) -> Roadmap:
+    path = write_grid_map(tmp_path / "lane.map", 12.0, 5.5, free)
+    return build_roadmap(read_movingai(path, RES), FP, RoadmapSpec())
+
+
+def _min_gap(plans: dict[str, list], kin: Kinematics, t0: float, t1: float) -> float:
+    times = np.arange(t0, t1, 0.05)
+    xy = [positions(p, times, kin)[:, :2] for p in plans.values()]
+    return float(np.min(np.hypot(*(xy[0] - xy[1]).T)))
+
+
+def test_head_on_in_a_lane_with_a_bay_one_robot_side_steps(tmp_path: Path) -> None:
+    """Nose to nose in a one-lane aisle: neither can wait its way out and a retreat of
+    either runs the whole lane. Jointly, one side-steps into the bay beside the lane and
+    the other passes; both reach their goals and their centres stay apart."""
+    rm = _roadmap(tmp_path, [*ROOMS, POCKET])
+    r1 = Mover("r1", (5.25, 2.75, 0.0), (10.75, 2.75), KIN, FP.bounding_radius)
+    r2 = Mover("r2", (7.25, 2.75, math.pi), (1.25, 2.75), KIN, FP.bounding_radius)
+    jp = joint_plan(rm, [r1, r2], [], 100.0, 0.2, budget_s=5.0)
+    assert jp is not None
+    for m in (r1, r2):
+        end = jp.paths[m.robot_id][-1]
+        assert math.hypot(end.x - m.goal[0], end.y - m.goal[1]) < 1e-6
+        assert end.t == jp.ends and jp.paths[m.robot_id][0].t == 100.0
+    ys = [p.y for path in jp.paths.values() for p in path]
+    assert max(ys) > 3.2  # somebody used the bay
+    assert _min_gap(jp.paths, KIN, 100.0, jp.ends) >= 2 * FP.bounding_radius
+
+
+def test_no_bay_no_joint_plan(tmp_path: Path) -> None:
+    """The same lane without the bay: no joint plan exists within the area searched."""
+    rm = _roadmap(tmp_path, ROOMS)
+    r1 = Mover("r1", (5.25, 2.75, 0.0), (10.75, 2.75), KIN, FP.bounding_radius)
+    r2 = Mover("r2", (7.25, 2.75, math.pi), (1.25, 2.75), KIN, FP.bounding_radius)
+    assert joint_plan(rm, [r1, r2], [], 0.0, 0.2, budget_s=1.0) is None
+
+
+def test_an_obstacle_robot_takes_its_nodes_out(tmp_path: Path) -> None:
+    """A robot serving in the bay is not part of the plan: its nodes are not used, so the
+    jam has no joint solution."""
+    rm = _roadmap(tmp_path, [*ROOMS, POCKET])
+    r1 = Mover("r1", (5.25, 2.75, 0.0), (10.75, 2.75), KIN, FP.bounding_radius)
+    r2 = Mover("r2", (7.25, 2.75, math.pi), (1.25, 2.75), KIN, FP.bounding_radius)
+    assert joint_plan(rm, [r1, r2], [(6.25, 4.25, FP.bounding_radius)], 0.0, 0.2,
+                      budget_s=1.0) is None
