@@ -6,7 +6,7 @@ import argparse
 from collections import Counter
 from pathlib import Path
 
-from antfleet.demo import run_demo
+from antfleet.demo import DEMO_SPEED, run_demo
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -19,7 +19,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="where the MCAP, plots, CSV tables and process logs go")
     p.add_argument("--robots", type=int, default=4, metavar="N", help="simulated robots")
     p.add_argument("--orders", type=int, default=30, metavar="N", help="orders to stream")
-    p.add_argument("--speed", type=float, default=20.0, metavar="X",
+    p.add_argument("--speed", type=float, default=DEMO_SPEED, metavar="X",
                    help="fleet speed factor (fleet seconds per wall second)")
     p.add_argument("--seed", type=int, default=7, help="seed of the order stream")
     p.set_defaults(func=_run)

@@ -62,7 +62,10 @@ class DemoOutcome:
     run_dir: Path
 
 
-def run_demo(out_dir: Path, robots: int = 4, speed: float = 20.0, n_orders: int = 30,
+DEMO_SPEED = 10.0  # 4 agents at x10 keep the contract's 10 Hz of fleet time (robot_agent.service)
+
+
+def run_demo(out_dir: Path, robots: int = 4, speed: float = DEMO_SPEED, n_orders: int = 30,
              seed: int = 7, timeout_s: float = 90.0, log: object = print) -> DemoOutcome:
     """Run the demo fleet, stream the orders, wait for them to end, stop cleanly."""
     say = log if callable(log) else print

@@ -2,11 +2,15 @@
 
 Zenoh callbacks only put payloads on a queue; the loop drains it, ticks the
 pure `AgentCore` and publishes. State goes out every `1/agent.state_rate_hz`
-fleet seconds (10 Hz fleet time), but never faster than MAX_WALL_HZ wall:
-at speed x10 that is 100 Hz wall, capped to 50 Hz (a state every 0.2 fleet
-s); at x50, every 1 fleet s. The cap keeps a few agents from swamping two
-shared cores; positions stay exact at any period because the kinematics are
-analytic in time, and conflict prediction samples every 0.1 fleet s anyway.
+fleet seconds (10 Hz fleet time), but never faster than a wall cap: each
+agent's share of FLEET_WALL_HZ states a second for the whole fleet, and at
+least MAX_WALL_HZ. With 4 robots the cap is 100 Hz, so the demo at x10 keeps
+10 Hz of fleet time; 20 robots at x10 get 50 Hz (a state every 0.2 fleet s).
+The cap keeps the agents from swamping two shared cores (4 agents at 200 Hz,
+the demo at x20 uncapped, took half a core more and under load starved the
+dispatcher: 10 of 30 orders on time); positions stay exact at any period
+because the kinematics are analytic in time, and conflict prediction samples
+every 0.1 fleet s anyway.
 """
 
 from __future__ import annotations
@@ -30,7 +34,8 @@ from schemas.keys import FleetKeys, parse_key
 from schemas.robot import Pose2D, RobotEvent
 from schemas.transport import FUTURE_STAMP_WALL_S, LEASE_MS, SessionSettings, open_session
 
-MAX_WALL_HZ = 50.0
+MAX_WALL_HZ = 50.0  # per agent, whatever the fleet size
+FLEET_WALL_HZ = 400.0  # shared by a small fleet's agents
 CRASH_EXIT = 3
 CRASH_FLUSH_S = 0.05  # let the fault event leave before the hard exit
 
@@ -48,9 +53,11 @@ class AgentOptions:
     speed: float | None = None
 
 
-def wall_period(state_rate_hz: float, speed: float) -> float:
-    """Wall seconds between ticks: the fleet-time state period, capped at MAX_WALL_HZ."""
-    return max(1.0 / (state_rate_hz * speed), 1.0 / MAX_WALL_HZ)
+def wall_period(state_rate_hz: float, speed: float, fleet_size: int) -> float:
+    """Wall seconds between ticks: the fleet-time state period, capped at the larger of
+    MAX_WALL_HZ and this agent's share of FLEET_WALL_HZ."""
+    cap = max(MAX_WALL_HZ, FLEET_WALL_HZ / max(fleet_size, 1))
+    return max(1.0 / (state_rate_hz * speed), 1.0 / cap)
 
 
 def resolve_start(config: FleetConfig, robot_id: str, start: str | None,
@@ -146,7 +153,8 @@ def run_agent(opts: AgentOptions, stop: threading.Event) -> int:
             clock = _clock(opts, inbox, stop)
             if clock is None:
                 return 0
-            period = wall_period(opts.config.agent.state_rate_hz, clock.speed)
+            period = wall_period(opts.config.agent.state_rate_hz, clock.speed,
+                                 len(opts.config.robots))
             core = AgentCore(opts.config, rid, opts.start, clock.now(), opts.faults,
                              state_period=period * clock.speed,
                              max_gap=LEASE_MS / 1000.0 * clock.speed,
@@ -227,5 +235,6 @@ def _clock(opts: AgentOptions, inbox: queue.SimpleQueue[tuple[str, bytes]],
     return clock
 
 
-__all__ = ["AgentError", "AgentOptions", "MAX_WALL_HZ", "resolve_start", "run_agent",
+__all__ = ["AgentError", "AgentOptions", "FLEET_WALL_HZ", "MAX_WALL_HZ", "resolve_start",
+           "run_agent",
            "wall_period"]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from robot_agent.errors import StartPoseError
-from robot_agent.service import MAX_WALL_HZ, resolve_start, wall_period
+from robot_agent.service import FLEET_WALL_HZ, MAX_WALL_HZ, resolve_start, wall_period
 from schemas.config import default_fleet
 
 
@@ -37,7 +37,12 @@ def test_unknown_station_is_named() -> None:
 
 def test_state_period_is_fleet_time_capped_in_wall_time() -> None:
     """10 Hz fleet time: 0.1 wall s at x1, capped at MAX_WALL_HZ when the fleet runs fast."""
-    assert wall_period(10.0, 1.0) == pytest.approx(0.1)
-    assert wall_period(10.0, 2.0) == pytest.approx(0.05)
-    assert wall_period(10.0, 10.0) == pytest.approx(1.0 / MAX_WALL_HZ)
-    assert wall_period(10.0, 50.0) * 50.0 == pytest.approx(1.0)
+    assert wall_period(10.0, 1.0, 20) == pytest.approx(0.1)
+    assert wall_period(10.0, 2.0, 20) == pytest.approx(0.05)
+    assert wall_period(10.0, 10.0, 20) == pytest.approx(1.0 / MAX_WALL_HZ)
+    assert wall_period(10.0, 50.0, 20) * 50.0 == pytest.approx(1.0)
+    # A small fleet shares FLEET_WALL_HZ: 4 agents at x10 keep 10 Hz of fleet time,
+    # 20 agents get the per-agent floor.
+    assert wall_period(10.0, 10.0, 4) == pytest.approx(0.01)
+    assert wall_period(10.0, 10.0, 20) == pytest.approx(1.0 / MAX_WALL_HZ)
+    assert wall_period(10.0, 20.0, 4) == pytest.approx(4 / FLEET_WALL_HZ)
