@@ -766,6 +766,11 @@ class DispatcherCore:
             if kind == EventKind.TASK_DONE:
                 self._finish(task, e.robot_id, t, out)
                 return
+            if track.plan is None or not _has(track.plan, task.key):
+                # Under a plan already replaced by one without the task: the robot leaves
+                # it on adopting the new one, so it stays to be planned (taken as arrived,
+                # it was held by a robot that no longer had it, and never served).
+                return
             if kind == EventKind.TASK_ARRIVED:
                 changed = self.book.arrived(task, e.robot_id, t)
             else:

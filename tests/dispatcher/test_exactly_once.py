@@ -5,8 +5,8 @@ from __future__ import annotations
 from dispatcher.core import PlanReady, RobotAppeared, RobotLost, RobotStateReceived, Tick, _Out
 from dispatcher.journal import SaveEvent
 from dispatcher.scheduler import PlannedTask, PlanningOutcome, RobotOutcome
-from schemas.orders import OrderState
-from schemas.robot import DoneTask, Pose2D, RobotMode, RobotState, Waypoint
+from schemas.orders import OrderState, TaskState
+from schemas.robot import DoneTask, EventKind, Pose2D, RobotMode, RobotState, Waypoint
 from tests.dispatcher.harness import Harness, fast_fleet, order, planned
 
 
@@ -189,3 +189,26 @@ def test_two_robots_trading_tasks_do_not_wait_for_each_other() -> None:
     h.feed(_outcome(h, {"r1": "ob", "r2": "oa"}))
     assert [t.order_id for t in h.last_plan("r1").tasks] == ["ob"]
     assert [t.order_id for t in h.last_plan("r2").tasks] == ["oa"]
+
+
+def test_an_arrival_under_a_plan_already_replaced_leaves_the_task_to_be_planned() -> None:
+    """Seen in benchmarks/dense.py (seed 2): A's new plan left T out (T back to pending),
+    then A reported arriving at T under its old plan. Taken as arrived, T was held by A,
+    which no longer had it: nobody served it until the run ended. The arrival is for a
+    plan that is gone: T stays to be planned (A, standing there, may get it again)."""
+    h, a, _ = planned()
+    plan_a = h.last_plan(a)
+    task = h.core.book.task("o1", "t0")
+    assert task is not None
+    h.core.book.unassign(task)
+    h.core._send(h.core.robots[a], plan_a.model_copy(update={
+        "revision": h.core.revision + 1, "tasks": []}), _Out())
+    h.event(a, EventKind.TASK_ARRIVED, "o1", "t0", revision=plan_a.revision)
+    assert task.state == TaskState.PENDING
+    req = h.core.planning_request(h.now)
+    assert req is not None and ("o1", "t0") in {t.key for t in req.tasks}
+    # Under the plan in force, an arrival counts as before.
+    h.core._send(h.core.robots[a], plan_a.model_copy(update={
+        "revision": h.core.revision + 1}), _Out())
+    h.event(a, EventKind.TASK_ARRIVED, "o1", "t0", revision=h.core.revision)
+    assert task.state == TaskState.ARRIVED
