@@ -970,7 +970,8 @@ class DispatcherCore:
         return True
 
     def _make_way(self, outcome: PlanningOutcome, now: float, out: _Out) -> None:
-        """Move each idle robot the reservations found parked on another's new path.
+        """Move each idle robot the reservations found parked on another's new path, when
+        the mover gets there within `yield_s` (the time it stays aside).
 
         Waiting behind it would never end (it stands there for good), and the wait-for
         graph would see it only once the robot behind had been stuck for `deadlock_s`."""
@@ -979,6 +980,10 @@ class DispatcherCore:
             ro = outcome.robots.get(u.robot_id)
             if mover is None or idle is None or ro is None or not idle.alive \
                     or _busy(idle) or self._yields(idle, now) or not u.parked:
+                continue
+            if u.t - now > self.config.dispatcher.yield_s:
+                # It would be back before the mover came (seen: one robot sent aside four
+                # times for a mover a minute away); a later run moves it in time.
                 continue
             # Where it drives until it meets the idle robot, and on for as far again as a
             # backing-off robot keeps clear of.
