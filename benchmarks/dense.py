@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import multiprocessing as mp
+import os
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -90,9 +91,12 @@ def run(seed: int, out: Path) -> DenseResult:
     return res
 
 
-def _spin() -> None:
-    while True:
-        pass
+def _spin(parent: int) -> None:
+    """Burn a core until the benchmark ends, or dies: a killed benchmark's daemon
+    processes are not reaped, so each checks that its parent is still there."""
+    while os.getppid() == parent:
+        for _ in range(1_000_000):
+            pass
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -104,7 +108,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--busy", type=int, default=2, help="busy-loop processes meanwhile")
     args = ap.parse_args(argv)
     ctx = mp.get_context("spawn")
-    busy = [ctx.Process(target=_spin, daemon=True) for _ in range(args.busy)]
+    busy = [ctx.Process(target=_spin, args=(os.getpid(),), daemon=True)
+            for _ in range(args.busy)]
     for p in busy:
         p.start()
     rows = []
