@@ -25,12 +25,19 @@ Separately, planning time against tasks and robots: `planner.api.plan` offline o
 the paper's map with the dispatcher's default ACO settings, as a table and a curve
 (bench-out/fleet_load_planning.png).
 
-Targets: intake reply p99 < 50 ms; accept -> plan p99 < 200 ms with 20 robots;
-100 robots at 10 Hz recorded with no loss. Each is reported PASS or MISS.
+Targets (issue 17), for the levels that run: reply p99 < 20 ms at 20 robots and
+< 50 ms at 200; accept -> first plan p99 < 100 ms at 20 robots with 200 open tasks
+and < 250 ms at 200 robots with 1,000; dispatcher CPU below one core at 200 robots;
+no state lost at 200 robots x 10 Hz; and 100 robots at 10 Hz recorded with no loss.
+Each is reported PASS or MISS. Open orders come from `fleet/status`; planning run
+times from the dispatcher's exit line; dispatcher RSS (with its planner worker) is
+sampled during the stream. `--sustained` is issue 17's stream: 20, 100 and 200
+robots, 4 orders/s for 5 minutes each; the open orders and the latency against them
+are plotted in bench-out/fleet_load_open.png.
 Writes bench-out/fleet_load.json and bench-out/fleet_load.md. The machine is
 shared (2 cores, other work running): timings are noisy.
 
-    .venv/bin/python -m benchmarks.fleet_load [--quick] [--levels 10,20,50,100]
+    .venv/bin/python -m benchmarks.fleet_load [--quick | --sustained] [--levels 10,20,50,100]
 """
 
 from __future__ import annotations
@@ -288,6 +295,52 @@ class PlanWatch:
 
 
 @dataclass
+class OpenWatch:
+    """Open orders over time, from `fleet/status` (orders_by_state, not final)."""
+
+    samples: list[tuple[float, int]] = field(default_factory=list)
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def on_sample(self, s: Any) -> None:
+        from schemas.fleet import FleetStatus
+        from schemas.orders import OrderState
+
+        try:
+            fs = FleetStatus.from_bytes(s.payload.to_bytes())
+        except Exception:  # noqa: BLE001 - a benchmark bystander: skip what it cannot read
+            return
+        n = sum(v for k, v in fs.orders_by_state.items()
+                if k in OrderState.__members__.values() and not OrderState(k).final)
+        with self.lock:
+            self.samples.append((time.perf_counter(), n))
+
+    def at(self, t: float) -> int:
+        """Open orders in the last status before perf-counter time `t`."""
+        with self.lock:
+            i = bisect.bisect_right([x for x, _ in self.samples], t) - 1
+            return self.samples[i][1] if i >= 0 else 0
+
+    def peak(self) -> int:
+        with self.lock:
+            return max((n for _, n in self.samples), default=0)
+
+
+def tree_rss_mib(pid: int) -> float:
+    """Resident memory of a process and its live children (the planner worker), MiB."""
+    total = 0
+    pids = [pid] + [int(d) for d in os.listdir("/proc") if d.isdigit()
+                    and (got := _proc_ticks(int(d))) is not None and got[1] == pid]
+    for q in pids:
+        try:
+            for line in Path(f"/proc/{q}/status").read_text().splitlines():
+                if line.startswith("VmRSS:"):
+                    total += int(line.split()[1])
+        except OSError:
+            continue
+    return total / 1024
+
+
+@dataclass
 class Procs:
     """Every process of a level, by role."""
 
@@ -363,6 +416,7 @@ def run_level(n: int, rates: Sequence[float], phase_s: float, roadmap: Any,
         for _, p in reversed(procs.items):
             stop(p)
     row.update(_loss(mcap, counts_path, simulated))
+    row.update(planning_runs(tmp / "dispatcher.log"))
     row["level_s"] = time.monotonic() - t_level
     print(f"[{n} robots] done in {row['level_s']:.0f} s: reply p99 {row['reply_p99_ms']:.1f} ms, "
           f"({row['slow_replies']} over {TARGET_REPLY_P99_MS:g} ms, {row['slow_during_plans']} "
@@ -378,8 +432,12 @@ def _measure(n: int, ep: str, ids: list[str], rates: Sequence[float], phase_s: f
     watch = PlanWatch()
     worker = threading.Thread(target=watch.run, daemon=True)
     worker.start()
+    opens = OpenWatch()
+    dispatcher_pid = next(p.pid for role, p in procs.items if role == "dispatcher")
+    rss: list[float] = []
     with open_session(SessionSettings(connect=(ep,))) as s:
         sub = s.declare_subscriber(KEYS.robot_plan("*"), watch.on_sample)
+        osub = s.declare_subscriber(KEYS.fleet_status(), opens.on_sample)
         status_box: queue.SimpleQueue[bytes] = queue.SimpleQueue()
         ssub = s.declare_subscriber(KEYS.fleet_status(),
                                     lambda smp: status_box.put(smp.payload.to_bytes()))
@@ -421,6 +479,8 @@ def _measure(n: int, ep: str, ids: list[str], rates: Sequence[float], phase_s: f
                     accepted[o.order_id] = t1
                     replies.append(t1 - t0)
                 nxt += 1.0 / rate
+                if k % 20 == 0:
+                    rss.append(tree_rss_mib(dispatcher_pid))
                 time.sleep(max(0.0, nxt - time.monotonic()))
             time.sleep(0.5)
             with watch.lock:
@@ -440,10 +500,13 @@ def _measure(n: int, ep: str, ids: list[str], rates: Sequence[float], phase_s: f
         wall = time.monotonic() - t_cpu0
         cpu1 = procs.ticks()
         sub.undeclare()
+        osub.undeclare()
     watch.inbox.put(None)
     worker.join(5)
     with watch.lock:
         a2p_all = [watch.first_plan[o] - t for o, t in accepted.items() if o in watch.first_plan]
+        by_open = [(opens.at(t), 1000 * (watch.first_plan[o] - t))
+                   for o, t in accepted.items() if o in watch.first_plan]
     cpu = {role: 100.0 * (cpu1.get(role, 0) - cpu0.get(role, 0)) / CLK_TCK / wall
            for role in cpu1}
     n_agents = sum(1 for role, _ in procs.items if role == "agent")
@@ -466,7 +529,10 @@ def _measure(n: int, ep: str, ids: list[str], rates: Sequence[float], phase_s: f
             "slow_replies": len(slow), "slow_during_plans": behind_plan,
             "replan_n": len(rms), "replan_p50_ms": pct(rms, 0.5),
             "replan_max_ms": max(rms) if rms else float("nan"),
-            "cpu_pct": cpu, "per_rate": per_rate, "tmp": str(tmp)}
+            "cpu_pct": cpu, "per_rate": per_rate, "tmp": str(tmp),
+            "open_peak": opens.peak(), "by_open": by_open,
+            "dispatcher_rss_mib": max(rss, default=float("nan")),
+            "dispatcher_cpu_pct": cpu.get("dispatcher", float("nan"))}
 
 
 def _replans(s: Any, watch: PlanWatch, ids: list[str], rng: random.Random) -> list[float]:
@@ -492,6 +558,23 @@ def _replans(s: Any, watch: PlanWatch, ids: list[str], rng: random.Random) -> li
                 break
             time.sleep(0.005)
         time.sleep(0.3)
+    return out
+
+
+def planning_runs(log: Path) -> dict[str, Any]:
+    """Quick and full planning runs (request to result, wall ms) from the dispatcher's
+    exit line `planning runs, request to result: quick n=.. p50=..ms p99=..ms max=..ms; ...`."""
+    import re
+
+    out: dict[str, Any] = {}
+    text = log.read_text(errors="replace") if log.exists() else ""
+    for kind in ("quick", "full"):
+        m = re.search(kind + r" n=(\d+)(?: p50=(\d+)ms p99=(\d+)ms max=(\d+)ms)?", text)
+        if m:
+            out[f"{kind}_runs"] = int(m.group(1))
+            if m.group(2):
+                out[f"{kind}_p50_ms"] = float(m.group(2))
+                out[f"{kind}_p99_ms"] = float(m.group(3))
     return out
 
 
@@ -588,28 +671,71 @@ def plot_curve(rows: list[dict[str, Any]], path: Path) -> None:
 # --- report ------------------------------------------------------------------------------
 
 def targets(levels: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    out = []
-    worst = max((r["reply_p99_ms"] for r in levels), default=float("nan"))
-    out.append({"target": f"intake reply p99 < {TARGET_REPLY_P99_MS:g} ms (every level)",
-                "measured": f"{worst:.1f} ms (worst level)",
-                "result": "PASS" if worst < TARGET_REPLY_P99_MS else "MISS"})
-    at = [r for r in levels if r["robots"] == PLAN_TARGET_ROBOTS]
-    if at:
-        p = at[0]["plan_p99_ms"]
-        out.append({"target": f"accept -> plan p99 < {TARGET_PLAN_P99_MS:g} ms with "
-                              f"{PLAN_TARGET_ROBOTS} robots",
-                    "measured": f"{p:.0f} ms", "result": "PASS" if p < TARGET_PLAN_P99_MS
-                    else "MISS"})
-    at = [r for r in levels if r["robots"] == RECORD_TARGET_ROBOTS]
-    if at:
-        r = at[0]
-        ok = r["lost"] == 0 and r["state_hz"] >= 0.95 * STATE_HZ
-        out.append({"target": f"{RECORD_TARGET_ROBOTS} robots at {STATE_HZ:g} Hz recorded, "
-                              "no loss",
-                    "measured": f"{r['lost']} of {r['published']} lost, "
-                                f"{r['state_hz']:.2f} Hz per robot achieved",
-                    "result": "PASS" if ok else "MISS"})
+    """Issue 17's targets, for the levels that ran (20 and 200 robots), and the
+    recording target at 100 robots."""
+    out: list[dict[str, Any]] = []
+
+    def check(target: str, measured: str, ok: bool) -> None:
+        out.append({"target": target, "measured": measured, "result": "PASS" if ok else "MISS"})
+
+    by_n = {r["robots"]: r for r in levels}
+    for n, reply_ms, plan_ms, open_n in ((20, 20.0, 100.0, 200), (200, 50.0, 250.0, 1000)):
+        r = by_n.get(n)
+        if r is None:
+            continue
+        check(f"reply p99 < {reply_ms:g} ms at {n} robots", f"{r['reply_p99_ms']:.1f} ms",
+              r["reply_p99_ms"] < reply_ms)
+        check(f"accept -> first plan p99 < {plan_ms:g} ms at {n} robots with {open_n} "
+              "open tasks", f"{r['plan_p99_ms']:.0f} ms; open orders peaked at "
+              f"{r['open_peak']}; {r['unplanned']} never planned",
+              r["plan_p99_ms"] < plan_ms and r["unplanned"] == 0)
+    r = by_n.get(200)
+    if r is not None:
+        check("dispatcher CPU below one core at 200 robots",
+              f"{r['dispatcher_cpu_pct']:.0f} % of a core", r["dispatcher_cpu_pct"] < 100.0)
+        check("no state lost at 200 robots x 10 Hz",
+              f"{r['lost']} of {r['published']} lost, {r['state_hz']:.2f} Hz per robot",
+              r["lost"] == 0 and r["state_hz"] >= 0.95 * STATE_HZ)
+    r = by_n.get(RECORD_TARGET_ROBOTS)
+    if r is not None:
+        check(f"{RECORD_TARGET_ROBOTS} robots at {STATE_HZ:g} Hz recorded, no loss",
+              f"{r['lost']} of {r['published']} lost, {r['state_hz']:.2f} Hz per robot",
+              r["lost"] == 0 and r["state_hz"] >= 0.95 * STATE_HZ)
     return out
+
+
+def plot_open(levels: list[dict[str, Any]], path: Path) -> None:
+    """Accept -> first plan latency against the open orders at acceptance, per level."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for lv in levels:
+        pts = sorted(lv.get("by_open", []))
+        if not pts:
+            continue
+        edges = np.linspace(0, max(o for o, _ in pts) + 1, 11)
+        mids, p50, p99 = [], [], []
+        for lo, hi in zip(edges, edges[1:], strict=False):
+            xs = [ms for o, ms in pts if lo <= o < hi]
+            if xs:
+                mids.append((lo + hi) / 2)
+                p50.append(pct(xs, 0.5))
+                p99.append(pct(xs, 0.99))
+        line, = ax.plot(mids, p50, marker="o", label=f"{lv['robots']} robots, p50")
+        ax.plot(mids, p99, marker=".", linestyle=":", color=line.get_color(),
+                label=f"{lv['robots']} robots, p99")
+    ax.set_xlabel("open orders at acceptance")
+    ax.set_ylabel("accept -> first plan (ms)")
+    ax.set_yscale("log")
+    ax.set_title("accept -> first plan carrying the order, sustained stream", fontsize=10)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 def markdown(levels: list[dict[str, Any]], per_rate: list[dict[str, Any]],
@@ -635,12 +761,16 @@ def markdown(levels: list[dict[str, Any]], per_rate: list[dict[str, Any]],
         "## CPU per process (% of one core)", table(cpu_rows, list(cpu_rows[0]) if cpu_rows
                                                     else []),
         "## Planning time against tasks and robots (planner.api.plan, offline)",
-        table(plan_rows, PLAN_COLS), "![planning time](fleet_load_planning.png)"])
+        table(plan_rows, PLAN_COLS), "![planning time](fleet_load_planning.png)",
+        "## Accept -> first plan against open orders",
+        "![latency against open orders](fleet_load_open.png)"])
 
 
-LEVEL_COLS = ["robots", "real_agents", "simulated", "orders", "reply_p50_ms", "reply_p99_ms",
-              "plan_p50_ms", "plan_p99_ms", "unplanned", "slow_replies", "slow_during_plans",
-              "replan_n", "replan_p50_ms", "replan_max_ms", "published", "recorded", "lost",
+LEVEL_COLS = ["robots", "real_agents", "simulated", "orders", "open_peak", "reply_p50_ms",
+              "reply_p99_ms", "plan_p50_ms", "plan_p99_ms", "unplanned", "slow_replies",
+              "slow_during_plans", "replan_n", "replan_p50_ms", "replan_max_ms", "quick_runs",
+              "quick_p50_ms", "quick_p99_ms", "full_runs", "full_p50_ms", "full_p99_ms",
+              "dispatcher_cpu_pct", "dispatcher_rss_mib", "published", "recorded", "lost",
               "state_hz"]
 RATE_COLS = ["robots", "rate_per_s", "orders", "reply_p50_ms", "reply_p99_ms", "plan_p50_ms",
              "plan_p99_ms", "unplanned"]
@@ -654,18 +784,21 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="20 and 100 robots, short phases")
+    ap.add_argument("--sustained", action="store_true",
+                    help="issue 17's stream: 20, 100 and 200 robots, 4 orders/s for 300 s")
     ap.add_argument("--levels", default=None, help="robot counts, e.g. 10,20,50,100")
     ap.add_argument("--rates", default=None, help="orders per second, e.g. 0.5,1,2,4")
     ap.add_argument("--phase", type=float, default=None, help="seconds per order rate")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     levels_n = [int(x) for x in args.levels.split(",")] if args.levels else (
-        [20, 100] if args.quick else [10, 20, 50, 100])
+        [20, 100, 200] if args.sustained else [20, 100] if args.quick else [10, 20, 50, 100])
     rates = [float(x) for x in args.rates.split(",")] if args.rates else (
-        [1.0, 4.0] if args.quick else [0.5, 1.0, 2.0, 4.0])
-    phase = args.phase or (6.0 if args.quick else 12.0)
-    tasks_axis = [5, 20, 40] if args.quick else [5, 10, 20, 40, 80]
-    robots_axis = [1, 10, 20] if args.quick else [1, 5, 10, 20, 50, 100]
+        [4.0] if args.sustained else [1.0, 4.0] if args.quick else [0.5, 1.0, 2.0, 4.0])
+    phase = args.phase or (300.0 if args.sustained else 6.0 if args.quick else 12.0)
+    short = args.quick or args.sustained  # the stream's own runs are the measure there
+    tasks_axis = [5, 20, 40] if short else [5, 10, 20, 40, 80]
+    robots_axis = [1, 10, 20] if short else [1, 5, 10, 20, 50, 100]
     t0 = time.monotonic()
     rng = random.Random(args.seed)
     roadmap = paper_roadmap()
@@ -693,6 +826,7 @@ def main(argv: list[str] | None = None) -> int:
     OUT_DIR.mkdir(parents=True, exist_ok=True)
     png = OUT_DIR / "fleet_load_planning.png"
     plot_curve(plan_rows, png)
+    plot_open(levels, OUT_DIR / "fleet_load_open.png")
     md = OUT_DIR / "fleet_load.md"
     md.write_text(markdown([{k: v for k, v in lv.items() if k in LEVEL_COLS} for lv in levels],
                            per_rate, [{c: r.get(c, "") for c in cols} for r in cpu_rows],
@@ -701,7 +835,9 @@ def main(argv: list[str] | None = None) -> int:
         "config": {"levels": levels_n, "rates": rates, "phase_s": phase, "speed": SPEED,
                    "state_hz": STATE_HZ, "real_agents_max": REAL_AGENTS, "quick": args.quick,
                    "aco": {"time_limit_s": 0.1, "no_improvement": 50}, "planning_tick_s": 0.1},
-        "levels": levels, "planning": plan_rows, "targets": checks,
+        "levels": [{k: v for k, v in lv.items() if k != "by_open"} for lv in levels],
+        "latency_by_open_orders": {lv["robots"]: lv["by_open"] for lv in levels},
+        "planning": plan_rows, "targets": checks,
         "seconds": time.monotonic() - t0,
         "note": "shared 2-core machine; wall-clock figures; robots beyond the real agents "
                 "are simulated by one load-generator process"})

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections import deque
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TypeVar
@@ -102,6 +103,7 @@ MALFORMED_ORDER_ID = "_malformed"
 PLANS_KEPT = 8  # sent plans remembered per robot, to read states that refer to older ones
 RETREAT_MARGIN_M = 0.2  # a backed-off robot's clearance from the others, on top of radii
 AHEAD_WAYPOINTS = 60  # of another robot's plan kept clear when backing off (~30 m)
+RUNS_KEPT = 10_000  # planning run durations kept for the exit log
 RETREAT_PEERS = 8  # robots of a deadlock a backing-off robot keeps clear of (the nearest)
 JOINT_GOAL_M = 4.0  # a joint plan takes each jammed robot this far on along its plan
 JOINT_NEAR_M = 3.0  # idle robots this near a jammed one may be moved by its joint plan
@@ -351,6 +353,9 @@ class DispatcherCore:
         self.rounds = 0
         # Fleet seconds from planning request to result, smoothed, for full and quick runs.
         self.latency = {False: 0.0, True: 0.0}
+        # Wall seconds of recent runs, request to result, for the exit log and benchmarks.
+        self.run_wall: dict[bool, deque[float]] = {False: deque(maxlen=RUNS_KEPT),
+                                                   True: deque(maxlen=RUNS_KEPT)}
         self.quick = False  # the run under way is a quick one: a full run follows it
         # The full run after a quick one waits until then (fleet time), unless a robot
         # asks for a plan: under a stream of orders it would mostly be hurried anyway,
@@ -1112,6 +1117,7 @@ class DispatcherCore:
         took = max(0.0, ev.now - outcome.now)
         seen = self.latency[self.quick]
         self.latency[self.quick] = took if seen == 0.0 else 0.7 * seen + 0.3 * took
+        self.run_wall[self.quick].append(took / self.clock.speed)
         if self.quick:
             self.dirty = True  # the full run that improves on it, once orders pause
             self.improve_at = ev.now + IMPROVE_AFTER_WALL_S * self.clock.speed

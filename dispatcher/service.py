@@ -20,7 +20,7 @@ import sys
 import threading
 import time
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -237,6 +237,21 @@ class ServiceStats:
     def summary(self) -> str:
         return ", ".join(f"{k} n={n} mean={1e3 * t / n:.2f}ms max={1e3 * w:.1f}ms"
                          for k, (n, t, w) in sorted(self.handle_s.items()))
+
+
+def run_summary(runs: Mapping[bool, Sequence[float]]) -> str:
+    """`quick n=.. p50=..ms p99=..ms max=..ms; full ...` of planning runs' wall seconds."""
+    parts = []
+    for quick in (True, False):
+        xs = sorted(runs.get(quick, ()))
+        name = "quick" if quick else "full"
+        if not xs:
+            parts.append(f"{name} n=0")
+            continue
+        p50, p99 = (1e3 * xs[min(len(xs) - 1, round(f * (len(xs) - 1)))] for f in (0.5, 0.99))
+        parts.append(f"{name} n={len(xs)} p50={p50:.0f}ms p99={p99:.0f}ms "
+                     f"max={1e3 * xs[-1]:.0f}ms")
+    return "; ".join(parts)
 
 
 class DispatcherService:
@@ -539,6 +554,7 @@ def run_dispatcher(opts: DispatcherOptions, stop: threading.Event) -> int:
             bus.close()
             _log(f"loop time per event: {service.stats.summary()}")
             _log("core: " + ", ".join(f"{k}={v}" for k, v in sorted(service.core.stats.items())))
+            _log("planning runs, request to result: " + run_summary(service.core.run_wall))
     print("antfleet dispatcher stopped", file=sys.stderr, flush=True)
     return 0
 
