@@ -33,7 +33,6 @@ from dataclasses import dataclass, field
 from typing import TypeVar
 
 from dispatcher.archive import KEEP_FINAL, Archive, ArchivedOrder, MemoryArchive
-from dispatcher.deadlock import Deadlock, WaitFor
 from dispatcher.horizon import within_horizon
 from dispatcher.intake import (
     Accepted,
@@ -45,7 +44,6 @@ from dispatcher.intake import (
     content_digest,
     review,
 )
-from dispatcher.joint import Mover, joint_plan
 from dispatcher.journal import (
     JournalOp,
     SaveEvent,
@@ -57,7 +55,6 @@ from dispatcher.journal import (
 )
 from dispatcher.orders import OrderBook, OrderRecord, TaskRecord
 from dispatcher.plan_bounds import fitted
-from dispatcher.retreat import Peer, retreat
 from dispatcher.scheduler import (
     OpenTask,
     PlannedTask,
@@ -68,10 +65,12 @@ from dispatcher.scheduler import (
     TaskKey,
     rebase,
 )
+from dispatcher.tracks import RobotTrack, has
+from dispatcher.traffic import Moves, Traffic
 from planner.errors import RoadmapError
 from planner.problem import RoadmapLike
 from schemas.common import ID_MAX_LENGTH
-from schemas.config import DEFAULT_CLIENT, FleetConfig, RobotConfig
+from schemas.config import DEFAULT_CLIENT, FleetConfig
 from schemas.errors import SchemaError
 from schemas.fleet import MAX_LISTED_ORDERS, FleetClock, FleetStatus, OpenOrder, RobotSummary
 from schemas.orders import (
@@ -101,13 +100,7 @@ from schemas.transport import FUTURE_STAMP_WALL_S
 MALFORMED_ORDER_ID = "_malformed"
 """Status key chunk for submissions that carry no usable order id."""
 PLANS_KEPT = 8  # sent plans remembered per robot, to read states that refer to older ones
-RETREAT_MARGIN_M = 0.2  # a backed-off robot's clearance from the others, on top of radii
-AHEAD_WAYPOINTS = 60  # of another robot's plan kept clear when backing off (~30 m)
 RUNS_KEPT = 10_000  # planning run durations kept for the exit log
-RETREAT_PEERS = 8  # robots of a deadlock a backing-off robot keeps clear of (the nearest)
-JOINT_GOAL_M = 4.0  # a joint plan takes each jammed robot this far on along its plan
-JOINT_NEAR_M = 3.0  # idle robots this near a jammed one may be moved by its joint plan
-JOINT_IDLE = 1  # at most this many: the joint search branches per robot
 IMPROVE_AFTER_WALL_S = 0.5  # quiet time after a quick run before the full run that improves it
 SETTLE_TICKS = 10  # after a restart, ticks to wait for robot states before planning anyway
 DELIVERY_S = 0.05  # wall seconds from handling a plan result to the agent having the plan
@@ -258,65 +251,6 @@ C = TypeVar("C")
 # --- state --------------------------------------------------------------------------------
 
 @dataclass
-class RobotTrack:
-    config: RobotConfig
-    start: Pose2D
-    alive: bool | None = None  # None: never heard of
-    state: RobotState | None = None
-    plan: Plan | None = None  # the last plan sent
-    sent: dict[int, Plan] = field(default_factory=dict)
-    refused: set[int] = field(default_factory=set)
-    hold_ends: dict[int, list[tuple[int, PlanTask]]] = field(default_factory=dict)
-    triggered: bool = False
-    trigger_at: float = -math.inf
-    lag: float = 0.0
-    # Token gone but its tasks kept: until `suspect_until` (None: until the dispatcher's
-    # own link is back) the robot may return and say what it finished.
-    suspect: bool = False
-    suspect_until: float | None = None
-    incarnation: str | None = None  # of the agent process, from its states
-    applied: int = 0  # its completions applied, up to this seq (for the plan's done_ack)
-
-    @property
-    def robot_id(self) -> str:
-        return self.config.robot_id
-
-    @property
-    def pose(self) -> Pose2D:
-        return self.state.pose if self.state is not None else self.start
-
-    def driving(self) -> tuple[Plan | None, int]:
-        """The plan the robot follows (or is about to) and the highest waypoint reached on it.
-
-        A plan sent but not yet in the robot's reports (and not refused) counts as
-        adopted at its start: agents take a new plan within milliseconds.
-        """
-        st = self.state
-        latest = self.plan
-        if latest is not None and latest.revision not in self.refused and (
-                st is None or st.revision != latest.revision):
-            return latest, 0
-        if st is None or st.revision is None:
-            return None, -1
-        p = self.sent.get(st.revision)
-        if p is None or p.plan_id != st.plan_id:
-            return None, -1
-        return p, st.waypoint_index
-
-    def holds(self, key: tuple[str, str]) -> bool:
-        """The plan the robot reports driving may still serve task `key`.
-
-        A robot with no report, or on a plan this dispatcher does not know, might."""
-        st = self.state
-        if st is None:
-            return self.plan is not None and _has(self.plan, key)
-        if st.revision is None:
-            return False
-        p = self.sent.get(st.revision)
-        return p is None or p.plan_id != st.plan_id or _has(p, key)
-
-
-@dataclass
 class _Out:
     """Commands being collected while handling one event (journal first)."""
 
@@ -366,13 +300,9 @@ class DispatcherCore:
         self.ticks = 0
         self.restored = False
         self.stats: dict[str, int] = {"bad_states": 0, "bad_events": 0, "plans": 0,
-                                      "plan_failures": 0, "deadlocks_resolved": 0,
-                                      "deadlocks_unresolved": 0, "plans_not_rebased": 0,
-                                      "made_way": 0, "joint_plans": 0,
+                                      "plan_failures": 0, "plans_not_rebased": 0,
                                       "plans_without_contested": 0, "runs_quick": 0, "runs_full": 0}
-        self.waitfor = WaitFor()
-        self.yielding: dict[str, float] = {}  # robot backing off -> fleet time it yields until
-        self.deadlocks_seen: dict[tuple[str, ...], float] = {}  # unresolved: when last told
+        self.traffic = Traffic(config, roadmap, self.stats, DELIVERY_S * clock.speed)
         if snapshot is not None:
             self._restore(snapshot)
 
@@ -660,7 +590,7 @@ class DispatcherCore:
             return
         track.state = st
         if st.mode != RobotMode.BLOCKED:
-            self.waitfor.clear(ev.robot_id)
+            self.traffic.clear(ev.robot_id)
         self._reconcile(track, st, ev.now, out)
         self._refused_in_state(track, st, ev.now)
         plan, reached = track.driving()
@@ -695,7 +625,7 @@ class DispatcherCore:
         """A robot reports only tasks it was sent: others' or made-up ones are ignored."""
         rid = track.robot_id
         return task.robot_id == rid or task.left == rid or any(
-            _has(p, task.key) for p in track.sent.values())
+            has(p, task.key) for p in track.sent.values())
 
     def _refused_in_state(self, track: RobotTrack, st: RobotState, now: float) -> None:
         """The state names the latest plan as refused: act as on a plan_rejected event."""
@@ -771,7 +701,7 @@ class DispatcherCore:
             if kind == EventKind.TASK_DONE:
                 self._finish(task, e.robot_id, t, out)
                 return
-            if track.plan is None or not _has(track.plan, task.key):
+            if track.plan is None or not has(track.plan, task.key):
                 # Under a plan already replaced by one without the task: the robot leaves
                 # it on adopting the new one, so it stays to be planned (taken as arrived,
                 # it was held by a robot that no longer had it, and never served).
@@ -788,7 +718,7 @@ class DispatcherCore:
             if e.conflict is not None:
                 for other in e.conflict.robots:
                     if other != e.robot_id and other in self.robots:
-                        self.waitfor.blocked(e.robot_id, other, t, e.conflict.x, e.conflict.y)
+                        self.traffic.blocked(e.robot_id, other, t, e.conflict.x, e.conflict.y)
         elif kind == EventKind.CONFLICT_DETECTED:
             for rid in ([e.robot_id] + (list(e.conflict.robots) if e.conflict else [])):
                 self._trigger(rid, ev.now)
@@ -823,7 +753,7 @@ class DispatcherCore:
             return
         track.alive = False
         track.triggered = False
-        self.waitfor.clear(ev.robot_id)
+        self.traffic.clear(ev.robot_id)
         track.suspect = True
         track.suspect_until = ev.now + self.config.dispatcher.suspect_s if ev.link_up else None
         # No planning run now: its tasks are kept, and a run started here would still be
@@ -866,140 +796,15 @@ class DispatcherCore:
 
     # --- traffic deadlocks ---------------------------------------------------------------
 
-    def _yields(self, track: RobotTrack, now: float) -> bool:
-        """The robot is backing off from a deadlock: it keeps its plan for `yield_s`."""
-        return self.yielding.get(track.robot_id, -math.inf) > now
-
-    def _deadlocks(self, now: float, out: _Out) -> None:
-        """Break each deadlock of the wait-for graph: one of its robots backs off."""
-        cfg = self.config.dispatcher
-        for rid, until in list(self.yielding.items()):
-            if now >= until:
-                del self.yielding[rid]
-                self._trigger(rid, now, force=True)  # back to its work
-        self.deadlocks_seen = {k: t for k, t in self.deadlocks_seen.items()
-                               if now - t < cfg.yield_s}  # only recent ones throttle
-        for d in self.waitfor.deadlocks(now, cfg.deadlock_s):
-            if any(self.yielding.get(r, -math.inf) > now for r in d.robots):
-                continue  # being broken already
-            joint = self._joint(d, now, out)
-            who = None if joint is not None else self._back_off(d, now, out)
-            for r in d.robots:
-                self.waitfor.clear(r)
-                self._trigger(r, now, force=True)
-            if joint is not None:
-                self.stats["deadlocks_resolved"] += 1
-                self.stats["joint_plans"] += 1
-                out.cmds.append(Notice(f"deadlock: {d.describe()}; joint plan for {joint}"))
-            elif who is not None:
-                self.stats["deadlocks_resolved"] += 1
-                out.cmds.append(Notice(f"deadlock: {d.describe()}; {who} backs off"))
-            elif now - self.deadlocks_seen.get(d.robots, -math.inf) >= cfg.yield_s:
-                self.deadlocks_seen[d.robots] = now
-                self.stats["deadlocks_unresolved"] += 1
-                out.cmds.append(Notice(f"deadlock: {d.describe()}; no robot of it can "
-                                       "back off"))
-
-    def _joint(self, d: Deadlock, now: float, out: _Out) -> str | None:
-        """Plan the deadlock's robots together (`dispatcher.joint`), with the idle robots
-        near them free to step aside; each keeps its joint plan, frozen, to its end.
-        What the plan was for ("r1, r2 (+r5) in 6 steps of 3.5 s"), or None."""
-        tracks = [self.robots[r] for r in d.robots if self.robots[r].alive]
-        if len(tracks) < 2 or any(t.state is None or t.state.mode == RobotMode.SERVING
-                                  for t in tracks):
-            return None
-        near = [o for o in self.robots.values() if o.alive and o not in tracks
-                and o.state is not None and min(math.hypot(o.pose.x - t.pose.x,
-                                                           o.pose.y - t.pose.y)
-                                                for t in tracks) <= JOINT_NEAR_M]
-        idle = [o for o in near if not _busy(o) and not self._yields(o, now)
-                and o.state is not None and o.state.mode == RobotMode.IDLE][:JOINT_IDLE]
-        movers = [Mover(t.robot_id, (t.pose.x, t.pose.y, t.pose.theta), _goal_ahead(t),
-                        t.config.kinematics, t.config.footprint.bounding_radius)
-                  for t in tracks]
-        movers += [Mover(o.robot_id, (o.pose.x, o.pose.y, o.pose.theta), (o.pose.x, o.pose.y),
-                         o.config.kinematics, o.config.footprint.bounding_radius)
-                   for o in idle]
-        obstacles = [(o.pose.x, o.pose.y, o.config.footprint.bounding_radius)
-                     for o in near if o not in idle]
-        start = now + DELIVERY_S * self.clock.speed
-        jp = joint_plan(self.roadmap, movers, obstacles, start, RETREAT_MARGIN_M)
-        if jp is None:
-            return None
-        for m in movers:
-            t = self.robots[m.robot_id]
-            self._send(t, self._plan_maker(t.robot_id, now)(
+    def _apply(self, moves: Moves, now: float, out: _Out) -> None:
+        """Send traffic handling's task-less drives, replan whom it names, log it."""
+        for rid, path in moves.plans:
+            self._send(self.robots[rid], self._plan_maker(rid, now)(
                 [Waypoint(x=p.x, y=p.y, theta=p.theta, t=_stamp(p.t), reverse=p.reverse)
-                 for p in jp.paths[m.robot_id]], []), out)
-            self.yielding[t.robot_id] = jp.ends
-        extra = f" (+{', '.join(o.robot_id for o in idle)})" if idle else ""
-        return (f"{', '.join(t.robot_id for t in tracks)}{extra} in {jp.steps} steps of "
-                f"{jp.step_s:.1f} s")
-
-    def _back_off(self, d: Deadlock, now: float, out: _Out) -> str | None:
-        """Send one robot of `d` to a free node off the others' way; its id, or None.
-
-        Robots with nothing to do go first (one parked in the way), then the lowest right
-        of way. A robot serving a task is never moved. Its plan carries no task: its
-        tasks go back to the planner, which may give them to it again from where it is."""
-        tracks = [self.robots[r] for r in d.robots if self.robots[r].alive]
-        for t in sorted(tracks, key=lambda t: (_busy(t), t.config.priority, t.robot_id)):
-            # The nearest few: a cycle of many robots must not make one search cost many.
-            others = sorted((o for o in tracks if o is not t),
-                            key=lambda o: math.hypot(o.pose.x - t.pose.x,
-                                                     o.pose.y - t.pose.y))[:RETREAT_PEERS]
-            peers = [Peer(o.config.footprint, (o.pose.x, o.pose.y, o.pose.theta),
-                          tuple(_ahead(o))) for o in others]
-            if others and self._step_aside(t, others, peers, now, out):
-                return t.robot_id
-        return None
-
-    def _step_aside(self, t: RobotTrack, others: Sequence[RobotTrack], peers: Sequence[Peer],
-                    now: float, out: _Out) -> bool:
-        """Send `t` to the nearest node clear of `peers` and keep it there for `yield_s`;
-        False when it is serving or has no such retreat."""
-        st = t.state
-        if st is None or st.mode == RobotMode.SERVING:
-            return False
-        clearance = t.config.footprint.bounding_radius + RETREAT_MARGIN_M + max(
-            o.config.footprint.bounding_radius for o in others)
-        path = retreat(self.roadmap, (st.pose.x, st.pose.y, st.pose.theta), now,
-                       t.config.kinematics, t.config.footprint, peers, clearance,
-                       self.config.agent.safety_margin_m, self.config.dispatcher.yield_s)
-        if path is None:
-            return False
-        self._send(t, self._plan_maker(t.robot_id, now)(
-            [Waypoint(x=p.x, y=p.y, theta=p.theta, t=_stamp(p.t), reverse=p.reverse)
-             for p in path], []), out)
-        self.yielding[t.robot_id] = now + self.config.dispatcher.yield_s
-        return True
-
-    def _make_way(self, outcome: PlanningOutcome, now: float, out: _Out) -> None:
-        """Move each idle robot the reservations found parked on another's new path, when
-        the mover gets there within `yield_s` (the time it stays aside).
-
-        Waiting behind it would never end (it stands there for good), and the wait-for
-        graph would see it only once the robot behind had been stuck for `deadlock_s`."""
-        for u in outcome.unresolved:
-            mover, idle = self.robots.get(u.robot_id), self.robots.get(u.other)
-            ro = outcome.robots.get(u.robot_id)
-            if mover is None or idle is None or ro is None or not idle.alive \
-                    or _busy(idle) or self._yields(idle, now) or not u.parked:
-                continue
-            if u.t - now > self.config.dispatcher.yield_s:
-                # It would be back before the mover came (seen: one robot sent aside four
-                # times for a mover a minute away); a later run moves it in time.
-                continue
-            # Where it drives until it meets the idle robot, and on for as far again as a
-            # backing-off robot keeps clear of.
-            met = next((i for i, w in enumerate(ro.waypoints) if w.t > u.t), len(ro.waypoints))
-            ahead = tuple((w.x, w.y) for w in ro.waypoints[:met + AHEAD_WAYPOINTS])
-            peer = Peer(mover.config.footprint, (mover.pose.x, mover.pose.y, mover.pose.theta),
-                        ahead)
-            if self._step_aside(idle, [mover], [peer], now, out):
-                self.stats["made_way"] += 1
-                out.cmds.append(Notice(f"{u.other} is parked in {u.robot_id}'s way at "
-                                       f"({u.x:.1f}, {u.y:.1f}): it moves aside"))
+                 for p in path], []), out)
+        for rid in moves.replan:
+            self._trigger(rid, now, force=True)
+        out.cmds += [Notice(n) for n in moves.notes]
 
     def _send(self, track: RobotTrack, plan: Plan, out: _Out) -> None:
         if track.incarnation is not None:
@@ -1030,7 +835,7 @@ class DispatcherCore:
                         task.robot_id == t.robot_id for task in self.book.open_tasks())):
                     self._lost(RobotLost(ev.now, t.robot_id), out)
         self._suspects(ev.now, ev.link_up, out)
-        self._deadlocks(ev.now, out)
+        self._apply(self.traffic.resolve(self.robots, ev.now), ev.now, out)
         for task in self.book.expire(ev.now):
             out.ops.append(SaveTask(task))
             self._order_changed(task.order_id, ev.now, out)
@@ -1094,7 +899,7 @@ class DispatcherCore:
                 footprint=t.config.footprint, pose=t.pose, plan=plan, reached=reached,
                 lag=t.lag, priority=t.config.priority, triggered=t.triggered,
                 home=(self.parks[t.robot_id].x, self.parks[t.robot_id].y),
-                frozen=self._yields(t, now)))
+                frozen=self.traffic.yields(t.robot_id, now)))
         if all(v.frozen for v in views):
             return None
         # A suspect robot's tasks stay its own until it is back or known to be gone.
@@ -1191,7 +996,7 @@ class DispatcherCore:
                     touched.add(task.order_id)
         for oid in sorted(touched):
             self._order_changed(oid, ev.now, out)
-        self._make_way(outcome, ev.now, out)
+        self._apply(self.traffic.make_way(self.robots, outcome, ev.now), ev.now, out)
         if self.urgent:
             # orders came in while this run was under way: plan them now, not at the tick
             self._maybe_plan(ev.now, out)
@@ -1254,43 +1059,6 @@ def open_orders_listed(orders: Iterable[OrderRecord]) -> list[OpenOrder]:
             accepted_at=_stamp(o.accepted_at)))
     rows.sort(key=lambda r: (r.due, r.order_id))
     return rows[:MAX_LISTED_ORDERS]
-
-
-def _busy(track: RobotTrack) -> bool:
-    """The robot's plan still has a task ahead of it."""
-    plan, reached = track.driving()
-    return plan is not None and any(t.waypoint_index >= reached for t in plan.tasks)
-
-
-def _goal_ahead(track: RobotTrack) -> tuple[float, float]:
-    """Where a jammed robot's joint plan takes it: `JOINT_GOAL_M` on along its plan (the
-    plan's end if nearer; where it stands without one)."""
-    here = (track.pose.x, track.pose.y)
-    ahead = _ahead(track)
-    if not ahead:
-        return here
-    # From the plan's point nearest the robot: a report may lag behind where it stands.
-    k = min(range(len(ahead)), key=lambda i: math.hypot(ahead[i][0] - here[0],
-                                                        ahead[i][1] - here[1]))
-    run = 0.0
-    for p in ahead[k:]:
-        run += math.hypot(p[0] - here[0], p[1] - here[1])
-        here = p
-        if run >= JOINT_GOAL_M:
-            break
-    return here
-
-
-def _ahead(track: RobotTrack, n: int = AHEAD_WAYPOINTS) -> list[tuple[float, float]]:
-    """Where the robot drives next: its plan's next `n` waypoints."""
-    plan, reached = track.driving()
-    if plan is None:
-        return []
-    return [(w.x, w.y) for w in plan.waypoints[max(reached, 0):max(reached, 0) + n]]
-
-
-def _has(plan: Plan, key: tuple[str, str]) -> bool:
-    return any((t.order_id, t.task_id) == key for t in plan.tasks)
 
 
 def note_unplaced(task: TaskRecord, placed: bool, planner_reason: str | None) -> None:

@@ -119,7 +119,7 @@ def test_two_robots_head_on_one_backs_off_and_yields() -> None:
     assert req is not None
     assert {v.robot_id: v.frozen for v in req.robots} == {"r1": True, "r2": False}
     h.tick(h.core.config.dispatcher.yield_s)
-    assert not h.core.yielding and h.last_plan("r1") is not r1_plans[0]  # planned again
+    assert not h.core.traffic.yielding and h.last_plan("r1") is not r1_plans[0]  # planned again
 
 
 def test_a_deadlock_nobody_can_back_off_from_is_counted_not_repeated() -> None:
@@ -131,14 +131,14 @@ def test_a_deadlock_nobody_can_back_off_from_is_counted_not_repeated() -> None:
         h.feed(RobotStateReceived(h.now, rid, RobotState(
             stamp=h.now, robot_id=rid, pose=h.core.robots[rid].pose, speed=0.0,
             mode=RobotMode.SERVING).to_bytes()))
-    h.core.waitfor.blocked("r1", "r2", h.now, 0.0, 0.0)
-    h.core.waitfor.blocked("r2", "r1", h.now, 0.0, 0.0)
+    h.core.traffic.waitfor.blocked("r1", "r2", h.now, 0.0, 0.0)
+    h.core.traffic.waitfor.blocked("r2", "r1", h.now, 0.0, 0.0)
     notes = commands_of(Notice, h.feed(Tick(h.now)))
     assert len(notes) == 1 and "no robot of it can back off" in notes[0].text
-    h.core.waitfor.blocked("r1", "r2", h.now, 0.0, 0.0)
-    h.core.waitfor.blocked("r2", "r1", h.now, 0.0, 0.0)
+    h.core.traffic.waitfor.blocked("r1", "r2", h.now, 0.0, 0.0)
+    h.core.traffic.waitfor.blocked("r2", "r1", h.now, 0.0, 0.0)
     assert commands_of(Notice, h.feed(Tick(h.now + 1.0))) == []
-    assert h.core.stats["deadlocks_unresolved"] == 1 and not h.core.yielding
+    assert h.core.stats["deadlocks_unresolved"] == 1 and not h.core.traffic.yielding
 
 
 def test_a_robot_nose_to_nose_backs_out_rear_first() -> None:
@@ -185,7 +185,8 @@ def test_two_robots_head_on_with_plans_get_a_joint_plan() -> None:
     joint = {p.robot_id: p for p in h.plans[n:]}
     assert set(joint) == {"r1", "r2"} and all(p.tasks == [] for p in joint.values())
     ends = {p.waypoints[-1].t for p in joint.values()}
-    assert len(ends) == 1 and h.core.yielding == {"r1": ends.pop(), "r2": h.core.yielding["r1"]}
+    (end,) = ends
+    assert h.core.traffic.yielding == {"r1": end, "r2": end}
     assert h.core.stats["joint_plans"] == 1
     assert h.core.fleet_status(h.now).deadlocks_resolved == 1
     # Each ends nearer its own park than it started: they got past each other.

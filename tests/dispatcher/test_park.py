@@ -79,7 +79,7 @@ def test_an_idle_robot_parked_on_anothers_path_moves_aside_at_once() -> None:
     r1 has been stuck behind it for `deadlock_s`), clear of r1's path, for `yield_s`."""
     h, notes = _in_the_way()
     assert any("r2 is parked in r1's way" in n for n in notes), notes
-    assert h.core.stats["made_way"] == 1 and "r2" in h.core.yielding
+    assert h.core.stats["made_way"] == 1 and "r2" in h.core.traffic.yielding
     end = h.last_plan("r2").waypoints[-1]
     route = h.last_plan("r1").waypoints
     assert min(math.hypot(end.x - w.x, end.y - w.y) for w in route) >= 0.9
@@ -89,4 +89,4 @@ def test_an_idle_robot_is_not_moved_for_a_mover_due_later_than_it_stays_aside() 
     """Moved aside for `yield_s`, it would be back before a mover due later came: it
     stays (a later planning run moves it in time)."""
     h, notes = _in_the_way(yield_s=1.0)
-    assert notes == [] and h.core.stats["made_way"] == 0 and "r2" not in h.core.yielding
+    assert notes == [] and h.core.stats["made_way"] == 0 and "r2" not in h.core.traffic.yielding

@@ -1,0 +1,208 @@
+"""Traffic the reservations could not settle: deadlocks and robots parked in the way (pure).
+
+The core feeds it the robots' blocked reports (`blocked`, `clear`) and asks, each
+tick, what to do about the deadlocks they form (`resolve`), and, after each
+planning run, about idle robots parked on another's new path (`make_way`). The
+answer is `Moves`: task-less drives to send, robots to replan, lines to log. A
+robot given such a drive is frozen (`yields`) until it ends: planning keeps its
+plan as it is and gives it no task.
+
+- A deadlock (`dispatcher.deadlock`) first gets a joint plan of its robots, with
+  one idle robot near by free to step aside (`dispatcher.joint`).
+- Failing that, one robot backs off to the nearest node off the others' way
+  (`dispatcher.retreat`): a robot with nothing to do first, then the lowest right
+  of way, never one that is serving.
+- An idle robot parked where a mover is due within `yield_s` steps aside the
+  same way, at once.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+from dispatcher.deadlock import Deadlock, WaitFor
+from dispatcher.joint import Mover, joint_plan
+from dispatcher.retreat import Peer, retreat
+from dispatcher.scheduler import PlanningOutcome
+from dispatcher.tracks import AHEAD_WAYPOINTS, RobotTrack, ahead, busy, goal_ahead
+from planner.motion import TimedPoint
+from planner.problem import RoadmapLike
+from schemas.config import FleetConfig
+from schemas.robot import RobotMode
+
+RETREAT_MARGIN_M = 0.2  # a backed-off robot's clearance from the others, on top of radii
+RETREAT_PEERS = 8  # robots of a deadlock a backing-off robot keeps clear of (the nearest)
+JOINT_NEAR_M = 3.0  # idle robots this near a jammed one may be moved by its joint plan
+JOINT_IDLE = 1  # at most this many: the joint search branches per robot
+
+
+@dataclass
+class Moves:
+    """What traffic handling asks of the core."""
+
+    plans: list[tuple[str, list[TimedPoint]]] = field(default_factory=list)
+    """Task-less drives to send, by robot."""
+    replan: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+
+class Traffic:
+    """The wait-for graph, who yields until when, and the moves that break jams."""
+
+    def __init__(self, config: FleetConfig, roadmap: RoadmapLike, stats: dict[str, int],
+                 lead_s: float) -> None:
+        self.config = config
+        self.roadmap = roadmap
+        self.stats = stats  # the core's counters, updated in place
+        self.lead_s = lead_s  # fleet s until a plan sent now reaches its robot
+        self.waitfor = WaitFor()
+        self.yielding: dict[str, float] = {}  # robot -> fleet time it yields until
+        self.seen: dict[tuple[str, ...], float] = {}  # unresolved deadlocks: when last told
+        for key in ("deadlocks_resolved", "deadlocks_unresolved", "joint_plans", "made_way"):
+            stats.setdefault(key, 0)
+
+    def yields(self, robot_id: str, now: float) -> bool:
+        """The robot drives a back-off or joint plan: planning keeps it as it is."""
+        return self.yielding.get(robot_id, -math.inf) > now
+
+    def blocked(self, robot: str, by: str, t: float, x: float, y: float) -> None:
+        self.waitfor.blocked(robot, by, t, x, y)
+
+    def clear(self, robot: str) -> None:
+        self.waitfor.clear(robot)
+
+    def resolve(self, robots: Mapping[str, RobotTrack], now: float) -> Moves:
+        """End the yields that are over, then break each deadlock of the wait-for graph."""
+        cfg = self.config.dispatcher
+        moves = Moves()
+        for rid, until in list(self.yielding.items()):
+            if now >= until:
+                del self.yielding[rid]
+                moves.replan.append(rid)  # back to its work
+        self.seen = {k: t for k, t in self.seen.items() if now - t < cfg.yield_s}
+        for d in self.waitfor.deadlocks(now, cfg.deadlock_s):
+            if any(self.yields(r, now) for r in d.robots):
+                continue  # being broken already
+            joint = self._joint(d, robots, now, moves)
+            who = None if joint is not None else self._back_off(d, robots, now, moves)
+            for r in d.robots:
+                self.waitfor.clear(r)
+                moves.replan.append(r)
+            if joint is not None:
+                self.stats["deadlocks_resolved"] += 1
+                self.stats["joint_plans"] += 1
+                moves.notes.append(f"deadlock: {d.describe()}; joint plan for {joint}")
+            elif who is not None:
+                self.stats["deadlocks_resolved"] += 1
+                moves.notes.append(f"deadlock: {d.describe()}; {who} backs off")
+            elif now - self.seen.get(d.robots, -math.inf) >= cfg.yield_s:
+                self.seen[d.robots] = now
+                self.stats["deadlocks_unresolved"] += 1
+                moves.notes.append(f"deadlock: {d.describe()}; no robot of it can back off")
+        return moves
+
+    def make_way(self, robots: Mapping[str, RobotTrack], outcome: PlanningOutcome,
+                 now: float) -> Moves:
+        """Move each idle robot the reservations found parked on another's new path, when
+        the mover gets there within `yield_s` (the time it stays aside).
+
+        Waiting behind it would never end (it stands there for good), and the wait-for
+        graph would see it only once the robot behind had been stuck for `deadlock_s`."""
+        moves = Moves()
+        for u in outcome.unresolved:
+            mover, idle = robots.get(u.robot_id), robots.get(u.other)
+            ro = outcome.robots.get(u.robot_id)
+            if mover is None or idle is None or ro is None or not idle.alive \
+                    or busy(idle) or self.yields(idle.robot_id, now) or not u.parked:
+                continue
+            if u.t - now > self.config.dispatcher.yield_s:
+                # It would be back before the mover came (seen: one robot sent aside four
+                # times for a mover a minute away); a later run moves it in time.
+                continue
+            # Where it drives until it meets the idle robot, and on for as far again as a
+            # backing-off robot keeps clear of.
+            met = next((i for i, w in enumerate(ro.waypoints) if w.t > u.t), len(ro.waypoints))
+            path = tuple((w.x, w.y) for w in ro.waypoints[:met + AHEAD_WAYPOINTS])
+            peer = Peer(mover.config.footprint, (mover.pose.x, mover.pose.y, mover.pose.theta),
+                        path)
+            if self._step_aside(idle, [mover], [peer], now, moves):
+                self.stats["made_way"] += 1
+                moves.notes.append(f"{u.other} is parked in {u.robot_id}'s way at "
+                                   f"({u.x:.1f}, {u.y:.1f}): it moves aside")
+        return moves
+
+    def _joint(self, d: Deadlock, robots: Mapping[str, RobotTrack], now: float,
+               moves: Moves) -> str | None:
+        """Plan the deadlock's robots together, with an idle robot near them free to step
+        aside; each keeps its joint plan, frozen, to its end. What the plan was for
+        ("r1, r2 (+r5) in 6 steps of 3.5 s"), or None."""
+        tracks = [robots[r] for r in d.robots if robots[r].alive]
+        if len(tracks) < 2 or any(t.state is None or t.state.mode == RobotMode.SERVING
+                                  for t in tracks):
+            return None
+        near = [o for o in robots.values() if o.alive and o not in tracks
+                and o.state is not None and min(math.hypot(o.pose.x - t.pose.x,
+                                                           o.pose.y - t.pose.y)
+                                                for t in tracks) <= JOINT_NEAR_M]
+        idle = [o for o in near if not busy(o) and not self.yields(o.robot_id, now)
+                and o.state is not None and o.state.mode == RobotMode.IDLE][:JOINT_IDLE]
+        movers = [_mover(t, goal_ahead(t)) for t in tracks]
+        movers += [_mover(o, (o.pose.x, o.pose.y)) for o in idle]
+        obstacles = [(o.pose.x, o.pose.y, o.config.footprint.bounding_radius)
+                     for o in near if o not in idle]
+        jp = joint_plan(self.roadmap, movers, obstacles, now + self.lead_s, RETREAT_MARGIN_M)
+        if jp is None:
+            return None
+        for m in movers:
+            moves.plans.append((m.robot_id, jp.paths[m.robot_id]))
+            self.yielding[m.robot_id] = jp.ends
+        extra = f" (+{', '.join(o.robot_id for o in idle)})" if idle else ""
+        return (f"{', '.join(t.robot_id for t in tracks)}{extra} in {jp.steps} steps of "
+                f"{jp.step_s:.1f} s")
+
+    def _back_off(self, d: Deadlock, robots: Mapping[str, RobotTrack], now: float,
+                  moves: Moves) -> str | None:
+        """Send one robot of `d` to a free node off the others' way; its id, or None.
+
+        Robots with nothing to do go first (one parked in the way), then the lowest right
+        of way. A robot serving a task is never moved. Its plan carries no task: its
+        tasks go back to the planner, which may give them to it again from where it is."""
+        tracks = [robots[r] for r in d.robots if robots[r].alive]
+        for t in sorted(tracks, key=lambda t: (busy(t), t.config.priority, t.robot_id)):
+            # The nearest few: a cycle of many robots must not make one search cost many.
+            others = sorted((o for o in tracks if o is not t),
+                            key=lambda o: math.hypot(o.pose.x - t.pose.x,
+                                                     o.pose.y - t.pose.y))[:RETREAT_PEERS]
+            peers = [Peer(o.config.footprint, (o.pose.x, o.pose.y, o.pose.theta),
+                          tuple(ahead(o))) for o in others]
+            if others and self._step_aside(t, others, peers, now, moves):
+                return t.robot_id
+        return None
+
+    def _step_aside(self, t: RobotTrack, others: Sequence[RobotTrack], peers: Sequence[Peer],
+                    now: float, moves: Moves) -> bool:
+        """Send `t` to the nearest node clear of `peers` and keep it there for `yield_s`;
+        False when it is serving or has no such retreat."""
+        st = t.state
+        if st is None or st.mode == RobotMode.SERVING:
+            return False
+        clearance = t.config.footprint.bounding_radius + RETREAT_MARGIN_M + max(
+            o.config.footprint.bounding_radius for o in others)
+        path = retreat(self.roadmap, (st.pose.x, st.pose.y, st.pose.theta), now,
+                       t.config.kinematics, t.config.footprint, peers, clearance,
+                       self.config.agent.safety_margin_m, self.config.dispatcher.yield_s)
+        if path is None:
+            return False
+        moves.plans.append((t.robot_id, path))
+        self.yielding[t.robot_id] = now + self.config.dispatcher.yield_s
+        return True
+
+
+def _mover(t: RobotTrack, goal: tuple[float, float]) -> Mover:
+    return Mover(t.robot_id, (t.pose.x, t.pose.y, t.pose.theta), goal, t.config.kinematics,
+                 t.config.footprint.bounding_radius)
+
+
+__all__ = ["Moves", "Traffic"]
