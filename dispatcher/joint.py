@@ -29,7 +29,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.errors import PlannerError
 from planner.mapf import Budget, MapfAgent, MapfError, MapfProblem, pbs
 from planner.mapf.joint_astar import joint_astar
 from planner.motion import TimedPoint, rotation_time, run_time, time_path
@@ -41,6 +40,8 @@ MAX_STEPS = 80
 MAX_NODES = 64  # PBS high-level nodes
 JOINT_AGENTS = 3  # joint-state A* branches (degree + 1)^k: only for a few robots
 BUDGET_S = 0.1  # wall seconds: the core waits for it (jams are rare)
+START_SNAP_M = 0.8  # a start node may be this far from the robot (its first step drives there)
+GOAL_SNAP_M = 1.5  # and a goal this far from the point on along its plan
 
 
 @dataclass(frozen=True)
@@ -71,13 +72,12 @@ def joint_plan(roadmap: RoadmapLike, movers: Sequence[Mover],
 
     `obstacles` are other robots near by, (x, y, radius): their nodes are not used."""
     pos = np.asarray(roadmap.positions, dtype=float)
-    try:
-        starts = [roadmap.nearest_node(m.pose[0], m.pose[1]) for m in movers]
-        goals = [roadmap.nearest_node(*m.goal) for m in movers]
-    except PlannerError:
+    reach = 2 * max(m.radius for m in movers) + margin
+    starts = _snap(pos, [m.pose[:2] for m in movers], reach, START_SNAP_M)
+    goals = _snap(pos, [m.goal for m in movers], reach, GOAL_SNAP_M)
+    if starts is None or goals is None:
         return None
     local = _area(pos, [pos[n] for n in starts + goals], AREA_M)
-    reach = 2 * max(m.radius for m in movers) + margin
     blocked = _blocked(pos, local, obstacles, max(m.radius for m in movers) + margin)
     index = {int(n): k for k, n in enumerate(local)}
     if any(index.get(n) is None for n in starts + goals) or blocked & set(starts + goals):
@@ -111,6 +111,24 @@ def joint_plan(roadmap: RoadmapLike, movers: Sequence[Mover],
                                 step_s, ends)
              for m in movers}
     return JointPlan(paths, steps, step_s, ends)
+
+
+def _snap(pos: np.ndarray, points: Sequence[Sequence[float]], reach: float, within: float
+          ) -> list[int] | None:
+    """A node near each point, no two closer than `reach`, nearest first; None if the
+    points are too crowded. Jammed robots stand closer than the lattice lets two robots
+    stand on nodes (their nearest nodes often conflict), so a start may be a node up to
+    `within` away: the first step drives there."""
+    out: list[int] = []
+    for x, y in points:
+        d = np.hypot(pos[:, 0] - x, pos[:, 1] - y)
+        near = [int(n) for n in np.argsort(d) if d[n] <= within]
+        pick = next((n for n in near
+                     if all(math.hypot(*(pos[n] - pos[m])) >= reach for m in out)), None)
+        if pick is None:
+            return None
+        out.append(pick)
+    return out
 
 
 def _area(pos: np.ndarray, around: Sequence[np.ndarray], r: float) -> np.ndarray:

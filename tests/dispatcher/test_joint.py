@@ -66,3 +66,14 @@ def test_an_obstacle_robot_takes_its_nodes_out(tmp_path: Path) -> None:
     r2 = Mover("r2", (7.25, 2.75, math.pi), (1.25, 2.75), KIN, FP.bounding_radius)
     assert joint_plan(rm, [r1, r2], [(6.25, 4.25, FP.bounding_radius)], 0.0, 0.2,
                       budget_s=1.0) is None
+
+
+def test_robots_jammed_closer_than_two_nodes_still_get_a_joint_plan(tmp_path: Path) -> None:
+    """Stopped 0.8 m apart, nose to nose: their nearest nodes (0.5 m apart) conflict, so
+    one starts from the next node out, which its first step drives to."""
+    rm = _roadmap(tmp_path, [*ROOMS, POCKET])
+    r1 = Mover("r1", (6.0, 2.75, 0.0), (10.75, 2.75), KIN, FP.bounding_radius)
+    r2 = Mover("r2", (6.8, 2.75, math.pi), (1.25, 2.75), KIN, FP.bounding_radius)
+    jp = joint_plan(rm, [r1, r2], [], 0.0, 0.2, budget_s=5.0)
+    assert jp is not None
+    assert _min_gap(jp.paths, KIN, 0.0, jp.ends) >= 0.75  # never closer than they began
