@@ -794,7 +794,7 @@ class DispatcherCore:
             elif now >= t.suspect_until:
                 self._gone(t, now, out)
 
-    # --- traffic deadlocks ---------------------------------------------------------------
+    # --- traffic -------------------------------------------------------------------------
 
     def _apply(self, moves: Moves, now: float, out: _Out) -> None:
         """Send traffic handling's task-less drives, replan whom it names, log it."""
