@@ -76,8 +76,10 @@ def _retreat_paths(roadmap: RoadmapLike, pose: PoseT, now: float, kin: Kinematic
     gap = _gaps(pos, avoid)
     now_pts = np.asarray(others_now, dtype=float).reshape(-1, 2)
     through = _gaps(pos, now_pts) if now_pts.shape[0] else np.full(len(pos), math.inf)
-    # The robots in the way are obstacles: no path through the discs they stand on.
-    passable = [n for n in roadmap.graph.nodes if through[n] >= clearance or n == start]
+    # The robots in the way are obstacles: no path through where they stand. The disc is
+    # half the clearance, not all of it: robots jammed side by side 0.5 m apart must be
+    # able to back out past each other, and `drivable` checks the real footprints.
+    passable = [n for n in roadmap.graph.nodes if through[n] >= clearance / 2 or n == start]
     graph = roadmap.graph.subgraph(passable)
     dist, paths = nx.single_source_dijkstra(graph, start, cutoff=MAX_RETREAT_M,
                                             weight="length")

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 from dispatcher.deadlock import Deadlock, WaitFor
 from dispatcher.joint import Mover, joint_plan
-from dispatcher.retreat import Peer, retreat
+from dispatcher.retreat import Peer, drivable, retreat
 from dispatcher.scheduler import PlanningOutcome
 from dispatcher.tracks import AHEAD_WAYPOINTS, RobotTrack, ahead, busy, goal_ahead
 from planner.motion import TimedPoint
@@ -36,6 +36,8 @@ RETREAT_MARGIN_M = 0.2  # a backed-off robot's clearance from the others, on top
 RETREAT_PEERS = 8  # robots of a deadlock a backing-off robot keeps clear of (the nearest)
 JOINT_NEAR_M = 3.0  # idle robots this near a jammed one may be moved by its joint plan
 JOINT_IDLE = 1  # at most this many: the joint search branches per robot
+REPEAT_WINDOW_S = 60.0  # a deadlock of the same robots within this is the same one again
+MAX_YIELD_FACTOR = 4  # a repeated back-off yields twice as long each time, up to this
 
 
 @dataclass
@@ -60,6 +62,8 @@ class Traffic:
         self.waitfor = WaitFor()
         self.yielding: dict[str, float] = {}  # robot -> fleet time it yields until
         self.seen: dict[tuple[str, ...], float] = {}  # unresolved deadlocks: when last told
+        # Back-offs per set of robots: how often lately, and when last.
+        self.backoffs: dict[frozenset[str], tuple[int, float]] = {}
         for key in ("deadlocks_resolved", "deadlocks_unresolved", "joint_plans", "made_way"):
             stats.setdefault(key, 0)
 
@@ -82,6 +86,8 @@ class Traffic:
                 del self.yielding[rid]
                 moves.replan.append(rid)  # back to its work
         self.seen = {k: t for k, t in self.seen.items() if now - t < cfg.yield_s}
+        self.backoffs = {k: v for k, v in self.backoffs.items()
+                         if now - v[1] < REPEAT_WINDOW_S}
         for d in self.waitfor.deadlocks(now, cfg.deadlock_s):
             if any(self.yields(r, now) for r in d.robots):
                 continue  # being broken already
@@ -152,8 +158,10 @@ class Traffic:
         movers += [_mover(o, (o.pose.x, o.pose.y)) for o in idle]
         obstacles = [(o.pose.x, o.pose.y, o.config.footprint.bounding_radius)
                      for o in near if o not in idle]
-        jp = joint_plan(self.roadmap, movers, obstacles, now + self.lead_s, RETREAT_MARGIN_M)
-        if jp is None:
+        start = now + self.lead_s
+        jp = joint_plan(self.roadmap, movers, obstacles, start, RETREAT_MARGIN_M)
+        if jp is None or not self._first_steps_drivable(tracks + idle, jp.paths,
+                                                        start + jp.step_s):
             return None
         for m in movers:
             moves.plans.append((m.robot_id, jp.paths[m.robot_id]))
@@ -161,6 +169,21 @@ class Traffic:
         extra = f" (+{', '.join(o.robot_id for o in idle)})" if idle else ""
         return (f"{', '.join(t.robot_id for t in tracks)}{extra} in {jp.steps} steps of "
                 f"{jp.step_s:.1f} s")
+
+    def _first_steps_drivable(self, tracks: Sequence[RobotTrack],
+                              paths: Mapping[str, Sequence[TimedPoint]], until: float) -> bool:
+        """Each robot's agent will drive its first step, with the others where they stand
+        (they are all still close then): a plan starting with a turn into a neighbour
+        would leave both blocked, frozen, for the whole joint plan."""
+        margin = self.config.agent.safety_margin_m
+        for t in tracks:
+            first = [p for p in paths[t.robot_id] if p.t <= until]
+            peers = [Peer(o.config.footprint, (o.pose.x, o.pose.y, o.pose.theta))
+                     for o in tracks if o is not t]
+            if not drivable((t.pose.x, t.pose.y, t.pose.theta), first, t.config.footprint,
+                            peers, margin):
+                return False
+        return True
 
     def _back_off(self, d: Deadlock, robots: Mapping[str, RobotTrack], now: float,
                   moves: Moves) -> str | None:
@@ -170,21 +193,33 @@ class Traffic:
         of way. A robot serving a task is never moved. Its plan carries no task: its
         tasks go back to the planner, which may give them to it again from where it is."""
         tracks = [robots[r] for r in d.robots if robots[r].alive]
-        for t in sorted(tracks, key=lambda t: (busy(t), t.config.priority, t.robot_id)):
+        order = sorted(tracks, key=lambda t: (busy(t), t.config.priority, t.robot_id))
+        # The same robots jammed again soon after a back-off: the one that backed off came
+        # back into the same spot (seen: r2 backing off for r1 49 times). Another robot
+        # goes this time, and it stays away longer.
+        key = frozenset(d.robots)
+        repeats = self.backoffs.get(key, (0, 0.0))[0]
+        if order:
+            k = repeats % len(order)
+            order = order[k:] + order[:k]
+        hold = self.config.dispatcher.yield_s * min(2 ** repeats, MAX_YIELD_FACTOR)
+        for t in order:
             # The nearest few: a cycle of many robots must not make one search cost many.
             others = sorted((o for o in tracks if o is not t),
                             key=lambda o: math.hypot(o.pose.x - t.pose.x,
                                                      o.pose.y - t.pose.y))[:RETREAT_PEERS]
             peers = [Peer(o.config.footprint, (o.pose.x, o.pose.y, o.pose.theta),
                           tuple(ahead(o))) for o in others]
-            if others and self._step_aside(t, others, peers, now, moves):
+            if others and self._step_aside(t, others, peers, now, moves, hold):
+                self.backoffs[key] = (repeats + 1, now)
                 return t.robot_id
         return None
 
     def _step_aside(self, t: RobotTrack, others: Sequence[RobotTrack], peers: Sequence[Peer],
-                    now: float, moves: Moves) -> bool:
-        """Send `t` to the nearest node clear of `peers` and keep it there for `yield_s`;
-        False when it is serving or has no such retreat."""
+                    now: float, moves: Moves, hold: float | None = None) -> bool:
+        """Send `t` to the nearest node clear of `peers` and keep it there for `hold`
+        (`yield_s` by default); False when it is serving or has no such retreat."""
+        hold = self.config.dispatcher.yield_s if hold is None else hold
         st = t.state
         if st is None or st.mode == RobotMode.SERVING:
             return False
@@ -192,11 +227,11 @@ class Traffic:
             o.config.footprint.bounding_radius for o in others)
         path = retreat(self.roadmap, (st.pose.x, st.pose.y, st.pose.theta), now,
                        t.config.kinematics, t.config.footprint, peers, clearance,
-                       self.config.agent.safety_margin_m, self.config.dispatcher.yield_s)
+                       self.config.agent.safety_margin_m, hold)
         if path is None:
             return False
         moves.plans.append((t.robot_id, path))
-        self.yielding[t.robot_id] = now + self.config.dispatcher.yield_s
+        self.yielding[t.robot_id] = now + hold
         return True
 
 

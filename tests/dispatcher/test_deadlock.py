@@ -5,8 +5,9 @@ from __future__ import annotations
 import math
 
 from dispatcher.core import Notice, RobotEventReceived, RobotStateReceived, Tick, commands_of
-from dispatcher.deadlock import WaitFor
+from dispatcher.deadlock import Deadlock, WaitFor
 from dispatcher.retreat import Peer, drivable, retreat
+from dispatcher.traffic import Moves
 from planner.motion import TimedPoint
 from schemas.robot import Conflict, EventKind, Pose2D, RobotEvent, RobotMode, RobotState
 from tests.dispatcher.harness import Harness, fast_fleet, warehouse_roadmap
@@ -192,3 +193,46 @@ def test_two_robots_head_on_with_plans_get_a_joint_plan() -> None:
     # Each ends nearer its own park than it started: they got past each other.
     r1_end, r2_end = joint["r1"].waypoints[-1], joint["r2"].waypoints[-1]
     assert r1_end.x > mid + 0.5 and r2_end.x < mid - 0.5
+
+
+def test_robots_jammed_side_by_side_one_backs_out_past_the_other() -> None:
+    """Seen in benchmarks/dense.py (seed 18): two robots side by side, 0.5 m apart (0.1 m
+    between their sides), both facing the same way, each blocking the other's turn, for
+    118 fleet s. Neither could turn, and every node behind was "through" the other's
+    disc. One drives straight out past the other instead, along its heading: no turn,
+    its body parallel to the other's."""
+    rm = warehouse_roadmap(2)
+    fp = fast_fleet(2).robots[0].footprint  # 0.6 x 0.4 m
+    kin = fast_fleet(2).robots[0].kinematics
+    me, other = (10.25, 7.25, -math.pi / 2), (9.75, 7.25, -math.pi / 2)
+    assert rm.nearest_node(*me[:2]) != rm.nearest_node(*other[:2])
+    ahead = tuple((9.75 + 0.5 * k, 7.25) for k in range(1, 5))  # it turns east across us
+    path = retreat(rm, me, 0.0, kin, fp, [Peer(fp, other, ahead)], 0.92, 0.05, 4.0)
+    assert path is not None
+    first = next(p for p in path[1:] if math.hypot(p.x - me[0], p.y - me[1]) > 1e-6)
+    assert first.x == me[0] and first.theta == me[2] and path[1].t - path[0].t < 1.5
+
+
+def test_the_same_jam_again_soon_another_robot_backs_off_for_longer() -> None:
+    """A back-off that only lets the same robots jam again (the one that went came back
+    into the same spot: seen in the eight-robot scenario, r2 backing off for r1 49 times)
+    is not repeated as it was: the next robot in line goes if it can (here r2 has no
+    retreat clear of r1's, so r1 goes again), and it stays away twice as long. (The
+    back-off alone, as when no joint plan exists.)"""
+    h = Harness.make(fast_fleet(2))
+    h.all_alive()
+    rm = h.core.roadmap
+    x, y = (float(v) for v in rm.positions[rm.station_node("s01")])
+    yield_s = h.core.config.dispatcher.yield_s
+    traffic = h.core.traffic
+    whom = []
+    for _ in range(2):
+        _place(h, "r1", x, y)
+        _place(h, "r2", x + 0.8, y)
+        d = Deadlock(("r1", "r2"), "cycle", h.now, x, y)
+        who = traffic._back_off(d, h.core.robots, h.now, Moves())
+        assert who is not None
+        whom.append((who, traffic.yielding[who] - h.now))
+        h.now += whom[-1][1]  # its yield ends; it comes back
+    assert whom == [("r1", yield_s), ("r1", 2 * yield_s)]
+    assert traffic.backoffs[frozenset({"r1", "r2"})][0] == 2
