@@ -15,23 +15,23 @@ complete, for two or three robots), else priority-based search
 - **Discrete model**: one step is one roadmap edge or a wait; two robots may
   not stand on nodes closer than their radii plus a margin, nor swap ends of an
   edge (`planner.mapf.problem`).
-- **Timed plans**: a step lasts `step_s`, long enough for the slowest robot to
-  turn half round and drive the longest edge, so each robot is at its node by
-  the step's end whatever it did; each move departs at the start of its step
-  (the plan holds until then), rear first where that needs less turning.
+- **Timed plans** in lock step: each move departs at the start of its step (the
+  plan holds until then), rear first where that needs less turning, and a step
+  lasts as long as its slowest move plus a margin, so each robot is at its node
+  by the step's end whatever the others did.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from planner.mapf import Budget, MapfAgent, MapfError, MapfProblem, pbs
 from planner.mapf.joint_astar import joint_astar
-from planner.motion import TimedPoint, rotation_time, run_time, time_path
+from planner.motion import TimedPoint, time_path
 from planner.problem import RoadmapLike
 from schemas.config import Kinematics
 
@@ -42,6 +42,7 @@ JOINT_AGENTS = 3  # joint-state A* branches (degree + 1)^k: only for a few robot
 BUDGET_S = 0.1  # wall seconds: the core waits for it (jams are rare)
 START_SNAP_M = 0.8  # a start node may be this far from the robot (its first step drives there)
 GOAL_SNAP_M = 1.5  # and a goal this far from the point on along its plan
+STEP_MARGIN_S = 0.2  # fleet s added to each lock step's slowest move (agents' tick, jitter)
 
 
 @dataclass(frozen=True)
@@ -60,6 +61,7 @@ class JointPlan:
     paths: dict[str, list[TimedPoint]]
     steps: int
     step_s: float
+    """Mean fleet s a step takes."""
     ends: float
     """Fleet time the last robot is done."""
 
@@ -104,13 +106,10 @@ def joint_plan(roadmap: RoadmapLike, movers: Sequence[Mover],
         result = pbs(problem, Budget(max_nodes=MAX_NODES, seconds=budget_s / 2))
     if not result.solved or result.paths is None:
         return None
-    step_s = _step_s(roadmap, movers)
-    steps = max(len(p) for p in result.paths.values())
-    ends = now + (steps + 1) * step_s
-    paths = {m.robot_id: _timed(m, [pos[local[v]] for v in result.paths[m.robot_id]], now,
-                                step_s, ends)
-             for m in movers}
-    return JointPlan(paths, steps, step_s, ends)
+    nodes = {m.robot_id: [pos[local[v]] for v in result.paths[m.robot_id]] for m in movers}
+    paths, ends = _timed(movers, nodes, now)
+    steps = max(len(p) for p in nodes.values())
+    return JointPlan(paths, steps, (ends - now) / steps, ends)
 
 
 def _snap(pos: np.ndarray, points: Sequence[Sequence[float]], reach: float, within: float
@@ -151,31 +150,35 @@ def _conflicts(pos: np.ndarray, reach: float) -> tuple[tuple[int, ...], ...]:
     return tuple(tuple(int(u) for u in np.flatnonzero(row < reach)) for row in d)
 
 
-def _step_s(roadmap: RoadmapLike, movers: Sequence[Mover]) -> float:
-    """Long enough for every mover to turn half round, then drive the longest edge."""
-    longest = max((float(d) for _, _, d in roadmap.graph.edges(data="length")), default=1.0)
-    return max(rotation_time(math.pi, m.kinematics) + run_time(longest, m.kinematics)
-               for m in movers) + 0.1
-
-
-def _timed(m: Mover, nodes: Sequence[np.ndarray], now: float, step_s: float, ends: float
-           ) -> list[TimedPoint]:
-    """Drive to the first node in step 0, then each move at the start of its step; hold
-    at the goal until the joint plan `ends`."""
-    x, y, theta = m.pose
-    out = [TimedPoint(x, y, theta, now)]
-    for k, xy in enumerate(nodes):
-        last = out[-1]
-        if math.hypot(xy[0] - last.x, xy[1] - last.y) > 1e-6:
-            depart = now + k * step_s
-            if depart > last.t:
-                out.append(TimedPoint(last.x, last.y, last.theta, depart, last.reverse))
-            leg = time_path(np.asarray([[last.x, last.y], xy]), last.theta, out[-1].t,
-                            m.kinematics, allow_reverse=True)
-            out += leg[1:]
-    end = out[-1]
-    out.append(TimedPoint(end.x, end.y, end.theta, ends, end.reverse))
-    return out
+def _timed(movers: Sequence[Mover], nodes: Mapping[str, Sequence[np.ndarray]], now: float
+           ) -> tuple[dict[str, list[TimedPoint]], float]:
+    """Timed plans in lock step: step k takes every robot to its k-th node (step 0 is the
+    drive from where it stands), all leaving at the step's start; a step lasts as long
+    as its slowest move (turn and run, rear first where that turns less) plus a margin.
+    So at each step's end every robot is at its node, as the search assumed, whatever
+    the others' moves took. Each holds at its goal until the plan ends (returned)."""
+    out = {m.robot_id: [TimedPoint(m.pose[0], m.pose[1], m.pose[2], now)] for m in movers}
+    kin = {m.robot_id: m.kinematics for m in movers}
+    t = now
+    for k in range(max(len(p) for p in nodes.values())):
+        legs: dict[str, list[TimedPoint]] = {}
+        for rid, path in nodes.items():
+            last, xy = out[rid][-1], path[min(k, len(path) - 1)]
+            if math.hypot(xy[0] - last.x, xy[1] - last.y) > 1e-6:
+                legs[rid] = time_path(np.asarray([[last.x, last.y], xy]), last.theta, t,
+                                      kin[rid], allow_reverse=True)
+        if not legs:
+            continue
+        for rid, leg in legs.items():
+            last = out[rid][-1]
+            if t > last.t:
+                out[rid].append(TimedPoint(last.x, last.y, last.theta, t, last.reverse))
+            out[rid] += leg[1:]
+        t = max(leg[-1].t for leg in legs.values()) + STEP_MARGIN_S
+    for pts in out.values():
+        end = pts[-1]
+        pts.append(TimedPoint(end.x, end.y, end.theta, t, end.reverse))
+    return out, t
 
 
 __all__ = ["JointPlan", "Mover", "joint_plan"]
