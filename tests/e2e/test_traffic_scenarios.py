@@ -1,9 +1,10 @@
 """Traffic that must not lock up, end to end (issue 16): real agents, checked from the MCAP.
 
 Each robot starts in another's way and parks elsewhere, so the fleet must untangle
-itself: prioritised plans with holds where they suffice, the run-time deadlock
-recovery (a wait-for cycle or a robot stuck too long makes one robot back off,
-rear first when it has no room to turn) where they do not.
+itself: prioritised plans with holds where they suffice, an idle robot moved aside
+when a mover is due where it stands, and the run-time deadlock recovery (a wait-for
+cycle or a robot stuck too long gets a joint plan, or one robot backs off, rear first
+when it has no room to turn) where they do not.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from tests.procs import write_fast_fleet
 from tests.reliability.harness import FLEET, fleet, order
 
 SPEED = 4.0
-BUDGET_FLEET_S = 240.0  # a few deadlock rounds (each: detection, back-off, 10 s yield) and drives
+BUDGET_FLEET_S = 240.0  # a few deadlock rounds (detection, joint plan or back-off) and drives
 
 
 def _run(tmp_path: Path, cfg: FleetConfig, orders: Sequence[Order] = (),
