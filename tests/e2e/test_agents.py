@@ -18,6 +18,7 @@ from schemas.fleet import FleetClock, FleetStatus
 from schemas.keys import FleetKeys, parse_key
 from schemas.robot import EventKind, Plan, Pose2D, RobotEvent, RobotMode, RobotState
 from schemas.transport import LEASE_MS, SessionSettings, open_session
+from tests.e2e.traffic import pose_at
 from tests.procs import spawn, stop, wait_for
 from tests.robot_agent.geometry import footprints_overlap
 from tests.robot_agent.helpers import timed_plan
@@ -132,17 +133,6 @@ def _agent(robot_id: str, cfg: Path, router: str, epoch: float | None, tmp_path:
                   *clock, *extra], tmp_path / f"agent-{robot_id}.log")
 
 
-def _pose_at(states: list[RobotState], t: float) -> tuple[float, float, float] | None:
-    """A robot's pose at fleet time `t`, linearly interpolated between its reports."""
-    for a, b in zip(states, states[1:], strict=False):
-        if a.stamp <= t <= b.stamp:
-            f = 0.0 if b.stamp == a.stamp else (t - a.stamp) / (b.stamp - a.stamp)
-            dth = math.remainder(b.pose.theta - a.pose.theta, 2 * math.pi)
-            return (a.pose.x + f * (b.pose.x - a.pose.x), a.pose.y + f * (b.pose.y - a.pose.y),
-                    a.pose.theta + f * dth)
-    return None
-
-
 def test_head_on_agents_yield_request_replan_and_never_overlap(router: str,
                                                                tmp_path: Path) -> None:
     """Two agents head-on in one corridor: r1 yields, both ask for a replan, no overlap ever."""
@@ -187,7 +177,7 @@ def test_head_on_agents_yield_request_replan_and_never_overlap(router: str,
     checked, min_gap = 0, math.inf
     for a, b in (("r1", "r2"), ("r2", "r1")):
         for s in by_robot[a]:
-            other = _pose_at(by_robot[b], s.stamp)
+            other = pose_at(by_robot[b], s.stamp)
             if other is None:
                 continue
             mine = (s.pose.x, s.pose.y, s.pose.theta)
