@@ -997,6 +997,7 @@ class DispatcherCore:
         for oid in sorted(touched):
             self._order_changed(oid, ev.now, out)
         self._apply(self.traffic.make_way(self.robots, outcome, ev.now), ev.now, out)
+        self.traffic.expect(self.robots, outcome)
         if self.urgent:
             # orders came in while this run was under way: plan them now, not at the tick
             self._maybe_plan(ev.now, out)

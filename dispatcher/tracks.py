@@ -103,6 +103,27 @@ def goal_ahead(track: RobotTrack) -> tuple[float, float]:
     return here
 
 
+def goal_past(track: RobotTrack, point: tuple[float, float], past_m: float,
+              near_m: float) -> tuple[float, float] | None:
+    """Where a joint plan ahead of a conflict at `point` takes the robot: `past_m` on
+    along its plan from the plan's point nearest `point`. None when its plan does not
+    come within `near_m` of it (it is not part of that conflict any more)."""
+    pts = ahead(track)
+    if not pts:
+        return None
+    k = min(range(len(pts)), key=lambda i: math.hypot(pts[i][0] - point[0],
+                                                      pts[i][1] - point[1]))
+    if math.hypot(pts[k][0] - point[0], pts[k][1] - point[1]) > near_m:
+        return None
+    here, run = pts[k], 0.0
+    for p in pts[k + 1:]:
+        run += math.hypot(p[0] - here[0], p[1] - here[1])
+        here = p
+        if run >= past_m:
+            break
+    return here
+
+
 def ahead(track: RobotTrack, n: int = AHEAD_WAYPOINTS) -> list[tuple[float, float]]:
     """Where the robot drives next: its plan's next `n` waypoints."""
     plan, reached = track.driving()
@@ -116,4 +137,5 @@ def has(plan: Plan, key: tuple[str, str]) -> bool:
     return any((t.order_id, t.task_id) == key for t in plan.tasks)
 
 
-__all__ = ["AHEAD_WAYPOINTS", "JOINT_GOAL_M", "RobotTrack", "ahead", "busy", "goal_ahead", "has"]
+__all__ = ["AHEAD_WAYPOINTS", "JOINT_GOAL_M", "RobotTrack", "ahead", "busy", "goal_ahead",
+           "goal_past", "has"]

@@ -14,6 +14,9 @@ plan as it is and gives it no task.
   of way, never one that is serving.
 - An idle robot parked where a mover is due within `yield_s` steps aside the
   same way, at once.
+- A conflict the reservations left unresolved between two moving robots is kept
+  (`expect`) while their plans stand, and gets a joint plan `AHEAD_S` before they
+  would meet: they pass each other without first blocking for `deadlock_s`.
 """
 
 from __future__ import annotations
@@ -26,9 +29,10 @@ from dispatcher.deadlock import Deadlock, WaitFor
 from dispatcher.joint import Mover, joint_plan
 from dispatcher.retreat import Peer, drivable, retreat
 from dispatcher.scheduler import PlanningOutcome
-from dispatcher.tracks import AHEAD_WAYPOINTS, RobotTrack, ahead, busy, goal_ahead
+from dispatcher.tracks import AHEAD_WAYPOINTS, RobotTrack, ahead, busy, goal_ahead, goal_past
 from planner.motion import TimedPoint
 from planner.problem import RoadmapLike
+from planner.reservations import Unresolved
 from schemas.config import FleetConfig
 from schemas.robot import RobotMode
 
@@ -38,6 +42,12 @@ JOINT_NEAR_M = 3.0  # idle robots this near a jammed one may be moved by its joi
 JOINT_IDLE = 1  # at most this many: the joint search branches per robot
 REPEAT_WINDOW_S = 60.0  # a deadlock of the same robots within this is the same one again
 MAX_YIELD_FACTOR = 4  # a repeated back-off yields twice as long each time, up to this
+# A conflict ahead gets its joint plan this many fleet s before it: near enough that the
+# search area (dispatcher.joint.AREA_M around starts and goals) spans both robots' way
+# to it, far enough that neither has stopped for the other yet (agents look 2 s ahead).
+AHEAD_S = 4.0
+PAST_M = 1.5  # each robot's goal: this far on along its plan past the conflict
+NEAR_M = 1.5  # a plan passing farther than this from the conflict point is not in it
 
 
 @dataclass
@@ -48,6 +58,15 @@ class Moves:
     """Task-less drives to send, by robot."""
     replan: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class Ahead:
+    """A conflict the last planning run left unresolved, under the plans it sent."""
+
+    conflict: Unresolved
+    revisions: tuple[int, int]
+    """The two robots' plan revisions then: a newer plan makes it stale."""
 
 
 class Traffic:
@@ -64,7 +83,9 @@ class Traffic:
         self.seen: dict[tuple[str, ...], float] = {}  # unresolved deadlocks: when last told
         # Back-offs per set of robots: how often lately, and when last.
         self.backoffs: dict[frozenset[str], tuple[int, float]] = {}
-        for key in ("deadlocks_resolved", "deadlocks_unresolved", "joint_plans", "made_way"):
+        self.ahead: dict[tuple[str, str], Ahead] = {}  # conflicts ahead, by robot pair
+        for key in ("deadlocks_resolved", "deadlocks_unresolved", "joint_plans",
+                    "joint_plans_ahead", "made_way"):
             stats.setdefault(key, 0)
 
     def yields(self, robot_id: str, now: float) -> bool:
@@ -91,7 +112,8 @@ class Traffic:
         for d in self.waitfor.deadlocks(now, cfg.deadlock_s):
             if any(self.yields(r, now) for r in d.robots):
                 continue  # being broken already
-            joint = self._joint(d, robots, now, moves)
+            tracks = [robots[r] for r in d.robots if robots[r].alive]
+            joint = self._joint(tracks, [goal_ahead(t) for t in tracks], robots, now, moves)
             who = None if joint is not None else self._back_off(d, robots, now, moves)
             for r in d.robots:
                 self.waitfor.clear(r)
@@ -107,7 +129,52 @@ class Traffic:
                 self.seen[d.robots] = now
                 self.stats["deadlocks_unresolved"] += 1
                 moves.notes.append(f"deadlock: {d.describe()}; no robot of it can back off")
+        self._before_they_meet(robots, now, moves)
         return moves
+
+    def expect(self, robots: Mapping[str, RobotTrack], outcome: PlanningOutcome) -> None:
+        """Keep the conflicts between moving robots that a planning run left unresolved,
+        under the plans just sent (robots parked in the way are `make_way`'s). Each run
+        checks every robot's plan, so its list replaces the last."""
+        self.ahead = {}
+        for u in outcome.unresolved:
+            a, b = robots.get(u.robot_id), robots.get(u.other)
+            if u.parked or a is None or b is None or a.plan is None or b.plan is None:
+                continue
+            self.ahead.setdefault((u.robot_id, u.other),
+                                  Ahead(u, (a.plan.revision, b.plan.revision)))
+
+    def _before_they_meet(self, robots: Mapping[str, RobotTrack], now: float,
+                          moves: Moves) -> None:
+        """A joint plan for each kept conflict now `AHEAD_S` away, while its robots still
+        drive the plans it was found in; tried once (failing that, the robots block and
+        the deadlock handling takes over)."""
+        for pair, ah in list(self.ahead.items()):
+            u = ah.conflict
+            tracks = [robots[r] for r in pair]
+            if any(t.plan is None or t.plan.revision != rev
+                   for t, rev in zip(tracks, ah.revisions, strict=True)) \
+                    or now > u.t + self.config.dispatcher.deadlock_s:
+                del self.ahead[pair]  # replanned since, or long past
+                continue
+            if u.t - now > AHEAD_S:
+                continue
+            del self.ahead[pair]
+            if any(self.yields(t.robot_id, now) or not t.alive for t in tracks):
+                continue
+            goals = [goal_past(t, (u.x, u.y), PAST_M, NEAR_M) for t in tracks]
+            if any(g is None for g in goals):
+                continue
+            joint = self._joint(tracks, [g for g in goals if g is not None], robots, now,
+                                moves)
+            if joint is not None:
+                self.stats["joint_plans_ahead"] += 1
+                for t in tracks:
+                    self.waitfor.clear(t.robot_id)
+                    moves.replan.append(t.robot_id)  # its tasks: planned around it
+                moves.notes.append(f"conflict ahead: {u.robot_id} vs {u.other} at "
+                                   f"({u.x:.1f}, {u.y:.1f}) in {u.t - now:.1f} s; joint "
+                                   f"plan for {joint}")
 
     def make_way(self, robots: Mapping[str, RobotTrack], outcome: PlanningOutcome,
                  now: float) -> Moves:
@@ -139,12 +206,11 @@ class Traffic:
                                    f"({u.x:.1f}, {u.y:.1f}): it moves aside")
         return moves
 
-    def _joint(self, d: Deadlock, robots: Mapping[str, RobotTrack], now: float,
-               moves: Moves) -> str | None:
-        """Plan the deadlock's robots together, with an idle robot near them free to step
+    def _joint(self, tracks: Sequence[RobotTrack], goals: Sequence[tuple[float, float]],
+               robots: Mapping[str, RobotTrack], now: float, moves: Moves) -> str | None:
+        """Plan `tracks` to `goals` together, with an idle robot near them free to step
         aside; each keeps its joint plan, frozen, to its end. What the plan was for
         ("r1, r2 (+r5) in 6 steps of 3.5 s"), or None."""
-        tracks = [robots[r] for r in d.robots if robots[r].alive]
         if len(tracks) < 2 or any(t.state is None or t.state.mode == RobotMode.SERVING
                                   for t in tracks):
             return None
@@ -154,13 +220,13 @@ class Traffic:
                                                 for t in tracks) <= JOINT_NEAR_M]
         idle = [o for o in near if not busy(o) and not self.yields(o.robot_id, now)
                 and o.state is not None and o.state.mode == RobotMode.IDLE][:JOINT_IDLE]
-        movers = [_mover(t, goal_ahead(t)) for t in tracks]
+        movers = [_mover(t, g) for t, g in zip(tracks, goals, strict=True)]
         movers += [_mover(o, (o.pose.x, o.pose.y)) for o in idle]
         obstacles = [(o.pose.x, o.pose.y, o.config.footprint.bounding_radius)
                      for o in near if o not in idle]
         start = now + self.lead_s
         jp = joint_plan(self.roadmap, movers, obstacles, start, RETREAT_MARGIN_M)
-        if jp is None or not self._first_steps_drivable(tracks + idle, jp.paths,
+        if jp is None or not self._first_steps_drivable([*tracks, *idle], jp.paths,
                                                         start + jp.step_s):
             return None
         for m in movers:
@@ -240,4 +306,4 @@ def _mover(t: RobotTrack, goal: tuple[float, float]) -> Mover:
                  t.config.footprint.bounding_radius)
 
 
-__all__ = ["Moves", "Traffic"]
+__all__ = ["Ahead", "Moves", "Traffic"]

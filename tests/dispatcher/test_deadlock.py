@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from dispatcher.core import Notice, RobotEventReceived, RobotStateReceived, Tick, commands_of
 from dispatcher.deadlock import Deadlock, WaitFor
 from dispatcher.retreat import Peer, drivable, retreat
-from dispatcher.traffic import Moves
+from dispatcher.traffic import AHEAD_S, Moves
 from planner.motion import TimedPoint
-from schemas.robot import Conflict, EventKind, Pose2D, RobotEvent, RobotMode, RobotState
+from planner.reservations import positions
+from schemas.robot import Conflict, EventKind, Plan, Pose2D, RobotEvent, RobotMode, RobotState
 from tests.dispatcher.harness import Harness, fast_fleet, warehouse_roadmap
 
 
@@ -236,3 +239,52 @@ def test_the_same_jam_again_soon_another_robot_backs_off_for_longer() -> None:
         h.now += whom[-1][1]  # its yield ends; it comes back
     assert whom == [("r1", yield_s), ("r1", 2 * yield_s)]
     assert traffic.backoffs[frozenset({"r1", "r2"})][0] == 2
+
+
+def _where(plan: Plan, t: float) -> tuple[float, float, int]:
+    """(x, y, waypoint reached) of a robot driving `plan` on time at fleet time `t`."""
+    wps = [TimedPoint(w.x, w.y, w.theta, w.t) for w in plan.waypoints]
+    x, y = positions(wps, np.asarray([t]), KIN)[0]
+    return float(x), float(y), max(i for i, w in enumerate(wps) if w.t <= t)
+
+
+KIN = fast_fleet(2).robots[0].kinematics
+
+
+def test_a_conflict_the_reservations_leave_gets_a_joint_plan_before_the_robots_meet() -> None:
+    """r1 drives to r2's dock while r2 drives to r1's, head-on: no hold solves it, so
+    the planning run leaves it unresolved. It is kept under the plans sent, and
+    `AHEAD_S` before the two would meet, while both still drive, they get one joint
+    plan: nobody blocked, no deadlock counted; their centres stay apart."""
+    cfg = fast_fleet(2)
+    robots = [cfg.robots[0].model_copy(update={"park": "dock3"}),
+              cfg.robots[1].model_copy(update={"start": "dock3", "park": "dock1"})]
+    h = Harness.make(cfg.model_copy(update={"robots": robots}))
+    h.all_alive()
+    h.tick(0.1)
+    (ah,) = h.core.traffic.ahead.values()
+    assert set(ah.conflict.robot_id + ah.conflict.other) == set("r1r2")
+    plans = {rid: h.last_plan(rid) for rid in ("r1", "r2")}
+    t_meet = ah.conflict.t
+    n = len(h.plans)
+    h.now = t_meet - AHEAD_S - 0.5  # not yet
+    for rid, p in plans.items():
+        h.state(rid, *_where(p, h.now)[:2], revision=p.revision, index=_where(p, h.now)[2],
+                mode=RobotMode.MOVING)
+    assert not [c for c in commands_of(Notice, h.feed(Tick(h.now)))]
+    h.now += 0.5
+    notes = [c.text for c in commands_of(Notice, h.feed(Tick(h.now)))]
+    assert len(notes) == 1 and "conflict ahead" in notes[0] and "joint plan" in notes[0], notes
+    joint = {p.robot_id: p for p in h.plans[n:] if not p.tasks}
+    assert set(joint) == {"r1", "r2"}
+    assert h.core.stats["joint_plans_ahead"] == 1 and not h.core.traffic.ahead
+    assert h.core.fleet_status(h.now).deadlocks_resolved == 0
+    end = max(p.waypoints[-1].t for p in joint.values())
+    times = np.arange(h.now, end, 0.05)
+    xy = [positions([TimedPoint(w.x, w.y, w.theta, w.t) for w in p.waypoints], times, KIN)
+          for p in joint.values()]
+    radius = robots[0].footprint.bounding_radius
+    assert float(np.min(np.hypot(*(xy[0] - xy[1]).T))) >= 2 * radius
+    # They got past each other: r1 ends east of where r2 began, and r2 west of r1.
+    assert joint["r1"].waypoints[-1].x > joint["r2"].waypoints[-1].x
+

@@ -2,9 +2,10 @@
 
 Each robot starts in another's way and parks elsewhere, so the fleet must untangle
 itself: prioritised plans with holds where they suffice, an idle robot moved aside
-when a mover is due where it stands, and the run-time deadlock recovery (a wait-for
-cycle or a robot stuck too long gets a joint plan, or one robot backs off, rear first
-when it has no room to turn) where they do not.
+when a mover is due where it stands, a joint plan shortly before two robots would
+meet in a conflict the holds cannot solve, and the run-time deadlock recovery (a
+wait-for cycle or a robot stuck too long gets a joint plan, or one robot backs off,
+rear first when it has no room to turn) where they do not.
 """
 
 from __future__ import annotations
