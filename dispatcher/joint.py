@@ -156,19 +156,19 @@ def _timed(movers: Sequence[Mover], nodes: Mapping[str, Sequence[np.ndarray]], n
     drive from where it stands), all leaving at the step's start; a step lasts as long
     as its slowest move (turn and run, rear first where that turns less) plus a margin.
     So at each step's end every robot is at its node, as the search assumed, whatever
-    the others' moves took. Each holds at its goal until the plan ends (returned)."""
+    the others' moves took. Consecutive steps in which one robot alone moves are one
+    step: the others stand, so it drives them as one run (seen: a swap of 23 steps,
+    most of them one robot passing the other, each stopping at every node). Each holds
+    at its goal until the plan ends (returned)."""
     out = {m.robot_id: [TimedPoint(m.pose[0], m.pose[1], m.pose[2], now)] for m in movers}
     kin = {m.robot_id: m.kinematics for m in movers}
     t = now
-    for k in range(max(len(p) for p in nodes.values())):
+    for step in _steps(movers, nodes):
         legs: dict[str, list[TimedPoint]] = {}
-        for rid, path in nodes.items():
-            last, xy = out[rid][-1], path[min(k, len(path) - 1)]
-            if math.hypot(xy[0] - last.x, xy[1] - last.y) > 1e-6:
-                legs[rid] = time_path(np.asarray([[last.x, last.y], xy]), last.theta, t,
-                                      kin[rid], allow_reverse=True)
-        if not legs:
-            continue
+        for rid, xy in step.items():
+            last = out[rid][-1]
+            legs[rid] = time_path(np.asarray([[last.x, last.y], *xy]), last.theta, t,
+                                  kin[rid], allow_reverse=True)
         for rid, leg in legs.items():
             last = out[rid][-1]
             if t > last.t:
@@ -179,6 +179,29 @@ def _timed(movers: Sequence[Mover], nodes: Mapping[str, Sequence[np.ndarray]], n
         end = pts[-1]
         pts.append(TimedPoint(end.x, end.y, end.theta, t, end.reverse))
     return out, t
+
+
+def _steps(movers: Sequence[Mover], nodes: Mapping[str, Sequence[np.ndarray]]
+           ) -> list[dict[str, list[np.ndarray]]]:
+    """The moves of each lock step, by robot (the nodes it drives through): the search's
+    steps, without those where nobody moves, one-robot stretches merged."""
+    at = {m.robot_id: np.asarray(m.pose[:2], dtype=float) for m in movers}
+    out: list[dict[str, list[np.ndarray]]] = []
+    for k in range(max(len(p) for p in nodes.values())):
+        step: dict[str, list[np.ndarray]] = {}
+        for rid, path in nodes.items():
+            xy = np.asarray(path[min(k, len(path) - 1)], dtype=float)
+            if math.hypot(*(xy - at[rid])) > 1e-6:
+                step[rid] = [xy]
+                at[rid] = xy
+        if not step:
+            continue
+        if out and len(step) == 1 and set(step) == set(out[-1]):
+            (rid,) = step
+            out[-1][rid] += step[rid]
+        else:
+            out.append(step)
+    return out
 
 
 __all__ = ["JointPlan", "Mover", "joint_plan"]

@@ -77,3 +77,24 @@ def test_robots_jammed_closer_than_two_nodes_still_get_a_joint_plan(tmp_path: Pa
     jp = joint_plan(rm, [r1, r2], [], 0.0, 0.2, budget_s=5.0)
     assert jp is not None
     assert _min_gap(jp.paths, KIN, 0.0, jp.ends) >= 0.75  # never closer than they began
+
+
+def test_a_stretch_one_robot_drives_alone_is_one_run_not_a_stop_at_every_node() -> None:
+    """r1 drives three nodes east while r2 waits, then both move: r1's three nodes take
+    one rest-to-rest run (the time `time_path` gives 1.5 m), not three 0.5 m runs each
+    ended by a lock-step hold; the step where both move stays a lock step."""
+    from dispatcher.joint import STEP_MARGIN_S, _timed
+    from planner.motion import time_path
+
+    r1 = Mover("r1", (0.0, 0.0, 0.0), (2.0, 0.0), KIN, FP.bounding_radius)
+    r2 = Mover("r2", (0.0, 3.0, 0.0), (0.5, 3.0), KIN, FP.bounding_radius)
+    a = [np.asarray(p) for p in ((0.0, 0.0), (0.5, 0.0), (1.0, 0.0), (1.5, 0.0), (2.0, 0.0))]
+    b = [np.asarray(p) for p in ((0.0, 3.0),) * 4 + ((0.5, 3.0),)]
+    paths, ends = _timed([r1, r2], {"r1": a, "r2": b}, 10.0)
+    one_run = time_path(np.asarray(a[:4]), 0.0, 10.0, KIN)[-1].t
+    at_1_5 = next(p for p in paths["r1"] if abs(p.x - 1.5) < 1e-9)
+    assert abs(at_1_5.t - one_run) < 1e-9
+    last_step = time_path(np.asarray([a[3], a[4]]), 0.0, 0.0, KIN)[-1].t
+    assert abs(ends - (one_run + STEP_MARGIN_S + last_step + STEP_MARGIN_S)) < 1e-9
+    r2_leaves = [p.t for p in paths["r2"] if p.x == 0.0][-1]
+    assert abs(r2_leaves - (one_run + STEP_MARGIN_S)) < 1e-9  # not before r1 is through
