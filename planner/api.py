@@ -287,7 +287,7 @@ def _assemble(problem: PlanningProblem, tab: _Tables, routes_idx: list[list[int]
         for a, b in zip(prev, ends, strict=True):
             # From a station, take the leg for the heading the robot really stands with
             # there (the one the schedule's travel time bounds).
-            leg = legs_tab.legs[a][b] if a == r else legs_tab.leg_after(a, b, heading)
+            leg = legs_tab.leg(a, b) if a == r else legs_tab.leg_after(a, b, heading)
             if leg is None:
                 raise ProblemError(f"robot {robot.robot_id!r}: no leg {a} -> {b} in the plan")
             legs.append(leg)

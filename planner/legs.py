@@ -37,6 +37,7 @@ searches and the exact leg timing are compiled with numba (as planner.seq's kern
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
 import math
 import threading
@@ -534,7 +535,9 @@ class LegTable:
     back to a start). `legs`/`time`/`length`/... describe the leg from a station with
     a free heading (the objective's arc terms); `travel` is the schedule's bound: the
     slowest, over every heading a robot can stand at station i with, of the fastest
-    leg from i to j given that heading (`leg_after`).
+    leg from i to j given that heading (`leg_after`). Endpoints that are equal (tasks at
+    one station) share their legs: `legs` and `after` are indexed by distinct endpoint
+    (`index[i]` for endpoint i), and `leg(i, j)` reads them by endpoint.
     """
 
     endpoints: tuple[Endpoint, ...]
@@ -549,6 +552,15 @@ class LegTable:
     roadmap: RoadmapLike
     kinematics: Kinematics
     turn_threshold: float
+    index: tuple[int, ...] | None = None
+    """Distinct endpoint of each endpoint (None: all distinct, in order)."""
+
+    def _u(self, i: int) -> int:
+        return i if self.index is None else self.index[i]
+
+    def leg(self, i: int, j: int) -> Leg | None:
+        """The free-heading leg from endpoint i to endpoint j (from a robot's pose: its leg)."""
+        return self.legs[self._u(i)][self._u(j)]
 
     @property
     def reachable(self) -> np.ndarray:
@@ -563,8 +575,8 @@ class LegTable:
         """The leg from endpoint i to j for a robot standing at i facing `heading`."""
         src = self.endpoints[i]
         if src.is_pose:
-            return self.legs[i][j]
-        leg = self.after.get((i, j, _hkey(heading)))
+            return self.leg(i, j)
+        leg = self.after.get((self._u(i), self._u(j), _hkey(heading)))
         if leg is not None:
             return leg
         # A heading the table did not foresee (cannot happen on roadmap legs; kept so a
@@ -577,6 +589,27 @@ class LegTable:
 def build_leg_table(roadmap: RoadmapLike, endpoints: Sequence[Endpoint], kin: Kinematics,
                     turn_threshold: float) -> LegTable:
     """All legs between `endpoints` for one robot kinematics.
+
+    Built over the distinct endpoints, then spread to all: a planning run's tasks
+    crowd a few stations (seen: 201 tasks at 16 stations took 4 s of Python look-ups
+    for 40,000 pairs, against 0.1 s for the searches)."""
+    eps = tuple(endpoints)
+    first: dict[Endpoint, int] = {}
+    index = tuple(first.setdefault(e, len(first)) for e in eps)
+    if len(first) == len(eps):
+        return _distinct_table(roadmap, eps, kin, turn_threshold)
+    tab = _distinct_table(roadmap, tuple(first), kin, turn_threshold)
+    ix = np.asarray(index)
+    sub = np.ix_(ix, ix)
+    return dataclasses.replace(
+        tab, endpoints=eps, length=tab.length[sub], time=tab.time[sub],
+        turns=tab.turns[sub], turned=tab.turned[sub], f4=tab.f4[sub], travel=tab.travel[sub],
+        index=index)
+
+
+def _distinct_table(roadmap: RoadmapLike, endpoints: Sequence[Endpoint], kin: Kinematics,
+                    turn_threshold: float) -> LegTable:
+    """`build_leg_table` over distinct endpoints.
 
     Robot poses search forwards (one search per pose); stations use one backward
     cost-to-go search per target node, which gives the leg from every station for

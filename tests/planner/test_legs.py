@@ -249,3 +249,25 @@ def test_leg_after_unforeseen_heading() -> None:
     leg = tab.leg_after(1, 2, math.pi / 2)
     assert leg is not None
     assert leg.time == pytest.approx(rotation_time(math.pi / 2, kin) + run_time(2.0, kin))
+
+
+def test_tasks_at_one_station_share_their_legs(paper_roadmap: Roadmap) -> None:
+    """A table over endpoints with repeats (many tasks at a few stations) is the table of
+    the distinct endpoints spread out: same arrays entry by entry, the same legs, and
+    heading-specific legs found for any copy of a station."""
+    names = sorted(paper_roadmap.stations)[:4]
+    robot = endpoint_for_pose(paper_roadmap, 2.75, 0.75, math.pi / 2)
+    distinct = [robot] + [endpoint_for_station(paper_roadmap, s) for s in names]
+    pick = [0, 1, 2, 1, 3, 2, 4, 1]
+    kin = Kinematics()
+    small = build_leg_table(paper_roadmap, distinct, kin, THRESHOLD)
+    big = build_leg_table(paper_roadmap, [distinct[k] for k in pick], kin, THRESHOLD)
+    ix = np.ix_(pick, pick)
+    for name in ("length", "time", "turns", "turned", "f4", "travel"):
+        assert np.array_equal(getattr(big, name), getattr(small, name)[ix]), name
+    for i, a in enumerate(pick):
+        for j, b in enumerate(pick):
+            assert big.leg(i, j) is small.leg(a, b)
+    (a, b, hk), leg = next(iter(small.after.items()))
+    i, j = pick.index(a), len(pick) - 1 - pick[::-1].index(b)  # other copies of a and b
+    assert big.leg_after(i, j, hk / 1e6) is leg
