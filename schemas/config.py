@@ -87,6 +87,12 @@ class AcoConfig(StrictModel):
     max_iterations: Annotated[int, Field(ge=1, le=1_000_000)] = 2000
     time_limit_s: Annotated[float, Field(gt=0.0, le=3600.0, allow_inf_nan=False)] = 0.5
     no_improvement: Annotated[int, Field(ge=1, le=1_000_000)] = 200
+    # Relative gain in the objective a solution must bring over the warm start (the plans
+    # robots drive, new tasks inserted) to replace it, at equal tasks served. Near-equal
+    # solutions otherwise flip tasks between robots run after run (benchmarks/dense.py
+    # seed 11: one task passed between r3 and r7 eight times in 25 fleet s, and its
+    # window closed with nobody there).
+    switch_gain: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)] = 0.02
 
 
 class PlannerConfig(StrictModel):

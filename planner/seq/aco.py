@@ -292,9 +292,11 @@ def solve(
     gR, glens, gserved, gobj = build(flat, 1.0, 1.0, np.zeros(n_rand), small)
     gserved, gobj = ls(gR, glens)
     best_R, best_lens, best_served, best_obj = gR, glens, gserved, gobj
+    warm: tuple[np.ndarray, np.ndarray, int, float] | None = None
     if warm_start is not None:
         wR, wlens = _warm_arrays(inst, p, warm_start)
         ws, wo = ls(wR, wlens)
+        warm = (wR.copy(), wlens.copy(), ws, wo)
         if _key(ws, wo) < _key(best_served, best_obj):
             best_R, best_lens, best_served, best_obj = wR, wlens, ws, wo
     scale = max(abs(best_obj), 1e-9)
@@ -393,10 +395,22 @@ def solve(
                     improved,
                 )
             )
+    if warm is not None and not _worth_switching(warm[2], warm[3], best_served, best_obj,
+                                                 params.switch_gain):
+        best_R, best_lens = warm[0], warm[1]
     sol = to_solution(inst, from_arrays(best_R, best_lens))
     return SeqResult(
         best=sol, history=tuple(history), iterations=it, seconds=time.perf_counter() - t0
     )
+
+
+def _worth_switching(warm_served: int, warm_obj: float, served: int, obj: float,
+                     gain: float) -> bool:
+    """A solution replaces the warm start when it serves more tasks, or as many at an
+    objective lower by more than `gain` (relative)."""
+    if served != warm_served:
+        return served > warm_served
+    return obj < warm_obj - gain * abs(warm_obj)
 
 
 def _warm_arrays(

@@ -14,6 +14,7 @@ from planner.seq import (
     MaxRuntime,
     NoImprovement,
     SeqInstance,
+    SeqSolution,
     check_solution,
     evaluate,
     solve,
@@ -21,6 +22,7 @@ from planner.seq import (
     warm_up,
 )
 from planner.seq.exact import solve_exact
+from schemas.config import AcoConfig
 
 
 def random_instance(
@@ -261,3 +263,30 @@ def test_aco_optimal_on_paper_sized_instances(seed: int, m: int) -> None:
     ex = solve_exact(inst)
     res = solve(inst, MaxIterations(60), seed)
     assert (res.best.served, res.best.cost) == (ex.served, pytest.approx(ex.cost))
+
+
+def test_a_solution_replaces_the_warm_start_only_for_a_gain_worth_the_change() -> None:
+    """`switch_gain`: at equal tasks served, the warm start (after local search) is kept
+    unless the best found is lower by more than the gain; with no gain asked, the best
+    wins. Over 40 seeded instances both happen (gains of 0.35 % to 17.7 % were seen)."""
+    kept = switched = 0
+    for seed in range(40):
+        inst = random_instance(seed, n_tasks=12, m=3, mw=0.2, open_routes=True, tight=60.0)
+        tasks = [int(t) for t in inst.tasks]
+        warm = [tasks[0::3], tasks[1::3], tasks[2::3]]
+
+        def run(gain: float, inst: SeqInstance = inst, warm: list[list[int]] = warm) -> SeqSolution:
+            return solve(inst, MaxIterations(0), 1, params=AcoConfig(switch_gain=gain),
+                         warm_start=warm).best
+
+        never, free, mid = run(1.0), run(0.0), run(0.02)
+        if free.routes == never.routes or len(free.unserved) != len(never.unserved):
+            continue
+        assert free.cost < never.cost
+        if free.cost < never.cost * (1 - 0.02):
+            assert mid.routes == free.routes
+            switched += 1
+        else:
+            assert mid.routes == never.routes
+            kept += 1
+    assert kept and switched
