@@ -8,14 +8,16 @@ meeting just beyond the executed part) while keeping each PBS round small.
 Goals are drawn from the shelf-side cells (free cells beside a shelf). Both
 solvers run on identical seeds, hence identical starts and task streams.
 
-Each round has a wall-time budget of h seconds: one step is taken as one
-fleet second, so a plan must be ready within the h steps the fleet is
-executing (the commit horizon); a round that runs out is a failed round and
-every agent waits. Each run also has a total planning cap (`--run-seconds`),
+One step is taken as one fleet second, so a plan must be ready within the h
+steps the fleet is executing (the commit horizon). The solver's stop fires at
+80 % of it (`ROUND_BUDGET`): the stop is checked between low-level searches,
+and the one running when it fires finishes (seen: 5.5 s rounds with the stop
+at the full 5 s). A round that runs out is a failed round and every agent
+waits. Each run also has a total planning cap (`--run-seconds`),
 past which it ends unfinished, to bound the benchmark's wall time.
 
 Targets: PBS throughput >= PP's at every size (mean over seeds); PBS fails no
-round at 100 agents on warehouse-10-20-10-2-1; PBS's mean planning round is
+round at 100 agents on warehouse-10-20-10-2-1; PBS's longest planning round is
 under the commit horizon at every size.
 
     python -m benchmarks.lifelong [--quick]
@@ -41,6 +43,7 @@ from planner.mapf.lifelong import (
 
 H, W = 5, 10
 STEP_SECONDS = 1.0  # assumption: one step = one fleet second
+ROUND_BUDGET = 0.8 * H * STEP_SECONDS  # s; the stop, leaving room for the search under way
 SOLVERS = {"pbs": solve_pbs, "pp": solve_prioritised}
 MAIN_MAP = "warehouse-10-20-10-2-1"
 # (map, steps): the larger map's rounds cost about twice as much, so fewer steps.
@@ -73,8 +76,8 @@ def _targets(rows: list[dict[str, Any]]) -> dict[str, str]:
             "PASS" if all(pbs[k]["throughput"] >= pp[k]["throughput"] for k in pbs) else "MISS",
         f"no failed round at 100 agents on {MAIN_MAP} (PBS)":
             "-" if at_100 is None else "PASS" if at_100["failed_rounds"] == 0 else "MISS",
-        f"PBS mean planning round under the commit horizon ({horizon:g} s)":
-            "PASS" if all(r["mean_s"] < horizon for r in pbs.values()) else "MISS",
+        f"PBS longest planning round under the commit horizon ({horizon:g} s)":
+            "PASS" if all(r["max_s"] < horizon for r in pbs.values()) else "MISS",
         "no collision in any executed step":
             "PASS" if all(r["collisions"] == 0 for r in rows) else "MISS",
     }
@@ -96,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
     plan = QUICK if args.quick else FULL
     sizes = (10, 25) if args.quick else (25, 50, 100)
     seeds = range(args.seeds or (1 if args.quick else 3))
-    stop = Budget(max_nodes=None, seconds=H * STEP_SECONDS)
+    stop = Budget(max_nodes=None, seconds=ROUND_BUDGET)
     rows: list[dict[str, Any]] = []
     runs: list[dict[str, Any]] = []
     for name, steps in plan:
@@ -128,7 +131,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{v}  {k}")
     write_json("lifelong", {
         "quick": args.quick, "replan_every": H, "window": W, "step_seconds": STEP_SECONDS,
-        "round_budget_seconds": H * STEP_SECONDS, "run_seconds": args.run_seconds,
+        "round_budget_seconds": ROUND_BUDGET, "horizon_seconds": H * STEP_SECONDS,
+        "run_seconds": args.run_seconds,
         "maps": [{"map": m, "steps": s} for m, s in plan], "sizes": sizes,
         "seeds": list(seeds), "tasks": "shelf-side cells", "summary": rows, "runs": runs,
         "targets": targets})
