@@ -24,6 +24,7 @@ _ENTRY_POINTS = (
     ("planner.seq._kernels", "route_stats"),
     ("planner.legs", "_dijkstra"),
     ("planner.legs", "_polyline_time"),
+    ("planner.legs", "_leg_terms"),
 )
 COMPILE_ESTIMATE = "about a minute on 2 cores"
 COMPILE_NOTE = (f"compiling the planner's kernels (first run after install, "

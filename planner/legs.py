@@ -50,7 +50,7 @@ import numba as nb
 import numpy as np
 
 from planner.errors import RoadmapError
-from planner.metrics import PathMetrics, path_metrics
+from planner.metrics import MIN_STEP, PathMetrics, path_metrics
 from planner.motion import HEADING_EPS
 from planner.problem import RoadmapLike
 from schemas.config import Kinematics
@@ -324,25 +324,126 @@ class Leg:
     def metrics(self) -> PathMetrics:
         return path_metrics(self.xy, self.turn_threshold)
 
+    @cached_property
+    def _terms(self) -> tuple[float, int, float, float]:
+        # Compiled: a 200-robot table has ~45,000 pose legs, and planner.metrics'
+        # numpy on each took 1-2 ms of overhead (40 s a planning run).
+        length, turns, turned, f4 = _leg_terms(np.ascontiguousarray(self.xy, dtype=np.float64),
+                                               self.turn_threshold, MIN_STEP)
+        return float(length), int(turns), float(turned), float(f4)
+
     @property
     def length(self) -> float:
-        """f1 of the leg, m."""
-        return self.metrics.length
+        """f1 of the leg, m (as `planner.metrics.path_metrics`)."""
+        return self._terms[0]
 
     @property
     def turns(self) -> int:
         """f3 inside the leg (vertices over the threshold)."""
-        return self.metrics.turns
+        return self._terms[1]
 
     @property
     def turned(self) -> float:
         """Total |turn| at the leg's interior vertices, rad."""
-        return self.metrics.turning_rad
+        return self._terms[2]
 
     @property
     def f4(self) -> float:
         """Eq. (4) inside the leg, rad."""
-        return self.metrics.f4
+        return self._terms[3]
+
+
+@nb.njit(cache=True)
+def _dedupe(xy: np.ndarray, eps: float) -> np.ndarray:  # pragma: no cover
+    """planner.metrics.dedupe at its default step: drop a point within eps of the one before."""
+    keep = np.ones(xy.shape[0], dtype=np.bool_)
+    for i in range(1, xy.shape[0]):
+        dx, dy = xy[i, 0] - xy[i - 1, 0], xy[i, 1] - xy[i - 1, 1]
+        keep[i] = math.sqrt(dx * dx + dy * dy) > eps
+    return xy[keep]
+
+
+@nb.njit(cache=True)
+def _block_sum(a: np.ndarray, lo: int, n: int) -> float:  # pragma: no cover
+    """numpy's pairwise-summation leaf (n <= 128): eight partial sums, then the rest."""
+    if n < 8:
+        res = 0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r = a[lo:lo + 8].copy()
+    i = 8
+    while i < n - (n % 8):
+        for k in range(8):
+            r[k] += a[lo + i + k]
+        i += 8
+    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@nb.njit(cache=True)
+def _pairwise(a: np.ndarray, lo: int, n: int) -> float:  # pragma: no cover
+    """numpy's pairwise summation of a[lo:lo + n], so sums match np.sum bit for bit.
+
+    Its recursion (halves cut to multiples of 8, leaves of <= 128) unrolled with a
+    stack: numba's cache does not load recursive functions safely (a segfault)."""
+    todo = [(lo, n, 0)]  # (start, count, 0: to split / 1: both halves summed)
+    vals: list[float] = []
+    while todo:
+        start, count, state = todo.pop()
+        if count <= 128:
+            vals.append(_block_sum(a, start, count))
+        elif state == 1:
+            right = vals.pop()
+            left = vals.pop()
+            vals.append(left + right)
+        else:
+            half = count // 2
+            half -= half % 8
+            todo.append((start, count, 1))
+            todo.append((start + half, count - half, 0))
+            todo.append((start, half, 0))
+    return vals[0]
+
+
+@nb.njit(cache=True)
+def _seg_sum(pts: np.ndarray) -> float:  # pragma: no cover
+    seg = np.empty(max(pts.shape[0] - 1, 0))
+    for i in range(seg.shape[0]):
+        dx, dy = pts[i + 1, 0] - pts[i, 0], pts[i + 1, 1] - pts[i, 1]
+        seg[i] = math.sqrt(dx * dx + dy * dy)
+    return _pairwise(seg, 0, seg.shape[0])
+
+
+@nb.njit(cache=True)
+def _leg_terms(xy: np.ndarray, threshold: float, eps: float
+               ) -> tuple[float, int, float, float]:  # pragma: no cover
+    """(f1 length, f3 turns, total |turn|, f4) of a polyline: planner.metrics.path_metrics'
+    arithmetic step for step, so the table is the same to the last bit."""
+    raw = _dedupe(xy, eps)
+    pts = _dedupe(raw, eps)
+    if pts.shape[0] < 2:
+        return 0.0, 0, 0.0, 0.0
+    length = _seg_sum(raw)
+    pts = _dedupe(pts, eps)
+    n = pts.shape[0]
+    if n < 3:
+        return length, 0, 0.0, 0.0
+    h = np.empty(n - 1)
+    for i in range(n - 1):
+        h[i] = math.atan2(pts[i + 1, 1] - pts[i, 1], pts[i + 1, 0] - pts[i, 0])
+    ang = np.empty(n - 2)
+    turns = 0
+    for i in range(n - 2):
+        ang[i] = (h[i + 1] - h[i] + np.pi) % (2 * np.pi) - np.pi
+        if abs(ang[i]) > threshold:
+            turns += 1
+    turned = _pairwise(np.abs(ang), 0, n - 2)
+    f4 = _pairwise(np.abs(np.diff(ang)), 0, n - 3) if n - 2 > 1 else 0.0
+    return length, turns, turned, f4
 
 
 def endpoint_for_pose(roadmap: RoadmapLike, x: float, y: float, theta: float) -> Endpoint:

@@ -271,3 +271,21 @@ def test_tasks_at_one_station_share_their_legs(paper_roadmap: Roadmap) -> None:
     (a, b, hk), leg = next(iter(small.after.items()))
     i, j = pick.index(a), len(pick) - 1 - pick[::-1].index(b)  # other copies of a and b
     assert big.leg_after(i, j, hk / 1e6) is leg
+
+
+def test_compiled_leg_terms_agree_with_the_metrics_module() -> None:
+    """The table's f1/f3/turned/f4 of a leg (compiled) are `planner.metrics.path_metrics`'s
+    to the last bit (plans must not change with the speed-up), on lattice polylines with
+    repeated points (waits) and turns of every size."""
+    from planner.legs import _leg_terms
+    from planner.metrics import MIN_STEP, path_metrics
+
+    rng = np.random.default_rng(0)
+    for k in range(500):
+        xy = np.round(rng.random((int(rng.integers(1, 40)), 2)) * 20) / 2
+        if k % 3 == 0:
+            xy = np.repeat(xy, 2, axis=0)
+        want = path_metrics(xy, THRESHOLD)
+        length, turns, turned, f4 = _leg_terms(np.ascontiguousarray(xy), THRESHOLD, MIN_STEP)
+        assert (length, turns, turned, f4) == (want.length, want.turns, want.turning_rad,
+                                               want.f4)
