@@ -33,10 +33,11 @@ from schemas.orders import TimeWindow
 from schemas.robot import Plan, PlanTask, Pose2D, RobotMode, RobotState, Waypoint
 
 LATENCY_MARGIN_S = 0.15  # wall seconds on top of the planner's limit until a plan is out
-# A quick run (something waits: a new order, a lost robot's tasks) stops the ACO after
-# its first solutions (the greedy ant and the warm start, each through local search,
-# which inserts what they lack) and at most this much more: it places the work now,
-# and a full run follows, once urgent work pauses, to improve the plans.
+# A quick run (something waits: a new order, a lost robot's tasks) is insertion only:
+# the robots keep their sequences and each task without a robot goes to its cheapest
+# feasible place (`plan(insert_only=True)`), no search. It places the work now; a full
+# ACO run follows once urgent work pauses, and replaces those plans only when it gains
+# more than `AcoConfig.switch_gain`. This is what a quick run is budgeted at.
 QUICK_LIMIT_S = 0.03
 LEAD_M = 0.4  # a moving robot's new plan starts this far ahead of where it is thought to be
 # (agents accept a plan starting within 0.75 m of them, ahead or behind)
@@ -240,7 +241,8 @@ def solve(req: PlanningRequest, roadmap: RoadmapLike,
     rules: list[StoppingRule] = [MaxRuntime(req.time_limit), NoImprovement(aco.no_improvement)]
     if hurry is not None:
         rules.append(StopWhen(hurry))
-    result: PlanResult = plan(problem, FirstOf(*rules), seed=req.seed, params=aco, warm_start=warm)
+    result: PlanResult = plan(problem, FirstOf(*rules), seed=req.seed, params=aco, warm_start=warm,
+                              insert_only=req.quick)
 
     views = {v.robot_id: v for v in req.robots}
     staged: dict[str, tuple[list[TimedPoint], list[tuple[OpenTask, int]], bool, int]] = {

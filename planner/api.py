@@ -231,8 +231,12 @@ def plan(
     params: AcoConfig | None = None,
     warm_start: PlanResult | Mapping[str, Sequence[str]] | None = None,
     on_iteration: Callable[[IterationInfo], None] | None = None,
+    insert_only: bool = False,
 ) -> PlanResult:
-    """Plan `problem`: routes serving the most tasks on time, then the least F."""
+    """Plan `problem`: routes serving the most tasks on time, then the least F.
+
+    `insert_only`: keep `warm_start`'s sequences and insert the other tasks at their
+    cheapest feasible places, without searching (`planner.seq.solve`)."""
     t0 = time.perf_counter()
     params = params if params is not None else AcoConfig()
     prep = prepare(problem)
@@ -244,7 +248,7 @@ def plan(
     if prep.instance is not None:
         warm = _warm_routes(problem, warm_start, keep) if warm_start is not None else None
         res = solve(prep.instance, stop, np.random.default_rng(seed), params, warm_start=warm,
-                    on_iteration=on_iteration)
+                    on_iteration=on_iteration, insert_only=insert_only)
         history, iterations, seconds = res.history, res.iterations, res.seconds
         routes_idx = routes_from_solution(prep, res.best.routes)
     res_plan = result_from_routes(problem, prep, routes_idx, history, iterations, seconds)

@@ -20,6 +20,7 @@ import numpy as np
 _ENTRY_POINTS = (
     ("planner.seq._kernels", "construct_colony"),
     ("planner.seq._kernels", "local_search"),
+    ("planner.seq._kernels", "insert_unserved"),
     ("planner.seq._kernels", "solution_cost"),
     ("planner.seq._kernels", "route_stats"),
     ("planner.legs", "_dijkstra"),

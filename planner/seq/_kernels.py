@@ -401,6 +401,111 @@ def _makespan(comp):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True)
+def _insert_unserved(  # type: ignore[no-untyped-def]
+    T, C, E, L, S, Q, cap, x0, ready, trivial, mw, R, lens, unserved, n_unserved,
+    FE, FL, FD, FC, FQ, BE, BL, BD, BC, BQ, cost, comp,
+):
+    """Insert each unserved task at its cheapest feasible position in any route, in
+    turn (segments refreshed after each); returns (unserved left, any inserted)."""
+    m, W = R.shape
+    improved = False
+    k = 0
+    while k < n_unserved:
+        u = unserved[k]
+        best = BIG
+        bv = -1
+        bp = -1
+        for v in range(m):
+            if lens[v] + 2 >= W:
+                continue
+            for p in range(lens[v] + 1):
+                e, l_, d, c, q, ok = cat_prefix_node(
+                    v, p, u, FE, FL, FD, FC, FQ, R, E, L, S, Q, T, C
+                )
+                if not ok:
+                    continue
+                e, l_, d, c, q, ok = cat_suffix(
+                    e, l_, d, c, q, u, v, p + 1, BE, BL, BD, BC, BQ, R, T, C
+                )
+                f = finish(x0[v], e, l_, d, ok)
+                if f < 0.0 or q > cap + EPS:
+                    continue
+                delta = c - cost[v]
+                if mw > 0.0:
+                    delta += mw * max(makespan_without(comp, v, v), f)
+                if delta < best:
+                    best = delta
+                    bv = v
+                    bp = p
+        if bv >= 0:
+            for p in range(lens[bv] + 1, bp, -1):
+                R[bv, p + 1] = R[bv, p]
+            R[bv, bp + 1] = u
+            lens[bv] += 1
+            _refresh(
+                R,
+                lens,
+                bv,
+                T,
+                C,
+                E,
+                L,
+                S,
+                Q,
+                x0,
+                ready,
+                trivial,
+                FE,
+                FL,
+                FD,
+                FC,
+                FQ,
+                BE,
+                BL,
+                BD,
+                BC,
+                BQ,
+                cost,
+                comp,
+            )
+            n_unserved -= 1
+            unserved[k] = unserved[n_unserved]
+            improved = True
+        else:
+            k += 1
+    return n_unserved, improved
+
+
+@nb.njit(cache=True)
+def insert_unserved(  # type: ignore[no-untyped-def]
+    T, C, E, L, S, Q, cap, x0, ready, trivial, mw, R, lens, unserved, n_unserved,
+):
+    """Cheapest feasible insertion of the unserved tasks into routes R, nothing else
+    (the insertion step of `local_search`); in place, returns the unserved left."""
+    m, W = R.shape
+    FE = np.zeros((m, W))
+    FL = np.zeros((m, W))
+    FD = np.zeros((m, W))
+    FC = np.zeros((m, W))
+    FQ = np.zeros((m, W))
+    BE = np.zeros((m, W))
+    BL = np.zeros((m, W))
+    BD = np.zeros((m, W))
+    BC = np.zeros((m, W))
+    BQ = np.zeros((m, W))
+    cost = np.zeros(m)
+    comp = np.zeros(m)
+    for v in range(m):
+        _refresh(R, lens, v, T, C, E, L, S, Q, x0, ready, trivial, FE, FL, FD, FC, FQ,
+                 BE, BL, BD, BC, BQ, cost, comp)
+    left, _ = _insert_unserved(
+        T, C, E, L, S, Q, cap, x0, ready, trivial, mw, R, lens, unserved, n_unserved,
+        FE, FL, FD, FC, FQ, BE, BL, BD, BC, BQ, cost, comp,
+    )
+    return left
+
+
+@nb.njit(cache=True)
 def local_search(  # type: ignore[no-untyped-def]
     T,
     C,
@@ -469,72 +574,11 @@ def local_search(  # type: ignore[no-untyped-def]
         )
     seg = np.empty(4, dtype=np.int64)
     for _round in range(max_rounds):
-        improved = False
         # --- insertion of unserved tasks (cheapest feasible position anywhere)
-        k = 0
-        while k < n_unserved:
-            u = unserved[k]
-            best = BIG
-            bv = -1
-            bp = -1
-            for v in range(m):
-                if lens[v] + 2 >= W:
-                    continue
-                for p in range(lens[v] + 1):
-                    e, l_, d, c, q, ok = cat_prefix_node(
-                        v, p, u, FE, FL, FD, FC, FQ, R, E, L, S, Q, T, C
-                    )
-                    if not ok:
-                        continue
-                    e, l_, d, c, q, ok = cat_suffix(
-                        e, l_, d, c, q, u, v, p + 1, BE, BL, BD, BC, BQ, R, T, C
-                    )
-                    f = finish(x0[v], e, l_, d, ok)
-                    if f < 0.0 or q > cap + EPS:
-                        continue
-                    delta = c - cost[v]
-                    if mw > 0.0:
-                        delta += mw * max(makespan_without(comp, v, v), f)
-                    if delta < best:
-                        best = delta
-                        bv = v
-                        bp = p
-            if bv >= 0:
-                for p in range(lens[bv] + 1, bp, -1):
-                    R[bv, p + 1] = R[bv, p]
-                R[bv, bp + 1] = u
-                lens[bv] += 1
-                _refresh(
-                    R,
-                    lens,
-                    bv,
-                    T,
-                    C,
-                    E,
-                    L,
-                    S,
-                    Q,
-                    x0,
-                    ready,
-                    trivial,
-                    FE,
-                    FL,
-                    FD,
-                    FC,
-                    FQ,
-                    BE,
-                    BL,
-                    BD,
-                    BC,
-                    BQ,
-                    cost,
-                    comp,
-                )
-                n_unserved -= 1
-                unserved[k] = unserved[n_unserved]
-                improved = True
-            else:
-                k += 1
+        n_unserved, improved = _insert_unserved(
+            T, C, E, L, S, Q, cap, x0, ready, trivial, mw, R, lens, unserved, n_unserved,
+            FE, FL, FD, FC, FQ, BE, BL, BD, BC, BQ, cost, comp,
+        )
         ms_all = _makespan(comp)
         # --- replace: an unserved task takes a served one's place when that is cheaper
         # (same number served, so lexicographically a pure cost move; w becomes unserved

@@ -121,15 +121,20 @@ def solve(
     params: AcoConfig | None = None,
     warm_start: Sequence[Sequence[int]] | None = None,
     on_iteration: Callable[[IterationInfo], None] | None = None,
+    insert_only: bool = False,
 ) -> SeqResult:
     """Best routes found before ``stop`` says so; objective lexicographic (served, cost).
 
-    Deterministic for a given seed when ``stop`` does not look at the clock.
+    Deterministic for a given seed when ``stop`` does not look at the clock. With
+    ``insert_only`` the warm start's routes stay as they are (cut where infeasible) and
+    the other tasks go to their cheapest feasible places, one by one: no search.
     """
     t0 = time.perf_counter()
     params = params or AcoConfig()
     gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     p = pack(inst)
+    if insert_only:
+        return _insertion(inst, p, warm_start or [[] for _ in range(inst.n_vehicles)], t0)
     ca = p.costargs()
     m = inst.n_vehicles
     n_tasks = inst.n_tasks
@@ -404,6 +409,24 @@ def solve(
     )
 
 
+def _insertion(inst: SeqInstance, p: Packed, warm: Sequence[Sequence[int]], t0: float
+               ) -> SeqResult:
+    """`solve(..., insert_only=True)`: the warm start plus cheapest insertions."""
+    R, lens = _warm_arrays(inst, p, warm)
+    present = np.zeros(p.T.shape[0], dtype=bool)
+    for v in range(inst.n_vehicles):
+        present[R[v, 1 : lens[v] + 1]] = True
+    uns = np.array([t for t in p.tasks if not present[t]], dtype=np.int64)
+    K.insert_unserved(p.T, p.C, p.E, p.L, p.S, p.Q, p.cap, p.x0, p.ready, p.trivial,
+                      p.mw, R, lens, uns, uns.shape[0])
+    served = sum(int(n) for n in lens[: inst.n_vehicles])
+    obj, _ = K.solution_cost(*p.costargs(), R, lens)
+    seconds = time.perf_counter() - t0
+    return SeqResult(best=to_solution(inst, from_arrays(R, lens)),
+                     history=((0, seconds, served, float(obj)),), iterations=0,
+                     seconds=seconds)
+
+
 def _worth_switching(warm_served: int, warm_obj: float, served: int, obj: float,
                      gain: float) -> bool:
     """A solution replaces the warm start when it serves more tasks, or as many at an
@@ -467,3 +490,4 @@ def warm_up() -> None:
     from planner.seq.stop import MaxIterations
 
     solve(inst, MaxIterations(2), 0)
+    solve(inst, MaxIterations(2), 0, warm_start=[[1]], insert_only=True)
