@@ -201,6 +201,21 @@ def test_warm_start_keeps_the_previous_plan(paper_problem: PlanningProblem,
     assert again.served == warm.served
 
 
+def test_insertion_only_keeps_every_sequence_and_places_the_rest(
+        paper_problem: PlanningProblem, paper_result: PlanResult) -> None:
+    """A quick run's planner: the warm start's sequences stay in their order, and each
+    task left out of it is inserted somewhere (the paper problem has room for all)."""
+    seqs = paper_result.assignment()
+    rid = max(seqs, key=lambda r: len(seqs[r]))
+    left_out = seqs[rid].pop(len(seqs[rid]) // 2)
+    quick = plan(paper_problem, MaxIterations(0), seed=9, warm_start=seqs, insert_only=True)
+    assert quick.iterations == 0 and quick.served == paper_result.served
+    got = quick.assignment()
+    for r, seq in seqs.items():
+        assert [t for t in got[r] if t != left_out] == seq
+    assert sum(t == left_out for g in got.values() for t in g) == 1
+
+
 def test_earliest_arrival_is_the_direct_leg(paper_problem: PlanningProblem,
                                             paper_result: PlanResult) -> None:
     """earliest_arrival is a lower bound of every planned arrival and is attained directly."""
