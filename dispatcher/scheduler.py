@@ -289,7 +289,8 @@ def solve(req: PlanningRequest, roadmap: RoadmapLike,
         paths.append(RobotPath(
             rid, tuple(wps),
             tuple(PathTask(i, ot.window.earliest, ot.service_time) for ot, i in tasks),
-            view.footprint.bounding_radius, view.kinematics, fixed_until=fixed))
+            view.footprint.bounding_radius, view.kinematics, fixed_until=fixed,
+            settled=not changed and view.plan is not None))
     res = resolve(paths, margin=req.margin)
 
     outcomes: dict[str, RobotOutcome] = {}

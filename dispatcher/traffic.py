@@ -134,15 +134,15 @@ class Traffic:
 
     def expect(self, robots: Mapping[str, RobotTrack], outcome: PlanningOutcome) -> None:
         """Keep the conflicts between moving robots that a planning run left unresolved,
-        under the plans just sent (robots parked in the way are `make_way`'s). Each run
-        checks every robot's plan, so its list replaces the last."""
-        self.ahead = {}
+        under the plans just sent (robots parked in the way are `make_way`'s). A run does
+        not check two robots whose plans it left as they were (`RobotPath.settled`), so
+        what was kept for such a pair stays (`_before_they_meet` drops it once either
+        robot has a newer plan)."""
         for u in outcome.unresolved:
             a, b = robots.get(u.robot_id), robots.get(u.other)
             if u.parked or a is None or b is None or a.plan is None or b.plan is None:
                 continue
-            self.ahead.setdefault((u.robot_id, u.other),
-                                  Ahead(u, (a.plan.revision, b.plan.revision)))
+            self.ahead[(u.robot_id, u.other)] = Ahead(u, (a.plan.revision, b.plan.revision))
 
     def _before_they_meet(self, robots: Mapping[str, RobotTrack], now: float,
                           moves: Moves) -> None:

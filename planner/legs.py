@@ -102,6 +102,18 @@ class _Lattice:
                 self.length.append(float(length))
                 self.out[a].append(e)
                 self.inn[b].append(e)
+        # The same as arrays, for compiled path extraction (`_pose_row`).
+        n_nodes = max(self.pos) + 1 if self.pos else 0
+        self.xy = np.zeros((n_nodes, 2))
+        for n, (x, y) in self.pos.items():
+            self.xy[n] = (x, y)
+        self.tail_a = np.asarray(self.tail, dtype=np.int64)
+        counts = np.zeros(n_nodes + 1, dtype=np.int64)
+        for n, es in self.inn.items():
+            counts[n + 1] = len(es)
+        self.inn_ptr = np.cumsum(counts)
+        self.inn_idx = np.asarray([e for n in range(n_nodes) for e in self.inn.get(n, [])],
+                                  dtype=np.int64)
 
 
 Csr = tuple[np.ndarray, np.ndarray, np.ndarray]  # indptr, indices, costs
@@ -574,6 +586,73 @@ def _make_leg(lat: _Lattice, src: Endpoint, nodes: list[int], kin: Kinematics,
     return Leg(tuple(nodes), xy, polyline_time(xy, theta0, kin), theta0, dep, arr, threshold)
 
 
+@nb.njit(cache=True)
+def _pose_row(dist: np.ndarray, pred: np.ndarray, inn_ptr: np.ndarray, inn_idx: np.ndarray,
+              tail: np.ndarray, xy: np.ndarray, source: int, targets: np.ndarray,
+              sx: float, sy: float, theta0: float, snap: float, v: float, a: float,
+              d: float, rate: float, heading_eps: float, threshold: float, min_step: float
+              ) -> np.ndarray:  # pragma: no cover
+    """Per target: (time, f1, f3, turned, f4, arrive heading or nan, reachable) of the leg
+    from a robot's pose, as `_Search.node_path` + `_make_leg` would build it."""
+    out = np.full((targets.shape[0], 7), np.nan)
+    nodes = np.empty(tail.shape[0] + 1, dtype=np.int64)
+    for k in range(targets.shape[0]):
+        t = targets[k]
+        out[k, 6] = 0.0
+        count = 0
+        if t == source:
+            nodes[0] = t
+            count = 1
+        else:
+            e, best = -1, np.inf
+            for q in range(inn_ptr[t], inn_ptr[t + 1]):
+                if dist[inn_idx[q]] < best:  # the first of the fastest arrivals
+                    e, best = inn_idx[q], dist[inn_idx[q]]
+            if e < 0 or not np.isfinite(best):
+                continue
+            nodes[0] = t
+            count = 1
+            while e != -1:
+                nodes[count] = tail[e]
+                count += 1
+                e = pred[e]
+        lead = 1 if math.hypot(xy[nodes[count - 1], 0] - sx,
+                               xy[nodes[count - 1], 1] - sy) > snap else 0
+        pts = np.empty((count + lead, 2))
+        if lead:
+            pts[0, 0], pts[0, 1] = sx, sy
+        for i in range(count):
+            n = nodes[count - 1 - i]
+            pts[lead + i, 0], pts[lead + i, 1] = xy[n, 0], xy[n, 1]
+        for i in range(pts.shape[0] - 2, -1, -1):
+            dx, dy = pts[i + 1, 0] - pts[i, 0], pts[i + 1, 1] - pts[i, 1]
+            if math.hypot(dx, dy) > snap:
+                out[k, 5] = math.atan2(dy, dx)
+                break
+        out[k, 0] = _polyline_time(pts, theta0, v, a, d, rate, heading_eps)
+        out[k, 1], out[k, 2], out[k, 3], out[k, 4] = _leg_terms(pts, threshold, min_step)
+        out[k, 6] = 1.0
+    return out
+
+
+def _pose_rows(cache: _RoadmapCache, kin: Kinematics, sources: Sequence[Endpoint],
+               targets: Sequence[Endpoint], threshold: float) -> np.ndarray:
+    """(len(sources), len(targets), 7) of `_pose_row`: the table's terms of every leg from a
+    robot's pose, without building its `Leg` (seen: 62,000 legs built in Python, 24 s of
+    a 200-robot planning run; a route uses one per robot, built on demand)."""
+    lat = cache.lattice
+    tnodes = np.asarray([t.node for t in targets], dtype=np.int64)
+    out = np.empty((len(sources), len(targets), 7))
+    for i, src in enumerate(sources):
+        srch = _search(cache, kin, src)
+        assert src.theta is not None
+        out[i] = _pose_row(srch.dist, srch.pred, lat.inn_ptr, lat.inn_idx, lat.tail_a, lat.xy,
+                           src.node, tnodes, src.x, src.y, src.theta, SNAP_EPS, kin.max_speed,
+                           kin.max_accel, kin.max_decel, kin.rotation_rate, HEADING_EPS,
+                           threshold, MIN_STEP)
+    return out
+
+
 def compute_legs(roadmap: RoadmapLike, sources: Sequence[Endpoint],
                  targets: Sequence[Endpoint], kin: Kinematics,
                  turn_threshold: float) -> list[list[Leg | None]]:
@@ -633,7 +712,8 @@ class LegTable:
 
     Arrays are (n, n) with n = len(endpoints); unreachable legs have inf time and
     length. Rows of robot starts are only meaningful towards tasks (nothing drives
-    back to a start). `legs`/`time`/`length`/... describe the leg from a station with
+    back to a start); their `Leg`s are not kept (`legs` holds None there) but built by
+    `leg(i, j)` on demand. `legs`/`time`/`length`/... describe the leg from a station with
     a free heading (the objective's arc terms); `travel` is the schedule's bound: the
     slowest, over every heading a robot can stand at station i with, of the fastest
     leg from i to j given that heading (`leg_after`). Endpoints that are equal (tasks at
@@ -660,7 +740,14 @@ class LegTable:
         return i if self.index is None else self.index[i]
 
     def leg(self, i: int, j: int) -> Leg | None:
-        """The free-heading leg from endpoint i to endpoint j (from a robot's pose: its leg)."""
+        """The free-heading leg from endpoint i to endpoint j (from a robot's pose: its leg,
+        built now: the table holds only its terms)."""
+        src = self.endpoints[i]
+        if src.is_pose:
+            if not np.isfinite(self.time[i, j]):
+                return None
+            return compute_legs(self.roadmap, [src], [self.endpoints[j]], self.kinematics,
+                                self.turn_threshold)[0][0]
         return self.legs[self._u(i)][self._u(j)]
 
     @property
@@ -723,11 +810,10 @@ def _distinct_table(roadmap: RoadmapLike, endpoints: Sequence[Endpoint], kin: Ki
         if t.node not in _cache_for(roadmap).lattice.pos:
             raise RoadmapError(f"node {t.node}: not a node of the roadmap")
     poses = [i for i in range(n) if eps[i].is_pose]
-    pose_rows = compute_legs(roadmap, [eps[i] for i in poses], eps, kin, turn_threshold)
-    legs: list[list[Leg | None]] = [[None] * n for _ in range(n)]
-    for i, row in zip(poses, pose_rows, strict=True):
-        legs[i] = row
     cache = _cache_for(roadmap)
+    with _lock:
+        rows = _pose_rows(cache, kin, [eps[i] for i in poses], eps, turn_threshold)
+    legs: list[list[Leg | None]] = [[None] * n for _ in range(n)]  # pose rows: on demand
     stations = [i for i in range(n) if not eps[i].is_pose]
     # Headings a robot can stand at each station node with: the arrival of a robot's
     # first leg, then, to a fixpoint, the arrival of every leg leaving a station with
@@ -741,12 +827,11 @@ def _distinct_table(roadmap: RoadmapLike, endpoints: Sequence[Endpoint], kin: Ki
             heads[node][_hkey(h)] = h
             work.append((node, h))
 
-    for i in poses:
+    for r, i in enumerate(poses):
         for j in stations:
-            leg = legs[i][j]
-            if leg is not None:
-                h = leg.arrive_heading
-                arrive(eps[j].node, h if h is not None else float(eps[i].theta or 0.0))
+            if rows[r, j, 6]:
+                h = rows[r, j, 5]
+                arrive(eps[j].node, float(eps[i].theta or 0.0) if math.isnan(h) else float(h))
     rep = {eps[i].node: i for i in stations}  # one endpoint per station node
     with _lock:
         while work:
@@ -758,10 +843,8 @@ def _distinct_table(roadmap: RoadmapLike, endpoints: Sequence[Endpoint], kin: Ki
                     arrive(eps[j].node, leg.arrive_heading)
         travel = np.full((n, n), np.inf)
         after: dict[tuple[int, int, int], Leg] = {}
-        for i in poses:
-            for j in range(n):
-                leg = legs[i][j]
-                travel[i, j] = leg.time if leg is not None else np.inf
+        for r, i in enumerate(poses):
+            travel[i] = np.where(rows[r, :, 6] > 0, rows[r, :, 0], np.inf)
         for i in stations:
             for j in range(n):
                 target = eps[j].node
@@ -781,6 +864,11 @@ def _distinct_table(roadmap: RoadmapLike, endpoints: Sequence[Endpoint], kin: Ki
     turns = np.zeros((n, n))
     turned = np.zeros((n, n))
     f4 = np.zeros((n, n))
+    for r, i in enumerate(poses):
+        ok = rows[r, :, 6] > 0
+        time[i] = travel[i]
+        length[i] = np.where(ok, rows[r, :, 1], np.inf)
+        turns[i], turned[i], f4[i] = (np.where(ok, rows[r, :, c], 0.0) for c in (2, 3, 4))
     for i in range(n):
         for j in range(n):
             leg = legs[i][j]

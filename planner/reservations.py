@@ -77,6 +77,10 @@ class RobotPath:
     radius: float
     kinematics: Kinematics
     fixed_until: int = 0
+    settled: bool = False
+    """Reserved as it was last time (a plan the robot drives, unchanged): not checked
+    against other settled paths, which were checked against it then. A fleet where
+    one robot's plan changes then costs one robot's checks, not every pair's."""
 
 
 @dataclass(frozen=True)
@@ -328,6 +332,8 @@ def _first_conflict(path: RobotPath, wps: list[TimedPoint],
     mine = positions(wps, times, path.kinematics)
     best: tuple[str, float, float, bool] | None = None
     for other, owps in reserved:
+        if path.settled and other.settled:
+            continue
         theirs = positions(owps, times, other.kinematics)
         gap = np.hypot(*(mine - theirs).T) - (path.radius + other.radius + margin)
         bad = np.flatnonzero(gap < 0)

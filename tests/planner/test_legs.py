@@ -181,8 +181,9 @@ def test_table_on_paper_map(paper_roadmap: Roadmap) -> None:
     # a blind half-turn on top of the free-heading leg.
     bound = tab.depart_bound[1:, 1:]
     assert 0.0 < float(bound.mean()) < rotation_time(math.pi, kin)
-    for i, row in enumerate(tab.legs):
-        for j, leg in enumerate(row):
+    for i in range(len(eps)):
+        for j in range(len(eps)):
+            leg = tab.leg(i, j)
             assert leg is not None
             assert leg.nodes[0] == eps[i].node and leg.nodes[-1] == eps[j].node
             for a, b in zip(leg.nodes[:-1], leg.nodes[1:], strict=True):
@@ -235,7 +236,7 @@ def test_unreachable_leg_is_none() -> None:
     rm = GridRoadmap(5, 1, blocked=frozenset({(2, 0)}))
     eps = [endpoint_for_station(rm, "c0_0"), endpoint_for_station(rm, "c4_0")]
     tab = build_leg_table(rm, eps, Kinematics(), THRESHOLD)
-    assert tab.legs[0][1] is None
+    assert tab.leg(0, 1) is None
     assert not tab.reachable[0, 1] and tab.reachable[0, 0]
 
 
@@ -289,3 +290,24 @@ def test_compiled_leg_terms_agree_with_the_metrics_module() -> None:
         length, turns, turned, f4 = _leg_terms(np.ascontiguousarray(xy), THRESHOLD, MIN_STEP)
         assert (length, turns, turned, f4) == (want.length, want.turns, want.turning_rad,
                                                want.f4)
+
+
+def test_a_robots_row_holds_the_terms_of_the_leg_built_on_demand(
+        paper_roadmap: Roadmap) -> None:
+    """Legs from robot poses are not built with the table, only their terms (compiled);
+    the leg `leg(i, j)` builds later has exactly those terms, and its arrival heading
+    is what the table's heading fixpoint started from."""
+    names = sorted(paper_roadmap.stations)[:6]
+    robots = [endpoint_for_pose(paper_roadmap, 2.8, 0.7, 1.3),
+              endpoint_for_pose(paper_roadmap, 10.25, 5.4, -2.0)]
+    eps = robots + [endpoint_for_station(paper_roadmap, s) for s in names]
+    tab = build_leg_table(paper_roadmap, eps, Kinematics(), THRESHOLD)
+    for i in range(len(robots)):
+        assert all(leg is None for leg in tab.legs[i])
+        for j in range(len(eps)):
+            leg = tab.leg(i, j)
+            assert leg is not None
+            assert (leg.time, leg.length, leg.turns, leg.turned, leg.f4) == (
+                tab.time[i, j], tab.length[i, j], tab.turns[i, j], tab.turned[i, j],
+                tab.f4[i, j])
+            assert tab.travel[i, j] == leg.time

@@ -138,3 +138,24 @@ def test_many_random_crossings_end_conflict_free_or_reported() -> None:
                     continue
                 gap = _min_gap(res.paths[x].waypoints, res.paths[y].waypoints)
                 assert gap >= 2 * R + 0.1 - 0.1, (x, y, gap)
+
+
+def test_two_settled_paths_are_not_checked_against_each_other() -> None:
+    """Paths reserved as they were last run (`settled`) were checked against each other
+    then: a head-on pair of them is left alone (no hold, nothing unresolved), while a
+    path that changed is still checked against both."""
+    kin = Kinematics()
+
+    def straight(rid: str, x0: float, x1: float, y: float = 0.0, settled: bool = False
+                 ) -> RobotPath:
+        wps = tuple(time_path(np.asarray([[x0, y], [x1, y]]), 0.0 if x1 > x0 else math.pi,
+                              0.0, kin))
+        return RobotPath(rid, wps, (), 0.4, kin, fixed_until=len(wps) - 1 if settled else 0,
+                         settled=settled)
+
+    a, b = straight("a", 0.0, 10.0, settled=True), straight("b", 10.0, 0.0, settled=True)
+    res = resolve([a, b])
+    assert res.unresolved == () and res.waits == 0
+    c = straight("c", 5.0, 5.0 + 1e-3, y=0.0)  # stands in the middle of both
+    res = resolve([a, b, c])
+    assert {u.robot_id for u in res.unresolved} == {"c"}
