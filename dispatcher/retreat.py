@@ -4,7 +4,9 @@ Used to break a traffic deadlock (`dispatcher.deadlock`): the yielding robot dri
 over the roadmap to the nearest node at least `clearance` from every point the
 other robots of the deadlock occupy or will drive through next, without passing
 through any of them, and holds there. Nodes are ranked by path length from the
-robot, so it backs off as little as it can.
+robot, so it backs off as little as it can. Its first node is the nearest, or
+another as near as the ends of the edge it stopped on: the nearest may lie
+towards the robot it must get away from.
 
 A retreat is offered only if the robot's agent will drive it: its safety layer
 (`robot_agent.core`, the rule mirrored here with the same footprint test) stops
@@ -32,7 +34,10 @@ from robot_agent.conflicts import PoseT, overlap, swept
 from schemas.config import Footprint, Kinematics
 
 MAX_RETREAT_M = 15.0  # farther than this is no back-off but a trip: let the planner decide
-MAX_CANDIDATES = 24  # clear nodes tried, nearest first, for one its agent will drive
+MAX_CANDIDATES = 48  # paths tried, shortest first, for one its agent will drive
+SAME_M, SAME_RAD = 1e-6, 1e-6  # poses this close are one (no move to check)
+START_M = 0.6  # a back-off's first node: the nearest, or another this near (both ends of
+# the edge a robot stopped on: a diagonal of the 0.5 m lattice is 0.71 m)
 
 Point = tuple[float, float]
 
@@ -64,34 +69,49 @@ def retreat(roadmap: RoadmapLike, pose: PoseT, now: float, kin: Kinematics,
 def _retreat_paths(roadmap: RoadmapLike, pose: PoseT, now: float, kin: Kinematics,
                    others_now: Sequence[Point], others_ahead: Sequence[Point],
                    clearance: float, hold_s: float) -> Iterator[list[TimedPoint]]:
-    """Timed paths to the clear nodes, nearest first (none when already clear)."""
-    try:
-        start = roadmap.nearest_node(pose[0], pose[1])
-    except PlannerError:
-        return
+    """Timed paths to the clear nodes, shortest first (none when already clear)."""
     pos = np.asarray(roadmap.positions)
+    starts = _start_nodes(roadmap, pos, pose)
     avoid = np.asarray(list(others_now) + list(others_ahead), dtype=float).reshape(-1, 2)
-    if avoid.shape[0] == 0:
-        return None
+    if not starts or avoid.shape[0] == 0:
+        return
     gap = _gaps(pos, avoid)
+    if gap[starts[0]] >= clearance:
+        return  # it is not in their way: backing off would not help
     now_pts = np.asarray(others_now, dtype=float).reshape(-1, 2)
     through = _gaps(pos, now_pts) if now_pts.shape[0] else np.full(len(pos), math.inf)
-    # The robots in the way are obstacles: no path through where they stand. The disc is
-    # half the clearance, not all of it: robots jammed side by side 0.5 m apart must be
-    # able to back out past each other, and `drivable` checks the real footprints.
-    passable = [n for n in roadmap.graph.nodes if through[n] >= clearance / 2 or n == start]
-    graph = roadmap.graph.subgraph(passable)
-    dist, paths = nx.single_source_dijkstra(graph, start, cutoff=MAX_RETREAT_M,
-                                            weight="length")
-    if gap[start] >= clearance:
-        return  # it is not in their way: backing off would not help
-    clear = sorted((n for n in dist if gap[n] >= clearance), key=lambda n: (dist[n], n))
-    for goal in clear[:MAX_CANDIDATES]:
-        xy = np.vstack([[pose[0], pose[1]], pos[np.asarray(paths[goal], dtype=np.int64)]])
+    found: list[tuple[float, int, list[int]]] = []
+    for start in starts:
+        # The robots in the way are obstacles: no path through where they stand. The disc
+        # is half the clearance, not all of it: robots jammed side by side 0.5 m apart must
+        # be able to back out past each other, and `drivable` checks the real footprints.
+        passable = [n for n in roadmap.graph.nodes if through[n] >= clearance / 2 or n == start]
+        dist, paths = nx.single_source_dijkstra(roadmap.graph.subgraph(passable), start,
+                                                cutoff=MAX_RETREAT_M, weight="length")
+        first = math.hypot(pos[start][0] - pose[0], pos[start][1] - pose[1])
+        found += [(first + dist[n], n, paths[n]) for n in dist if gap[n] >= clearance]
+    found.sort(key=lambda c: (c[0], c[1]))
+    for _, _, nodes in found[:MAX_CANDIDATES]:
+        xy = np.vstack([[pose[0], pose[1]], pos[np.asarray(nodes, dtype=np.int64)]])
         keep = np.r_[True, np.hypot(*(xy[1:] - xy[:-1]).T) > 1e-6]
         timed = time_path(xy[keep], pose[2], now, kin, allow_reverse=True)
         end = timed[-1]
         yield [*timed, TimedPoint(end.x, end.y, end.theta, end.t + hold_s, end.reverse)]
+
+
+def _start_nodes(roadmap: RoadmapLike, pos: np.ndarray, pose: PoseT) -> list[int]:
+    """The nodes a back-off may drive to first, nearest first: the nearest, and the
+    others within `START_M`. A robot stopped half way along an edge towards the peer has
+    its nearest node ahead, into the peer; the edge's other end is behind it (seen in
+    benchmarks/dense.py, seed 85: two robots 0.74 m apart, neither able to back off, for
+    50 fleet s)."""
+    try:
+        nearest = roadmap.nearest_node(pose[0], pose[1])
+    except PlannerError:
+        return []  # off the roadmap: no back-off from here
+    d = np.hypot(pos[:, 0] - pose[0], pos[:, 1] - pose[1])
+    near = [int(n) for n in np.argsort(d, kind="stable")[:16] if d[n] <= START_M]
+    return [nearest, *(n for n in near if n != nearest)]
 
 
 def drivable(pose: PoseT, path: Sequence[TimedPoint], fp: Footprint, peers: Sequence[Peer],
@@ -100,16 +120,10 @@ def drivable(pose: PoseT, path: Sequence[TimedPoint], fp: Footprint, peers: Sequ
     turn in place at each point, then drive to the next (rear first when marked
     `reverse`), never sweeping into a peer unless moving away from one it is
     already too close to."""
-    poses: list[PoseT] = [pose]
-    for u, v in zip(path, path[1:], strict=False):
-        heading = math.atan2(v.y - u.y, v.x - u.x) if math.hypot(v.x - u.x, v.y - u.y) > 1e-6 \
-            else poses[-1][2]
-        if v.reverse:
-            heading = math.remainder(heading + math.pi, 2 * math.pi)
-        poses += [(u.x, u.y, heading), (v.x, v.y, heading)]
+    poses = turns(pose, path)
     for a, b in zip(poses, poses[1:], strict=False):
-        if a == b:
-            continue
+        if _dist(a, b) <= SAME_M and abs(math.remainder(b[2] - a[2], 2 * math.pi)) <= SAME_RAD:
+            continue  # no move (a heading from atan2 may differ from the stored one by 1 ulp)
         for p in peers:
             q = p.pose
             reach = fp.bounding_radius + p.footprint.bounding_radius + margin
@@ -123,6 +137,20 @@ def drivable(pose: PoseT, path: Sequence[TimedPoint], fp: Footprint, peers: Sequ
     return True
 
 
+def turns(pose: PoseT, path: Sequence[TimedPoint]) -> list[PoseT]:
+    """The poses a robot at `pose` passes driving `path` as its agent does: a turn in
+    place at each point to the heading of the next move (its reverse when driven rear
+    first), then the move."""
+    poses: list[PoseT] = [pose]
+    for u, v in zip(path, path[1:], strict=False):
+        heading = math.atan2(v.y - u.y, v.x - u.x) if math.hypot(v.x - u.x, v.y - u.y) > 1e-6 \
+            else poses[-1][2]
+        if v.reverse:
+            heading = math.remainder(heading + math.pi, 2 * math.pi)
+        poses += [(u.x, u.y, heading), (v.x, v.y, heading)]
+    return poses
+
+
 def _dist(a: PoseT, b: PoseT) -> float:
     return math.hypot(a[0] - b[0], a[1] - b[1])
 
@@ -133,4 +161,4 @@ def _gaps(pos: np.ndarray, pts: np.ndarray) -> np.ndarray:
     return np.asarray(d.min(axis=1))
 
 
-__all__ = ["MAX_RETREAT_M", "Peer", "drivable", "retreat"]
+__all__ = ["MAX_RETREAT_M", "Peer", "drivable", "retreat", "turns"]

@@ -27,12 +27,13 @@ from dataclasses import dataclass, field
 
 from dispatcher.deadlock import Deadlock, WaitFor
 from dispatcher.joint import Mover, joint_plan
-from dispatcher.retreat import Peer, drivable, retreat
+from dispatcher.retreat import Peer, drivable, retreat, turns
 from dispatcher.scheduler import PlanningOutcome
 from dispatcher.tracks import AHEAD_WAYPOINTS, RobotTrack, ahead, busy, goal_ahead, goal_past
 from planner.motion import TimedPoint
 from planner.problem import RoadmapLike
 from planner.reservations import Unresolved
+from robot_agent.conflicts import PoseT, swept
 from schemas.config import FleetConfig
 from schemas.robot import RobotMode
 
@@ -48,6 +49,7 @@ MAX_YIELD_FACTOR = 4  # a repeated back-off yields twice as long each time, up t
 AHEAD_S = 4.0
 PAST_M = 1.5  # each robot's goal: this far on along its plan past the conflict
 NEAR_M = 1.5  # a plan passing farther than this from the conflict point is not in it
+SWEEP_POSES = 16  # poses of a robot's move a joint plan's first moves are checked against
 
 
 @dataclass
@@ -83,6 +85,8 @@ class Traffic:
         self.seen: dict[tuple[str, ...], float] = {}  # unresolved deadlocks: when last told
         # Back-offs per set of robots: how often lately, and when last.
         self.backoffs: dict[frozenset[str], tuple[int, float]] = {}
+        self.joints: dict[frozenset[str], float] = {}  # joint plans per set: when last
+        self.given: dict[str, float] = {}  # robot -> when its yield began
         self.ahead: dict[tuple[str, str], Ahead] = {}  # conflicts ahead, by robot pair
         for key in ("deadlocks_resolved", "deadlocks_unresolved", "joint_plans",
                     "joint_plans_ahead", "made_way"):
@@ -109,12 +113,17 @@ class Traffic:
         self.seen = {k: t for k, t in self.seen.items() if now - t < cfg.yield_s}
         self.backoffs = {k: v for k, v in self.backoffs.items()
                          if now - v[1] < REPEAT_WINDOW_S}
+        self.joints = {k: t for k, t in self.joints.items() if now - t < REPEAT_WINDOW_S}
         for d in self.waitfor.deadlocks(now, cfg.deadlock_s):
             if any(self.yields(r, now) for r in d.robots):
-                continue  # being broken already
+                if not self._failed(d, now):
+                    continue  # being broken already
+                for r in d.robots:  # blocked under the moves that were to break it
+                    self.yielding.pop(r, None)
+                moves.notes.append(f"deadlock: {d.describe()}: its robots are blocked "
+                                   f"under the moves given to break it; trying again")
             tracks = [robots[r] for r in d.robots if robots[r].alive]
-            joint = self._joint(tracks, [goal_ahead(t) for t in tracks], robots, now, moves)
-            who = None if joint is not None else self._back_off(d, robots, now, moves)
+            joint, who = self._break(d, tracks, robots, now, moves)
             for r in d.robots:
                 self.waitfor.clear(r)
                 moves.replan.append(r)
@@ -131,6 +140,31 @@ class Traffic:
                 moves.notes.append(f"deadlock: {d.describe()}; no robot of it can back off")
         self._before_they_meet(robots, now, moves)
         return moves
+
+    def _failed(self, d: Deadlock, now: float) -> bool:
+        """The deadlock's robots have been blocked for `deadlock_s` since its yielding
+        robots were given their moves: a joint plan or back-off that does not work (its
+        robots would otherwise stay frozen until it ends)."""
+        given = max(self.given.get(r, -math.inf) for r in d.robots if self.yields(r, now))
+        return d.since >= given and now - d.since >= self.config.dispatcher.deadlock_s
+
+    def _break(self, d: Deadlock, tracks: Sequence[RobotTrack],
+               robots: Mapping[str, RobotTrack], now: float, moves: Moves
+               ) -> tuple[str | None, str | None]:
+        """A joint plan for the deadlock, else a back-off: (what the joint plan was for,
+        who backs off), at most one set. After a joint plan for the same robots within
+        `REPEAT_WINDOW_S` the back-off goes first: they met again (seen: one pair given
+        three joint plans in a row at one spot, each failing the same way)."""
+        key = frozenset(d.robots)
+        if key in self.joints and self.joints[key] > self.backoffs.get(key, (0, -math.inf))[1]:
+            who = self._back_off(d, robots, now, moves)
+            if who is not None:
+                return None, who
+        joint = self._joint(tracks, [goal_ahead(t) for t in tracks], robots, now, moves)
+        if joint is not None:
+            self.joints[key] = now
+            return joint, None
+        return None, self._back_off(d, robots, now, moves)
 
     def expect(self, robots: Mapping[str, RobotTrack], outcome: PlanningOutcome) -> None:
         """Keep the conflicts between moving robots that a planning run left unresolved,
@@ -226,26 +260,32 @@ class Traffic:
                      for o in near if o not in idle]
         start = now + self.lead_s
         jp = joint_plan(self.roadmap, movers, obstacles, start, RETREAT_MARGIN_M)
-        if jp is None or not self._first_steps_drivable([*tracks, *idle], jp.paths,
-                                                        start + jp.step_s):
+        if jp is None or not self._first_moves_drivable([*tracks, *idle], jp.paths):
             return None
         for m in movers:
             moves.plans.append((m.robot_id, jp.paths[m.robot_id]))
             self.yielding[m.robot_id] = jp.ends
+            self.given[m.robot_id] = now
         extra = f" (+{', '.join(o.robot_id for o in idle)})" if idle else ""
         return (f"{', '.join(t.robot_id for t in tracks)}{extra} in {jp.steps} steps of "
                 f"{jp.step_s:.1f} s")
 
-    def _first_steps_drivable(self, tracks: Sequence[RobotTrack],
-                              paths: Mapping[str, Sequence[TimedPoint]], until: float) -> bool:
-        """Each robot's agent will drive its first step, with the others where they stand
-        (they are all still close then): a plan starting with a turn into a neighbour
-        would leave both blocked, frozen, for the whole joint plan."""
+    def _first_moves_drivable(self, tracks: Sequence[RobotTrack],
+                              paths: Mapping[str, Sequence[TimedPoint]]) -> bool:
+        """Each robot's agent will drive its first move, with each other robot anywhere on
+        what it drives meanwhile: a plan whose first move the agent refuses (a turn in
+        place into a neighbour) leaves the robots blocked, frozen, until the plan ends
+        (seen in benchmarks/dense.py, seed 77: two robots 0.71 m apart, each to turn in
+        place first, blocked for the whole 32 fleet s plan, three times). Conservative:
+        the agents compare poses at equal times, this every pose against every other."""
         margin = self.config.agent.safety_margin_m
         for t in tracks:
-            first = [p for p in paths[t.robot_id] if p.t <= until]
-            peers = [Peer(o.config.footprint, (o.pose.x, o.pose.y, o.pose.theta))
-                     for o in tracks if o is not t]
+            first = _first_move(paths[t.robot_id])
+            if len(first) < 2:
+                continue  # it stands
+            dep, arr = first[-2].t, first[-1].t
+            peers = [Peer(o.config.footprint, q) for o in tracks if o is not t
+                     for q in _meanwhile(o, paths[o.robot_id], dep, arr)]
             if not drivable((t.pose.x, t.pose.y, t.pose.theta), first, t.config.footprint,
                             peers, margin):
                 return False
@@ -298,7 +338,31 @@ class Traffic:
             return False
         moves.plans.append((t.robot_id, path))
         self.yielding[t.robot_id] = now + hold
+        self.given[t.robot_id] = now
         return True
+
+
+def _first_move(path: Sequence[TimedPoint]) -> list[TimedPoint]:
+    """`path` up to the first point it drives to (all of it if it never moves)."""
+    x, y = path[0].x, path[0].y
+    k = next((i for i, p in enumerate(path) if math.hypot(p.x - x, p.y - y) > 1e-6),
+             len(path) - 1)
+    return list(path[:max(k, 1) + 1])
+
+
+def _meanwhile(t: RobotTrack, path: Sequence[TimedPoint], dep: float, arr: float
+               ) -> list[PoseT]:
+    """The poses robot `t` passes driving `path` from fleet time `dep` to `arr` (from
+    the point it last reached by `dep`), at most `SWEEP_POSES` of them."""
+    k = max((i for i, p in enumerate(path) if p.t <= dep), default=0)
+    here = (t.pose.x, t.pose.y, t.pose.theta) if k == 0 else \
+        (path[k].x, path[k].y, path[k].theta)
+    upto = next((i for i, p in enumerate(path) if p.t >= arr), len(path) - 1)
+    corners = turns(here, path[k:upto + 1])
+    poses = [corners[0], *(q for a, b in zip(corners, corners[1:], strict=False)
+                           for q in swept(a, b))]
+    step = max(1, math.ceil(len(poses) / SWEEP_POSES))
+    return [*poses[::step], poses[-1]]
 
 
 def _mover(t: RobotTrack, goal: tuple[float, float]) -> Mover:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from dispatcher.core import Notice, RobotEventReceived, RobotStateReceived, Tick, commands_of
 from dispatcher.deadlock import Deadlock, WaitFor
@@ -288,3 +289,93 @@ def test_a_conflict_the_reservations_leave_gets_a_joint_plan_before_the_robots_m
     # They got past each other: r1 ends east of where r2 began, and r2 west of r1.
     assert joint["r1"].waypoints[-1].x > joint["r2"].waypoints[-1].x
 
+
+
+def test_a_robot_stopped_on_an_edge_towards_another_backs_out_along_it() -> None:
+    """Seen in benchmarks/dense.py (seed 85): r3 stopped part way along a diagonal edge,
+    0.74 m from r1, which had stopped mid-turn. The nearest node of each lay towards the
+    other, every back-off began by driving there, the agents would drive none, and the
+    pair stood blocked for 50 fleet s. r3 backs out rear first, along its edge, to the
+    node behind it; r1 need not move."""
+    rm = warehouse_roadmap(2)
+    fp = fast_fleet(2).robots[0].footprint
+    kin = fast_fleet(2).robots[0].kinematics
+    r3, r1 = (10.05, 8.55, math.pi / 4), (10.26, 9.26, 2.03)
+    ahead = rm.positions[rm.nearest_node(*r3[:2])]
+    assert math.hypot(ahead[0] - r1[0], ahead[1] - r1[1]) < math.hypot(r3[0] - r1[0],
+                                                                        r3[1] - r1[1])
+    path = retreat(rm, r3, 0.0, kin, fp, [Peer(fp, r1)], 0.92, 0.05, 4.0)
+    assert path is not None
+    first = next(p for p in path[1:] if math.hypot(p.x - r3[0], p.y - r3[1]) > 1e-6)
+    assert (first.x, first.y, first.reverse) == (9.75, 8.25, True)
+    assert first.theta == pytest.approx(r3[2])  # no turn: straight back along the edge
+
+
+def _track_at(h: Harness, rid: str, x: float, y: float, theta: float) -> None:
+    st = RobotState(stamp=h.now, robot_id=rid, pose=Pose2D(x=x, y=y, theta=theta),
+                    speed=0.0, mode=RobotMode.BLOCKED)
+    h.feed(RobotStateReceived(h.now, rid, st.to_bytes()))
+
+
+def test_a_joint_plan_whose_first_move_the_agent_refuses_is_not_sent() -> None:
+    """Seen in benchmarks/dense.py (seed 77): r3 and r5 jammed 0.71 m apart on the
+    diagonal, r5 heading north. Their joint plan had r5 turn east in place first while r3
+    held; r5's corners would sweep into r3, so its agent refused, r3 waited for r5, and
+    both stood frozen for the plan's whole 32 fleet s, three times over. The first
+    moves were checked only within one mean lock step (1.2 s), and r5's turn ended
+    later. Each robot's whole first move is checked now."""
+    h = Harness.make(fast_fleet(2))
+    h.all_alive()
+    _track_at(h, "r1", 8.75, 3.25, math.pi / 4)
+    _track_at(h, "r2", 9.25, 3.75, 1.514)
+    tracks = [h.core.robots[r] for r in ("r1", "r2")]
+    paths = {"r1": [TimedPoint(8.75, 3.25, math.pi / 4, 0.0),
+                    TimedPoint(8.75, 3.25, math.pi / 4, 2.6),
+                    TimedPoint(8.25, 3.25, 0.0, 4.5, reverse=True)],
+             "r2": [TimedPoint(9.25, 3.75, 1.514, 0.0), TimedPoint(9.75, 3.75, 0.0, 2.4)]}
+    assert not h.core.traffic._first_moves_drivable(tracks, paths)
+    # r5 first drives straight on north (no turn), away from r3: that it would drive.
+    paths["r2"] = [TimedPoint(9.25, 3.75, 1.514, 0.0),
+                   TimedPoint(9.25 + 0.5 * math.cos(1.514), 3.75 + 0.5 * math.sin(1.514),
+                              1.514, 1.0)]
+    paths["r1"] = [TimedPoint(8.75, 3.25, math.pi / 4, 0.0),
+                   TimedPoint(8.75, 3.25, math.pi / 4, 1.2),
+                   TimedPoint(8.25, 2.75, math.pi / 4, 2.5, reverse=True)]
+    assert h.core.traffic._first_moves_drivable(tracks, paths)
+
+
+def test_robots_still_blocked_under_their_joint_plan_get_a_back_off() -> None:
+    """A joint plan freezes its robots until it ends. If they block each other under it
+    for `deadlock_s` anyway (an agent refusing a move the search allowed), that is not
+    waited out: the yields end, and since the last try for these robots was a joint
+    plan, one of them backs off this time."""
+    cfg = fast_fleet(2)
+    robots = [cfg.robots[0].model_copy(update={"park": "dock3"}),
+              cfg.robots[1].model_copy(update={"start": "dock3", "park": "dock1"})]
+    h = Harness.make(cfg.model_copy(update={"robots": robots}))
+    rm = h.core.roadmap
+    (x1, y1), (x3, _) = rm.station_xy("dock1"), rm.station_xy("dock3")
+    h.all_alive()
+    h.tick(0.1)
+    mid = (x1 + x3) / 2
+    for rid, x in (("r1", mid - 0.5), ("r2", mid + 0.5)):
+        plan = h.last_plan(rid)
+        at = min(range(len(plan.waypoints)), key=lambda i: abs(plan.waypoints[i].x - x))
+        h.state(rid, x, y1, revision=plan.revision, index=at, mode=RobotMode.BLOCKED)
+    _blocked(h, "r1", "r2")
+    _blocked(h, "r2", "r1")
+    notes = [c.text for c in commands_of(Notice, h.feed(Tick(h.now)))]
+    assert len(notes) == 1 and "joint plan" in notes[0], notes
+    traffic, deadlock_s = h.core.traffic, h.core.config.dispatcher.deadlock_s
+    ends = max(traffic.yielding.values())
+    h.now += 1.0
+    _blocked(h, "r1", "r2")  # they do not move: blocked under the joint plan
+    _blocked(h, "r2", "r1")
+    h.now += deadlock_s - 0.5
+    assert not commands_of(Notice, h.feed(Tick(h.now)))  # not yet: it may still clear
+    h.now += 0.5
+    assert h.now < ends
+    notes = [c.text for c in commands_of(Notice, h.feed(Tick(h.now)))]
+    assert len(notes) == 2 and "blocked under the moves given" in notes[0], notes
+    assert "backs off" in notes[1], notes
+    assert h.core.stats["joint_plans"] == 1 and h.core.stats["deadlocks_resolved"] == 2
