@@ -252,7 +252,7 @@ def resolve(paths: Sequence[RobotPath], margin: float = 0.1, dt: float = 0.1,
     t0 = min(p.waypoints[0].t for p in paths) if paths else 0.0
     out: dict[str, ResolvedPath] = {}
     unresolved: list[Unresolved] = []
-    reserved: list[tuple[RobotPath, list[TimedPoint]]] = []
+    reserved: list[_Reserved] = []
     total_waits = 0
     for path in paths:
         groups = _groups(path.waypoints)
@@ -292,7 +292,7 @@ def resolve(paths: Sequence[RobotPath], margin: float = 0.1, dt: float = 0.1,
         out[path.robot_id] = ResolvedPath(
             path.robot_id, tuple(wps), idx, tuple(wps[i].t for i in idx), waits,
             max(0.0, wps[-1].t - base_end))
-        reserved.append((path, wps))
+        reserved.append(_Reserved.of(path, wps))
     return ReservationResult(out, tuple(unresolved), total_waits)
 
 
@@ -321,21 +321,59 @@ def _hold_group(wps: Sequence[TimedPoint], group_of: Sequence[int], tc: float,
     return g
 
 
-def _first_conflict(path: RobotPath, wps: list[TimedPoint],
-                    reserved: list[tuple[RobotPath, list[TimedPoint]]], margin: float,
-                    dt: float, t0: float, fixed_t: float
+@dataclass(frozen=True)
+class _Reserved:
+    """A path reserved so far, with its interpolation knots and bounding box computed
+    once: a 200-robot run checked each new path against every reserved one, rebuilding
+    each one's knots every time (3.6 s of a 7 s quick run, profiled)."""
+
+    path: RobotPath
+    wps: list[TimedPoint]
+    knots: tuple[np.ndarray, np.ndarray, np.ndarray]
+    box: tuple[float, float, float, float]
+
+    @classmethod
+    def of(cls, path: RobotPath, wps: list[TimedPoint]) -> _Reserved:
+        k = knots(wps, path.kinematics)
+        return cls(path, wps, k, _box(k))
+
+
+def _box(k: tuple[np.ndarray, np.ndarray, np.ndarray]) -> tuple[float, float, float, float]:
+    _, x, y = k
+    return float(x.min()), float(y.min()), float(x.max()), float(y.max())
+
+
+def _apart(a: tuple[float, float, float, float], b: tuple[float, float, float, float],
+           reach: float) -> bool:
+    """Boxes farther apart than `reach` along x or y: no two points of them are nearer."""
+    return a[0] - b[2] > reach or b[0] - a[2] > reach or a[1] - b[3] > reach \
+        or b[1] - a[3] > reach
+
+
+def _first_conflict(path: RobotPath, wps: list[TimedPoint], reserved: list[_Reserved],
+                    margin: float, dt: float, t0: float, fixed_t: float
                     ) -> tuple[str, float, float, bool] | None:
     """(other robot, first conflict time, its end, other parked for good) or None."""
-    t_end = max([wps[-1].t] + [w[-1].t for _, w in reserved]) + 2 * dt
+    t_end = max([wps[-1].t] + [r.wps[-1].t for r in reserved]) + 2 * dt
     start = max(t0, fixed_t)
     times = np.arange(start, t_end + dt, dt)
-    mine = positions(wps, times, path.kinematics)
+    mk = knots(wps, path.kinematics)
+    box = _box(mk)
+    mine: np.ndarray | None = None
     best: tuple[str, float, float, bool] | None = None
-    for other, owps in reserved:
+    for r in reserved:
+        other, owps = r.path, r.wps
         if path.settled and other.settled:
             continue
-        theirs = positions(owps, times, other.kinematics)
-        gap = np.hypot(*(mine - theirs).T) - (path.radius + other.radius + margin)
+        reach = path.radius + other.radius + margin
+        if _apart(box, r.box, reach):
+            continue  # never near each other, whenever
+        if mine is None:
+            mine = np.stack([np.interp(times, mk[0], mk[1]), np.interp(times, mk[0], mk[2])],
+                            axis=1)
+        t, x, y = r.knots
+        theirs = np.stack([np.interp(times, t, x), np.interp(times, t, y)], axis=1)
+        gap = np.hypot(*(mine - theirs).T) - reach
         bad = np.flatnonzero(gap < 0)
         if bad.size == 0:
             continue
