@@ -34,6 +34,7 @@ from typing import TypeVar
 
 from dispatcher.archive import KEEP_FINAL, Archive, ArchivedOrder, MemoryArchive
 from dispatcher.horizon import within_horizon
+from dispatcher.quick import quick_movers
 from dispatcher.intake import (
     Accepted,
     IntakeContext,
@@ -911,10 +912,19 @@ class DispatcherCore:
             OpenTask(task.order_id, task.task_id, task.station, task.window, task.service_time,
                      task.robot_id, task.at_risk)
             for task in chosen)
+        if quick:
+            movers = quick_movers(views, tasks, self._station_xy)
+            if movers is not None:
+                views = [v if v.frozen or v.robot_id in movers
+                         else dataclasses.replace(v, held=True) for v in views]
         self.rounds += 1
         return PlanningRequest(now, tuple(views), tasks, self.config.planner, self.clock.speed,
                                seed=self.seed + self.rounds,
                                observed_latency=self.latency[quick], quick=quick)
+
+    def _station_xy(self, name: str) -> tuple[float, float]:
+        x, y = self.roadmap.positions[self.roadmap.stations[name]]
+        return float(x), float(y)
 
     def _plan_ready(self, ev: PlanReady, out: _Out) -> None:
         self.planning = False

@@ -68,6 +68,9 @@ class RobotView:
     """Where the robot parks when its tasks are done (`RobotConfig.park`), off the stations."""
     frozen: bool = False
     """Backing off from a deadlock: it keeps its plan as it is and is given no task."""
+    held: bool = False
+    """Left out of a quick run (far from the work it places): it keeps its plan and its
+    tasks as they are, and is reserved against as it drives."""
 
 
 @dataclass(frozen=True)
@@ -225,9 +228,11 @@ def solve(req: PlanningRequest, roadmap: RoadmapLike,
     `hurry()` turning true stops the ACO at its next iteration with its best so far."""
     open_tasks = {t.key: t for t in req.tasks}
     commits = {v.robot_id: commit(v, open_tasks, req.now, req.latency) for v in req.robots
-               if not v.frozen}
+               if not v.frozen and not v.held}
     committed = {ot.key for c in commits.values() for ot, _ in c.prefix_tasks}
     committed |= {k for c in commits.values() for k in c.passed}
+    kept = {v.robot_id for v in req.robots if v.held}
+    committed |= {t.key for t in req.tasks if t.robot_id in kept}
     free = [t for t in req.tasks if t.key not in committed]
     ids = {t.key: f"k{i}" for i, t in enumerate(free)}
     back = {v: k for k, v in ids.items()}
@@ -246,7 +251,12 @@ def solve(req: PlanningRequest, roadmap: RoadmapLike,
 
     views = {v.robot_id: v for v in req.robots}
     staged: dict[str, tuple[list[TimedPoint], list[tuple[OpenTask, int]], bool, int]] = {
-        v.robot_id: ([], [], False, 0) for v in req.robots if v.frozen and v.plan is not None}
+        v.robot_id: ([], [], False, 0) for v in req.robots
+        if (v.frozen or v.held) and v.plan is not None}
+    for v in req.robots:
+        if v.held and v.plan is None:  # parked where it stands
+            staged[v.robot_id] = ([TimedPoint(v.pose.x, v.pose.y, v.pose.theta, req.now)], [],
+                                  False, 0)
     for rid, c in commits.items():
         route = result.routes.get(rid)
         rwps = list(route.waypoints) if route is not None else []
