@@ -253,6 +253,7 @@ def resolve(paths: Sequence[RobotPath], margin: float = 0.1, dt: float = 0.1,
     out: dict[str, ResolvedPath] = {}
     unresolved: list[Unresolved] = []
     reserved: list[_Reserved] = []
+    unsettled = False  # some reserved path is not settled
     total_waits = 0
     for path in paths:
         groups = _groups(path.waypoints)
@@ -264,7 +265,8 @@ def resolve(paths: Sequence[RobotPath], margin: float = 0.1, dt: float = 0.1,
         base_end = wps[-1].t
         fixed_t = path.waypoints[path.fixed_until].t if path.fixed_until > 0 else t0
         waits = 0
-        while reserved:
+        # A settled path meets only settled ones so far: nothing to check (they come first).
+        while reserved and not (path.settled and not unsettled):
             c = _first_conflict(path, wps, reserved, margin, dt, t0, fixed_t)
             if c is None:
                 break
@@ -293,6 +295,7 @@ def resolve(paths: Sequence[RobotPath], margin: float = 0.1, dt: float = 0.1,
             path.robot_id, tuple(wps), idx, tuple(wps[i].t for i in idx), waits,
             max(0.0, wps[-1].t - base_end))
         reserved.append(_Reserved.of(path, wps))
+        unsettled = unsettled or not path.settled
     return ReservationResult(out, tuple(unresolved), total_waits)
 
 
