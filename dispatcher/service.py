@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import gc
+import itertools
 import queue
 import secrets
 import sys
@@ -254,6 +255,29 @@ def run_summary(runs: Mapping[bool, Sequence[float]]) -> str:
     return "; ".join(parts)
 
 
+
+class Inbox:
+    """The loop's inputs: queries (submit, cancel, status) first, the rest in arrival order.
+
+    At 200 robots the loop takes 2,000 states a second; a query queued behind a burst
+    of them (after a long planning result, say) waited for all of them (reply p99 84 ms
+    in benchmarks/fleet_load.py). Nothing a query does depends on the states queued
+    before it being handled first; states, events, liveliness and planning results
+    keep their order among themselves."""
+
+    def __init__(self) -> None:
+        self._q: queue.PriorityQueue[tuple[int, int, tuple[str, Any]]] = queue.PriorityQueue()
+        self._seq = itertools.count()
+
+    def put(self, item: tuple[str, Any], first: bool = False) -> None:
+        self._q.put((0 if first else 1, next(self._seq), item))
+
+    def get(self, timeout: float) -> tuple[str, Any]:
+        return self._q.get(timeout=timeout)[2]
+
+    def get_nowait(self) -> tuple[str, Any]:
+        return self._q.get_nowait()[2]
+
 class DispatcherService:
     """Wires a `DispatcherCore` to a `Bus`; `run` until stopped, or `pump` from tests."""
 
@@ -269,7 +293,7 @@ class DispatcherService:
         self.map_payload = map_payload
         self.tick_s = tick_s
         self.stats = ServiceStats()
-        self._inbox: queue.Queue[tuple[str, Any]] = queue.Queue()
+        self._inbox = Inbox()
         self._queries: dict[int, IncomingQuery] = {}
         self._qid = 0
         self._qlock = threading.Lock()
@@ -316,7 +340,7 @@ class DispatcherService:
             qid = self._qid
             self._queries[qid] = q
         data = q.key if kind == "status" else (q.payload, client_of(q.key))
-        self._inbox.put((kind, (qid, data, time.monotonic())))
+        self._inbox.put((kind, (qid, data, time.monotonic())), first=True)
 
     # --- loop ------------------------------------------------------------------------------
 
