@@ -297,6 +297,7 @@ class DispatcherCore:
         # and the next order would wait for it to stop.
         self.improve_at = -math.inf
         self.pooled = 0  # pending tasks the last run left out of its horizon
+        self.pool_opens_at = math.inf  # when one left out for its window comes within it
         self.last_status: float = -math.inf
         self.ticks = 0
         self.restored = False
@@ -840,6 +841,9 @@ class DispatcherCore:
         for task in self.book.expire(ev.now):
             out.ops.append(SaveTask(task))
             self._order_changed(task.order_id, ev.now, out)
+        if ev.now >= self.pool_opens_at:
+            self.pool_opens_at = math.inf
+            self.dirty = True  # a pooled task's window comes within the horizon
         period = self.config.dispatcher.status_period_s * self.clock.speed
         if ev.now - self.last_status >= period * 0.999:
             self.last_status = ev.now
@@ -906,8 +910,9 @@ class DispatcherCore:
         # A suspect robot's tasks stay its own until it is back or known to be gone.
         live = (task for task in self.book.open_tasks()
                 if task.robot_id is None or not self.robots[task.robot_id].suspect)
-        chosen, self.pooled = within_horizon(
-            live, len(views), self.config.dispatcher.horizon_tasks_per_robot)
+        cfg = self.config.dispatcher
+        chosen, self.pooled, self.pool_opens_at = within_horizon(
+            live, len(views), cfg.horizon_tasks_per_robot, now, cfg.horizon_ahead_s)
         tasks = tuple(
             OpenTask(task.order_id, task.task_id, task.station, task.window, task.service_time,
                      task.robot_id, task.at_risk)

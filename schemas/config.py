@@ -115,13 +115,16 @@ class DispatcherConfig(StrictModel):
     # frozen robot; a killed one is gone at once. The target for reassignment is 3 fleet s
     # after the drop, planning included (benchmarks/chaos.py measures it).
     suspect_s: Annotated[float, Field(ge=0.0, le=600.0, allow_inf_nan=False)] = 0.5
-    # Fleet s a robot may stay blocked by the same robot before that counts as a deadlock
-    # (a cycle of blocked robots counts at once); then one robot of it backs off to a free
-    # node and the others have right of way for `yield_s` (dispatcher/deadlock.py).
     # Tasks a planning run sees per live robot (at least 20 in all): held ones, then the
     # pending ones due first; 5 starved the demo (a robot held 18, new orders waited);
     # the rest wait, accepted, until robots free up (dispatcher/horizon.py).
     horizon_tasks_per_robot: Annotated[int, Field(ge=1, le=10_000)] = 25
+    # Fleet s ahead a pending task's window may open and still be planned; a later one
+    # stays pooled until then (planned early it only ties a robot to a wait there).
+    horizon_ahead_s: Annotated[float, Field(gt=0.0, le=1e7, allow_inf_nan=False)] = 300.0
+    # Fleet s a robot may stay blocked by the same robot before that counts as a deadlock
+    # (a cycle of blocked robots counts at once); then one robot of it backs off to a free
+    # node and the others have right of way for `yield_s` (dispatcher/deadlock.py).
     deadlock_s: Annotated[float, Field(gt=0.0, le=3600.0, allow_inf_nan=False)] = 8.0
     yield_s: Annotated[float, Field(gt=0.0, le=3600.0, allow_inf_nan=False)] = 10.0
 
