@@ -32,8 +32,11 @@ no state lost at 200 robots x 10 Hz; and 100 robots at 10 Hz recorded with no lo
 Each is reported PASS or MISS. Open orders come from `fleet/status`; planning run
 times from the dispatcher's exit line; dispatcher RSS (with its planner worker) is
 sampled during the stream. `--sustained` is issue 17's stream: 20, 100 and 200
-robots, 4 orders/s for 5 minutes each; the open orders and the latency against them
-are plotted in bench-out/fleet_load_open.png.
+robots, a backlog first (200, 500 and 1,000 one-task orders of 30 s service, so the
+targets' open-task counts are reached), then 4 orders/s for 5 minutes each; the
+accept -> plan targets are taken over the orders accepted with at least the target's
+open count (200 at 20 robots, 1,000 at 200). The open orders and the latency against
+them are plotted in bench-out/fleet_load_open.png.
 Writes bench-out/fleet_load.json and bench-out/fleet_load.md. The machine is
 shared (2 cores, other work running): timings are noisy.
 
@@ -83,6 +86,12 @@ REAL_AGENTS = 4
 STATE_HZ = 10.0
 SPEED = 1.0
 TARGET_REPLY_P99_MS = 50.0
+# `--sustained`: a backlog submitted before the stream, so the targets' open-task counts
+# are reached (the stream alone peaked at 81 open orders with 200 robots). Its tasks
+# are long (loading, say), so the robots stay busy with them during the stream.
+BACKLOG = {20: 200, 100: 500, 200: 1000}
+BACKLOG_SERVICE_S = 30.0
+OPEN_TARGET = {20: 200, 200: 1000}  # the targets' "with N open tasks"
 TARGET_PLAN_P99_MS = 200.0
 PLAN_TARGET_ROBOTS = 20
 RECORD_TARGET_ROBOTS = 100
@@ -366,7 +375,7 @@ def _wait(pred: Any, timeout: float, what: str) -> None:
 
 
 def run_level(n: int, rates: Sequence[float], phase_s: float, roadmap: Any,
-              rng: random.Random) -> dict[str, Any]:
+              rng: random.Random, backlog: int = 0) -> dict[str, Any]:
     """Start a fleet of `n` robots, load it, measure, tear it down; returns the level's row."""
     from tests.procs import endpoint, free_port, spawn, stop, wait_port
 
@@ -407,7 +416,7 @@ def run_level(n: int, rates: Sequence[float], phase_s: float, roadmap: Any,
                 [sys.executable, "-m", "benchmarks.fleet_load", "sim", str(cfg_path), ep, epoch,
                  str(counts_path), *simulated], stdout=open(tmp / "sim.log", "wb"),  # noqa: SIM115
                 stderr=subprocess.STDOUT, cwd=Path(__file__).resolve().parent.parent))
-        row = _measure(n, ep, ids, rates, phase_s, stations, rng, procs, tmp)
+        row = _measure(n, ep, ids, rates, phase_s, stations, rng, procs, tmp, backlog)
         if sim is not None:
             stop(sim, signal.SIGINT, timeout=20)
         time.sleep(1.0)  # the last states cross the router before the recorder stops
@@ -426,9 +435,24 @@ def run_level(n: int, rates: Sequence[float], phase_s: float, roadmap: Any,
     return row
 
 
+def _submit_backlog(s: Any, n: int, count: int, stations: list[str], rng: random.Random
+                    ) -> None:
+    """`count` one-task orders of BACKLOG_SERVICE_S each, before the stream (not measured)."""
+    t0 = time.monotonic()
+    for i in range(count):
+        o = Order(order_id=f"b{i}", tasks=[TaskSpec(
+            task_id="t0", station=rng.choice(stations),
+            window=TimeWindow(earliest=0, latest=3600), service_time=BACKLOG_SERVICE_S)])
+        list(s.get(KEYS.orders_submit(), payload=o.to_bytes(), timeout=10.0))
+        if (i + 1) % 200 == 0:
+            print(f"[{n} robots]   backlog: {i + 1}/{count} submitted", flush=True)
+    print(f"[{n} robots] backlog of {count} orders submitted in {time.monotonic() - t0:.0f} s",
+          flush=True)
+
+
 def _measure(n: int, ep: str, ids: list[str], rates: Sequence[float], phase_s: float,
              stations: list[str], rng: random.Random, procs: Procs,
-             tmp: Path) -> dict[str, Any]:
+             tmp: Path, backlog: int = 0) -> dict[str, Any]:
     watch = PlanWatch()
     worker = threading.Thread(target=watch.run, daemon=True)
     worker.start()
@@ -454,6 +478,8 @@ def _measure(n: int, ep: str, ids: list[str], rates: Sequence[float], phase_s: f
         _wait(alive, 90, f"the dispatcher to see {n} robots alive")
         ssub.undeclare()
         time.sleep(1.0)
+        if backlog:
+            _submit_backlog(s, n, backlog, stations, rng)
         print(f"[{n} robots] all alive; orders at {', '.join(f'{r:g}' for r in rates)}/s "
               f"for {phase_s:g} s each", flush=True)
         cpu0, t_cpu0 = procs.ticks(), time.monotonic()
@@ -522,7 +548,11 @@ def _measure(n: int, ep: str, ids: list[str], rates: Sequence[float], phase_s: f
     ms = [x * 1000 for x in replies]
     pms = [x * 1000 for x in a2p_all]
     rms = [x * 1000 for x in replans]
+    # The target's condition: orders accepted while at least OPEN_TARGET[n] were open.
+    loaded = [ms for open_n, ms in by_open if open_n >= OPEN_TARGET.get(n, math.inf)]
     return {"robots": n, "real_agents": n_agents, "simulated": n - n_agents,
+            "backlog": backlog, "loaded_orders": len(loaded),
+            "plan_p99_loaded_ms": pct(loaded, 0.99),
             "orders": len(accepted), "reply_p50_ms": pct(ms, 0.5), "reply_p99_ms": pct(ms, 0.99),
             "plan_p50_ms": pct(pms, 0.5), "plan_p99_ms": pct(pms, 0.99),
             "unplanned": len(accepted) - len(a2p_all),
@@ -685,10 +715,15 @@ def targets(levels: list[dict[str, Any]]) -> list[dict[str, Any]]:
             continue
         check(f"reply p99 < {reply_ms:g} ms at {n} robots", f"{r['reply_p99_ms']:.1f} ms",
               r["reply_p99_ms"] < reply_ms)
+        # Over the orders accepted with at least `open_n` open (none: the condition was
+        # never reached, a MISS); the whole stream's p99 beside it.
+        loaded = r.get("loaded_orders", 0)
+        p99 = r.get("plan_p99_loaded_ms", float("nan"))
         check(f"accept -> first plan p99 < {plan_ms:g} ms at {n} robots with {open_n} "
-              "open tasks", f"{r['plan_p99_ms']:.0f} ms; open orders peaked at "
-              f"{r['open_peak']}; {r['unplanned']} never planned",
-              r["plan_p99_ms"] < plan_ms and r["unplanned"] == 0)
+              "open tasks", f"{p99:.0f} ms over {loaded} orders accepted with >= {open_n} "
+              f"open (all: {r['plan_p99_ms']:.0f} ms; open peaked at {r['open_peak']}); "
+              f"{r['unplanned']} never planned",
+              loaded > 0 and p99 < plan_ms and r["unplanned"] == 0)
     r = by_n.get(200)
     if r is not None:
         check("dispatcher CPU below one core at 200 robots",
@@ -766,8 +801,9 @@ def markdown(levels: list[dict[str, Any]], per_rate: list[dict[str, Any]],
         "![latency against open orders](fleet_load_open.png)"])
 
 
-LEVEL_COLS = ["robots", "real_agents", "simulated", "orders", "open_peak", "reply_p50_ms",
-              "reply_p99_ms", "plan_p50_ms", "plan_p99_ms", "unplanned", "slow_replies",
+LEVEL_COLS = ["robots", "real_agents", "simulated", "backlog", "orders", "open_peak",
+              "reply_p50_ms", "reply_p99_ms", "plan_p50_ms", "plan_p99_ms", "loaded_orders",
+              "plan_p99_loaded_ms", "unplanned", "slow_replies",
               "slow_during_plans", "replan_n", "replan_p50_ms", "replan_max_ms", "quick_runs",
               "quick_p50_ms", "quick_p99_ms", "full_runs", "full_p50_ms", "full_p99_ms",
               "dispatcher_cpu_pct", "dispatcher_rss_mib", "published", "recorded", "lost",
@@ -805,7 +841,8 @@ def main(argv: list[str] | None = None) -> int:
 
     print("planning time against tasks and robots (offline):", flush=True)
     plan_rows = planning_curve(roadmap, tasks_axis, robots_axis, args.seed)
-    levels = [run_level(n, rates, phase, roadmap, rng) for n in levels_n]
+    levels = [run_level(n, rates, phase, roadmap, rng,
+                        BACKLOG.get(n, 0) if args.sustained else 0) for n in levels_n]
 
     per_rate = [r for lv in levels for r in lv["per_rate"]]
     cpu_rows = [{"robots": lv["robots"], **{k: round(v, 1) for k, v in lv["cpu_pct"].items()}}
