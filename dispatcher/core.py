@@ -296,6 +296,7 @@ class DispatcherCore:
         # asks for a plan: under a stream of orders it would mostly be hurried anyway,
         # and the next order would wait for it to stop.
         self.improve_at = -math.inf
+        self.widened: set[TaskKey] = set()  # tasks a quick run left out, tried by a full one
         self.pooled = 0  # pending tasks the last run left out of its horizon
         self.pool_opens_at = math.inf  # when one left out for its window comes within it
         self.last_status: float = -math.inf
@@ -941,6 +942,13 @@ class DispatcherCore:
         if self.quick:
             self.dirty = True  # the full run that improves on it, once orders pause
             self.improve_at = ev.now + IMPROVE_AFTER_WALL_S * self.clock.speed
+            self.widened = {k for k in self.widened if _open(self.book.task(*k))}
+            fresh = set(outcome.unserved) - self.widened
+            if fresh:
+                # The robots near it could not take it (a quick run plans only those):
+                # all robots try now, once, not after a pause a stream may never leave.
+                self.widened |= fresh
+                self.improve_at = ev.now
         in_service: dict[TaskKey, float] = {}
         for task in self.book.open_tasks():
             if task.state == TaskState.IN_SERVICE and task.started_at is not None:

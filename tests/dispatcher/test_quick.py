@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
+
+from dispatcher.core import PlanFailed, PlanReady
 from dispatcher.quick import IDLE_ROBOTS, NEAR_ROBOTS, quick_movers
-from dispatcher.scheduler import OpenTask, RobotView
+from dispatcher.scheduler import OpenTask, RobotView, solve
 from schemas.config import default_fleet
 from schemas.orders import TimeWindow
 from schemas.robot import Pose2D
@@ -72,3 +75,32 @@ def test_a_new_order_replans_the_robots_near_it_and_no_others() -> None:
     for oid, rid in holders.items():
         if rid not in movers:
             assert h.last_status(oid).tasks[0].robot_id == rid
+
+
+def test_a_task_the_near_robots_could_not_take_is_tried_by_all_at_once() -> None:
+    """A quick run left a task unplaced (only the robots near it were planned): the full
+    run follows at once, not after the pause in orders it waits for otherwise (a stream
+    of orders may never pause); once per task."""
+    h = Harness.make(fast_fleet(8))
+    h.all_alive()
+    h.inline_planning = False
+    h.submit(order("o1", ("s01", 0, 3000)))
+    (start,) = h.pending
+    h.pending.clear()
+    outcome = solve(start.request, h.core.roadmap)
+    key = ("o1", "t0")
+    unplaced = dataclasses.replace(
+        outcome, robots={}, unserved={key: "no feasible insertion (test)"})
+    h.feed(PlanReady(h.now, unplaced))
+    assert h.core.improve_at == h.now and key in h.core.widened
+    h.tick(0.0)
+    (full,) = h.pending
+    assert not full.request.quick and not any(v.held for v in full.request.robots)
+    h.pending.clear()
+    h.feed(PlanFailed(h.now, "dropped"))
+    h.submit(order("o2", ("s02", 0, 3000)))  # another quick run leaves o1 out again
+    (again,) = h.pending
+    assert again.request.quick
+    h.pending.clear()
+    h.feed(PlanReady(h.now, unplaced))
+    assert h.core.improve_at > h.now  # tried by all once already: the usual pause
