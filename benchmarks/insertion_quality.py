@@ -6,14 +6,18 @@ improve it later. Each snapshot here is a fleet on the paper map with open tasks
 the current plans are a full dispatcher-sized ACO run (0.5 s) over all but the
 newest `--new` tasks, and then
 
-- `insert`: those plans, the new tasks inserted (the quick run);
+- `insert`: those plans, the new tasks inserted into any robot's;
+- `near`: the same, into the robots near the new tasks only, the others' plans as they
+  were (the dispatcher's quick run, `dispatcher.quick`); a new task none of them can
+  take stays unserved;
 - `full`: the full run that follows it in the dispatcher (0.5 s of ACO from the
   inserted plans, replacing them only for a gain above `switch_gain`);
 - `offline`: an ACO from scratch with `--offline` s (10 s by default),
 
 on the same problem. Reported per snapshot: tasks served and the objective F of
 eq. (8) (lower is better), and the gaps of `insert` and `full` over `offline` in % of
-F at equal tasks served; plus the quick run's wall time.
+F at equal tasks served (`near` at fewer served has no gap: counted apart); plus the
+insertion's wall time.
 
     python -m benchmarks.insertion_quality [--robots 20,50] [--tasks 60,200]
         [--snapshots 3] [--new 1] [--offline 10]
@@ -55,6 +59,7 @@ def snapshot(roadmap: Any, robots: int, tasks: int, new: int, seed: int,
     quick = plan(problem, MaxRuntime(0.0), seed=seed, params=aco,
                  warm_start=before.assignment(), insert_only=True)
     quick_s = time.perf_counter() - t0
+    near, movers = near_insert(roadmap, problem, before.assignment(), seed)
     full = plan(problem, FirstOf(MaxRuntime(aco.time_limit_s), NoImprovement(aco.no_improvement)),
                 seed=seed, params=aco, warm_start=quick.assignment())
     offline = plan(problem, MaxRuntime(offline_s), seed=seed,
@@ -66,9 +71,49 @@ def snapshot(roadmap: Any, robots: int, tasks: int, new: int, seed: int,
 
     return {"robots": robots, "tasks": tasks, "new": new, "seed": seed,
             "insert_served": quick.served, "offline_served": offline.served,
+            "near_robots": movers, "near_served": near.served, "near_F": near.objective,
+            "near_gap_pct": gap(near),
             "insert_F": quick.objective, "full_F": full.objective,
             "offline_F": offline.objective, "gap_pct": gap(quick), "full_gap_pct": gap(full),
             "insert_s": quick_s, "offline_iterations": offline.iterations}
+
+
+def near_insert(roadmap: Any, problem: Any, assignment: dict[str, list[str]], seed: int
+                ) -> tuple[Any, int]:
+    """The dispatcher's quick run as it is: insertion into the robots near the new tasks
+    only (`dispatcher.quick.quick_movers`), the others' sequences as they were. Returns
+    the whole fleet's plan (the new tasks a near robot could not take stay unserved)
+    and how many robots were planned."""
+    from dispatcher.quick import quick_movers
+    from dispatcher.scheduler import OpenTask, RobotView
+    from planner.api import plan
+    from planner.problem import PlanningProblem
+    from planner.seq.stop import MaxRuntime
+    from schemas.config import AcoConfig, Footprint, Kinematics
+    from schemas.orders import TimeWindow
+    from schemas.robot import Pose2D
+
+    owner = {tid: rid for rid, tids in assignment.items() for tid in tids}
+    views = [RobotView(r.robot_id, Kinematics(), Footprint(), Pose2D(x=r.x, y=r.y, theta=r.theta))
+             for r in problem.robots]
+    tasks = [OpenTask(t.order_id, t.task_id, t.station,
+                      TimeWindow(earliest=t.earliest, latest=t.latest), t.service_time,
+                      owner.get(t.task_id)) for t in problem.tasks]
+    movers = quick_movers(views, tasks, lambda s: tuple(roadmap.positions[roadmap.stations[s]]))
+    assert movers is not None  # there are new tasks
+    sub = PlanningProblem(roadmap, tuple(r for r in problem.robots if r.robot_id in movers),
+                          tuple(t for t in problem.tasks
+                                if owner.get(t.task_id, next(iter(movers))) in movers))
+    aco = AcoConfig()
+    placed = plan(sub, MaxRuntime(0.0), seed=seed, params=aco, insert_only=True,
+                  warm_start={rid: assignment.get(rid, []) for rid in movers}).assignment()
+    whole = {**assignment, **placed}
+    left = {t.task_id for t in problem.tasks} - {tid for tids in whole.values() for tid in tids}
+    # The whole fleet, evaluated as it stands: what the near robots left out stays out.
+    kept = PlanningProblem(roadmap, problem.robots,
+                           tuple(t for t in problem.tasks if t.task_id not in left))
+    return plan(kept, MaxRuntime(0.0), seed=seed, params=aco, warm_start=whole,
+                insert_only=True), len(movers)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -101,16 +146,19 @@ def main(argv: list[str] | None = None) -> int:
                       f"{r['gap_pct']:.2f} / {r['full_gap_pct']:.2f} %", flush=True)
     print_table(rows, ["robots", "tasks", "new", "seed", "insert_served", "offline_served",
                        "insert_F", "full_F", "offline_F", "gap_pct", "full_gap_pct",
-                       "insert_s"])
+                       "near_robots", "near_served", "near_gap_pct", "insert_s"])
     summary: dict[str, Any] = {"snapshots": len(rows)}
-    for key in ("gap_pct", "full_gap_pct"):
+    for key in ("gap_pct", "near_gap_pct", "full_gap_pct"):
         gaps = [r[key] for r in rows if not math.isnan(r[key])]
         summary[key] = {"same_served": len(gaps),
                         "mean": statistics.mean(gaps) if gaps else math.nan,
                         "max": max(gaps, default=math.nan),
                         f"over_{MAX_GAP_NOTE:g}": sum(g > MAX_GAP_NOTE for g in gaps)}
         g = summary[key]
-        print(f"{'insertion' if key == 'gap_pct' else 'insertion, then the full run'} against "
+        what = {"gap_pct": "insertion into every robot",
+                "near_gap_pct": "insertion into the robots near the new tasks (the quick run)",
+                "full_gap_pct": "insertion, then the full run"}[key]
+        print(f"{what} against "
               f"a {args.offline:g} s offline ACO: mean gap {g['mean']:.2f} %, worst "
               f"{g['max']:.2f} % over {g['same_served']} of {len(rows)} snapshots with equal "
               f"tasks served")
