@@ -12,6 +12,9 @@ plan as it is and gives it no task.
 - Failing that, one robot backs off to the nearest node off the others' way
   (`dispatcher.retreat`): a robot with nothing to do first, then the lowest right
   of way, never one that is serving.
+- Robots blocked for `deadlock_s` under the moves given to break their deadlock
+  (an agent refusing a move) are not left frozen until those end: the deadlock is
+  broken again, by a back-off first when its last move was a joint plan.
 - An idle robot parked where a mover is due within `yield_s` steps aside the
   same way, at once.
 - A conflict the reservations left unresolved between two moving robots is kept
