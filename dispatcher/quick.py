@@ -14,8 +14,9 @@ that follows plans everyone.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
+
+import numpy as np
 
 from dispatcher.scheduler import OpenTask, RobotView
 
@@ -34,14 +35,20 @@ def quick_movers(views: Sequence[RobotView], tasks: Sequence[OpenTask], where: W
     if not place:
         return movers or None
     holding = {t.robot_id for t in tasks if t.robot_id is not None}
-    free = [v for v in views if not v.frozen]
-    for task in place:
-        x, y = where(task.station)
-        ranked = sorted(free, key=lambda v: (math.hypot(v.pose.x - x, v.pose.y - y),
-                                             v.robot_id))
-        movers.update(v.robot_id for v in ranked[:NEAR_ROBOTS])
-        idle = [v for v in ranked if v.robot_id not in holding]
-        movers.update(v.robot_id for v in idle[:IDLE_ROBOTS])
+    free = sorted((v for v in views if not v.frozen), key=lambda v: v.robot_id)
+    if not free:
+        return movers or None
+    # One distance matrix, tasks by robots: a backlog may put hundreds of tasks to place
+    # into one run (seen: 17 ms per submitted order at 100 robots, sorting robots per task).
+    at = np.asarray([(v.pose.x, v.pose.y) for v in free], dtype=float)
+    to = np.asarray([where(t.station) for t in place], dtype=float)
+    d = np.hypot(to[:, None, 0] - at[None, :, 0], to[:, None, 1] - at[None, :, 1])
+    near = np.argsort(d, axis=1, kind="stable")[:, :NEAR_ROBOTS]
+    idle = np.flatnonzero([v.robot_id not in holding for v in free])
+    nearest_idle = idle[np.argsort(d[:, idle], axis=1, kind="stable")[:, :IDLE_ROBOTS]] \
+        if idle.size else np.empty((len(place), 0), dtype=np.int64)
+    movers.update(free[int(i)].robot_id for i in np.unique(np.concatenate(
+        [near.ravel(), nearest_idle.ravel()])))
     return movers
 
 
