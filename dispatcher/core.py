@@ -296,6 +296,7 @@ class DispatcherCore:
         # asks for a plan: under a stream of orders it would mostly be hurried anyway,
         # and the next order would wait for it to stop.
         self.improve_at = -math.inf
+        self._nodes: dict[str, tuple[float, float, int | None]] = {}  # see _node_at
         self.widened: set[TaskKey] = set()  # tasks a quick run left out, tried by a full one
         self.pooled = 0  # pending tasks the last run left out of its horizon
         self.pool_opens_at = math.inf  # when one left out for its window comes within it
@@ -411,13 +412,24 @@ class DispatcherCore:
         for t in self.robots.values():
             if t.alive is False:
                 continue
-            pose = t.pose
-            try:
-                node = self.roadmap.nearest_node(pose.x, pose.y)
-            except RoadmapError:
+            node = self._node_at(t.robot_id, t.pose.x, t.pose.y)
+            if node is None:
                 continue  # a robot reported off the roadmap cannot serve anything now
             out.append(RobotAvailability(t.robot_id, node, now, t.config.kinematics))
         return out
+
+    def _node_at(self, rid: str, x: float, y: float) -> int | None:
+        """The roadmap node nearest robot `rid` at (x, y), kept while it stands there: each
+        order's intake asks for every robot's (5 ms of a submit at 200 robots)."""
+        hit = self._nodes.get(rid)
+        if hit is not None and hit[0] == x and hit[1] == y:
+            return hit[2]
+        try:
+            node: int | None = self.roadmap.nearest_node(x, y)
+        except RoadmapError:
+            node = None
+        self._nodes[rid] = (x, y, node)
+        return node
 
     def _submit(self, ev: OrderSubmitted, out: _Out) -> None:
         forbidden = self._unknown_client(ev.client)

@@ -8,8 +8,9 @@ almost always best inserted into a robot near its station, so a quick run plans
 only, per task to place, the `NEAR_ROBOTS` robots nearest to its station and the
 `IDLE_ROBOTS` nearest of those holding no task, plus every robot that must be
 replanned anyway (`triggered`). The others are held: they keep their plans and
-tasks, and the new plans are reserved against them as they drive. The full run
-that follows plans everyone.
+tasks, and the new plans are reserved against them as they drive. With so much to
+place that this would pick about every robot anyway, every robot is planned. The
+full run that follows plans everyone.
 """
 
 from __future__ import annotations
@@ -36,8 +37,8 @@ def quick_movers(views: Sequence[RobotView], tasks: Sequence[OpenTask], where: W
         return movers or None
     holding = {t.robot_id for t in tasks if t.robot_id is not None}
     free = sorted((v for v in views if not v.frozen), key=lambda v: v.robot_id)
-    if not free:
-        return movers or None
+    if len(place) * (NEAR_ROBOTS + IDLE_ROBOTS) >= len(free):
+        return None  # so much to place that it would take about every robot anyway
     # One distance matrix, tasks by robots: a backlog may put hundreds of tasks to place
     # into one run (seen: 17 ms per submitted order at 100 robots, sorting robots per task).
     at = np.asarray([(v.pose.x, v.pose.y) for v in free], dtype=float)
