@@ -34,7 +34,6 @@ from typing import TypeVar
 
 from dispatcher.archive import KEEP_FINAL, Archive, ArchivedOrder, MemoryArchive
 from dispatcher.horizon import within_horizon
-from dispatcher.quick import quick_movers
 from dispatcher.intake import (
     Accepted,
     IntakeContext,
@@ -56,6 +55,7 @@ from dispatcher.journal import (
 )
 from dispatcher.orders import OrderBook, OrderRecord, TaskRecord
 from dispatcher.plan_bounds import fitted
+from dispatcher.quick import quick_movers
 from dispatcher.scheduler import (
     OpenTask,
     PlannedTask,

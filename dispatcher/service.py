@@ -255,7 +255,6 @@ def run_summary(runs: Mapping[bool, Sequence[float]]) -> str:
     return "; ".join(parts)
 
 
-
 class Inbox:
     """The loop's inputs: queries (submit, cancel, status) first, the rest in arrival order.
 
@@ -277,6 +276,7 @@ class Inbox:
 
     def get_nowait(self) -> tuple[str, Any]:
         return self._q.get_nowait()[2]
+
 
 class DispatcherService:
     """Wires a `DispatcherCore` to a `Bus`; `run` until stopped, or `pump` from tests."""
