@@ -1025,10 +1025,14 @@ class DispatcherCore:
                         out.ops.append(SaveTask(task))
                         touched.add(task.order_id)
             elif task.robot_id in sent_to and task.state == TaskState.ASSIGNED:
-                # Its robot got a plan without it and nobody else has it: back to the pool.
+                # Its robot got a plan without it and nobody else has it: back to the pool,
+                # and planned again (seen: a task the run took for served, as its robot
+                # had reached the stop, waited pending with both robots idle until its
+                # window closed, 590 fleet s).
                 if self.book.unassign(task):
                     out.ops.append(SaveTask(task))
                     touched.add(task.order_id)
+                    self.dirty = True
         for oid in sorted(touched):
             self._order_changed(oid, ev.now, out)
         self._apply(self.traffic.make_way(self.robots, outcome, ev.now), ev.now, out)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 from dispatcher.core import PlanReady, RobotAppeared, RobotLost, RobotStateReceived, Tick, _Out
 from dispatcher.journal import SaveEvent
 from dispatcher.scheduler import PlannedTask, PlanningOutcome, RobotOutcome
@@ -212,3 +214,27 @@ def test_an_arrival_under_a_plan_already_replaced_leaves_the_task_to_be_planned(
         "revision": h.core.revision + 1}), _Out())
     h.event(a, EventKind.TASK_ARRIVED, "o1", "t0", revision=h.core.revision)
     assert task.state == TaskState.ARRIVED
+
+
+def test_a_task_a_run_drops_from_its_robot_is_planned_again() -> None:
+    """Seen in tests/reliability/test_faults.py under load: a run sent a robot a plan
+    without a task it held and gave it to nobody; the task went back to the pool, and
+    with both robots idle nothing planned it until its window closed, 590 fleet s later.
+    Back in the pool, it starts a run at the next tick."""
+    from dispatcher.scheduler import solve
+
+    h, rid, _ = planned(("s01", 0, 3000))
+    h.inline_planning = False
+    h.event(rid, EventKind.REPLAN_REQUESTED, revision=h.last_plan(rid).revision)
+    h.tick(0.2)
+    (start,) = h.pending
+    h.pending.clear()
+    out = solve(start.request, h.core.roadmap)
+    ro = out.robots[rid]
+    dropped = dataclasses.replace(out, robots={**out.robots, rid: dataclasses.replace(
+        ro, tasks=(), changed=True)})
+    h.feed(PlanReady(h.now, dropped))
+    assert h.last_status("o1").tasks[0].state == TaskState.PENDING
+    h.tick(0.2)
+    (again,) = h.pending
+    assert [t.task_id for t in again.request.tasks] == ["t0"]
