@@ -30,6 +30,7 @@ from tests.procs import spawn, stop, wait_for, write_fast_fleet
 
 pytestmark = pytest.mark.e2e
 
+REAP_S = 30.0  # wall s for a SIGKILLed process to be gone: a loaded machine took over 5
 SPEED = 10.0
 FLEET = "dispe2e"
 KEYS = FleetKeys(FLEET)
@@ -231,7 +232,7 @@ def test_killed_agent_has_its_tasks_finished_by_another(tmp_path: Path, router: 
         ev = first_done()
         assert ev is not None and ev.robot_id == "r1"
         f.agents["r1"].send_signal(signal.SIGKILL)
-        f.agents["r1"].wait(5)
+        f.agents["r1"].wait(REAP_S)
         f.start_agent("r2")
         (st,) = f.wait_final(["a"], timeout=60)
         assert st.state in (OrderState.COMPLETED, OrderState.LATE), st
@@ -256,7 +257,7 @@ def test_agent_killed_during_service_has_the_task_served_by_another(tmp_path: Pa
         assert ev is not None and ev.robot_id is not None
         victim = ev.robot_id
         f.agents[victim].send_signal(signal.SIGKILL)
-        f.agents[victim].wait(5)
+        f.agents[victim].wait(REAP_S)
         (st,) = f.wait_final(["m"], timeout=60)
         assert st.state in (OrderState.COMPLETED, OrderState.LATE), st
         (task,) = st.tasks
@@ -277,7 +278,7 @@ def test_dispatcher_sigkill_restart_finishes_every_order_once(tmp_path: Path,
             f.submit(o)
         assert f.dispatcher is not None
         f.dispatcher.send_signal(signal.SIGKILL)
-        f.dispatcher.wait(5)
+        f.dispatcher.wait(REAP_S)
         time.sleep(0.5)
         f.start_dispatcher()
         final = f.wait_final([o.order_id for o in orders], timeout=60)

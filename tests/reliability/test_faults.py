@@ -31,6 +31,7 @@ from tests.reliability.harness import Fleet, fleet, order
 
 pytestmark = pytest.mark.e2e
 
+REAP_S = 30.0  # wall s for a SIGKILLed process to be gone: a loaded machine took over 5
 SPEED = 10.0
 # The product target: a robot that is truly gone (killed, or its token dropped) has its
 # open tasks in other robots' plans within this many fleet seconds. It is a benchmark's
@@ -144,7 +145,7 @@ def test_killed_and_frozen_agents_tasks_move_to_the_third_robot(tmp_path: Path) 
         t_kill = time.monotonic()
         gone_kill = f.fleet_time()  # SIGKILL: gone now; the router sees its socket close
         f.agents[killed].send_signal(signal.SIGKILL)
-        f.agents[killed].wait(5)
+        f.agents[killed].wait(REAP_S)
         wait_for(lambda: f.watch.drop_time(killed, t_kill) is not None, 5,
                  f"{killed}'s token to drop")
         kill_delay = _reassigned(f, killed, k_tasks, gone_kill, t_kill)
@@ -165,7 +166,7 @@ def test_killed_and_frozen_agents_tasks_move_to_the_third_robot(tmp_path: Path) 
 
         final = f.wait_final([o.order_id for o in orders], timeout=600.0 / f.speed)
         f.agents[frozen].send_signal(signal.SIGKILL)
-        f.agents[frozen].wait(5)
+        f.agents[frozen].wait(REAP_S)
         print(f"killed {killed}: {k_tasks} moved {kill_delay:.2f} fleet s after the kill; "
               f"frozen {frozen}: token dropped {lease:.2f} s wall after SIGSTOP, "
               f"{z_tasks} moved {freeze_delay:.2f} fleet s after the drop "
@@ -221,7 +222,7 @@ def test_router_restart_everyone_reconnects_and_killed_recorder_recovers(
 
         assert f.router is not None
         f.router.send_signal(signal.SIGKILL)
-        f.router.wait(5)
+        f.router.wait(REAP_S)
         t_down = time.monotonic()
         wait_for(lambda: not f.watch.live(), 5, "every token to drop with the router")
         time.sleep(0.5)
