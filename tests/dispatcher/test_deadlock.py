@@ -165,10 +165,9 @@ def test_a_robot_nose_to_nose_backs_out_rear_first() -> None:
     assert path[1].t - path[0].t < 2.0  # no half turn first (pi / rotation rate)
 
 
-def test_two_robots_head_on_with_plans_get_a_joint_plan() -> None:
-    """r1 and r2 drive head-on along the docks' row to each other's dock and block each
-    other: the deadlock is solved by one joint plan (both robots, no tasks, frozen until
-    it ends), counted and logged, not by one robot backing off."""
+def _head_on_jammed() -> tuple[Harness, float]:
+    """r1 and r2 driving head-on along the docks' row to each other's dock, met half way
+    1 m apart and blocking each other: (harness, the x they met around)."""
     cfg = fast_fleet(2)
     robots = [cfg.robots[0].model_copy(update={"park": "dock3"}),
               cfg.robots[1].model_copy(update={"start": "dock3", "park": "dock1"})]
@@ -184,6 +183,14 @@ def test_two_robots_head_on_with_plans_get_a_joint_plan() -> None:
         h.state(rid, x, y1, revision=plan.revision, index=at, mode=RobotMode.BLOCKED)
     _blocked(h, "r1", "r2")
     _blocked(h, "r2", "r1")
+    return h, mid
+
+
+def test_two_robots_head_on_with_plans_get_a_joint_plan() -> None:
+    """r1 and r2 drive head-on along the docks' row to each other's dock and block each
+    other: the deadlock is solved by one joint plan (both robots, no tasks, frozen until
+    it ends), counted and logged, not by one robot backing off."""
+    h, mid = _head_on_jammed()
     n = len(h.plans)
     notes = [c.text for c in commands_of(Notice, h.feed(Tick(h.now)))]
     assert len(notes) == 1 and "joint plan for r1, r2" in notes[0], notes
@@ -349,21 +356,7 @@ def test_robots_still_blocked_under_their_joint_plan_get_a_back_off() -> None:
     for `deadlock_s` anyway (an agent refusing a move the search allowed), that is not
     waited out: the yields end, and since the last try for these robots was a joint
     plan, one of them backs off this time."""
-    cfg = fast_fleet(2)
-    robots = [cfg.robots[0].model_copy(update={"park": "dock3"}),
-              cfg.robots[1].model_copy(update={"start": "dock3", "park": "dock1"})]
-    h = Harness.make(cfg.model_copy(update={"robots": robots}))
-    rm = h.core.roadmap
-    (x1, y1), (x3, _) = rm.station_xy("dock1"), rm.station_xy("dock3")
-    h.all_alive()
-    h.tick(0.1)
-    mid = (x1 + x3) / 2
-    for rid, x in (("r1", mid - 0.5), ("r2", mid + 0.5)):
-        plan = h.last_plan(rid)
-        at = min(range(len(plan.waypoints)), key=lambda i: abs(plan.waypoints[i].x - x))
-        h.state(rid, x, y1, revision=plan.revision, index=at, mode=RobotMode.BLOCKED)
-    _blocked(h, "r1", "r2")
-    _blocked(h, "r2", "r1")
+    h, mid = _head_on_jammed()
     notes = [c.text for c in commands_of(Notice, h.feed(Tick(h.now)))]
     assert len(notes) == 1 and "joint plan" in notes[0], notes
     traffic, deadlock_s = h.core.traffic, h.core.config.dispatcher.deadlock_s
