@@ -67,7 +67,9 @@ def turning_angles(xy: ArrayLike, min_step: float = MIN_STEP) -> np.ndarray:
     if len(pts) < 3:
         return np.zeros(0)
     d = np.diff(pts, axis=0)
-    h = np.arctan2(d[:, 1], d[:, 0])
+    # math.atan2 (libm), not np.arctan2: numpy 2.4's vectorised one differs from libm in
+    # the last bit for about 7 % of inputs, and the leg tables' compiled copy uses libm.
+    h = np.fromiter((math.atan2(dy, dx) for dx, dy in d.tolist()), float, len(d))
     dh = np.diff(h)
     return (dh + np.pi) % (2 * np.pi) - np.pi
 
