@@ -32,8 +32,8 @@ no state lost at 200 robots x 10 Hz; and 100 robots at 10 Hz recorded with no lo
 Each is reported PASS or MISS. Open orders come from `fleet/status`; planning run
 times from the dispatcher's exit line; dispatcher RSS (with its planner worker) is
 sampled during the stream. `--sustained` is issue 17's stream: 20, 100 and 200
-robots, 4 orders/s for 5 minutes each, after a backlog of 1,000 one-task orders at
-200 robots (the stream alone stays far below the target's 1,000 open there); the
+robots, 4 orders/s for 5 minutes each, after a backlog of one-task orders (1,000 at
+200 robots, 200 at 20: the stream alone stays below the targets' open counts); the
 accept -> plan targets are taken over the orders accepted with at least the target's
 open count (200 at 20 robots, 1,000 at 200). The open orders and the latency against
 them are plotted in bench-out/fleet_load_open.png.
@@ -86,12 +86,13 @@ REAL_AGENTS = 4
 STATE_HZ = 10.0
 SPEED = 1.0
 TARGET_REPLY_P99_MS = 50.0
-# `--sustained`: a backlog submitted before the stream at 200 robots, so the target's
-# 1,000 open tasks are reached (the stream alone peaked at 81 open orders there; at 20
-# robots it passes 200 by itself). Its tasks are the stream's kind: a backlog of 30 s
-# tasks overloaded the fleet (open orders grew to 2,000, and at 20 robots orders
-# waited minutes outside the horizon), which measures the overload, not the planner.
-BACKLOG = {200: 1000}
+# `--sustained`: a backlog submitted before the stream, so the targets' open tasks are
+# reached: 1,000 at 200 robots (the stream alone peaked at 81 open orders there) and
+# 200 at 20 (the stream alone peaked at 144 once quick runs got fast). Its tasks are
+# the stream's kind: a backlog of 30 s tasks overloaded the fleet (open orders grew to
+# 2,000, and at 20 robots orders waited minutes outside the horizon), which measures
+# the overload, not the planner.
+BACKLOG = {20: 200, 200: 1000}
 BACKLOG_SERVICE_S = 2.0
 OPEN_TARGET = {20: 200, 200: 1000}  # the targets' "with N open tasks"
 TARGET_PLAN_P99_MS = 200.0

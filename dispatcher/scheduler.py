@@ -44,6 +44,15 @@ LEAD_M = 0.4  # a moving robot's new plan starts this far ahead of where it is t
 MAX_EXTRAPOLATE_M = 0.3  # how far on from its last report a moving robot is assumed to be
 AT_RISK_LATEST = 1e9  # at-risk tasks are planned with an open window (served as soon as can be)
 SAME_EPS = 1e-3
+# Fleet balance: no robot's route takes more than BALANCE_SHARE times its fair share of
+# a run's free tasks (at least MIN_ROUTE_TASKS). Eq. (8) scores total distance, and its
+# makespan term only the longest route, so with many tasks per station (L0 near its
+# 1 m floor) the cheapest plan is a few robots doing everything: 1,000 tasks on the
+# paper map went to 20 of 200 robots, 61 on one route, the other 180 idle (issue 17's
+# fleet_load). With the bound they went to 131 robots; the fleet as a whole keeps room
+# for BALANCE_SHARE times the tasks, so the bound decides who serves, not whether.
+BALANCE_SHARE = 2.0
+MIN_ROUTE_TASKS = 5
 
 TaskKey = tuple[str, str]  # (order_id, task_id)
 
@@ -240,7 +249,8 @@ def solve(req: PlanningRequest, roadmap: RoadmapLike,
                             AT_RISK_LATEST if t.at_risk else t.window.latest, t.service_time)
                 for t in free]
     problem = PlanningProblem(roadmap, tuple(c.start for c in commits.values()),
-                              tuple(requests), req.planner.weights, req.planner.turn_threshold_rad)
+                              tuple(requests), req.planner.weights, req.planner.turn_threshold_rad,
+                              max_tasks_per_robot=route_cap(len(requests), len(commits)))
     warm = {rid: [ids[k] for k in c.later if k in ids] for rid, c in commits.items()}
     aco: AcoConfig = req.planner.aco
     rules: list[StoppingRule] = [MaxRuntime(req.time_limit), NoImprovement(aco.no_improvement)]
@@ -322,6 +332,11 @@ def solve(req: PlanningRequest, roadmap: RoadmapLike,
     unserved = {back[tid]: reason for tid, reason in result.unserved.items()}
     return PlanningOutcome(req.now, outcomes, unserved, result.seconds, res.waits,
                            res.unresolved)
+
+
+def route_cap(tasks: int, robots: int) -> int:
+    """The most free tasks one robot's route may take in a run (see BALANCE_SHARE)."""
+    return max(MIN_ROUTE_TASKS, math.ceil(BALANCE_SHARE * tasks / max(robots, 1)))
 
 
 def home_leg(roadmap: RoadmapLike, last: TimedPoint, home: tuple[float, float],
@@ -490,7 +505,8 @@ def _from_lead_in(wps: list[Waypoint], tasks: list[PlannedTask], cut: int, state
 
 __all__ = [
     "LATENCY_MARGIN_S", "QUICK_LIMIT_S", "OpenTask", "PlannedTask", "PlanningOutcome",
-    "PlanningRequest", "Rebased", "RobotOutcome", "RobotView", "TaskKey", "commit", "rebase",
+    "BALANCE_SHARE", "MIN_ROUTE_TASKS", "PlanningRequest", "Rebased", "RobotOutcome", "RobotView",
+    "TaskKey", "commit", "rebase", "route_cap",
     "solve",
 ]
 

@@ -148,6 +148,9 @@ def _seq_instance(problem: PlanningProblem, tab: _Tables, keep: list[int],
         latest[m + pos] = task.latest
         service[m + pos] = task.service_time
     w = problem.weights
+    # A bound on tasks per route is the kernels' capacity, with every task a load of 1.
+    cap = problem.max_tasks_per_robot
+    demand = None if cap is None else np.concatenate([np.zeros(m), np.ones(n - m)])
     inst = SeqInstance(
         travel=travel,
         cost=arc_cost(length, turns, f4, w, norm),
@@ -158,6 +161,8 @@ def _seq_instance(problem: PlanningProblem, tab: _Tables, keep: list[int],
         ready=np.asarray([r.ready_at for r in problem.robots], dtype=float),
         ends=np.full(m, -1),
         tasks=np.arange(m, n),
+        demand=demand,
+        capacity=None if cap is None else float(cap),
         makespan_weight=makespan_weight(w, norm),
         turn_penalty=np.where(np.isfinite(turns), turns, 0.0),
     )

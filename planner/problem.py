@@ -78,6 +78,8 @@ class PlanningProblem:
     tasks: tuple[TaskRequest, ...]
     weights: ObjectiveWeights = field(default_factory=ObjectiveWeights)
     turn_threshold: float = math.pi / 8
+    max_tasks_per_robot: int | None = None
+    """At most this many of the problem's tasks on one robot's route (None: no bound)."""
 
     def __post_init__(self) -> None:
         # Accept lists from callers but store tuples so the problem stays immutable.
@@ -85,6 +87,9 @@ class PlanningProblem:
         object.__setattr__(self, "tasks", tuple(self.tasks))
         if not self.robots:
             raise ProblemError("robots: at least one robot is required")
+        cap = self.max_tasks_per_robot
+        if cap is not None and (isinstance(cap, bool) or not isinstance(cap, int) or cap < 1):
+            raise ProblemError(f"max_tasks_per_robot: must be an integer >= 1 (got {cap!r})")
         _finite(self.turn_threshold, "turn_threshold")
         if not 0.0 <= self.turn_threshold <= math.pi:
             raise ProblemError(
