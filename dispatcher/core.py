@@ -26,6 +26,7 @@ the urgent work pauses (IMPROVE_AFTER_WALL_S), or at once when a robot asks.
 from __future__ import annotations
 
 import dataclasses
+import heapq
 import math
 from collections import deque
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -1084,21 +1085,25 @@ class DispatcherCore:
 
 
 def open_orders_listed(orders: Iterable[OrderRecord]) -> list[OpenOrder]:
-    """The open orders due first, as `fleet/status` lists them."""
-    rows = []
+    """The open orders due first, as `fleet/status` lists them.
+
+    Sorted on plain keys and only the first MAX_LISTED_ORDERS made into models: with a
+    backlog of 1,000 orders, building them all each second held the loop for ms."""
+    due: list[tuple[float, str, OrderRecord, list[TaskRecord]]] = []
     for o in orders:
         open_tasks = [t for t in o.tasks.values() if not t.state.final]
-        if not open_tasks:
-            continue
+        if open_tasks:
+            due.append((min(t.window.latest for t in open_tasks), o.order_id, o, open_tasks))
+    rows = []
+    for latest, _, o, open_tasks in heapq.nsmallest(MAX_LISTED_ORDERS, due,
+                                                    key=lambda r: (_stamp(r[0]), r[1])):
         etas = [t.eta for t in open_tasks if t.eta is not None]
         rows.append(OpenOrder(
             order_id=o.order_id, state=o.state,
             robots=sorted({t.robot_id for t in open_tasks if t.robot_id}),
-            eta=_stamp(max(etas)) if etas else None,
-            due=_stamp(min(t.window.latest for t in open_tasks)),
+            eta=_stamp(max(etas)) if etas else None, due=_stamp(latest),
             accepted_at=_stamp(o.accepted_at)))
-    rows.sort(key=lambda r: (r.due, r.order_id))
-    return rows[:MAX_LISTED_ORDERS]
+    return rows
 
 
 def note_unplaced(task: TaskRecord, placed: bool, planner_reason: str | None) -> None:

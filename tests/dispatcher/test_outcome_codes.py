@@ -126,3 +126,22 @@ def test_a_journal_from_before_outcome_codes_opens(tmp_path: Path) -> None:
     cols = {r[1] for r in sqlite3.connect(path).execute("PRAGMA table_info(tasks)")}
     assert {"code", "reason"} <= cols
     j.close()
+
+
+def test_fleet_status_lists_the_open_orders_due_first_up_to_its_limit() -> None:
+    """Of 150 open orders, the MAX_LISTED_ORDERS due first, in due order; final ones never."""
+    from dispatcher.core import open_orders_listed
+    from dispatcher.orders import OrderRecord, TaskRecord
+    from schemas.fleet import MAX_LISTED_ORDERS
+    from schemas.orders import TimeWindow
+
+    recs = []
+    for i in range(150):
+        rec = OrderRecord(f"o{i:03d}", b"{}", "k", 0.0, 0)
+        rec.tasks["t0"] = TaskRecord(f"o{i:03d}", "t0", "s01",
+                                     TimeWindow(earliest=0.0, latest=1000.0 - i), 1.0)
+        recs.append(rec)
+    listed = open_orders_listed(reversed(recs))
+    assert MAX_LISTED_ORDERS == 100
+    assert [o.order_id for o in listed] == [f"o{i:03d}" for i in range(149, 49, -1)]
+    assert listed[0].due == 851.0
