@@ -20,11 +20,11 @@ another robot of the deadlock must go.
 
 from __future__ import annotations
 
+import heapq
 import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
-import networkx as nx
 import numpy as np
 
 from planner.errors import PlannerError
@@ -80,23 +80,77 @@ def _retreat_paths(roadmap: RoadmapLike, pose: PoseT, now: float, kin: Kinematic
         return  # it is not in their way: backing off would not help
     now_pts = np.asarray(others_now, dtype=float).reshape(-1, 2)
     through = _gaps(pos, now_pts) if now_pts.shape[0] else np.full(len(pos), math.inf)
-    found: list[tuple[float, int, list[int]]] = []
+    found: list[tuple[float, int, dict[int, int]]] = []
+    adj = _adjacency(roadmap)
+    # The robots in the way are obstacles: no path through where they stand. The disc is
+    # half the clearance, not all of it: robots jammed side by side 0.5 m apart must be
+    # able to back out past each other, and `drivable` checks the real footprints.
+    blocked = through < clearance / 2
     for start in starts:
-        # The robots in the way are obstacles: no path through where they stand. The disc
-        # is half the clearance, not all of it: robots jammed side by side 0.5 m apart must
-        # be able to back out past each other, and `drivable` checks the real footprints.
-        passable = [n for n in roadmap.graph.nodes if through[n] >= clearance / 2 or n == start]
-        dist, paths = nx.single_source_dijkstra(roadmap.graph.subgraph(passable), start,
-                                                cutoff=MAX_RETREAT_M, weight="length")
         first = math.hypot(pos[start][0] - pose[0], pos[start][1] - pose[1])
-        found += [(first + dist[n], n, paths[n]) for n in dist if gap[n] >= clearance]
+        dist, pred = _reach(adj, start, blocked, MAX_RETREAT_M)
+        found += [(first + d, n, pred) for n, d in dist.items() if gap[n] >= clearance]
     found.sort(key=lambda c: (c[0], c[1]))
-    for _, _, nodes in found[:MAX_CANDIDATES]:
+    for _, end_node, pred in found[:MAX_CANDIDATES]:
+        nodes = _path(pred, end_node)
         xy = np.vstack([[pose[0], pose[1]], pos[np.asarray(nodes, dtype=np.int64)]])
         keep = np.r_[True, np.hypot(*(xy[1:] - xy[:-1]).T) > 1e-6]
         timed = time_path(xy[keep], pose[2], now, kin, allow_reverse=True)
         end = timed[-1]
         yield [*timed, TimedPoint(end.x, end.y, end.theta, end.t + hold_s, end.reverse)]
+
+
+Adjacency = list[list[tuple[int, float]]]
+_ADJACENCY: dict[int, tuple[object, Adjacency]] = {}
+
+
+def _adjacency(roadmap: RoadmapLike) -> Adjacency:
+    """Each node's (neighbour, edge length) pairs, built once per roadmap graph.
+
+    A networkx subgraph view and its Dijkstra cost 31 ms a search at 200 robots, and a
+    parked robot moved aside tries up to four (benchmarks/fleet_load.py: 151 ms a
+    back-off, all of it on the dispatcher's loop)."""
+    g = roadmap.graph
+    hit = _ADJACENCY.get(id(g))
+    if hit is not None and hit[0] is g:
+        return hit[1]
+    adj: Adjacency = [[] for _ in range(g.number_of_nodes())]
+    for u, v, length in g.edges(data="length"):
+        adj[u].append((v, float(length)))
+        adj[v].append((u, float(length)))
+    if len(_ADJACENCY) > 8:
+        _ADJACENCY.clear()  # a process holds one roadmap, tests a few: never grows
+    _ADJACENCY[id(g)] = (g, adj)
+    return adj
+
+
+def _reach(adj: Adjacency, start: int, blocked: np.ndarray, cutoff: float
+           ) -> tuple[dict[int, float], dict[int, int]]:
+    """Dijkstra from `start` up to `cutoff` m, never entering a `blocked` node:
+    (distance, predecessor) of every node reached."""
+    dist = {start: 0.0}
+    pred: dict[int, int] = {}
+    heap = [(0.0, start)]
+    done: set[int] = set()
+    while heap:
+        d, u = heapq.heappop(heap)
+        if u in done:
+            continue
+        done.add(u)
+        for v, w in adj[u]:
+            nd = d + w
+            if nd <= cutoff and not blocked[v] and nd < dist.get(v, math.inf):
+                dist[v] = nd
+                pred[v] = u
+                heapq.heappush(heap, (nd, v))
+    return dist, pred
+
+
+def _path(pred: dict[int, int], node: int) -> list[int]:
+    path = [node]
+    while path[-1] in pred:
+        path.append(pred[path[-1]])
+    return path[::-1]
 
 
 def _start_nodes(roadmap: RoadmapLike, pos: np.ndarray, pose: PoseT) -> list[int]:
