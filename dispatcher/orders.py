@@ -13,6 +13,7 @@ unassigns a task does not take an order back from planned to accepted.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -162,6 +163,9 @@ class OrderBook:
     def __init__(self) -> None:
         self._orders: dict[str, OrderRecord] = {}
         self._final: deque[str] = deque()  # final orders still held, oldest first
+        # No pending task expires before this fleet time (-inf: not known; scan). Every
+        # tick scanned every open task otherwise: 4 ms a tick with 1,000 open.
+        self._expires_after = -math.inf
 
     def note_final(self, order: OrderRecord) -> None:
         """`order` just became final: it joins the queue of those to archive in turn."""
@@ -186,6 +190,7 @@ class OrderBook:
         if order.order_id in self._orders:
             raise OrderError(f"order {order.order_id!r} is already in the book")
         self._orders[order.order_id] = order
+        self._expires_after = -math.inf
         if order.state.final:
             self._final.append(order.order_id)
 
@@ -241,6 +246,7 @@ class OrderBook:
                          "held this task, and no other robot reached it in time")
         task.left = task.robot_id
         task.state, task.robot_id, task.eta = TaskState.PENDING, None, None
+        self._expires_after = -math.inf
         task.arrived_at = task.started_at = None
         return True
 
@@ -274,13 +280,22 @@ class OrderBook:
 
     def expire(self, now: float) -> list[TaskRecord]:
         """Pending tasks whose window has passed become unserved."""
+        if now <= self._expires_after:
+            return []
         out = []
+        nxt = math.inf
         for task in self.open_tasks():
-            if task.state == TaskState.PENDING and now > task.window.latest + ON_TIME_TOLERANCE_S:
+            if task.state != TaskState.PENDING:
+                continue
+            due = task.window.latest + ON_TIME_TOLERANCE_S
+            if now > due:
                 code, why = task.hint or (
                     OutcomeCode.WINDOW_EXPIRED, "its window closed before any robot got there")
                 task.end(TaskState.UNSERVED, code, why)
                 out.append(task)
+            else:
+                nxt = min(nxt, due)
+        self._expires_after = nxt
         return out
 
     def cancel(self, order_id: str, reason: str = "cancelled by client") -> OrderRecord:

@@ -145,3 +145,25 @@ def test_fleet_status_lists_the_open_orders_due_first_up_to_its_limit() -> None:
     assert MAX_LISTED_ORDERS == 100
     assert [o.order_id for o in listed] == [f"o{i:03d}" for i in range(149, 49, -1)]
     assert listed[0].due == 851.0
+
+
+def test_the_book_expires_each_pending_task_once_its_window_passes() -> None:
+    """The book skips its scan until the first pending window can have passed; a task put
+    back to pending after a scan (its robot's plan left it out) still expires on time."""
+    from dispatcher.orders import OrderBook, OrderRecord, TaskRecord
+    from schemas.orders import TaskState, TimeWindow
+
+    book = OrderBook()
+    for oid, latest in (("a", 10.0), ("b", 20.0)):
+        rec = OrderRecord(oid, b"{}", "k", 0.0, 0)
+        rec.tasks["t0"] = TaskRecord(oid, "t0", "s01", TimeWindow(earliest=0.0, latest=latest),
+                                     1.0)
+        book.add(rec)
+    a, b = book.task("a", "t0"), book.task("b", "t0")
+    assert a is not None and b is not None
+    book.assign(b, "r1", 5.0)
+    assert book.expire(5.0) == []
+    assert book.expire(11.0) == [a] and a.state == TaskState.UNSERVED
+    book.unassign(b)  # pending again: its window counts from now on
+    assert book.expire(19.0) == [] and book.expire(21.0) == [b]
+    assert book.expire(100.0) == []
