@@ -13,7 +13,6 @@ late-joining agent gets its current plan. The ACO runs in a worker process
 from __future__ import annotations
 
 import dataclasses
-import gc
 import itertools
 import queue
 import secrets
@@ -27,6 +26,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from dispatcher.bus import Bus, IncomingQuery
+from dispatcher.collector import Collector
 from dispatcher.core import (
     CancelRequested,
     Command,
@@ -255,21 +255,27 @@ def run_summary(runs: Mapping[bool, Sequence[float]]) -> str:
     return "; ".join(parts)
 
 
+QUERY, RESULT, INPUT = 0, 1, 2  # the inbox's ranks, first out first
+
+
 class Inbox:
-    """The loop's inputs: queries (submit, cancel, status) first, the rest in arrival order.
+    """The loop's inputs by rank: queries (submit, cancel, status), then planning results,
+    then the rest (states, events, liveliness) in arrival order.
 
     At 200 robots the loop takes 2,000 states a second; a query queued behind a burst
     of them (after a long planning result, say) waited for all of them (reply p99 84 ms
     in benchmarks/fleet_load.py). Nothing a query does depends on the states queued
-    before it being handled first; states, events, liveliness and planning results
-    keep their order among themselves."""
+    before it being handled first. A planning result goes before queued states too: its
+    plans are what new orders wait for, and it is rebased on the latest state handled,
+    tens of ms old at most, which the lead point of a moving robot's plan covers.
+    Within a rank, arrival order."""
 
     def __init__(self) -> None:
         self._q: queue.PriorityQueue[tuple[int, int, tuple[str, Any]]] = queue.PriorityQueue()
         self._seq = itertools.count()
 
-    def put(self, item: tuple[str, Any], first: bool = False) -> None:
-        self._q.put((0 if first else 1, next(self._seq), item))
+    def put(self, item: tuple[str, Any], rank: int = INPUT) -> None:
+        self._q.put((rank, next(self._seq), item))
 
     def get(self, timeout: float) -> tuple[str, Any]:
         return self._q.get(timeout=timeout)[2]
@@ -299,6 +305,7 @@ class DispatcherService:
         self._qlock = threading.Lock()
         self._next_tick = 0.0
         self._link_up = True
+        self.collector = Collector()  # started by the process (`run_dispatcher`), not tests
 
     # --- set-up ----------------------------------------------------------------------------
 
@@ -340,7 +347,7 @@ class DispatcherService:
             qid = self._qid
             self._queries[qid] = q
         data = q.key if kind == "status" else (q.payload, client_of(q.key))
-        self._inbox.put((kind, (qid, data, time.monotonic())), first=True)
+        self._inbox.put((kind, (qid, data, time.monotonic())), QUERY)
 
     # --- loop ------------------------------------------------------------------------------
 
@@ -362,6 +369,7 @@ class DispatcherService:
         if time.monotonic() >= self._next_tick:
             self._next_tick = time.monotonic() + self.tick_s
             self.tick_now()
+            self.collector.maybe()
         due = self.core.next_due()
         if due is not None:
             # A suspect robot's bound ends before the next tick: tick then, not up to a
@@ -457,7 +465,8 @@ class DispatcherService:
             elif isinstance(c, PublishFleetStatus):
                 self.bus.publish(k.fleet_status(), c.status.to_bytes())
             elif isinstance(c, StartPlanning):
-                self.planner.submit(c.request, lambda ev: self._inbox.put(("planned", ev)))
+                self.planner.submit(c.request,
+                                    lambda ev: self._inbox.put(("planned", ev), RESULT))
             elif isinstance(c, HurryPlanning):
                 self.planner.hurry()
             elif isinstance(c, Notice):
@@ -562,9 +571,9 @@ def run_dispatcher(opts: DispatcherOptions, stop: threading.Event) -> int:
         service = DispatcherService(bus, core, keys, clock, journal, planner,
                                     map_payload, cfg.dispatcher.planning_tick_s)
         try:
-            # Startup objects (map, roadmap, tables) never die: keep them out of the cyclic
-            # collector's scans, which otherwise stall the loop for tens of ms at times.
-            gc.freeze()
+            # Startup objects (map, roadmap, tables) never die: out of the cyclic
+            # collector's scans; and full collections on the loop's schedule, not CPython's.
+            service.collector.start()
             service.start(fresh)
             resumed = len(snapshot.orders) if snapshot is not None else 0
             print(f"antfleet dispatcher: fleet {cfg.fleet!r}, {len(cfg.robots)} robots, "
@@ -574,11 +583,14 @@ def run_dispatcher(opts: DispatcherOptions, stop: threading.Event) -> int:
                   flush=True)
             service.run(stop)
         finally:
+            service.collector.stop()
             service.close()
             bus.close()
             _log(f"loop time per event: {service.stats.summary()}")
             _log("core: " + ", ".join(f"{k}={v}" for k, v in sorted(service.core.stats.items())))
             _log("planning runs, request to result: " + run_summary(service.core.run_wall))
+            _log(f"full garbage collections: {service.collector.runs}, longest "
+                 f"{1e3 * service.collector.longest_s:.0f} ms")
     print("antfleet dispatcher stopped", file=sys.stderr, flush=True)
     return 0
 

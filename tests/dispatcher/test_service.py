@@ -7,7 +7,14 @@ import time
 from dispatcher.bus import MemoryBus, key_matches
 from dispatcher.core import DispatcherCore
 from dispatcher.journal import Journal
-from dispatcher.service import DispatcherService, Inbox, InlinePlanner, robot_starts
+from dispatcher.service import (
+    QUERY,
+    RESULT,
+    DispatcherService,
+    Inbox,
+    InlinePlanner,
+    robot_starts,
+)
 from schemas.fleet import FleetClock, FleetStatus
 from schemas.keys import FleetKeys
 from schemas.orders import OrderAccepted, OrderRejected, OrderState, OrderStatus, RejectCode
@@ -120,16 +127,16 @@ def test_close_refuses_what_is_still_queued(tmp_path) -> None:  # type: ignore[n
     assert not q.replies[0].ok and rej.code == RejectCode.INTERNAL
 
 
-def test_queries_are_handled_before_states_queued_earlier() -> None:
-    """The loop's inbox: a submit queued behind a burst of states comes out first; the
-    states, events and planning results keep their order among themselves."""
+def test_queries_then_planning_results_are_handled_before_states_queued_earlier() -> None:
+    """The loop's inbox: a submit queued behind a burst of states comes out first, then a
+    planning result; states and events keep their order among themselves."""
     box = Inbox()
     for i in range(3):
         box.put(("state", i))
-    box.put(("planned", 0))
-    box.put(("submit", 1), first=True)
-    box.put(("status", 2), first=True)
+    box.put(("planned", 0), RESULT)
+    box.put(("submit", 1), QUERY)
+    box.put(("status", 2), QUERY)
     box.put(("event", 3))
     out = [box.get_nowait() for _ in range(7)]
-    assert out == [("submit", 1), ("status", 2), ("state", 0), ("state", 1), ("state", 2),
-                   ("planned", 0), ("event", 3)]
+    assert out == [("submit", 1), ("status", 2), ("planned", 0), ("state", 0), ("state", 1),
+                   ("state", 2), ("event", 3)]
