@@ -68,7 +68,8 @@ class SessionSettings:
         return out
 
 
-__all__ = ["DATA_QUEUE_BATCHES", "DROP_WAIT_US", "FUTURE_STAMP_WALL_S", "LEASE_MS", "MAX_MESSAGE_SIZE", "Mode", "SessionSettings"]
+__all__ = ["DATA_QUEUE_BATCHES", "DROP_WAIT_US", "FUTURE_STAMP_WALL_S", "LEASE_MS",
+           "MAX_MESSAGE_SIZE", "Mode", "SessionSettings"]
 
 
 def open_session(settings: SessionSettings):  # type: ignore[no-untyped-def]
