@@ -11,7 +11,9 @@ bounded two ways:
   tie a robot to it, which drives there and waits, for nothing;
 - **in count**: up to `per_robot` tasks per live robot (at least MIN_TASKS in all,
   held ones counted), the pending ones due first (earliest `latest`, then earliest
-  `earliest`, then id). The rest stay pooled and come in as tasks finish.
+  `earliest`, then first accepted: the given order). The rest stay pooled and come in
+  as tasks finish. Ties go by acceptance, not by id: with equal windows, ids decided
+  it, and "o100" sorts before "o99", so the earliest orders could stay pooled for good.
 
 Pooled tasks stay pending and accepted.
 """
@@ -49,8 +51,8 @@ def within_horizon(tasks: Iterable[T], robots: int, per_robot: int, now: float =
     opens_at = min((t.window.earliest - ahead_s for t in later), default=math.inf)
     soon = [t for t in pending if t.window.earliest - ahead_s <= now]
     room = max(0, cap - len(held))
-    urgent = sorted(soon, key=lambda t: (t.window.latest, t.window.earliest, t.order_id,
-                                         t.task_id))[:room]
+    # A stable sort: at equal windows the given (acceptance) order decides.
+    urgent = sorted(soon, key=lambda t: (t.window.latest, t.window.earliest))[:room]
     if not later and len(urgent) == len(pending):
         return Horizon(tasks, 0, opens_at)
     keep = {id(t) for t in held} | {id(t) for t in urgent}

@@ -31,6 +31,14 @@ def test_held_tasks_always_and_the_pending_ones_due_first() -> None:
     assert {t.order_id for t in chosen[5:]} == {f"o{i}" for i in range(39, 39 - 15, -1)}
 
 
+def test_at_equal_windows_the_first_accepted_are_planned_first() -> None:
+    """Tasks are given in acceptance order; ids must not decide ("o100" < "o99")."""
+    pending = [_task(i, 1800.0) for i in range(95, 125)]  # o95 .. o124, accepted in turn
+    chosen, pooled, _ = within_horizon(pending, robots=2, per_robot=10)
+    assert pooled == 10
+    assert [t.order_id for t in chosen] == [f"o{i}" for i in range(95, 115)]
+
+
 def test_pooled_tasks_come_in_as_robots_free_up() -> None:
     """25 pending orders, 2 robots, 1 task each (the minimum of 20 rules): runs plan the 20 due
     first and the rest wait, accepted; a finished task makes room, and the next run takes
