@@ -829,6 +829,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rates", default=None, help="orders per second, e.g. 0.5,1,2,4")
     ap.add_argument("--phase", type=float, default=None, help="seconds per order rate")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--backlog", type=int, default=None,
+                    help="orders submitted before the stream at every level (default: "
+                         "--sustained's BACKLOG)")
     args = ap.parse_args(argv)
     levels_n = [int(x) for x in args.levels.split(",")] if args.levels else (
         [20, 100, 200] if args.sustained else [20, 100] if args.quick else [10, 20, 50, 100])
@@ -844,8 +847,12 @@ def main(argv: list[str] | None = None) -> int:
 
     print("planning time against tasks and robots (offline):", flush=True)
     plan_rows = planning_curve(roadmap, tasks_axis, robots_axis, args.seed)
-    levels = [run_level(n, rates, phase, roadmap, rng,
-                        BACKLOG.get(n, 0) if args.sustained else 0) for n in levels_n]
+    def backlog(n: int) -> int:
+        if args.backlog is not None:
+            return args.backlog
+        return BACKLOG.get(n, 0) if args.sustained else 0
+
+    levels = [run_level(n, rates, phase, roadmap, rng, backlog(n)) for n in levels_n]
 
     per_rate = [r for lv in levels for r in lv["per_rate"]]
     cpu_rows = [{"robots": lv["robots"], **{k: round(v, 1) for k, v in lv["cpu_pct"].items()}}
