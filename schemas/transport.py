@@ -18,14 +18,12 @@ FUTURE_STAMP_WALL_S = 0.5
 # Zenoh reassembles messages up to 1 GiB per link by default; antfleet's largest is the
 # map (8 MiB), so every session bounds it a little above that (the router does too).
 MAX_MESSAGE_SIZE = 10 * 1024 * 1024
-# Zenoh drops a droppable message (robot state, plans: congestion control DROP) when
-# a link's transmission queue stays full for `wait_before_drop` us (1 ms by default).
-# On a loaded 2-core machine a link's sender is often descheduled longer than that:
-# 200 robots at 10 Hz lost 75 to 179 states a run between load generator, router and
-# recorder (benchmarks/fleet_load.py). A deeper queue and a longer wait ride that out;
-# a peer that is really gone still costs at most DROP_WAIT_US per message.
-DROP_WAIT_US = 20_000
-DATA_QUEUE_BATCHES = 8  # per link, at the data priority (zenoh's default: 2)
+# The links' transmission queues stay at zenoh's defaults (2 data batches; a droppable
+# message dropped after 1 ms of a full queue). A deeper queue with a 20 ms wait was
+# tried against lost states at 200 robots and made everything worse: a router waits
+# that long per message for its slowest subscriber, so one busy recorder held every
+# robot's traffic (benchmarks/fleet_load.py, 200 robots, 120 s: states lost 57 ->
+# 14,943, reply p99 110 -> 660 ms).
 
 
 @dataclass(frozen=True)
@@ -47,9 +45,6 @@ class SessionSettings:
             ("timestamping/enabled", "true"),
             ("transport/link/tx/lease", str(LEASE_MS)),
             ("transport/link/tx/keep_alive", "4"),
-            ("transport/link/tx/queue/congestion_control/drop/wait_before_drop",
-             str(DROP_WAIT_US)),
-            ("transport/link/tx/queue/size/data", str(DATA_QUEUE_BATCHES)),
         ]
         if not self.config_file:  # a file (TLS, ACL) decides its own bound
             out.append(("transport/link/rx/max_message_size", str(MAX_MESSAGE_SIZE)))
@@ -68,8 +63,7 @@ class SessionSettings:
         return out
 
 
-__all__ = ["DATA_QUEUE_BATCHES", "DROP_WAIT_US", "FUTURE_STAMP_WALL_S", "LEASE_MS",
-           "MAX_MESSAGE_SIZE", "Mode", "SessionSettings"]
+__all__ = ["FUTURE_STAMP_WALL_S", "LEASE_MS", "MAX_MESSAGE_SIZE", "Mode", "SessionSettings"]
 
 
 def open_session(settings: SessionSettings):  # type: ignore[no-untyped-def]
