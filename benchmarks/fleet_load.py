@@ -33,8 +33,7 @@ Each is reported PASS or MISS. Open orders come from `fleet/status`; planning ru
 times from the dispatcher's exit line; dispatcher RSS (with its planner worker) is
 sampled during the stream. `--sustained` is issue 17's stream: 20, 100 and 200
 robots, 4 orders/s for 5 minutes each, after a backlog of one-task orders (1,000 at
-200 robots, 200 at 20 with windows opening after the stream: the stream alone stays
-below the targets' open counts, and at 20 robots it keeps the fleet busy); the
+200 robots, 200 at 20: the stream alone stays below the targets' open counts); the
 accept -> plan targets are taken over the orders accepted with at least the target's
 open count (200 at 20 robots, 1,000 at 200). The open orders and the latency against
 them are plotted in bench-out/fleet_load_open.png.
@@ -92,12 +91,8 @@ TARGET_REPLY_P99_MS = 50.0
 # 200 at 20 (the stream alone peaked at 144 once quick runs got fast). Its tasks are
 # the stream's kind: a backlog of 30 s tasks overloaded the fleet (open orders grew to
 # 2,000, and at 20 robots orders waited minutes outside the horizon), which measures
-# the overload, not the planner. At 20 robots even 2 s tasks did (689 open, 131 orders
-# never planned): the stream alone keeps that fleet busy. There the backlog's windows
-# open BACKLOG_OPENS_S after it is sent: inside the dispatcher's 300 s horizon, so
-# every run plans them, but no robot can serve them while the stream is measured.
+# the overload, not the planner.
 BACKLOG = {20: 200, 200: 1000}
-BACKLOG_OPENS_S = {20: 290.0}
 BACKLOG_SERVICE_S = 2.0
 OPEN_TARGET = {20: 200, 200: 1000}  # the targets' "with N open tasks"
 TARGET_PLAN_P99_MS = 200.0
@@ -424,8 +419,7 @@ def run_level(n: int, rates: Sequence[float], phase_s: float, roadmap: Any,
                 [sys.executable, "-m", "benchmarks.fleet_load", "sim", str(cfg_path), ep, epoch,
                  str(counts_path), *simulated], stdout=open(tmp / "sim.log", "wb"),  # noqa: SIM115
                 stderr=subprocess.STDOUT, cwd=Path(__file__).resolve().parent.parent))
-        row = _measure(n, ep, ids, rates, phase_s, stations, rng, procs, tmp, backlog,
-                       float(epoch))
+        row = _measure(n, ep, ids, rates, phase_s, stations, rng, procs, tmp, backlog)
         if sim is not None:
             stop(sim, signal.SIGINT, timeout=20)
         time.sleep(1.0)  # the last states cross the router before the recorder stops
@@ -444,16 +438,14 @@ def run_level(n: int, rates: Sequence[float], phase_s: float, roadmap: Any,
     return row
 
 
-def _submit_backlog(s: Any, n: int, count: int, stations: list[str], rng: random.Random,
-                    epoch: float) -> None:
-    """`count` one-task orders of BACKLOG_SERVICE_S each, before the stream (not measured);
-    their windows open BACKLOG_OPENS_S of fleet time from now, or at once."""
+def _submit_backlog(s: Any, n: int, count: int, stations: list[str], rng: random.Random
+                    ) -> None:
+    """`count` one-task orders of BACKLOG_SERVICE_S each, before the stream (not measured)."""
     t0 = time.monotonic()
-    opens = (time.time() - epoch) * SPEED + BACKLOG_OPENS_S[n] if n in BACKLOG_OPENS_S else 0.0
     for i in range(count):
         o = Order(order_id=f"b{i}", tasks=[TaskSpec(
             task_id="t0", station=rng.choice(stations),
-            window=TimeWindow(earliest=opens, latest=3600), service_time=BACKLOG_SERVICE_S)])
+            window=TimeWindow(earliest=0, latest=3600), service_time=BACKLOG_SERVICE_S)])
         list(s.get(KEYS.orders_submit(), payload=o.to_bytes(), timeout=10.0))
         if (i + 1) % 200 == 0:
             print(f"[{n} robots]   backlog: {i + 1}/{count} submitted", flush=True)
@@ -463,7 +455,7 @@ def _submit_backlog(s: Any, n: int, count: int, stations: list[str], rng: random
 
 def _measure(n: int, ep: str, ids: list[str], rates: Sequence[float], phase_s: float,
              stations: list[str], rng: random.Random, procs: Procs,
-             tmp: Path, backlog: int = 0, epoch: float = 0.0) -> dict[str, Any]:
+             tmp: Path, backlog: int = 0) -> dict[str, Any]:
     watch = PlanWatch()
     worker = threading.Thread(target=watch.run, daemon=True)
     worker.start()
@@ -490,7 +482,7 @@ def _measure(n: int, ep: str, ids: list[str], rates: Sequence[float], phase_s: f
         ssub.undeclare()
         time.sleep(1.0)
         if backlog:
-            _submit_backlog(s, n, backlog, stations, rng, epoch)
+            _submit_backlog(s, n, backlog, stations, rng)
         print(f"[{n} robots] all alive; orders at {', '.join(f'{r:g}' for r in rates)}/s "
               f"for {phase_s:g} s each", flush=True)
         cpu0, t_cpu0 = procs.ticks(), time.monotonic()
