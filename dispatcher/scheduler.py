@@ -51,6 +51,12 @@ SAME_EPS = 1e-3
 # paper map went to 20 of 200 robots, 61 on one route, the other 180 idle (issue 17's
 # fleet_load). With the bound they went to 131 robots; the fleet as a whole keeps room
 # for BALANCE_SHARE times the tasks, so the bound decides who serves, not whether.
+#
+# Full runs only. A quick run plans the few robots near a new task, and the cap over
+# them alone bound the routes that already held more than twice their mean: the
+# insertion failed, and each such task started a full run at once (20 robots, 4
+# orders/s: 114 full runs against 10, accept -> first plan p99 1,007 against 142 ms).
+# A quick run inserts where it is cheapest; the full run after it rebalances.
 BALANCE_SHARE = 2.0
 MIN_ROUTE_TASKS = 5
 
@@ -250,7 +256,8 @@ def solve(req: PlanningRequest, roadmap: RoadmapLike,
                 for t in free]
     problem = PlanningProblem(roadmap, tuple(c.start for c in commits.values()),
                               tuple(requests), req.planner.weights, req.planner.turn_threshold_rad,
-                              max_tasks_per_robot=route_cap(len(requests), len(commits)))
+                              max_tasks_per_robot=None if req.quick
+                              else route_cap(len(requests), len(commits)))
     warm = {rid: [ids[k] for k in c.later if k in ids] for rid, c in commits.items()}
     aco: AcoConfig = req.planner.aco
     rules: list[StoppingRule] = [MaxRuntime(req.time_limit), NoImprovement(aco.no_improvement)]

@@ -49,9 +49,7 @@ def test_a_planning_problem_bounds_each_route() -> None:
         PlanningProblem(rm, robots, tasks, max_tasks_per_robot=0)
 
 
-def test_many_tasks_near_a_few_robots_go_to_many_robots() -> None:
-    """Ten robots, 30 tasks at the two stations beside r0 and r1: no robot takes more than
-    route_cap(30, 10) = 6 of them, so at least five robots serve them, and all are served."""
+def _thirty_tasks_beside_two_robots(quick: bool) -> collections.Counter[str]:
     cfg = fast_fleet(10)
     rm = warehouse_roadmap(10)
     rc = default_fleet(1).robots[0]
@@ -60,8 +58,24 @@ def test_many_tasks_near_a_few_robots_go_to_many_robots() -> None:
                   for i, (x, y) in enumerate(docks))
     w = TimeWindow(earliest=0.0, latest=3600.0)
     tasks = tuple(OpenTask(f"o{i}", "t0", ("s01", "s02")[i % 2], w, 1.0) for i in range(30))
-    out = solve(PlanningRequest(0.0, views, tasks, cfg.planner, 1.0, quick=True), rm)
-    per_robot = collections.Counter(rid for rid, ro in out.robots.items() for _ in ro.tasks)
-    assert sum(per_robot.values()) == 30 and not out.unserved
+    out = solve(PlanningRequest(0.0, views, tasks, cfg.planner, 1.0, quick=quick), rm)
+    assert not out.unserved
+    return collections.Counter(rid for rid, ro in out.robots.items() for _ in ro.tasks)
+
+
+def test_many_tasks_near_a_few_robots_go_to_many_robots() -> None:
+    """Ten robots, 30 tasks at the two stations beside r0 and r1: no robot takes more than
+    route_cap(30, 10) = 6 of them in a full run, so at least five robots serve them, and
+    all are served."""
+    per_robot = _thirty_tasks_beside_two_robots(quick=False)
+    assert sum(per_robot.values()) == 30
     assert max(per_robot.values()) <= route_cap(30, 10) == 6
     assert len(per_robot) >= 5
+
+
+def test_a_quick_run_inserts_where_cheapest_uncapped() -> None:
+    """A quick run is not bounded: capped over its few near robots, a route already
+    above their mean could take nothing, and every such task started a full run."""
+    per_robot = _thirty_tasks_beside_two_robots(quick=True)
+    assert sum(per_robot.values()) == 30
+    assert max(per_robot.values()) > route_cap(30, 10)
