@@ -91,7 +91,9 @@ TARGET_REPLY_P99_MS = 50.0
 # 200 at 20 (the stream alone peaked at 144 once quick runs got fast). Its tasks are
 # the stream's kind: a backlog of 30 s tasks overloaded the fleet (open orders grew to
 # 2,000, and at 20 robots orders waited minutes outside the horizon), which measures
-# the overload, not the planner.
+# the overload, not the planner. Since 603a073 the stream alone keeps 20 robots busy
+# (192-387 open at peak), and there even this backlog overloads the fleet (678 open,
+# 2026-12-21): the 20-robot row then measures the queue; `--backlog 0` is beside it.
 BACKLOG = {20: 200, 200: 1000}
 BACKLOG_SERVICE_S = 2.0
 OPEN_TARGET = {20: 200, 200: 1000}  # the targets' "with N open tasks"
