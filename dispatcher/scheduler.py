@@ -55,8 +55,8 @@ SAME_EPS = 1e-3
 # Full runs only. A quick run plans the few robots near a new task, and the cap over
 # them alone bound the routes that already held more than twice their mean: the
 # insertion failed, and each such task started a full run at once (20 robots, 4
-# orders/s: 114 full runs against 10, accept -> first plan p99 1,007 against 142 ms).
-# A quick run inserts where it is cheapest; the full run after it rebalances.
+# orders/s for 300 s: 114 full runs with the cap in every run, 9 with it in full runs
+# only, 10 with no cap). A quick run inserts where cheapest; the full run rebalances.
 BALANCE_SHARE = 2.0
 MIN_ROUTE_TASKS = 5
 
