@@ -291,19 +291,25 @@ def solve(
                         return R2, l2
         return None
 
-    # greedy ant (q0 = 1, flat trail) gives the scale for tau0 = 1 / (n * F_greedy) as in ACS
-    flat = np.ones((p.T.shape[0], p.T.shape[0]))
     small = n_tasks <= K.LOOKAHEAD_MAX_TASKS
-    gR, glens, gserved, gobj = build(flat, 1.0, 1.0, np.zeros(n_rand), small)
-    gserved, gobj = ls(gR, glens)
-    best_R, best_lens, best_served, best_obj = gR, glens, gserved, gobj
     warm: tuple[np.ndarray, np.ndarray, int, float] | None = None
     if warm_start is not None:
         wR, wlens = _warm_arrays(inst, p, warm_start)
         ws, wo = ls(wR, wlens)
         warm = (wR.copy(), wlens.copy(), ws, wo)
-        if _key(ws, wo) < _key(best_served, best_obj):
-            best_R, best_lens, best_served, best_obj = wR, wlens, ws, wo
+    if warm is not None and stop(0, time.perf_counter() - t0, _key(warm[2], warm[3])):
+        # Told to stop already (a hurried dispatcher run): the greedy ant's local search
+        # costs as much as the warm start's (~6 s each at 200 robots x 1,000 tasks).
+        best_R, best_lens, best_served, best_obj = warm
+    else:
+        # greedy ant (q0 = 1, flat trail) gives the scale for tau0 = 1 / (n * F_greedy)
+        # as in ACS
+        flat = np.ones((p.T.shape[0], p.T.shape[0]))
+        gR, glens, gserved, gobj = build(flat, 1.0, 1.0, np.zeros(n_rand), small)
+        gserved, gobj = ls(gR, glens)
+        best_R, best_lens, best_served, best_obj = gR, glens, gserved, gobj
+        if warm is not None and _key(warm[2], warm[3]) < _key(best_served, best_obj):
+            best_R, best_lens, best_served, best_obj = wR, wlens, warm[2], warm[3]
     scale = max(abs(best_obj), 1e-9)
     colony = _Colony(p.T.shape[0], 1.0 / (max(n_tasks, 1) * scale), params.rho)
     if warm_start is not None:

@@ -276,7 +276,7 @@ def test_a_solution_replaces_the_warm_start_only_for_a_gain_worth_the_change() -
         warm = [tasks[0::3], tasks[1::3], tasks[2::3]]
 
         def run(gain: float, inst: SeqInstance = inst, warm: list[list[int]] = warm) -> SeqSolution:
-            return solve(inst, MaxIterations(0), 1, params=AcoConfig(switch_gain=gain),
+            return solve(inst, MaxIterations(1), 1, params=AcoConfig(switch_gain=gain),
                          warm_start=warm).best
 
         never, free, mid = run(1.0), run(0.0), run(0.02)
@@ -290,3 +290,22 @@ def test_a_solution_replaces_the_warm_start_only_for_a_gain_worth_the_change() -
             assert mid.routes == never.routes
             kept += 1
     assert kept and switched
+
+
+def test_a_run_stopped_before_it_starts_answers_with_the_warm_start_searched() -> None:
+    """A hurried dispatcher run: with the stop already true, the warm start after its
+    local search is the answer, and no greedy solution is built to compete with it (so
+    `switch_gain` has nothing to choose between). Without a warm start the greedy one is
+    still the answer."""
+    differs = 0
+    for seed in range(12):
+        inst = random_instance(seed, n_tasks=12, m=3, mw=0.2, open_routes=True, tight=60.0)
+        tasks = [int(t) for t in inst.tasks]
+        warm = [tasks[0::3], tasks[1::3], tasks[2::3]]
+        runs = [solve(inst, MaxIterations(0), 1, params=AcoConfig(switch_gain=g),
+                      warm_start=warm).best for g in (0.0, 1.0)]
+        assert runs[0].routes == runs[1].routes and runs[0].feasible
+        cold = solve(inst, MaxIterations(0), 1).best
+        differs += cold.routes != runs[0].routes
+        assert cold.feasible
+    assert differs  # the greedy solution would have been another one
