@@ -14,7 +14,7 @@ import struct
 import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import IO
+from typing import IO, cast
 
 import zstandard
 from mcap.data_stream import ReadDataStream
@@ -150,7 +150,8 @@ def chunk_items(body: bytes, validate_crc: bool = True) -> list[McapRecord | Mes
             start = pos + 9
             pos = start + length
             if opcode == Opcode.MESSAGE:
-                out.append((*unpack_msg(buf, start), buf[start + 22:pos]))
+                # struct's unpack is typed tuple[Any, ...]; the header is four ints
+                out.append(cast(MessageTuple, (*unpack_msg(buf, start), buf[start + 22:pos])))
             elif opcode == Opcode.CHANNEL:
                 out.append(Channel.read(ReadDataStream(io.BytesIO(buf[start:pos]))))
             elif opcode == Opcode.SCHEMA:
