@@ -57,7 +57,6 @@ from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 from pydantic import BaseModel
 
-from antfleet import __version__
 from fleetlog.errors import RecorderError
 from fleetlog.foxglove import FoxgloveDeriver, schema_bytes
 from schemas.common import FleetSeconds, Message, StrictModel
@@ -67,9 +66,11 @@ from schemas.fleet import FleetClock, FleetStatus, MapMessage
 from schemas.keys import ROOT, ParsedKey, parse_key
 from schemas.orders import OrderStatus
 from schemas.registry import model_for_key
+from schemas.version import VERSION
 
 PROFILE = ""  # no ROS profile: plain JSON messages
-LIBRARY = f"antfleet-recorder/{__version__}"
+
+LIBRARY = f"antfleet-recorder/{VERSION}"
 CHUNK_SIZE = 64 * 1024
 RAW_ENCODING = "application/octet-stream"
 KEYED_ENCODING = "application/x-antfleet-keyed"
@@ -238,7 +239,7 @@ class RunWriter:
         self._map_noted = False
         self._losses_written = self.stats._losses()
         meta = {
-            "version": __version__, "fleet": fleet,
+            "version": VERSION, "fleet": fleet,
             "started_unix_ns": str(time.time_ns()),
             "config": config.model_dump_json() if config else "",
             "map_spec": config.map.model_dump_json() if config else "",
