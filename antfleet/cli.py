@@ -114,7 +114,8 @@ def describe(exc: BaseException) -> tuple[int | None, list[str]]:
     from pydantic import ValidationError
 
     from antfleet.launcher import LaunchError
-    from dispatcher.client import ClientError, Refused, Unreachable
+    from dispatcher.client import Refused, Unreachable
+    from dispatcher.errors import DispatcherError
     from fleetlog.errors import FleetLogError
     from planner.errors import PlannerError
     from schemas.common import format_errors
@@ -128,7 +129,7 @@ def describe(exc: BaseException) -> tuple[int | None, list[str]]:
         return EXIT_REFUSED, [str(exc)]
     if isinstance(exc, Unreachable):
         return EXIT_UNREACHABLE, [str(exc)]
-    if isinstance(exc, CliError | SchemaError | PlannerError | ClientError | FleetLogError
+    if isinstance(exc, CliError | SchemaError | PlannerError | DispatcherError | FleetLogError
                   | LaunchError | OSError | ValueError):
         return EXIT_INPUT, [str(exc)]
     return None, []

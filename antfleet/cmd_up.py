@@ -18,11 +18,12 @@ from antfleet.launcher import FleetProcesses, LaunchError, LaunchPlan
 from antfleet.readiness import last_lines, wait_fleet_ready
 from antfleet.signals import stop_event
 from dispatcher.client import CONNECT_TIMEOUT_S, FleetClient
+from fleetbus import open_session
 from schemas.config import FleetConfig
 from schemas.errors import SchemaError
 from schemas.fleet import FleetStatus
 from schemas.keys import FleetKeys, check_id
-from schemas.transport import SessionSettings, open_session
+from schemas.transport import SessionSettings
 
 EXIT_CHILD_DIED = 1
 

@@ -17,7 +17,8 @@ from collections.abc import Sequence
 from typing import Any
 
 from antfleet.signals import stop_event
-from schemas.transport import SessionSettings, open_session
+from fleetbus import open_session
+from schemas.transport import SessionSettings
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 # The largest antfleet message is the map (schemas.fleet.MapMessage, at most 8 MiB of

@@ -66,6 +66,7 @@ from typing import Any
 import numpy as np
 
 from benchmarks.common import OUT_DIR, print_table, write_json
+from fleetbus import open_session
 from schemas.config import (
     AcoConfig,
     DispatcherConfig,
@@ -78,7 +79,7 @@ from schemas.fleet import FleetClock
 from schemas.keys import FleetKeys
 from schemas.orders import Order, TaskSpec, TimeWindow
 from schemas.robot import EventKind, Plan, Pose2D, RobotEvent, RobotMode, RobotState
-from schemas.transport import SessionSettings, open_session
+from schemas.transport import SessionSettings
 
 FLEET = "load"
 KEYS = FleetKeys(FLEET)

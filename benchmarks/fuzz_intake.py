@@ -26,10 +26,11 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.common import print_table, write_json
+from fleetbus import open_session
 from schemas.errors import SchemaError
 from schemas.keys import FleetKeys
 from schemas.orders import Order, OrderAccepted, OrderRejected
-from schemas.transport import SessionSettings, open_session
+from schemas.transport import SessionSettings
 from tests.procs import endpoint, free_port, spawn, stop, wait_port
 
 KEYS = FleetKeys("default")

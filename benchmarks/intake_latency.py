@@ -24,11 +24,12 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.common import print_table, write_json
+from fleetbus import open_session
 from schemas.config import AcoConfig, DispatcherConfig, FleetConfig, PlannerConfig, RobotConfig
 from schemas.keys import FleetKeys
 from schemas.orders import Order, TaskSpec, TimeWindow
 from schemas.robot import Plan
-from schemas.transport import SessionSettings, open_session
+from schemas.transport import SessionSettings
 from tests.procs import endpoint, free_port, spawn, stop, wait_port
 
 FLEET = "bench"

@@ -14,6 +14,8 @@ from collections.abc import Callable, Iterator
 from types import TracebackType
 from typing import Any
 
+from dispatcher.errors import DispatcherError
+from fleetbus import open_session
 from schemas.errors import SchemaError
 from schemas.fleet import FleetStatus, MapMessage
 from schemas.keys import DEFAULT_CLIENT, FleetKeys, check_id
@@ -25,14 +27,14 @@ from schemas.orders import (
     OrderRejected,
     OrderStatus,
 )
-from schemas.transport import SessionSettings, open_session
+from schemas.transport import SessionSettings
 
 CONNECT_TIMEOUT_S = 5.0  # how long a client looks for a router before it says there is none
 POLL_S = 3.0  # a watch with no update for this long asks for the status itself
 POLL_TIMEOUT_S = 2.0
 
 
-class ClientError(Exception):
+class ClientError(DispatcherError):
     """Base of the client's errors."""
 
 

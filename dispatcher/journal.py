@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import IO
 
 from dispatcher.archive import KEEP_FINAL, ArchivedOrder
+from dispatcher.errors import DispatcherError
 from dispatcher.orders import OrderRecord, TaskRecord
 from schemas.config import DEFAULT_CLIENT
 from schemas.orders import OrderState, OutcomeCode, TaskState, TimeWindow
@@ -50,7 +51,7 @@ CREATE TABLE IF NOT EXISTS events (
 """
 
 
-class JournalError(Exception):
+class JournalError(DispatcherError):
     """The journal file cannot be opened or holds something unreadable (names the row)."""
 
 

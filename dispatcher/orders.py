@@ -18,6 +18,7 @@ from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
+from dispatcher.errors import DispatcherError
 from schemas.config import DEFAULT_CLIENT
 from schemas.orders import (
     OrderState,
@@ -36,7 +37,7 @@ MAX_REASON = 1024  # the status message's text limit
 _FORWARD = {OrderState.ACCEPTED: 0, OrderState.PLANNED: 1, OrderState.IN_PROGRESS: 2}
 
 
-class OrderError(Exception):
+class OrderError(DispatcherError):
     """An operation on the order book names an order or task it does not hold."""
 
 

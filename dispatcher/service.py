@@ -50,6 +50,7 @@ from dispatcher.core import (
     StatusQueried,
     Tick,
 )
+from dispatcher.errors import DispatcherError
 from dispatcher.journal import Journal, Snapshot
 from dispatcher.scheduler import PlanningRequest, solve, warm_up
 from planner.errors import PlannerError, RoadmapError
@@ -89,7 +90,7 @@ class InlinePlanner:
         pass
 
 
-class PlannerStartError(RuntimeError):
+class PlannerStartError(DispatcherError):
     """The planning worker did not come up (stopped, or never warm)."""
 
 
@@ -540,11 +541,11 @@ def _place(roadmap: Roadmap, where: Pose2D | str, field: str) -> Pose2D:
 def run_dispatcher(opts: DispatcherOptions, stop: threading.Event) -> int:
     """Load the map, resume the journal, serve the bus until `stop` is set."""
     from dispatcher.bus import ZenohBus
+    from fleetbus import open_session
     from planner.jit import COMPILE_NOTE, cache_is_warm
     from planner.mapmsg import to_map_message
     from planner.maps import load_map
     from planner.roadmap import build_roadmap
-    from schemas.transport import open_session
 
     cfg = opts.config
     grid = load_map(cfg.map, opts.base_dir)
@@ -595,7 +596,7 @@ def run_dispatcher(opts: DispatcherOptions, stop: threading.Event) -> int:
     return 0
 
 
-class DispatcherConflict(RuntimeError):
+class DispatcherConflict(DispatcherError):
     """Another dispatcher of this fleet is alive on the bus."""
 
 

@@ -20,12 +20,13 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from fleetbus import open_session
 from fleetlog.errors import RecorderError
 from fleetlog.record import RecordStats, RunWriter
 from schemas.config import FleetConfig
 from schemas.fleet import FleetClock
 from schemas.keys import FleetKeys, parse_key
-from schemas.transport import SessionSettings, open_session
+from schemas.transport import SessionSettings
 
 FLUSH_PERIOD_S = 0.5
 PROGRESS_PERIOD_S = 5.0

@@ -24,6 +24,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from fleetbus import open_session
 from robot_agent.core import AgentCore
 from robot_agent.errors import AgentError, StartPoseError
 from robot_agent.faults import Faults
@@ -32,7 +33,7 @@ from schemas.errors import SchemaError
 from schemas.fleet import FleetClock, FleetStatus
 from schemas.keys import FleetKeys, parse_key
 from schemas.robot import Pose2D, RobotEvent
-from schemas.transport import FUTURE_STAMP_WALL_S, LEASE_MS, SessionSettings, open_session
+from schemas.transport import FUTURE_STAMP_WALL_S, LEASE_MS, SessionSettings
 
 MAX_WALL_HZ = 50.0  # per agent, whatever the fleet size
 FLEET_WALL_HZ = 400.0  # shared by a small fleet's agents

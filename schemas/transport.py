@@ -65,25 +65,3 @@ class SessionSettings:
 
 __all__ = ["FUTURE_STAMP_WALL_S", "LEASE_MS", "MAX_MESSAGE_SIZE", "Mode", "SessionSettings"]
 
-
-def open_session(settings: SessionSettings):  # type: ignore[no-untyped-def]
-    """Open a zenoh session with `settings` (the one place a zenoh.Config is built).
-
-    zenoh is imported here, not at module level, so `schemas` stays importable
-    (and its models testable) without the transport.
-    """
-    import zenoh
-
-    conf = zenoh.Config.from_file(settings.config_file) if settings.config_file else zenoh.Config()
-    for path, value in settings.entries():
-        if settings.config_file and path in ("mode",) and _has(conf, path):
-            continue
-        conf.insert_json5(path, value)
-    return zenoh.open(conf)
-
-
-def _has(conf: object, path: str) -> bool:
-    try:
-        return conf.get_json(path) not in ("null", "")  # type: ignore[attr-defined]
-    except Exception:  # zenoh raises its own error type for unknown paths
-        return False

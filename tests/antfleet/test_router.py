@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import threading
 
-from schemas.transport import SessionSettings, open_session
+from fleetbus import open_session
+from schemas.transport import SessionSettings
 
 
 def test_router_relays_between_clients(router: str) -> None:

@@ -20,9 +20,10 @@ import zenoh
 
 from antfleet import router
 from antfleet.cli import build_parser
+from fleetbus import open_session
 from schemas.common import MAX_PAYLOAD_BYTES
 from schemas.fleet import MapMessage
-from schemas.transport import SessionSettings, open_session
+from schemas.transport import SessionSettings
 from tests.antfleet.test_deploy_configs import _load_gen_acl, _unit
 from tests.procs import REPO, endpoint, free_port, spawn, stop, wait_port
 

@@ -23,8 +23,9 @@ from typing import Any
 
 import pytest
 
+from fleetbus import open_session
 from schemas.keys import FleetKeys
-from schemas.transport import SessionSettings, open_session
+from schemas.transport import SessionSettings
 from tests.e2e.secure import secure_router
 from tests.procs import REPO, free_port, spawn, stop, wait_for, wait_port
 

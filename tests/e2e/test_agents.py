@@ -13,11 +13,12 @@ from pathlib import Path
 
 import pytest
 
+from fleetbus import open_session
 from schemas.config import AgentConfig, FleetConfig, RobotConfig
 from schemas.fleet import FleetClock, FleetStatus
 from schemas.keys import FleetKeys, parse_key
 from schemas.robot import EventKind, Plan, Pose2D, RobotEvent, RobotMode, RobotState
-from schemas.transport import LEASE_MS, SessionSettings, open_session
+from schemas.transport import LEASE_MS, SessionSettings
 from tests.e2e.traffic import pose_at
 from tests.procs import spawn, stop, wait_for
 from tests.robot_agent.geometry import footprints_overlap

@@ -22,10 +22,11 @@ from typing import Any
 import pytest
 
 from dispatcher.client import FleetClient, NoDispatcher, Refused
+from fleetbus import open_session
 from schemas.keys import FleetKeys
 from schemas.orders import Order, OrderState, OrderStatus, RejectCode, TaskSpec, TimeWindow
 from schemas.robot import EventKind, Plan, RobotEvent
-from schemas.transport import SessionSettings, open_session
+from schemas.transport import SessionSettings
 from tests.procs import spawn, stop, wait_for, write_fast_fleet
 
 pytestmark = pytest.mark.e2e

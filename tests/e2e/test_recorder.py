@@ -11,11 +11,12 @@ import pytest
 import zenoh
 
 from antfleet.cli import main
+from fleetbus import open_session
 from fleetlog.errors import LogFormatError
 from fleetlog.reader import RunReader
 from fleetlog.record import RAW_ENCODING, LivelinessChange
 from schemas.robot import Pose2D, RobotMode, RobotState
-from schemas.transport import SessionSettings, open_session
+from schemas.transport import SessionSettings
 from tests.fleetlog.samples import FLEET, KEYS, every_message
 from tests.procs import spawn, stop, wait_for
 

@@ -16,10 +16,11 @@ import zenoh
 from mcap.reader import make_reader
 
 from antfleet.cli import main
+from fleetbus import open_session
 from fleetlog.errors import LogFormatError
 from fleetlog.reader import RunReader
 from schemas.orders import OrderState, OrderStatus
-from schemas.transport import SessionSettings, open_session
+from schemas.transport import SessionSettings
 from tests.fleetlog.samples import FLEET, KEYS
 from tests.fleetlog.test_record_hostile import HOSTILE, hostile_keys
 from tests.procs import spawn, stop, wait_for

@@ -20,12 +20,13 @@ from pathlib import Path
 from typing import Any
 
 from dispatcher.client import FleetClient, NoDispatcher
+from fleetbus import open_session
 from schemas.common import Message
 from schemas.config import FleetConfig
 from schemas.keys import FleetKeys, parse_key
 from schemas.orders import Order, OrderStatus, TaskSpec, TimeWindow
 from schemas.robot import EventKind, Plan, RobotEvent, RobotState
-from schemas.transport import SessionSettings, open_session
+from schemas.transport import SessionSettings
 from tests.procs import endpoint, free_port, spawn, stop, wait_for, wait_port, write_fast_fleet
 
 FLEET = "faults"

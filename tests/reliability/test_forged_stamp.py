@@ -7,9 +7,10 @@ from pathlib import Path
 
 import pytest
 
+from fleetbus import open_session
 from schemas.orders import OrderState
 from schemas.robot import Pose2D, RobotMode, RobotState
-from schemas.transport import SessionSettings, open_session
+from schemas.transport import SessionSettings
 from tests.reliability.harness import KEYS, fleet, order
 
 pytestmark = pytest.mark.e2e

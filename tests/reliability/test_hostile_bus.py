@@ -14,10 +14,11 @@ from antfleet.fleetconf import effective_config, write_config
 from antfleet.launcher import FleetProcesses, LaunchPlan, free_tcp_endpoint
 from antfleet.readiness import wait_fleet_ready
 from dispatcher.client import FleetClient
+from fleetbus import open_session
 from schemas.keys import FleetKeys
 from schemas.orders import Order, TaskSpec, TimeWindow
 from schemas.robot import Plan, Pose2D, RobotMode, RobotState, Waypoint
-from schemas.transport import SessionSettings, open_session
+from schemas.transport import SessionSettings
 
 pytestmark = pytest.mark.e2e
 

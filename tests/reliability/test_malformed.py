@@ -16,12 +16,13 @@ from pathlib import Path
 import pytest
 import zenoh
 
+from fleetbus import open_session
 from schemas.config import FleetConfig, Kinematics, RobotConfig
 from schemas.fleet import FleetClock
 from schemas.keys import FleetKeys
 from schemas.orders import OrderState
 from schemas.robot import EventKind, Plan, Pose2D, RobotEvent, RobotMode, RobotState
-from schemas.transport import SessionSettings, open_session
+from schemas.transport import SessionSettings
 from tests.procs import spawn, stop, wait_for
 from tests.reliability.harness import KEYS as FLEET_KEYS
 from tests.reliability.harness import fleet, order
