@@ -1,16 +1,14 @@
-"""`antfleet bench paper`: the paper's Tables I-II and Figs. 1-2 (code in benchmarks/paper.py)."""
+"""`antfleet bench paper`: the paper's Tables I-II and Figs. 1-2 (code in antfleet/paperbench/)."""
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 from pathlib import Path
-from types import ModuleType
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    p = sub.add_parser("bench", help="run a benchmark from benchmarks/ (needs a source checkout)")
+    p = sub.add_parser("bench", help="run a benchmark (the paper's experiment)")
     which = p.add_subparsers(dest="bench", metavar="BENCH")
     paper = which.add_parser("paper", help="the paper's experiment: six methods, Tables I-II, "
                              "Figs. 1-2")
@@ -32,49 +30,33 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
 
 
-def _benchmarks() -> ModuleType:
-    """benchmarks/ is not installed; find it next to the package in a source checkout."""
-    from antfleet.cli import CliError
-
-    try:
-        return importlib.import_module("benchmarks.paper")
-    except ModuleNotFoundError as exc:
-        if exc.name not in ("benchmarks", "benchmarks.paper"):
-            raise
-    root = Path(__file__).resolve().parent.parent
-    if not (root / "benchmarks" / "paper.py").is_file():
-        raise CliError(f"benchmarks/paper.py not found under {root} (needs a source checkout)")
-    sys.path.insert(0, str(root))
-    return importlib.import_module("benchmarks.paper")
-
-
 def _paper(args: argparse.Namespace) -> int:
     from antfleet.cli import CliError
+    from antfleet.paperbench import run as bp
+    from antfleet.paperbench.tables import table1_md, table2_md
 
-    bp = _benchmarks()
     try:
         tasks = bp.parse_range(args.tasks)
     except ValueError as exc:
         raise CliError(str(exc)) from None
     if args.runs < 1:
         raise CliError(f"--runs: must be >= 1 (got {args.runs})")
-    kw: dict[str, object] = {}
-    if args.iterations is not None:
-        kw["iterations"] = args.iterations
-    if args.fig2_iterations is not None:
-        kw["fig2_iterations"] = args.fig2_iterations
     try:
-        kw["kin"] = bp.kinematics(args.max_speed, args.rotation_rate)
+        kin = bp.kinematics(args.max_speed, args.rotation_rate)
     except ValueError as exc:  # pydantic: names the field and the bound
         raise CliError(f"--max-speed/--rotation-rate: {exc}") from None
     if not 1 <= args.robots <= 4:
         raise CliError(f"--robots: the paper map has 4 docks, expected 1..4 (got {args.robots})")
-    kw["robots"] = args.robots
     out = Path(args.out)
-    res = bp.run_benchmark(out, args.runs, tasks, args.seed,
-                           progress=lambda s: print(s, file=sys.stderr, flush=True), **kw)
-    print(bp.table1_md(res["table1"]))
-    print(bp.table2_md(res["table2"]))
+    res = bp.run_benchmark(
+        out, args.runs, tasks, args.seed,
+        iterations=args.iterations if args.iterations is not None else bp.TABLE_ITERATIONS,
+        fig2_iterations=(args.fig2_iterations if args.fig2_iterations is not None
+                         else bp.FIG2_ITERATIONS),
+        kin=kin, robots=args.robots,
+        progress=lambda s: print(s, file=sys.stderr, flush=True))
+    print(table1_md(res["table1"]))
+    print(table2_md(res["table2"]))
     print(f"wrote table1.csv/.md, table2.csv/.md, runs.csv, fig1.png, fig2.png to {out} "
           f"({res['seconds']:.0f} s)")
     return 0

@@ -239,7 +239,7 @@ def test_edf_order_and_decoder_skip_late_tasks() -> None:
 
 def test_wilcoxon_signed_rank_exact_and_normal() -> None:
     """The benchmark's paired test: exact tail for small n, symmetric data gives p = 1."""
-    from benchmarks.paper import wilcoxon_signed_rank
+    from antfleet.paperbench.stats import wilcoxon_signed_rank
 
     assert wilcoxon_signed_rank([1, 2, 3, 4, 5], [0, 0, 0, 0, 0]) == pytest.approx(2 / 32)
     assert wilcoxon_signed_rank([1, -1, 2, -2], [0, 0, 0, 0]) == pytest.approx(1.0)
