@@ -121,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.limit:
         chosen = chosen[: args.limit]
     warm_up()
-    results = []
+    results: list[dict[str, Any]] = []
     hdr = (
         f"{'instance':34} {'n':>4} {'best':>8} | {'ours':>8} {'gap%':>6} {'feas':>4} {'s':>5} | "
         f"{'pyvrp':>8} {'gap%':>6} {'s':>5}"
@@ -140,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
         ours = solve_tsptw_file(path, seed=args.seed, time_limit=limit)
         ref = None if args.no_pyvrp else pyvrp_solve(path, limit, args.seed)
         gap = 100.0 * (ours["cost"] - best) / best
-        res = {
+        res: dict[str, Any] = {
             "set": r["set"],
             "instance": r["instance"],
             "n": n,
