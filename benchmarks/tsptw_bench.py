@@ -1,10 +1,15 @@
-"""TSPTW benchmark: our ACO vs PyVRP (same time limit, same run) on López-Ibáñez-format sets.
+"""TSPTW benchmark: our ACO vs PyVRP and VROOM (same time limit, same run), López-Ibáñez sets.
 
 Targets (issue 3): Dumas n20-n60 100% feasible, mean gap <= 0.5% at <= 2 s;
 Dumas / Gendreau / Ohlmann-Thomas n100-n200 100% feasible, mean gap <= 1% at <= 5 s.
 
     .venv/bin/python benchmarks/tsptw_bench.py --subset quick
     .venv/bin/python benchmarks/tsptw_bench.py --sets Dumas --min-n 20 --max-n 60 --limit 10
+
+VROOM (pyvroom) runs at exploration level 5 on one thread, with the time limit as a
+cap only (benchmarks/vroom_peer.py); its wall time is reported. Its tour is
+re-evaluated with our own evaluator. Either peer is skipped when not importable, or
+with --no-pyvrp / --no-vroom.
 
 Reads ../shared/benchmarks/tsptw (relative to the repo root); skips cleanly when absent.
 Writes bench-out/tsptw.json. Timings are wall-clock on a shared machine: noisy.
@@ -27,8 +32,10 @@ DATA = ROOT.parent / "shared" / "benchmarks" / "tsptw"
 sys.path.insert(0, str(ROOT))
 
 from benchmarks.common import write_json  # noqa: E402
+from benchmarks.vroom_peer import EXPLORATION, THREADS, solve_vroom, vroom_version  # noqa: E402
 from planner.seq import warm_up  # noqa: E402
-from planner.tsptw import read_tsptw, solve_tsptw_file  # noqa: E402
+from planner.seq.evaluate import evaluate  # noqa: E402
+from planner.tsptw import read_tsptw, solve_tsptw_file, to_seq  # noqa: E402
 
 QUICK = [
     "Dumas/n20w20.001",
@@ -83,6 +90,38 @@ def pyvrp_solve(path: Path, seconds: float, seed: int) -> dict[str, Any] | None:
     return {"cost": float(sol.distance()), "feasible": bool(sol.is_feasible()), "seconds": secs}
 
 
+def vroom_solve(path: Path, seconds: float) -> dict[str, Any] | None:
+    """VROOM on the same integer data as ``pyvrp_solve`` (matrix rounded, windows truncated).
+
+    Cost and feasibility come from our evaluator over VROOM's tour, in the file's
+    units; VROOM's own cost is kept only to cross-check.
+    """
+    inst = read_tsptw(path)
+    run = solve_vroom(
+        np.rint(inst.dist).astype(int),
+        earliest=inst.earliest.astype(int),
+        latest=inst.latest.astype(int),
+        vehicles=1,
+        timeout=seconds,
+    )
+    if run is None:
+        return None
+    ev = evaluate(to_seq(inst), run.routes)
+    tour = run.routes[0]
+    served = len(set(tour))
+    complete = served == inst.n - 1 and len(tour) == served and not run.unassigned
+    return {
+        "cost": float(ev.arc_cost),
+        "feasible": bool(ev.feasible and complete),
+        "served": served,
+        "customers": inst.n - 1,
+        "unassigned": run.unassigned,
+        "violations": list(ev.violations[:5]),
+        "vroom_cost": float(run.cost),
+        "seconds": run.seconds,
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -98,6 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--pick", default="", help="only instances numbered so, e.g. 001,002")
     ap.add_argument("--no-pyvrp", action="store_true")
+    ap.add_argument("--no-vroom", action="store_true")
     ap.add_argument("--out", default=str(ROOT / "bench-out" / "tsptw.json"))
     args = ap.parse_args(argv)
     table = DATA / "best_known.csv"
@@ -124,7 +164,7 @@ def main(argv: list[str] | None = None) -> int:
     results: list[dict[str, Any]] = []
     hdr = (
         f"{'instance':34} {'n':>4} {'best':>8} | {'ours':>8} {'gap%':>6} {'feas':>4} {'s':>5} | "
-        f"{'pyvrp':>8} {'gap%':>6} {'s':>5}"
+        f"{'pyvrp':>8} {'gap%':>6} {'s':>5} | {'vroom':>8} {'gap%':>6} {'s':>5}"
     )
     lines = [hdr, "-" * len(hdr)]
     for k, r in enumerate(chosen, 1):
@@ -139,6 +179,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         ours = solve_tsptw_file(path, seed=args.seed, time_limit=limit)
         ref = None if args.no_pyvrp else pyvrp_solve(path, limit, args.seed)
+        vr = None if args.no_vroom else vroom_solve(path, limit)
         gap = 100.0 * (ours["cost"] - best) / best
         res: dict[str, Any] = {
             "set": r["set"],
@@ -165,6 +206,19 @@ def main(argv: list[str] | None = None) -> int:
             line += f" {ref['cost']:8.1f} {rgap:6.2f} {ref['seconds']:5.2f}" + (
                 "" if ref["feasible"] else " INFEAS"
             )
+        line += " |"
+        if vr is not None:
+            vgap = 100.0 * (vr["cost"] - best) / best
+            res["vroom"] = {**vr, "gap": vgap}
+            line += (
+                f" {vr['cost']:8.1f} {vgap:6.2f} {vr['seconds']:5.2f}"
+                + ("" if vr["feasible"] else f" INFEAS served {vr['served']}/{vr['customers']}")
+                + (
+                    ""
+                    if abs(vr["vroom_cost"] - vr["cost"]) < 0.5
+                    else f" (VROOM says {vr['vroom_cost']:.0f})"
+                )
+            )
         results.append(res)
         lines.append(line)
         print(line, file=sys.stderr, flush=True)
@@ -176,7 +230,7 @@ def main(argv: list[str] | None = None) -> int:
         ).append(res)
     for g, rs in groups.items():
         feas = sum(r["ours"]["feasible"] for r in rs)
-        s = {
+        s: dict[str, Any] = {
             "group": g,
             "count": len(rs),
             "feasible": feas,
@@ -187,20 +241,40 @@ def main(argv: list[str] | None = None) -> int:
         if all("pyvrp" in r for r in rs):
             s["pyvrp_mean_gap"] = statistics.mean(r["pyvrp"]["gap"] for r in rs)
             s["pyvrp_median_gap"] = statistics.median(r["pyvrp"]["gap"] for r in rs)
+            s["pyvrp_max_gap"] = max(r["pyvrp"]["gap"] for r in rs)
             s["pyvrp_feasible"] = sum(r["pyvrp"]["feasible"] for r in rs)
+        if all("vroom" in r for r in rs):
+            s["vroom_mean_gap"] = statistics.mean(r["vroom"]["gap"] for r in rs)
+            s["vroom_median_gap"] = statistics.median(r["vroom"]["gap"] for r in rs)
+            s["vroom_max_gap"] = max(r["vroom"]["gap"] for r in rs)
+            s["vroom_feasible"] = sum(r["vroom"]["feasible"] for r in rs)
+            s["vroom_mean_seconds"] = statistics.mean(r["vroom"]["seconds"] for r in rs)
+            s["vroom_max_seconds"] = max(r["vroom"]["seconds"] for r in rs)
+        s["max_gap"] = max(r["ours"]["gap"] for r in rs)
         summary.append(s)
         lines.append(
             f"{g}: {len(rs)} inst, ours feasible {feas}/{len(rs)}, mean gap {s['mean_gap']:.2f}%, "
-            f"median {s['median_gap']:.2f}%, mean {s['mean_seconds']:.2f} s"
+            f"median {s['median_gap']:.2f}%, max {s['max_gap']:.2f}%, "
+            f"mean {s['mean_seconds']:.2f} s"
             + (
                 f"; pyvrp mean gap {s['pyvrp_mean_gap']:.2f}%, "
-                f"median {s['pyvrp_median_gap']:.2f}%, feasible {s['pyvrp_feasible']}/{len(rs)}"
+                f"median {s['pyvrp_median_gap']:.2f}%, max {s['pyvrp_max_gap']:.2f}%, "
+                f"feasible {s['pyvrp_feasible']}/{len(rs)}"
                 if "pyvrp_mean_gap" in s
+                else ""
+            )
+            + (
+                f"; vroom mean gap {s['vroom_mean_gap']:.2f}%, "
+                f"median {s['vroom_median_gap']:.2f}%, max {s['vroom_max_gap']:.2f}%, "
+                f"feasible {s['vroom_feasible']}/{len(rs)}, "
+                f"mean {s['vroom_mean_seconds']:.2f} s, max {s['vroom_max_seconds']:.2f} s"
+                if "vroom_mean_gap" in s
                 else ""
             )
         )
     print("\n".join(lines))
-    out = write_json(Path(args.out), {"results": results, "summary": summary})
+    peers = {"vroom": {"version": vroom_version(), "exploration": EXPLORATION, "threads": THREADS}}
+    out = write_json(Path(args.out), {"results": results, "summary": summary, "peers": peers})
     print(f"wrote {out}")
     return 0
 

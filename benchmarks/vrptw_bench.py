@@ -1,10 +1,15 @@
-"""Solomon VRPTW benchmark: our ACO vs PyVRP (same time limit, same run).
+"""Solomon VRPTW benchmark: our ACO vs PyVRP and VROOM (same time limit, same run).
 
 Targets (issue 3, truncated-distance convention, distance objective): 25
 customers <= 1% from best-known; 100 customers <= 3% at <= 30 s.
 
     .venv/bin/python benchmarks/vrptw_bench.py --subset quick
     .venv/bin/python benchmarks/vrptw_bench.py --customers 100 --instances C101,R101 --time-limit 30
+
+VROOM (pyvroom) runs at exploration level 5 on one thread, with the time limit as a
+cap only (benchmarks/vroom_peer.py); its wall time is reported. Its routes are
+re-evaluated with our own evaluator. Either peer is skipped when not importable, or
+with --no-pyvrp / --no-vroom.
 
 Reads ../shared/benchmarks/vrptw (relative to the repo root); skips cleanly when absent.
 Writes bench-out/vrptw.json. Timings are wall-clock on a shared machine: noisy.
@@ -27,8 +32,10 @@ DATA = ROOT.parent / "shared" / "benchmarks" / "vrptw"
 sys.path.insert(0, str(ROOT))
 
 from benchmarks.common import write_json  # noqa: E402
+from benchmarks.vroom_peer import EXPLORATION, THREADS, solve_vroom, vroom_version  # noqa: E402
 from planner.seq import warm_up  # noqa: E402
-from planner.solomon import distances, read_solomon, solve_solomon_file  # noqa: E402
+from planner.seq.evaluate import evaluate  # noqa: E402
+from planner.solomon import distances, read_solomon, solve_solomon_file, to_seq  # noqa: E402
 
 QUICK = ["C101", "R101", "RC101", "C201", "R201", "RC201"]
 
@@ -77,6 +84,43 @@ def pyvrp_solve(path: Path, customers: int, seconds: float, seed: int) -> dict[s
     }
 
 
+def vroom_solve(path: Path, customers: int, seconds: float) -> dict[str, Any] | None:
+    """VROOM on the same integer data as ``pyvrp_solve`` (x10, times truncated to int).
+
+    Distance and feasibility come from our evaluator over VROOM's routes, in the
+    file's units; VROOM's own cost is kept only to cross-check.
+    """
+    inst = read_solomon(path, customers)
+    d10 = np.rint(distances(inst, "truncated") * 10).astype(int)
+    run = solve_vroom(
+        d10,
+        earliest=np.array([int(t * 10) for t in inst.ready]),
+        latest=np.array([int(t * 10) for t in inst.due]),
+        service=np.array([int(t * 10) for t in inst.service]),
+        demand=inst.demand.astype(int),
+        capacity=int(inst.capacity),
+        vehicles=inst.vehicles,
+        timeout=seconds,
+    )
+    if run is None:
+        return None
+    ev = evaluate(to_seq(inst, "truncated"), run.routes)
+    visited = [j for r in run.routes for j in r]
+    served = len(set(visited))
+    complete = served == inst.n - 1 and len(visited) == served and not run.unassigned
+    return {
+        "distance": round(float(ev.arc_cost), 1),
+        "vehicles": sum(1 for r in run.routes if r),
+        "feasible": bool(ev.feasible and complete),
+        "served": served,
+        "customers": inst.n - 1,
+        "unassigned": run.unassigned,
+        "violations": list(ev.violations[:5]),
+        "vroom_cost": run.cost / 10.0,
+        "seconds": run.seconds,
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -90,6 +134,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-pyvrp", action="store_true")
+    ap.add_argument("--no-vroom", action="store_true")
     ap.add_argument("--out", default=str(ROOT / "bench-out" / "vrptw.json"))
     args = ap.parse_args(argv)
     table = DATA / "best_known.csv"
@@ -120,7 +165,8 @@ def main(argv: list[str] | None = None) -> int:
         chosen = chosen[: args.limit]
     hdr = (
         f"{'instance':10} {'cust':>4} {'veh':>3} {'best':>8} | {'veh':>3} {'ours':>8} {'gap%':>6} "
-        f"{'feas':>4} {'s':>5} | {'veh':>3} {'pyvrp':>8} {'gap%':>6} {'s':>5}"
+        f"{'feas':>4} {'s':>5} | {'veh':>3} {'pyvrp':>8} {'gap%':>6} {'s':>5} | "
+        f"{'veh':>3} {'vroom':>8} {'gap%':>6} {'s':>5}"
     )
     lines = [hdr, "-" * len(hdr)]
     warm_up()
@@ -157,6 +203,20 @@ def main(argv: list[str] | None = None) -> int:
                 f" {ref['vehicles']:3d} {ref['distance']:8.1f} {rgap:6.2f} {ref['seconds']:5.1f}"
                 + ("" if ref["feasible"] else " INFEAS")
             )
+        line += " |"
+        vr = None if args.no_vroom else vroom_solve(path, cust, limit)
+        if vr is not None:
+            vgap = 100.0 * (vr["distance"] - best) / best
+            res["vroom"] = vr | {"gap": vgap}
+            line += (
+                f" {vr['vehicles']:3d} {vr['distance']:8.1f} {vgap:6.2f} {vr['seconds']:5.1f}"
+                + ("" if vr["feasible"] else f" INFEAS served {vr['served']}/{vr['customers']}")
+                + (
+                    ""
+                    if abs(vr["vroom_cost"] - vr["distance"]) < 0.05
+                    else f" (VROOM says {vr['vroom_cost']:.1f})"
+                )
+            )
         results.append(res)
         lines.append(line)
         print(line, file=sys.stderr, flush=True)
@@ -180,11 +240,31 @@ def main(argv: list[str] | None = None) -> int:
         if all("pyvrp" in x for x in rs):
             s["pyvrp_mean_gap"] = statistics.mean(x["pyvrp"]["gap"] for x in rs)
             s["pyvrp_median_gap"] = statistics.median(x["pyvrp"]["gap"] for x in rs)
-            text += f"; pyvrp mean {s['pyvrp_mean_gap']:.2f}%, median {s['pyvrp_median_gap']:.2f}%"
+            s["pyvrp_max_gap"] = max(x["pyvrp"]["gap"] for x in rs)
+            s["pyvrp_feasible"] = sum(x["pyvrp"]["feasible"] for x in rs)
+            text += (
+                f"; pyvrp feasible {s['pyvrp_feasible']}/{len(rs)}, mean "
+                f"{s['pyvrp_mean_gap']:.2f}%, median {s['pyvrp_median_gap']:.2f}%, "
+                f"max {s['pyvrp_max_gap']:.2f}%"
+            )
+        if all("vroom" in x for x in rs):
+            s["vroom_mean_gap"] = statistics.mean(x["vroom"]["gap"] for x in rs)
+            s["vroom_median_gap"] = statistics.median(x["vroom"]["gap"] for x in rs)
+            s["vroom_max_gap"] = max(x["vroom"]["gap"] for x in rs)
+            s["vroom_feasible"] = sum(x["vroom"]["feasible"] for x in rs)
+            s["vroom_mean_seconds"] = statistics.mean(x["vroom"]["seconds"] for x in rs)
+            s["vroom_max_seconds"] = max(x["vroom"]["seconds"] for x in rs)
+            text += (
+                f"; vroom feasible {s['vroom_feasible']}/{len(rs)}, mean "
+                f"{s['vroom_mean_gap']:.2f}%, median {s['vroom_median_gap']:.2f}%, "
+                f"max {s['vroom_max_gap']:.2f}%, mean {s['vroom_mean_seconds']:.1f} s, "
+                f"max {s['vroom_max_seconds']:.1f} s"
+            )
         summary.append(s)
         lines.append(text)
     print("\n".join(lines))
-    out = write_json(Path(args.out), {"results": results, "summary": summary})
+    peers = {"vroom": {"version": vroom_version(), "exploration": EXPLORATION, "threads": THREADS}}
+    out = write_json(Path(args.out), {"results": results, "summary": summary, "peers": peers})
     print(f"wrote {out}")
     return 0
 
