@@ -75,10 +75,6 @@ class _Tables:
     robot_kin: tuple[Kinematics, ...]
     m: int
 
-    def robot_time(self, r: int, j: int) -> float:
-        """Exact time of robot r's leg from its pose to endpoint j."""
-        return float(self.by_kin[self.robot_kin[r]].time[r, j])
-
 
 def _endpoints(problem: PlanningProblem) -> list[Endpoint]:
     rm = problem.roadmap
@@ -104,9 +100,10 @@ def _earliest_arrivals(problem: PlanningProblem, tab: _Tables) -> np.ndarray:
     """Per task: the earliest any robot can be there, driving straight to it (inf: never)."""
     m = tab.m
     out = np.full(len(problem.tasks), np.inf)
+    # One row a robot: 200 robots x 500 tasks one cell at a time took 0.95 s a run.
     for r, robot in enumerate(problem.robots):
-        for k in range(len(problem.tasks)):
-            out[k] = min(out[k], robot.ready_at + tab.robot_time(r, m + k))
+        row = tab.by_kin[tab.robot_kin[r]].time[r, m:m + len(problem.tasks)]
+        np.minimum(out, robot.ready_at + row, out=out)
     return out
 
 
