@@ -6,8 +6,9 @@ Dumas / Gendreau / Ohlmann-Thomas n100-n200 100% feasible, mean gap <= 1% at <= 
     .venv/bin/python benchmarks/tsptw_bench.py --subset quick
     .venv/bin/python benchmarks/tsptw_bench.py --sets Dumas --min-n 20 --max-n 60 --limit 10
 
-VROOM (pyvroom) runs at exploration level 5 on one thread, with the time limit as a
-cap only (benchmarks/vroom_peer.py); its wall time is reported. Its tour is
+VROOM (pyvroom) takes no time budget: it runs at exploration level 5 on one thread to
+the end of its search and its wall time is reported (benchmarks/vroom_peer.py);
+--vroom-cap passes the time limit as its timeout instead. Its tour is
 re-evaluated with our own evaluator. Either peer is skipped when not importable, or
 with --no-pyvrp / --no-vroom.
 
@@ -90,7 +91,7 @@ def pyvrp_solve(path: Path, seconds: float, seed: int) -> dict[str, Any] | None:
     return {"cost": float(sol.distance()), "feasible": bool(sol.is_feasible()), "seconds": secs}
 
 
-def vroom_solve(path: Path, seconds: float) -> dict[str, Any] | None:
+def vroom_solve(path: Path, seconds: float | None) -> dict[str, Any] | None:
     """VROOM on the same integer data as ``pyvrp_solve`` (matrix rounded, windows truncated).
 
     Cost and feasibility come from our evaluator over VROOM's tour, in the file's
@@ -138,6 +139,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--pick", default="", help="only instances numbered so, e.g. 001,002")
     ap.add_argument("--no-pyvrp", action="store_true")
     ap.add_argument("--no-vroom", action="store_true")
+    ap.add_argument(
+        "--vroom-cap",
+        action="store_true",
+        help="stop VROOM at the time limit (default: it runs to the end of its search)",
+    )
     ap.add_argument("--out", default=str(ROOT / "bench-out" / "tsptw.json"))
     args = ap.parse_args(argv)
     table = DATA / "best_known.csv"
@@ -179,7 +185,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         ours = solve_tsptw_file(path, seed=args.seed, time_limit=limit)
         ref = None if args.no_pyvrp else pyvrp_solve(path, limit, args.seed)
-        vr = None if args.no_vroom else vroom_solve(path, limit)
+        vr = None if args.no_vroom else vroom_solve(path, limit if args.vroom_cap else None)
         gap = 100.0 * (ours["cost"] - best) / best
         res: dict[str, Any] = {
             "set": r["set"],
@@ -248,6 +254,9 @@ def main(argv: list[str] | None = None) -> int:
             s["vroom_median_gap"] = statistics.median(r["vroom"]["gap"] for r in rs)
             s["vroom_max_gap"] = max(r["vroom"]["gap"] for r in rs)
             s["vroom_feasible"] = sum(r["vroom"]["feasible"] for r in rs)
+            ok = [r["vroom"]["gap"] for r in rs if r["vroom"]["feasible"]]
+            s["vroom_feasible_mean_gap"] = statistics.mean(ok) if ok else None
+            s["vroom_feasible_max_gap"] = max(ok) if ok else None
             s["vroom_mean_seconds"] = statistics.mean(r["vroom"]["seconds"] for r in rs)
             s["vroom_max_seconds"] = max(r["vroom"]["seconds"] for r in rs)
         s["max_gap"] = max(r["ours"]["gap"] for r in rs)
@@ -271,9 +280,22 @@ def main(argv: list[str] | None = None) -> int:
                 if "vroom_mean_gap" in s
                 else ""
             )
+            + (
+                f" (feasible only: mean gap {s['vroom_feasible_mean_gap']:.2f}%, "
+                f"max {s['vroom_feasible_max_gap']:.2f}%)"
+                if s.get("vroom_feasible_mean_gap") is not None and s["vroom_feasible"] < len(rs)
+                else ""
+            )
         )
     print("\n".join(lines))
-    peers = {"vroom": {"version": vroom_version(), "exploration": EXPLORATION, "threads": THREADS}}
+    peers = {
+        "vroom": {
+            "version": vroom_version(),
+            "exploration": EXPLORATION,
+            "threads": THREADS,
+            "capped_at_time_limit": args.vroom_cap,
+        }
+    }
     out = write_json(Path(args.out), {"results": results, "summary": summary, "peers": peers})
     print(f"wrote {out}")
     return 0

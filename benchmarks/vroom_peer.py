@@ -3,9 +3,9 @@
 VROOM takes no time budget: it runs a fixed amount of search set by an
 exploration level (1..5, default and maximum 5) and a thread count. The benches
 run it with one thread (this machine has 2 shared cores, and PyVRP and our ACO
-each use one), at exploration level 5, and pass the bench's time limit as
-VROOM's ``timeout``, which only caps the run: VROOM stops when its search is
-done, usually well before the limit, and the benches report its wall time.
+each use one) at exploration level 5, to the end of its search, and report its
+wall time. Its ``timeout`` is a hard stop, not a budget: with the bench's time
+limit as timeout (--vroom-cap) a search cut short can leave jobs unassigned.
 VROOM is deterministic, so the bench's seed does not reach it.
 
 The caller gives integer matrices and times, scaled as for PyVRP. The routes

@@ -6,8 +6,9 @@ customers <= 1% from best-known; 100 customers <= 3% at <= 30 s.
     .venv/bin/python benchmarks/vrptw_bench.py --subset quick
     .venv/bin/python benchmarks/vrptw_bench.py --customers 100 --instances C101,R101 --time-limit 30
 
-VROOM (pyvroom) runs at exploration level 5 on one thread, with the time limit as a
-cap only (benchmarks/vroom_peer.py); its wall time is reported. Its routes are
+VROOM (pyvroom) takes no time budget: it runs at exploration level 5 on one thread to
+the end of its search and its wall time is reported (benchmarks/vroom_peer.py);
+--vroom-cap passes the time limit as its timeout instead. Its routes are
 re-evaluated with our own evaluator. Either peer is skipped when not importable, or
 with --no-pyvrp / --no-vroom.
 
@@ -84,7 +85,7 @@ def pyvrp_solve(path: Path, customers: int, seconds: float, seed: int) -> dict[s
     }
 
 
-def vroom_solve(path: Path, customers: int, seconds: float) -> dict[str, Any] | None:
+def vroom_solve(path: Path, customers: int, seconds: float | None) -> dict[str, Any] | None:
     """VROOM on the same integer data as ``pyvrp_solve`` (x10, times truncated to int).
 
     Distance and feasibility come from our evaluator over VROOM's routes, in the
@@ -135,6 +136,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-pyvrp", action="store_true")
     ap.add_argument("--no-vroom", action="store_true")
+    ap.add_argument(
+        "--vroom-cap",
+        action="store_true",
+        help="stop VROOM at the time limit (default: it runs to the end of its search)",
+    )
     ap.add_argument("--out", default=str(ROOT / "bench-out" / "vrptw.json"))
     args = ap.parse_args(argv)
     table = DATA / "best_known.csv"
@@ -204,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
                 + ("" if ref["feasible"] else " INFEAS")
             )
         line += " |"
-        vr = None if args.no_vroom else vroom_solve(path, cust, limit)
+        vr = None if args.no_vroom else vroom_solve(path, cust, limit if args.vroom_cap else None)
         if vr is not None:
             vgap = 100.0 * (vr["distance"] - best) / best
             res["vroom"] = vr | {"gap": vgap}
@@ -252,6 +258,9 @@ def main(argv: list[str] | None = None) -> int:
             s["vroom_median_gap"] = statistics.median(x["vroom"]["gap"] for x in rs)
             s["vroom_max_gap"] = max(x["vroom"]["gap"] for x in rs)
             s["vroom_feasible"] = sum(x["vroom"]["feasible"] for x in rs)
+            ok = [x["vroom"]["gap"] for x in rs if x["vroom"]["feasible"]]
+            s["vroom_feasible_mean_gap"] = statistics.mean(ok) if ok else None
+            s["vroom_feasible_max_gap"] = max(ok) if ok else None
             s["vroom_mean_seconds"] = statistics.mean(x["vroom"]["seconds"] for x in rs)
             s["vroom_max_seconds"] = max(x["vroom"]["seconds"] for x in rs)
             text += (
@@ -260,10 +269,22 @@ def main(argv: list[str] | None = None) -> int:
                 f"max {s['vroom_max_gap']:.2f}%, mean {s['vroom_mean_seconds']:.1f} s, "
                 f"max {s['vroom_max_seconds']:.1f} s"
             )
+            if s["vroom_feasible_mean_gap"] is not None and s["vroom_feasible"] < len(rs):
+                text += (
+                    f" (feasible only: mean {s['vroom_feasible_mean_gap']:.2f}%, "
+                    f"max {s['vroom_feasible_max_gap']:.2f}%)"
+                )
         summary.append(s)
         lines.append(text)
     print("\n".join(lines))
-    peers = {"vroom": {"version": vroom_version(), "exploration": EXPLORATION, "threads": THREADS}}
+    peers = {
+        "vroom": {
+            "version": vroom_version(),
+            "exploration": EXPLORATION,
+            "threads": THREADS,
+            "capped_at_time_limit": args.vroom_cap,
+        }
+    }
     out = write_json(Path(args.out), {"results": results, "summary": summary, "peers": peers})
     print(f"wrote {out}")
     return 0
