@@ -219,7 +219,7 @@ class Prepared:
 
 
 def prepare(problem: PlanningProblem) -> Prepared:
-    clear_cache()  # the leg searches are cached per roadmap; time them from scratch
+    clear_cache(problem.roadmap)  # time the leg searches from scratch
     t0 = time.perf_counter()
     prep = api.prepare(problem)
     return Prepared(prep, time.perf_counter() - t0)

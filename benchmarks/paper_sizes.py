@@ -177,7 +177,7 @@ def run(scenarios: int, seeds: int, limit: float, sizes: list[tuple[int, int]]) 
         per: list[dict[str, Any]] = []
         for s in range(scenarios):
             problem = scenario(rm, n, m, seed=10_000 * n + 100 * m + s)
-            clear_cache()
+            clear_cache(rm)
             t0 = time.perf_counter()
             prep = prepare(problem)
             legs_s = time.perf_counter() - t0

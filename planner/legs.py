@@ -28,9 +28,9 @@ expansion drives the leg for the heading the robot really has (`leg_after`), so 
 schedule built on `travel` never underestimates the driven time and stays inside
 its windows. The free-heading leg (`legs`, `time`, ...) gives the objective's terms.
 
-Searches are cached per (roadmap, kinematics, source pose or target station) and
-resumable: a replan that needs more states continues the heap where the last search
-stopped, so the dispatcher's frequent replans pay only for robot poses that moved
+Searches are cached in the roadmap's own `LegCache` (planner.legcache), per
+(kinematics, source pose or target station), so the dispatcher's frequent replans
+pay only for robot poses that moved
 (measured on the paper map, 20 tasks and 3 robots: ~0.15 s cold, ~6 ms warm). The
 searches and the exact leg timing are compiled with numba (as planner.seq's kernels).
 """
@@ -40,8 +40,6 @@ from __future__ import annotations
 import dataclasses
 import heapq
 import math
-import threading
-import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
@@ -50,6 +48,7 @@ import numba as nb
 import numpy as np
 
 from planner.errors import RoadmapError
+from planner.legcache import LegCache
 from planner.metrics import MIN_STEP, PathMetrics, path_metrics
 from planner.motion import HEADING_EPS
 from planner.problem import RoadmapLike
@@ -253,52 +252,26 @@ class _Backward:
         return path
 
 
-class _RoadmapCache:
-    """Lattice arrays and searches of one roadmap."""
-
-    def __init__(self, roadmap: RoadmapLike) -> None:
-        self.lattice = _Lattice(roadmap)
-        self.searches: dict[tuple[object, ...], _Search] = {}
-        self.forward: dict[Kinematics, Csr] = {}
-        self.reverse: dict[Kinematics, Csr] = {}
-        self.backward: dict[tuple[Kinematics, int], _Backward] = {}
-        self.legs: dict[tuple[object, ...], Leg | None] = {}
-
-
 _MAX_SEARCHES = 512  # per roadmap; robot poses change every replan, stations do not
-_MAX_ROADMAPS = 8
-_lock = threading.RLock()  # re-entrant: leg_after may need the cache while holding it
-# id(roadmap) -> (a way back to the roadmap, its cache). A weak reference where the
-# roadmap allows one, so a dropped roadmap frees its searches; the identity check
-# guards against a recycled id.
-_caches: dict[int, tuple[object, _RoadmapCache]] = {}
 
 
-def _cache_for(roadmap: RoadmapLike) -> _RoadmapCache:
-    key = id(roadmap)
-    with _lock:
-        hit = _caches.get(key)
-        if hit is not None:
-            ref, cache = hit
-            alive = ref() if isinstance(ref, weakref.ref) else ref
-            if alive is roadmap:
-                return cache
-        cache = _RoadmapCache(roadmap)
-        holder: object
-        try:
-            holder = weakref.ref(roadmap)
-        except TypeError:
-            holder = roadmap
-        _caches[key] = (holder, cache)
-        while len(_caches) > _MAX_ROADMAPS:
-            _caches.pop(next(iter(_caches)))
-        return cache
+def _cache_for(roadmap: RoadmapLike) -> LegCache:
+    """The roadmap's own cache, its lattice built on first use."""
+    cache = roadmap.leg_cache
+    with cache.lock:
+        if cache.lattice is None:
+            cache.lattice = _Lattice(roadmap)
+    return cache
 
 
-def clear_cache() -> None:
-    """Forget every cached search (tests; or after a roadmap was mutated in place)."""
-    with _lock:
-        _caches.clear()
+def _lattice(cache: LegCache) -> _Lattice:
+    assert cache.lattice is not None, "LegCache used before _cache_for built its lattice"
+    return cache.lattice
+
+
+def clear_cache(roadmap: RoadmapLike) -> None:
+    """Forget the roadmap's cached searches (to time a cold build; or after it was mutated)."""
+    roadmap.leg_cache.clear()
 
 
 @dataclass(frozen=True)
@@ -468,25 +441,25 @@ def endpoint_for_station(roadmap: RoadmapLike, name: str) -> Endpoint:
     return Endpoint(node, float(p[0]), float(p[1]), None)
 
 
-def _graphs(cache: _RoadmapCache, kin: Kinematics) -> tuple[Csr, Csr]:
+def _graphs(cache: LegCache, kin: Kinematics) -> tuple[Csr, Csr]:
     """The augmented graph of `kin` and its reverse, as CSR arrays (built once)."""
     if kin not in cache.forward:
-        cache.forward[kin], cache.reverse[kin] = _graph_arrays(cache.lattice, kin)
+        cache.forward[kin], cache.reverse[kin] = _graph_arrays(_lattice(cache), kin)
     return cache.forward[kin], cache.reverse[kin]
 
 
-def _backward(cache: _RoadmapCache, kin: Kinematics, target: int) -> _Backward:
+def _backward(cache: LegCache, kin: Kinematics, target: int) -> _Backward:
     b = cache.backward.get((kin, target))
     if b is None:
         if len(cache.backward) >= _MAX_SEARCHES:
             cache.backward.pop(next(iter(cache.backward)))
-        b = cache.backward[(kin, target)] = _Backward(cache.lattice, target,
+        b = cache.backward[(kin, target)] = _Backward(_lattice(cache), target,
                                                       _graphs(cache, kin)[1])
     return b
 
 
-def _search(cache: _RoadmapCache, kin: Kinematics, ep: Endpoint) -> _Search:
-    lat = cache.lattice
+def _search(cache: LegCache, kin: Kinematics, ep: Endpoint) -> _Search:
+    lat = _lattice(cache)
     if ep.node not in lat.pos:
         raise RoadmapError(f"node {ep.node}: not a node of the roadmap")
     if ep.theta is None:
@@ -635,12 +608,12 @@ def _pose_row(dist: np.ndarray, pred: np.ndarray, inn_ptr: np.ndarray, inn_idx: 
     return out
 
 
-def _pose_rows(cache: _RoadmapCache, kin: Kinematics, sources: Sequence[Endpoint],
+def _pose_rows(cache: LegCache, kin: Kinematics, sources: Sequence[Endpoint],
                targets: Sequence[Endpoint], threshold: float) -> np.ndarray:
     """(len(sources), len(targets), 7) of `_pose_row`: the table's terms of every leg from a
     robot's pose, without building its `Leg` (seen: 62,000 legs built in Python, 24 s of
     a 200-robot planning run; a route uses one per robot, built on demand)."""
-    lat = cache.lattice
+    lat = _lattice(cache)
     tnodes = np.asarray([t.node for t in targets], dtype=np.int64)
     out = np.empty((len(sources), len(targets), 7))
     for i, src in enumerate(sources):
@@ -658,12 +631,12 @@ def compute_legs(roadmap: RoadmapLike, sources: Sequence[Endpoint],
                  turn_threshold: float) -> list[list[Leg | None]]:
     """legs[i][j]: the fastest leg from sources[i] to targets[j] (None: unreachable)."""
     cache = _cache_for(roadmap)
-    lat = cache.lattice
+    lat = _lattice(cache)
     for t in targets:
         if t.node not in lat.pos:
             raise RoadmapError(f"node {t.node}: not a node of the roadmap")
     out: list[list[Leg | None]] = []
-    with _lock:
+    with cache.lock:
         for src in sources:
             s = _search(cache, kin, src)
             row: list[Leg | None] = []
@@ -687,7 +660,7 @@ def _hkey(h: float) -> int:
     return round(h * 1e6)
 
 
-def _station_leg(cache: _RoadmapCache, kin: Kinematics, src: Endpoint, heading: float | None,
+def _station_leg(cache: LegCache, kin: Kinematics, src: Endpoint, heading: float | None,
                  target: int, threshold: float) -> Leg | None:
     """Fastest leg from station `src` standing with `heading` (None: free) to `target`."""
     key = ("after", kin, src.node, None if heading is None else _hkey(heading), target,
@@ -701,7 +674,7 @@ def _station_leg(cache: _RoadmapCache, kin: Kinematics, src: Endpoint, heading: 
         cache.legs.pop(next(iter(cache.legs)))
     path = _backward(cache, kin, target).path_from(src.node, heading, kin)
     start = Endpoint(src.node, src.x, src.y, heading)
-    made = None if path is None else _make_leg(cache.lattice, start, path, kin, threshold)
+    made = None if path is None else _make_leg(_lattice(cache), start, path, kin, threshold)
     cache.legs[key] = made
     return made
 
@@ -769,9 +742,10 @@ class LegTable:
             return leg
         # A heading the table did not foresee (cannot happen on roadmap legs; kept so a
         # caller with an odd pose still gets the fastest leg).
-        with _lock:
-            return _station_leg(_cache_for(self.roadmap), self.kinematics, src, heading,
-                                self.endpoints[j].node, self.turn_threshold)
+        cache = _cache_for(self.roadmap)
+        with cache.lock:
+            return _station_leg(cache, self.kinematics, src, heading, self.endpoints[j].node,
+                                self.turn_threshold)
 
 
 def build_leg_table(roadmap: RoadmapLike, endpoints: Sequence[Endpoint], kin: Kinematics,
@@ -806,12 +780,12 @@ def _distinct_table(roadmap: RoadmapLike, endpoints: Sequence[Endpoint], kin: Ki
     """
     eps = tuple(endpoints)
     n = len(eps)
+    cache = _cache_for(roadmap)
     for t in eps:
-        if t.node not in _cache_for(roadmap).lattice.pos:
+        if t.node not in _lattice(cache).pos:
             raise RoadmapError(f"node {t.node}: not a node of the roadmap")
     poses = [i for i in range(n) if eps[i].is_pose]
-    cache = _cache_for(roadmap)
-    with _lock:
+    with cache.lock:
         rows = _pose_rows(cache, kin, [eps[i] for i in poses], eps, turn_threshold)
     legs: list[list[Leg | None]] = [[None] * n for _ in range(n)]  # pose rows: on demand
     stations = [i for i in range(n) if not eps[i].is_pose]
@@ -833,7 +807,7 @@ def _distinct_table(roadmap: RoadmapLike, endpoints: Sequence[Endpoint], kin: Ki
                 h = rows[r, j, 5]
                 arrive(eps[j].node, float(eps[i].theta or 0.0) if math.isnan(h) else float(h))
     rep = {eps[i].node: i for i in stations}  # one endpoint per station node
-    with _lock:
+    with cache.lock:
         while work:
             node, h = work.pop()
             src = eps[rep[node]]

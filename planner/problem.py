@@ -16,6 +16,7 @@ import networkx as nx
 import numpy as np
 
 from planner.errors import ProblemError
+from planner.legcache import LegCache
 from schemas.config import Footprint, Kinematics, ObjectiveWeights
 
 
@@ -37,6 +38,11 @@ class RoadmapLike(Protocol):
     def stations(self) -> Mapping[str, int]: ...
 
     def nearest_node(self, x: float, y: float) -> int: ...
+
+    @property
+    def leg_cache(self) -> LegCache:
+        """Where planner.legs keeps its searches on this roadmap (one per roadmap)."""
+        ...
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@ import numpy as np
 
 from planner.errors import RoadmapError
 from planner.grid import OccupancyGrid
+from planner.legcache import LegCache
 from planner.obstacles import ObstacleMap, build_obstacles, disc_object, sweep_object
 from schemas.config import Footprint
 from schemas.mapspec import RoadmapSpec
@@ -43,6 +44,8 @@ class Roadmap:
     footprint: Footprint
     lattice: float
     radius: float = field(default=0.0)  # disc kept free at nodes (bounding radius + clearance)
+    leg_cache: LegCache = field(default_factory=LegCache, init=False, repr=False, compare=False)
+    """planner.legs' searches on this roadmap: they live and die with it."""
 
     @property
     def node_count(self) -> int:

@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import dataclasses
+import gc
 import math
+import pickle
+import weakref
 
 import networkx as nx
 import numpy as np
 import pytest
 
+from planner.legcache import LegCache
 from planner.legs import (
     Endpoint,
     build_leg_table,
@@ -48,6 +53,7 @@ class GridRoadmap:
                     self.graph.add_edge(n, m, length=step * math.hypot(di, dj))
         self.positions = np.asarray(pos, dtype=float)
         self.stations = {f"c{i}_{j}": n for (i, j), n in self.index.items()}
+        self.leg_cache = LegCache()
 
     def nearest_node(self, x: float, y: float) -> int:
         d = np.hypot(self.positions[:, 0] - x, self.positions[:, 1] - y)
@@ -98,6 +104,7 @@ class GraphRoadmap(GridRoadmap):
             self.graph.add_edge(a, b, length=math.dist(points[a], points[b]))
         self.positions = np.asarray(points, dtype=float)
         self.stations = {f"n{i}": i for i in range(len(points))}
+        self.leg_cache = LegCache()
 
 
 def test_slow_rotation_prefers_fewer_turns_over_shorter() -> None:
@@ -311,3 +318,28 @@ def test_a_robots_row_holds_the_terms_of_the_leg_built_on_demand(
                 tab.time[i, j], tab.length[i, j], tab.turns[i, j], tab.turned[i, j],
                 tab.f4[i, j])
             assert tab.travel[i, j] == leg.time
+
+
+def test_leg_cache_belongs_to_its_roadmap() -> None:
+    """Two equal roadmaps never share cached legs, and a cache dies with its roadmap."""
+    a, b = GridRoadmap(4, 4), GridRoadmap(4, 4)
+    leg_a = _leg(a, endpoint_for_station(a, "c0_0"), "c3_3")
+    assert a.leg_cache.legs and not b.leg_cache.legs and not b.leg_cache.searches
+    leg_b = _leg(b, endpoint_for_station(b, "c0_0"), "c3_3")
+    assert leg_b is not leg_a and leg_b.time == leg_a.time
+    assert _leg(a, endpoint_for_station(a, "c0_0"), "c3_3") is leg_a  # its own cache hits
+    gone = weakref.ref(a.leg_cache)
+    del a, leg_a
+    gc.collect()
+    assert gone() is None
+
+
+def test_roadmap_copies_start_with_an_empty_leg_cache(paper_roadmap: Roadmap) -> None:
+    """A pickled (worker process) or rebuilt roadmap gets its own empty cache."""
+    src = endpoint_for_station(paper_roadmap, sorted(paper_roadmap.stations)[0])
+    dst = endpoint_for_station(paper_roadmap, sorted(paper_roadmap.stations)[1])
+    compute_legs(paper_roadmap, [src], [dst], Kinematics(), THRESHOLD)
+    assert paper_roadmap.leg_cache.legs
+    for other in (pickle.loads(pickle.dumps(paper_roadmap)), dataclasses.replace(paper_roadmap)):
+        assert other.leg_cache is not paper_roadmap.leg_cache
+        assert not other.leg_cache.legs and other.leg_cache.lattice is None
