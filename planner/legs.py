@@ -50,11 +50,18 @@ import numpy as np
 from planner.errors import RoadmapError
 from planner.legcache import LegCache
 from planner.metrics import MIN_STEP, PathMetrics, path_metrics
-from planner.motion import HEADING_EPS
+from planner.motion import (
+    HEADING_EPS,
+    REPEAT_ATOL,
+    REPEAT_RTOL,
+    heading_change,
+    trapezoid,
+    turning_angle,
+    wrap_angle,
+)
 from planner.problem import RoadmapLike
 from schemas.config import Kinematics
 
-TWO_PI = 2.0 * math.pi
 SNAP_EPS = 1e-6  # m; a start pose closer than this to its node is on the node
 
 
@@ -64,10 +71,11 @@ def stop_penalty(kin: Kinematics) -> float:
     return v / (2 * kin.max_accel) + v / (2 * kin.max_decel)
 
 
-def _turn(a: float, b: float) -> float:
-    """Absolute smallest rotation from heading a to heading b (both in (-pi, pi])."""
-    d = abs(b - a)
-    return TWO_PI - d if d > math.pi else d
+# planner.motion's model, compiled for the kernels below (the one formula each).
+_wrap_angle = nb.njit(cache=True)(wrap_angle)
+_heading_change = nb.njit(cache=True)(heading_change)
+_turning_angle = nb.njit(cache=True)(turning_angle)
+_trapezoid = nb.njit(cache=True)(trapezoid)
 
 
 class _Lattice:
@@ -136,7 +144,7 @@ def _graph_arrays(lat: _Lattice, kin: Kinematics) -> tuple[Csr, Csr]:
     e_rep = np.repeat(np.arange(len(head), dtype=np.int64), per)
     offset = np.arange(len(e_rep), dtype=np.int64) - np.repeat(np.cumsum(per) - per, per)
     f = order[first[head[e_rep]] + offset]
-    dh = np.abs(ang[f] - ang[e_rep])
+    dh = np.abs(ang[f] - ang[e_rep])  # motion.heading_change, vectorised
     dh = np.where(dh > math.pi, 2 * math.pi - dh, dh)
     cost = length[f] / kin.max_speed + np.where(
         dh > HEADING_EPS, dh / kin.rotation_rate + stop_penalty(kin), 0.0)
@@ -191,7 +199,7 @@ class _Search:
         for k, f in enumerate(lat.out[source]):
             c = lat.length[f] / kin.max_speed
             if start_heading is not None:
-                dh = _turn(start_heading, lat.heading[f])
+                dh = heading_change(start_heading, lat.heading[f])
                 if dh > HEADING_EPS:
                     # A robot already moving along its connector must stop to turn.
                     c += dh / kin.rotation_rate + (stop_penalty(kin) if moved else 0.0)
@@ -238,7 +246,7 @@ class _Backward:
         for f in lat.out[node]:
             c = lat.length[f] / kin.max_speed + float(self.G[f])
             if heading is not None:
-                dh = _turn(heading, lat.heading[f])
+                dh = heading_change(heading, lat.heading[f])
                 if dh > HEADING_EPS:
                     c += dh / kin.rotation_rate
             if c < best:
@@ -423,7 +431,7 @@ def _leg_terms(xy: np.ndarray, threshold: float, eps: float
     ang = np.empty(n - 2)
     turns = 0
     for i in range(n - 2):
-        ang[i] = (h[i + 1] - h[i] + np.pi) % (2 * np.pi) - np.pi
+        ang[i] = _turning_angle(h[i + 1] - h[i])
         if abs(ang[i]) > threshold:
             turns += 1
     turned = _pairwise(np.abs(ang), 0, n - 2)
@@ -483,18 +491,6 @@ def _search(cache: LegCache, kin: Kinematics, ep: Endpoint) -> _Search:
 
 
 @nb.njit(cache=True)
-def _run_time(length: float, v: float, a: float, d: float) -> float:  # pragma: no cover
-    """planner.motion.run_time on plain floats."""
-    if length <= 0:
-        return 0.0
-    ramp = v * v / (2 * a) + v * v / (2 * d)
-    if length >= ramp:
-        return v / a + v / d + (length - ramp) / v
-    peak = math.sqrt(2 * length * a * d / (a + d))
-    return peak / a + peak / d
-
-
-@nb.njit(cache=True)
 def _polyline_time(xy: np.ndarray, theta0: float, v: float, a: float, d: float,
                    rate: float, eps: float) -> float:  # pragma: no cover
     t, theta = 0.0, theta0
@@ -503,30 +499,23 @@ def _polyline_time(xy: np.ndarray, theta0: float, v: float, a: float, d: float,
         dx = xy[k + 1, 0] - xy[k, 0]
         dy = xy[k + 1, 1] - xy[k, 1]
         # motion.time_path's np.allclose(p_k, p_k+1) test for a repeated point.
-        if abs(dx) <= 1e-8 + 1e-5 * abs(xy[k + 1, 0]) and \
-                abs(dy) <= 1e-8 + 1e-5 * abs(xy[k + 1, 1]):
+        if abs(dx) <= REPEAT_ATOL + REPEAT_RTOL * abs(xy[k + 1, 0]) and \
+                abs(dy) <= REPEAT_ATOL + REPEAT_RTOL * abs(xy[k + 1, 1]):
             if running:
-                t += _run_time(run, v, a, d)
+                t += _trapezoid(run, 0.0, v, a, d)[5]
                 run, running = 0.0, False
             continue
         h = math.atan2(dy, dx)
         if running:
-            dh = abs(h - run_h)
-            if dh > math.pi:
-                dh = 2 * math.pi - dh
-            if dh < eps:
+            if _heading_change(run_h, h) < eps:
                 run += math.hypot(dx, dy)
                 continue
-            t += _run_time(run, v, a, d)
-        # rotation_time: |wrap_angle(h - theta)| / rate, wrap to (-pi, pi]
-        w = np.fmod(h - theta + math.pi, 2 * math.pi)
-        if w <= 0:
-            w += 2 * math.pi
-        t += abs(w - math.pi) / rate
+            t += _trapezoid(run, 0.0, v, a, d)[5]
+        t += abs(_wrap_angle(h - theta)) / rate  # motion.rotation_time
         theta = h
         run, run_h, running = math.hypot(dx, dy), h, True
     if running:
-        t += _run_time(run, v, a, d)
+        t += _trapezoid(run, 0.0, v, a, d)[5]
     return t
 
 

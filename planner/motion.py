@@ -2,28 +2,126 @@
 
 A robot drives straight runs with a trapezoidal speed profile from rest to rest
 (max speed, acceleration, deceleration) and turns in place at the rotation
-rate between runs, so turning is never free (paper f3/f4). Both the schedule
-the dispatcher publishes and the agent's simulation come from these functions.
+rate between runs, so turning is never free (paper f3/f4). The schedule the
+dispatcher publishes, the leg tables (planner.legs, compiled) and the agent's
+simulation (`RunProfile`, which also starts a run at speed) all come from
+`trapezoid` and `wrap_angle` here; the angle and same-place conventions live here too.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 
 from schemas.config import Kinematics
 
+_Angle = TypeVar("_Angle", float, np.ndarray)
+
 HEADING_EPS = 1e-3  # rad; smaller heading changes are treated as straight (no stop)
+SAME_PLACE = 1e-3  # m; waypoints closer than this are one stop for a robot following a plan
+# time_path's test for a repeated point (np.allclose's defaults): float equality with
+# slack for round-off, not SAME_PLACE. The planner emits a hold as an exact copy of
+# its point, while a pose connector may be far shorter than SAME_PLACE and is still
+# timed (turn and drive) by the leg tables, so the schedule must time it too.
+REPEAT_ATOL, REPEAT_RTOL = 1e-8, 1e-5
+TWO_PI = 2.0 * math.pi
+
+# The functions on plain floats below are the model itself; planner.legs compiles them
+# with numba (numba's cache keys on the caller's file: after editing one, touch legs.py).
 
 
 def wrap_angle(a: float) -> float:
     """Angle wrapped to (-pi, pi]."""
-    w = math.fmod(a + math.pi, 2 * math.pi)
-    if w <= 0:
-        w += 2 * math.pi
+    w = (a + math.pi) % TWO_PI  # Python's (and numba's) float %: fmod, then into [0, 2 pi)
+    if w == 0.0:  # a is an odd multiple of pi: +pi, not -pi
+        w = TWO_PI
     return w - math.pi
+
+
+def heading_change(a: float, b: float) -> float:
+    """|Rotation| from heading a to heading b, both in [-pi, pi] (as atan2 gives them).
+
+    abs(wrap_angle(b - a)) up to rounding; this one rounds once (2 pi - d is exact for
+    d > pi). The leg searches rank equal-length lattice paths by it, so it keeps its
+    own arithmetic rather than wrap_angle's.
+    """
+    d = abs(b - a)
+    return TWO_PI - d if d > math.pi else d
+
+
+def turning_angle(dh: _Angle) -> _Angle:
+    """A path's turning angle (heading after minus heading before) wrapped to [-pi, pi).
+
+    wrap_angle but for an exact U-turn, which this puts at -pi: planner.metrics' f4 and
+    curvature have used that side since the paper tables, and wrap_angle's +pi would
+    change f4 of every path that doubles back. Works on arrays too.
+    """
+    return (dh + math.pi) % TWO_PI - math.pi
+
+
+def trapezoid(length: float, v0: float, vmax: float, accel: float,
+              decel: float) -> tuple[float, float, float, float, float, float]:
+    """(peak, decel, t_acc, t_cruise, t_dec, duration) of a straight run of `length` from
+    speed `v0` (<= vmax) to rest.
+
+    Accelerate to `peak` (vmax, or less on a short run: a triangle), cruise, brake at
+    `decel`, or harder when v0 cannot stop within `length`. With v0 = 0 this is the
+    rest-to-rest run the schedule and the leg tables time.
+    """
+    if length <= 0.0:
+        return 0.0, decel, 0.0, 0.0, 0.0, 0.0
+    if v0 > 0.0 and v0 * v0 / (2 * decel) >= length:
+        hard = v0 * v0 / (2 * length)
+        return v0, hard, 0.0, 0.0, v0 / hard, v0 / hard
+    ramp = (vmax * vmax - v0 * v0) / (2 * accel) + vmax * vmax / (2 * decel)
+    if length >= ramp:
+        peak, t_cruise = vmax, (length - ramp) / vmax
+    else:
+        # Triangle: peak speed where the accel and decel distances fill the run.
+        peak = math.sqrt((2 * length * accel * decel + decel * v0 * v0) / (accel + decel))
+        t_cruise = 0.0
+    t_acc, t_dec = (peak - v0) / accel, peak / decel
+    return peak, decel, t_acc, t_cruise, t_dec, t_acc + t_dec + t_cruise
+
+
+@dataclass(frozen=True)
+class RunProfile:
+    """`trapezoid` of one run, with the distance and speed at any time into it."""
+
+    length: float
+    v0: float
+    accel: float
+    decel: float
+    peak: float
+    t_acc: float
+    t_cruise: float
+    t_dec: float
+    duration: float
+
+    @classmethod
+    def build(cls, length: float, v0: float, kin: Kinematics) -> RunProfile:
+        length = max(length, 0.0)
+        v0 = min(max(v0, 0.0), kin.max_speed) if length > 0.0 else 0.0
+        peak, decel, t_acc, t_cruise, t_dec, duration = trapezoid(
+            length, v0, kin.max_speed, kin.max_accel, kin.max_decel)
+        return cls(length, v0, kin.max_accel, decel, peak, t_acc, t_cruise, t_dec, duration)
+
+    def at(self, t: float) -> tuple[float, float]:
+        """(distance covered, speed) `t` seconds after the run starts."""
+        if t <= 0.0:
+            return 0.0, self.v0
+        if t < self.t_acc:
+            return self.v0 * t + 0.5 * self.accel * t * t, self.v0 + self.accel * t
+        if t < self.t_acc + self.t_cruise:
+            s_acc = self.v0 * self.t_acc + 0.5 * self.accel * self.t_acc ** 2
+            return s_acc + self.peak * (t - self.t_acc), self.peak
+        rest = self.duration - t
+        if rest <= 0.0:
+            return self.length, 0.0
+        return self.length - 0.5 * self.decel * rest * rest, self.decel * rest
 
 
 def rotation_time(dtheta: float, kin: Kinematics) -> float:
@@ -33,25 +131,20 @@ def rotation_time(dtheta: float, kin: Kinematics) -> float:
 
 def run_time(length: float, kin: Kinematics) -> float:
     """Seconds to drive `length` metres from rest to rest (trapezoid, or triangle if short)."""
-    if length <= 0:
-        return 0.0
-    v, a, d = kin.max_speed, kin.max_accel, kin.max_decel
-    ramp = v * v / (2 * a) + v * v / (2 * d)
-    if length >= ramp:
-        return v / a + v / d + (length - ramp) / v
-    # Triangle: peak speed where accel and decel distances fill the run.
-    peak = math.sqrt(2 * length * a * d / (a + d))
-    return peak / a + peak / d
+    return trapezoid(length, 0.0, kin.max_speed, kin.max_accel, kin.max_decel)[5]
 
 
 def time_at_distance(s: float, length: float, kin: Kinematics) -> float:
-    """Seconds after the start of a rest-to-rest run of `length` until distance `s` is covered."""
+    """Seconds after the start of a rest-to-rest run of `length` until distance `s` is covered.
+
+    The inverse of `RunProfile.at` for v0 = 0 (its own arithmetic: waypoint times in
+    every plan come from it).
+    """
     s = min(max(s, 0.0), length)
     if length <= 0:
         return 0.0
-    v, a, d = kin.max_speed, kin.max_accel, kin.max_decel
-    ramp = v * v / (2 * a) + v * v / (2 * d)
-    peak = v if length >= ramp else math.sqrt(2 * length * a * d / (a + d))
+    a, d = kin.max_accel, kin.max_decel
+    peak = trapezoid(length, 0.0, kin.max_speed, a, d)[0]
     s_acc = peak * peak / (2 * a)
     s_dec = peak * peak / (2 * d)
     t_acc = peak / a
@@ -67,23 +160,9 @@ def time_at_distance(s: float, length: float, kin: Kinematics) -> float:
 
 def distance_at_time(t: float, length: float, kin: Kinematics) -> tuple[float, float]:
     """(distance covered, speed) `t` seconds into a rest-to-rest run of `length`."""
-    total = run_time(length, kin)
-    if t <= 0 or length <= 0:
+    if length <= 0:
         return 0.0, 0.0
-    if t >= total:
-        return length, 0.0
-    v, a, d = kin.max_speed, kin.max_accel, kin.max_decel
-    ramp = v * v / (2 * a) + v * v / (2 * d)
-    peak = v if length >= ramp else math.sqrt(2 * length * a * d / (a + d))
-    t_acc = peak / a
-    t_dec_start = total - peak / d
-    if t <= t_acc:
-        return 0.5 * a * t * t, a * t
-    s_acc = peak * peak / (2 * a)
-    if t <= t_dec_start:
-        return s_acc + peak * (t - t_acc), peak
-    tr = total - t
-    return length - 0.5 * d * tr * tr, d * tr
+    return RunProfile.build(length, 0.0, kin).at(t)
 
 
 @dataclass(frozen=True)
@@ -124,7 +203,7 @@ def time_path(
     n = len(pts)
     while i < n - 1:
         # Skip zero-length steps (repeated points), they carry no heading.
-        if np.allclose(pts[i], pts[i + 1]):
+        if np.allclose(pts[i], pts[i + 1], REPEAT_RTOL, REPEAT_ATOL):
             out.append(TimedPoint(float(pts[i + 1, 0]), float(pts[i + 1, 1]), theta, t))
             i += 1
             continue
@@ -135,7 +214,7 @@ def time_path(
         theta = face
         # Extend the run while the direction stays the same.
         j = i + 1
-        while j < n - 1 and not np.allclose(pts[j], pts[j + 1]) and \
+        while j < n - 1 and not np.allclose(pts[j], pts[j + 1], REPEAT_RTOL, REPEAT_ATOL) and \
                 abs(wrap_angle(heading(pts[j], pts[j + 1]) - h)) < HEADING_EPS:
             j += 1
         seg = np.linalg.norm(np.diff(pts[i : j + 1], axis=0), axis=1)
@@ -150,6 +229,7 @@ def time_path(
 
 
 __all__ = [
-    "HEADING_EPS", "TimedPoint", "distance_at_time", "heading", "rotation_time", "run_time",
-    "time_at_distance", "time_path", "wrap_angle",
+    "HEADING_EPS", "REPEAT_ATOL", "REPEAT_RTOL", "SAME_PLACE", "TWO_PI", "RunProfile",
+    "TimedPoint", "distance_at_time", "heading", "heading_change", "rotation_time", "run_time",
+    "time_at_distance", "time_path", "trapezoid", "turning_angle", "wrap_angle",
 ]

@@ -29,11 +29,10 @@ from dataclasses import dataclass, replace
 from enum import StrEnum
 from typing import Literal
 
-from planner.motion import HEADING_EPS, rotation_time, wrap_angle
+from planner.motion import HEADING_EPS, SAME_PLACE, RunProfile, rotation_time, wrap_angle
 from schemas.config import Kinematics
 from schemas.robot import Plan, PlanTask, RobotMode
 
-STOP_EPS = 1e-3  # m; points closer than this are one place
 ALIGN_TOL = 0.2  # rad; a moving robot keeps its speed into a lead-in this close to its heading
 
 Gate = Literal["go", "brake", "freeze"]
@@ -45,59 +44,6 @@ def scaled(kin: Kinematics, factor: float) -> Kinematics:
         return kin
     return Kinematics(max_speed=kin.max_speed * factor, max_accel=kin.max_accel,
                       max_decel=kin.max_decel, rotation_rate=kin.rotation_rate * factor)
-
-
-@dataclass(frozen=True)
-class RunProfile:
-    """Speed profile over `length` metres from speed `v0` to rest.
-
-    Accelerate at max_accel to `peak` (<= max_speed), cruise, decelerate at
-    `decel` (max_decel, or harder when v0 cannot stop within `length`). With
-    v0 = 0 this is planner.motion's trapezoid.
-    """
-
-    length: float
-    v0: float
-    accel: float
-    decel: float
-    peak: float
-    t_acc: float
-    t_cruise: float
-    t_dec: float
-
-    @classmethod
-    def build(cls, length: float, v0: float, kin: Kinematics) -> RunProfile:
-        length = max(length, 0.0)
-        a, d = kin.max_accel, kin.max_decel
-        v0 = min(max(v0, 0.0), kin.max_speed)
-        if length <= 0.0:
-            return cls(0.0, 0.0, a, d, 0.0, 0.0, 0.0, 0.0)
-        if v0 > 0 and v0 * v0 / (2 * d) >= length:
-            decel = v0 * v0 / (2 * length)
-            return cls(length, v0, a, decel, v0, 0.0, 0.0, v0 / decel)
-        peak = min(kin.max_speed, math.sqrt((2 * a * d * length + d * v0 * v0) / (a + d)))
-        s_acc = (peak * peak - v0 * v0) / (2 * a)
-        s_dec = peak * peak / (2 * d)
-        cruise = max(length - s_acc - s_dec, 0.0)
-        return cls(length, v0, a, d, peak, (peak - v0) / a, cruise / peak, peak / d)
-
-    @property
-    def duration(self) -> float:
-        return self.t_acc + self.t_cruise + self.t_dec
-
-    def at(self, t: float) -> tuple[float, float]:
-        """(distance covered, speed) `t` seconds after the profile starts."""
-        if t <= 0.0:
-            return 0.0, self.v0
-        if t < self.t_acc:
-            return self.v0 * t + 0.5 * self.accel * t * t, self.v0 + self.accel * t
-        s_acc = self.v0 * self.t_acc + 0.5 * self.accel * self.t_acc ** 2
-        if t < self.t_acc + self.t_cruise:
-            return s_acc + self.peak * (t - self.t_acc), self.peak
-        rest = self.duration - t
-        if rest <= 0.0:
-            return self.length, 0.0
-        return self.length - 0.5 * self.decel * rest * rest, self.decel * rest
 
 
 @dataclass(frozen=True)
@@ -206,7 +152,7 @@ class Route:
 
 
 def _same(x0: float, y0: float, x1: float, y1: float) -> bool:
-    return math.hypot(x1 - x0, y1 - y0) <= STOP_EPS
+    return math.hypot(x1 - x0, y1 - y0) <= SAME_PLACE
 
 
 def _plan_legs(plan: Plan, task_indices: set[int]) -> tuple[Leg, ...]:
@@ -288,9 +234,9 @@ class MotionState:
         prefix: list[Leg] = []
         start_running = False
         dist = math.hypot(w0.x - x, w0.y - y)
-        lead_heading = math.atan2(w0.y - y, w0.x - x) if dist > STOP_EPS else theta
+        lead_heading = math.atan2(w0.y - y, w0.x - x) if dist > SAME_PLACE else theta
         if v > 0.0:
-            if dist > STOP_EPS and abs(wrap_angle(lead_heading - theta)) <= ALIGN_TOL:
+            if dist > SAME_PLACE and abs(wrap_angle(lead_heading - theta)) <= ALIGN_TOL:
                 lead_heading = theta if abs(wrap_angle(lead_heading - theta)) < HEADING_EPS \
                     else lead_heading
                 start_running = True
@@ -300,11 +246,11 @@ class MotionState:
                 dist = math.hypot(w0.x - bx, w0.y - by)
                 # Braking onto the first waypoint itself counts as arriving there.
                 prefix.append(Leg(x, y, theta, brake, -math.inf, None,
-                                  0 if dist <= STOP_EPS else None))
+                                  0 if dist <= SAME_PLACE else None))
                 lead_heading = math.atan2(w0.y - by, w0.x - bx)
                 x, y = bx, by
                 start_running = True
-        if dist > STOP_EPS:
+        if dist > SAME_PLACE:
             prefix.append(Leg(x, y, lead_heading, dist, -math.inf, None, 0, ((0, dist),)))
         route = Route.from_plan(plan, tuple(prefix))
         base = cls(route, t, current.x, current.y, theta, phase=Phase.HOLD)
@@ -353,7 +299,7 @@ class MotionState:
         base = replace(static, route=route, leg=k, waypoint_index=waypoint_index,
                        tasks_done=sum(1 for task in route.tasks
                                       if task.waypoint_index < waypoint_index))
-        if s > STOP_EPS:
+        if s > SAME_PLACE:
             return replace(base, phase=Phase.RUN, speed=speed, t0=t, s0=s,
                            profile=RunProfile.build(leg.length - s, speed, kin))
         if mode == RobotMode.MOVING:
@@ -448,7 +394,7 @@ def advance(state: MotionState, t: float, kin: Kinematics,
             return replace(st, t=t, x=x, y=y, theta=leg.facing, speed=v,
                            waypoint_index=_passed(leg, s, st.waypoint_index)), events
         s_end = st.s0 + st.profile.length
-        if st.braking and s_end < leg.length - STOP_EPS:
+        if st.braking and s_end < leg.length - SAME_PLACE:
             x, y = leg.point(s_end)
             return replace(st, t=t, x=x, y=y, speed=0.0, t0=t, s0=s_end, profile=None,
                            waypoint_index=_passed(leg, s_end, st.waypoint_index)), events
@@ -480,7 +426,7 @@ def _run_position(st: MotionState) -> tuple[float, float]:
 def _passed(leg: Leg, s: float, current: int) -> int:
     best = current
     for index, at in leg.marks:
-        if at <= s + STOP_EPS:
+        if at <= s + SAME_PLACE:
             best = max(best, index)
     return best
 
