@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.errors import PlannerError
-from planner.motion import TimedPoint, time_path
+from planner.motion import TimedPoint, time_path, wrap_angle
 from planner.problem import RoadmapLike
 from robot_agent.conflicts import PoseT, overlap, swept
 from schemas.config import Footprint, Kinematics
@@ -176,7 +176,7 @@ def drivable(pose: PoseT, path: Sequence[TimedPoint], fp: Footprint, peers: Sequ
     already too close to."""
     poses = turns(pose, path)
     for a, b in zip(poses, poses[1:], strict=False):
-        if _dist(a, b) <= SAME_M and abs(math.remainder(b[2] - a[2], 2 * math.pi)) <= SAME_RAD:
+        if _dist(a, b) <= SAME_M and abs(wrap_angle(b[2] - a[2])) <= SAME_RAD:
             continue  # no move (a heading from atan2 may differ from the stored one by 1 ulp)
         for p in peers:
             q = p.pose
@@ -200,7 +200,7 @@ def turns(pose: PoseT, path: Sequence[TimedPoint]) -> list[PoseT]:
         heading = math.atan2(v.y - u.y, v.x - u.x) if math.hypot(v.x - u.x, v.y - u.y) > 1e-6 \
             else poses[-1][2]
         if v.reverse:
-            heading = math.remainder(heading + math.pi, 2 * math.pi)
+            heading = wrap_angle(heading + math.pi)  # the agent's Leg.facing
         poses += [(u.x, u.y, heading), (v.x, v.y, heading)]
     return poses
 

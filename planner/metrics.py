@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from planner.motion import turning_angle, wrap_angle
+
 MIN_STEP = 1e-6  # m; consecutive points closer than this are one point (waits, repeats)
 # Recorded trajectories are sampled in time: near a stop the samples are millimetres apart,
 # and a turning angle over such a step is sensor noise, not path shape. Analysis of logs
@@ -70,8 +72,7 @@ def turning_angles(xy: ArrayLike, min_step: float = MIN_STEP) -> np.ndarray:
     # math.atan2 (libm), not np.arctan2: numpy 2.4's vectorised one differs from libm in
     # the last bit for about 7 % of inputs, and the leg tables' compiled copy uses libm.
     h = np.fromiter((math.atan2(dy, dx) for dx, dy in d.tolist()), float, len(d))
-    dh = np.diff(h)
-    return (dh + np.pi) % (2 * np.pi) - np.pi
+    return turning_angle(np.diff(h))
 
 
 def path_metrics(xy: ArrayLike, turn_threshold: float, min_step: float = MIN_STEP) -> PathMetrics:
@@ -189,7 +190,7 @@ def fleet_metrics(
 
 def angle_between(a: float, b: float) -> float:
     """Absolute smallest difference between two headings."""
-    return abs((b - a + math.pi) % (2 * math.pi) - math.pi)
+    return abs(wrap_angle(b - a))
 
 
 __all__ = [

@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from planner.footprint import footprint_object, objects_collide
+from planner.motion import HEADING_EPS, SAME_PLACE, wrap_angle
 from schemas.config import Footprint
 
 PoseT = tuple[float, float, float]
@@ -47,10 +48,11 @@ def first_overlap(fp_a: Footprint, mine: Sequence[PoseT], fp_b: Footprint,
     return None
 
 
-def is_static(poses: Sequence[PoseT], eps: float = 1e-3) -> bool:
+def is_static(poses: Sequence[PoseT], eps: float = SAME_PLACE,
+              eps_rad: float = HEADING_EPS) -> bool:
     """True when a predicted pose sequence never leaves its first pose."""
     x0, y0, t0 = poses[0]
-    return all(abs(x - x0) <= eps and abs(y - y0) <= eps and abs(t - t0) <= eps
+    return all(abs(x - x0) <= eps and abs(y - y0) <= eps and abs(t - t0) <= eps_rad
                for x, y, t in poses)
 
 
@@ -62,7 +64,7 @@ def must_yield(me: Rank, other: Rank, other_static: bool) -> bool:
 def swept(a: PoseT, b: PoseT, step: float = 0.05) -> list[PoseT]:
     """Poses from `a` to `b` (excluded `a`, included `b`) at most `step` m / 0.1 rad apart."""
     dx, dy = b[0] - a[0], b[1] - a[1]
-    dth = math.remainder(b[2] - a[2], 2 * math.pi)
+    dth = wrap_angle(b[2] - a[2])  # the way the agent turns (kinematics.advance)
     n = max(1, math.ceil(max(math.hypot(dx, dy) / step, abs(dth) / 0.1)))
     return [(a[0] + dx * k / n, a[1] + dy * k / n, a[2] + dth * k / n) for k in range(1, n + 1)]
 

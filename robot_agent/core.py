@@ -21,6 +21,7 @@ import zlib
 from collections import deque
 from dataclasses import dataclass, field
 
+from planner.motion import wrap_angle
 from robot_agent.conflicts import (
     Conflict,
     PoseT,
@@ -521,7 +522,9 @@ def _dist(a: PoseT, b: PoseT) -> float:
 
 
 def _wrap(a: float) -> float:
-    return math.remainder(a, 2 * math.pi)
+    """The heading to report: a heading already in (-pi, pi] goes out as it is (the
+    plan's own bits; wrap_angle's arithmetic would move it by up to an ulp of pi)."""
+    return a if -math.pi < a <= math.pi else wrap_angle(a)
 
 
 __all__ = ["AgentCore", "Completions", "Peer", "TickOutput"]

@@ -29,6 +29,7 @@ import numpy as np
 from planner.baselines.dubins import DubinsPath, dubins_paths
 from planner.baselines.gridutil import dilate
 from planner.baselines.result import NoPathError, PathResult, StartBlockedError, polyline_length
+from planner.motion import turning_angle
 from schemas.config import Footprint, Kinematics
 
 TWO_PI = 2.0 * math.pi
@@ -291,7 +292,7 @@ def drive_time(xy: np.ndarray, theta: np.ndarray, kin: Kinematics) -> float:
     if len(pts) < 2:
         return 0.0
     ds = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    dth = np.abs((np.diff(np.asarray(theta, dtype=float)) + math.pi) % TWO_PI - math.pi)
+    dth = np.abs(turning_angle(np.diff(np.asarray(theta, dtype=float))))
     kappa = np.where(ds > 1e-9, dth / np.maximum(ds, 1e-9), 0.0)
     cap_seg = np.minimum(kin.max_speed, kin.rotation_rate / np.maximum(kappa, 1e-9))
     n = len(pts)
