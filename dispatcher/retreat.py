@@ -28,14 +28,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.errors import PlannerError
-from planner.motion import TimedPoint, time_path, wrap_angle
+from planner.motion import SAME_POINT, TimedPoint, time_path, wrap_angle
 from planner.problem import RoadmapLike
 from robot_agent.conflicts import PoseT, overlap, swept
 from schemas.config import Footprint, Kinematics
 
 MAX_RETREAT_M = 15.0  # farther than this is no back-off but a trip: let the planner decide
 MAX_CANDIDATES = 48  # paths tried, shortest first, for one its agent will drive
-SAME_M, SAME_RAD = 1e-6, 1e-6  # poses this close are one (no move to check)
+SAME_RAD = 1e-6  # rad; with SAME_POINT: poses this close are one (no move to check)
 START_M = 0.6  # a back-off's first node: the nearest, or another this near (both ends of
 # the edge a robot stopped on: a diagonal of the 0.5 m lattice is 0.71 m)
 
@@ -94,7 +94,7 @@ def _retreat_paths(roadmap: RoadmapLike, pose: PoseT, now: float, kin: Kinematic
     for _, end_node, pred in found[:MAX_CANDIDATES]:
         nodes = _path(pred, end_node)
         xy = np.vstack([[pose[0], pose[1]], pos[np.asarray(nodes, dtype=np.int64)]])
-        keep = np.r_[True, np.hypot(*(xy[1:] - xy[:-1]).T) > 1e-6]
+        keep = np.r_[True, np.hypot(*(xy[1:] - xy[:-1]).T) > SAME_POINT]
         timed = time_path(xy[keep], pose[2], now, kin, allow_reverse=True)
         end = timed[-1]
         yield [*timed, TimedPoint(end.x, end.y, end.theta, end.t + hold_s, end.reverse)]
@@ -176,7 +176,7 @@ def drivable(pose: PoseT, path: Sequence[TimedPoint], fp: Footprint, peers: Sequ
     already too close to."""
     poses = turns(pose, path)
     for a, b in zip(poses, poses[1:], strict=False):
-        if _dist(a, b) <= SAME_M and abs(wrap_angle(b[2] - a[2])) <= SAME_RAD:
+        if _dist(a, b) <= SAME_POINT and abs(wrap_angle(b[2] - a[2])) <= SAME_RAD:
             continue  # no move (a heading from atan2 may differ from the stored one by 1 ulp)
         for p in peers:
             q = p.pose
@@ -197,8 +197,8 @@ def turns(pose: PoseT, path: Sequence[TimedPoint]) -> list[PoseT]:
     first), then the move."""
     poses: list[PoseT] = [pose]
     for u, v in zip(path, path[1:], strict=False):
-        heading = math.atan2(v.y - u.y, v.x - u.x) if math.hypot(v.x - u.x, v.y - u.y) > 1e-6 \
-            else poses[-1][2]
+        moves = math.hypot(v.x - u.x, v.y - u.y) > SAME_POINT
+        heading = math.atan2(v.y - u.y, v.x - u.x) if moves else poses[-1][2]
         if v.reverse:
             heading = wrap_angle(heading + math.pi)  # the agent's Leg.facing
         poses += [(u.x, u.y, heading), (v.x, v.y, heading)]

@@ -54,6 +54,7 @@ from planner.motion import (
     HEADING_EPS,
     REPEAT_ATOL,
     REPEAT_RTOL,
+    SAME_POINT,
     heading_change,
     trapezoid,
     turning_angle,
@@ -62,7 +63,7 @@ from planner.motion import (
 from planner.problem import RoadmapLike
 from schemas.config import Kinematics
 
-SNAP_EPS = 1e-6  # m; a start pose closer than this to its node is on the node
+SNAP_EPS = SAME_POINT  # m; a start pose closer than this to its node is on the node
 
 
 def stop_penalty(kin: Kinematics) -> float:

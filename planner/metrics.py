@@ -18,9 +18,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from planner.motion import turning_angle, wrap_angle
+from planner.motion import SAME_POINT, turning_angle, wrap_angle
 
-MIN_STEP = 1e-6  # m; consecutive points closer than this are one point (waits, repeats)
+MIN_STEP = SAME_POINT  # m; consecutive points closer than this are one point (waits, repeats)
 # Recorded trajectories are sampled in time: near a stop the samples are millimetres apart,
 # and a turning angle over such a step is sensor noise, not path shape. Analysis of logs
 # resamples with this spacing before computing angles and curvature.

@@ -22,6 +22,11 @@ _Angle = TypeVar("_Angle", float, np.ndarray)
 
 HEADING_EPS = 1e-3  # rad; smaller heading changes are treated as straight (no stop)
 SAME_PLACE = 1e-3  # m; waypoints closer than this are one stop for a robot following a plan
+# Points closer than SAME_POINT are one point: a step this short is round-off or a
+# wait, never a move (path metrics, leg polylines, holds in the reservation table).
+# It is not SAME_PLACE: the planner still times, and the dispatcher still checks, a
+# real sub-millimetre move, such as a robot's connector onto its nearest node.
+SAME_POINT = 1e-6  # m
 # time_path's test for a repeated point (np.allclose's defaults): float equality with
 # slack for round-off, not SAME_PLACE. The planner emits a hold as an exact copy of
 # its point, while a pose connector may be far shorter than SAME_PLACE and is still
@@ -229,7 +234,8 @@ def time_path(
 
 
 __all__ = [
-    "HEADING_EPS", "REPEAT_ATOL", "REPEAT_RTOL", "SAME_PLACE", "TWO_PI", "RunProfile",
+    "HEADING_EPS", "REPEAT_ATOL", "REPEAT_RTOL", "SAME_PLACE", "SAME_POINT", "TWO_PI",
+    "RunProfile",
     "TimedPoint", "distance_at_time", "heading", "heading_change", "rotation_time", "run_time",
     "time_at_distance", "time_path", "trapezoid", "turning_angle", "wrap_angle",
 ]

@@ -44,10 +44,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planner.errors import PlannerError
-from planner.motion import TimedPoint, rotation_time, time_path
+from planner.motion import SAME_POINT, TimedPoint, rotation_time, time_path
 from schemas.config import Kinematics
-
-SAME_POINT_EPS = 1e-6  # m; consecutive waypoints closer than this are one point (a hold)
 
 
 class ReservationError(PlannerError):
@@ -192,7 +190,7 @@ def _groups(wps: Sequence[TimedPoint]) -> list[list[int]]:
     for i, p in enumerate(wps):
         if groups:
             q = wps[groups[-1][-1]]
-            if math.hypot(p.x - q.x, p.y - q.y) <= SAME_POINT_EPS:
+            if math.hypot(p.x - q.x, p.y - q.y) <= SAME_POINT:
                 groups[-1].append(i)
                 continue
         groups.append([i])
@@ -226,7 +224,7 @@ def knots(wps: Sequence[TimedPoint], kin: Kinematics) -> tuple[np.ndarray, np.nd
         ys.append(p.y)
         if i + 1 < len(wps):
             q = wps[i + 1]
-            if math.hypot(q.x - p.x, q.y - p.y) > SAME_POINT_EPS:
+            if math.hypot(q.x - p.x, q.y - p.y) > SAME_POINT:
                 turn = rotation_time(q.theta - p.theta, kin)
                 if turn > 1e-9:
                     ts.append(min(p.t + turn, q.t))
