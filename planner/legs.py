@@ -56,6 +56,7 @@ from planner.motion import (
     REPEAT_RTOL,
     SAME_POINT,
     heading_change,
+    stop_penalty,
     trapezoid,
     turning_angle,
     wrap_angle,
@@ -64,12 +65,6 @@ from planner.problem import RoadmapLike
 from schemas.config import Kinematics
 
 SNAP_EPS = SAME_POINT  # m; a start pose closer than this to its node is on the node
-
-
-def stop_penalty(kin: Kinematics) -> float:
-    """Seconds a rest-to-rest run loses against cruising at max speed: v/(2a) + v/(2d)."""
-    v = kin.max_speed
-    return v / (2 * kin.max_accel) + v / (2 * kin.max_decel)
 
 
 # planner.motion's model, compiled for the kernels below (the one formula each).

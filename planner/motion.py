@@ -129,6 +129,18 @@ class RunProfile:
         return self.length - 0.5 * self.decel * rest * rest, self.decel * rest
 
 
+def braking_distance(v: float, kin: Kinematics) -> float:
+    """Metres a robot at speed `v` needs to stop at max_decel."""
+    return v * v / (2 * kin.max_decel)
+
+
+def stop_penalty(kin: Kinematics) -> float:
+    """Seconds a rest-to-rest run loses against cruising at max speed: v/(2a) + v/(2d)
+    (the leg searches' price of a stop: `run_time` is never above L/v + this)."""
+    v = kin.max_speed
+    return v / (2 * kin.max_accel) + v / (2 * kin.max_decel)
+
+
 def rotation_time(dtheta: float, kin: Kinematics) -> float:
     """Seconds to turn in place by `dtheta` (shortest direction)."""
     return abs(wrap_angle(dtheta)) / kin.rotation_rate
@@ -235,7 +247,7 @@ def time_path(
 
 __all__ = [
     "HEADING_EPS", "REPEAT_ATOL", "REPEAT_RTOL", "SAME_PLACE", "SAME_POINT", "TWO_PI",
-    "RunProfile",
-    "TimedPoint", "distance_at_time", "heading", "heading_change", "rotation_time", "run_time",
-    "time_at_distance", "time_path", "trapezoid", "turning_angle", "wrap_angle",
+    "RunProfile", "TimedPoint", "braking_distance", "distance_at_time", "heading",
+    "heading_change", "rotation_time", "run_time", "stop_penalty", "time_at_distance",
+    "time_path", "trapezoid", "turning_angle", "wrap_angle",
 ]

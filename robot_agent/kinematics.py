@@ -29,7 +29,14 @@ from dataclasses import dataclass, replace
 from enum import StrEnum
 from typing import Literal
 
-from planner.motion import HEADING_EPS, SAME_PLACE, RunProfile, rotation_time, wrap_angle
+from planner.motion import (
+    HEADING_EPS,
+    SAME_PLACE,
+    RunProfile,
+    braking_distance,
+    rotation_time,
+    wrap_angle,
+)
 from schemas.config import Kinematics
 from schemas.robot import Plan, PlanTask, RobotMode
 
@@ -241,7 +248,7 @@ class MotionState:
                     else lead_heading
                 start_running = True
             else:
-                brake = v * v / (2 * kin.max_decel)
+                brake = braking_distance(v, kin)
                 bx, by = x + brake * math.cos(theta), y + brake * math.sin(theta)
                 dist = math.hypot(w0.x - bx, w0.y - by)
                 # Braking onto the first waypoint itself counts as arriving there.
@@ -378,8 +385,7 @@ def advance(state: MotionState, t: float, kin: Kinematics,
         if gate == "brake" and not st.braking and st.profile is not None:
             st = replace(st, t0=st.t, s0=s_now, braking=True,
                          profile=RunProfile.build(min(leg.length - s_now,
-                                                      v_now * v_now / (2 * kin.max_decel)),
-                                                  v_now, kin))
+                                                      braking_distance(v_now, kin)), v_now, kin))
         elif gate == "brake" and st.profile is None:
             return replace(st, t=t, t0=t, speed=0.0), events
         elif gate == "go" and (st.braking or st.profile is None):
