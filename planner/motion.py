@@ -27,10 +27,12 @@ SAME_PLACE = 1e-3  # m; waypoints closer than this are one stop for a robot foll
 # It is not SAME_PLACE: the planner still times, and the dispatcher still checks, a
 # real sub-millimetre move, such as a robot's connector onto its nearest node.
 SAME_POINT = 1e-6  # m
-# time_path's test for a repeated point (np.allclose's defaults): float equality with
-# slack for round-off, not SAME_PLACE. The planner emits a hold as an exact copy of
-# its point, while a pose connector may be far shorter than SAME_PLACE and is still
-# timed (turn and drive) by the leg tables, so the schedule must time it too.
+# time_path's test for a repeated point (a hold, emitted as an exact copy): np.allclose's
+# defaults, which legs' compiled timing mirrors. Not SAME_PLACE: a robot's connector
+# onto its node can be shorter than a millimetre and is still timed (turn, drive).
+# Not SAME_POINT either, though it means the same, because the relative part makes
+# it grow with the distance from the origin (0.2 mm at 20 m): a fixed SAME_POINT
+# would change the schedule of robots parked that close to a node.
 REPEAT_ATOL, REPEAT_RTOL = 1e-8, 1e-5
 TWO_PI = 2.0 * math.pi
 
