@@ -28,9 +28,9 @@ expansion drives the leg for the heading the robot really has (`leg_after`), so 
 schedule built on `travel` never underestimates the driven time and stays inside
 its windows. The free-heading leg (`legs`, `time`, ...) gives the objective's terms.
 
-Searches are cached per (roadmap, kinematics, source pose or target station) and
-resumable: a replan that needs more states continues the heap where the last search
-stopped, so the dispatcher's frequent replans pay only for robot poses that moved
+Searches are cached in the roadmap's own `LegCache` (planner.legcache), per
+(kinematics, source pose or target station), so the dispatcher's frequent replans
+pay only for robot poses that moved
 (measured on the paper map, 20 tasks and 3 robots: ~0.15 s cold, ~6 ms warm). The
 searches and the exact leg timing are compiled with numba (as planner.seq's kernels).
 """
@@ -40,8 +40,6 @@ from __future__ import annotations
 import dataclasses
 import heapq
 import math
-import threading
-import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
@@ -50,25 +48,30 @@ import numba as nb
 import numpy as np
 
 from planner.errors import RoadmapError
+from planner.legcache import LegCache
 from planner.metrics import MIN_STEP, PathMetrics, path_metrics
-from planner.motion import HEADING_EPS
+from planner.motion import (
+    HEADING_EPS,
+    REPEAT_ATOL,
+    REPEAT_RTOL,
+    SAME_POINT,
+    heading_change,
+    stop_penalty,
+    trapezoid,
+    turning_angle,
+    wrap_angle,
+)
 from planner.problem import RoadmapLike
 from schemas.config import Kinematics
 
-TWO_PI = 2.0 * math.pi
-SNAP_EPS = 1e-6  # m; a start pose closer than this to its node is on the node
+SNAP_EPS = SAME_POINT  # m; a start pose closer than this to its node is on the node
 
 
-def stop_penalty(kin: Kinematics) -> float:
-    """Seconds a rest-to-rest run loses against cruising at max speed: v/(2a) + v/(2d)."""
-    v = kin.max_speed
-    return v / (2 * kin.max_accel) + v / (2 * kin.max_decel)
-
-
-def _turn(a: float, b: float) -> float:
-    """Absolute smallest rotation from heading a to heading b (both in (-pi, pi])."""
-    d = abs(b - a)
-    return TWO_PI - d if d > math.pi else d
+# planner.motion's model, compiled for the kernels below (the one formula each).
+_wrap_angle = nb.njit(cache=True)(wrap_angle)
+_heading_change = nb.njit(cache=True)(heading_change)
+_turning_angle = nb.njit(cache=True)(turning_angle)
+_trapezoid = nb.njit(cache=True)(trapezoid)
 
 
 class _Lattice:
@@ -137,7 +140,7 @@ def _graph_arrays(lat: _Lattice, kin: Kinematics) -> tuple[Csr, Csr]:
     e_rep = np.repeat(np.arange(len(head), dtype=np.int64), per)
     offset = np.arange(len(e_rep), dtype=np.int64) - np.repeat(np.cumsum(per) - per, per)
     f = order[first[head[e_rep]] + offset]
-    dh = np.abs(ang[f] - ang[e_rep])
+    dh = np.abs(ang[f] - ang[e_rep])  # motion.heading_change, vectorised
     dh = np.where(dh > math.pi, 2 * math.pi - dh, dh)
     cost = length[f] / kin.max_speed + np.where(
         dh > HEADING_EPS, dh / kin.rotation_rate + stop_penalty(kin), 0.0)
@@ -192,7 +195,7 @@ class _Search:
         for k, f in enumerate(lat.out[source]):
             c = lat.length[f] / kin.max_speed
             if start_heading is not None:
-                dh = _turn(start_heading, lat.heading[f])
+                dh = heading_change(start_heading, lat.heading[f])
                 if dh > HEADING_EPS:
                     # A robot already moving along its connector must stop to turn.
                     c += dh / kin.rotation_rate + (stop_penalty(kin) if moved else 0.0)
@@ -239,7 +242,7 @@ class _Backward:
         for f in lat.out[node]:
             c = lat.length[f] / kin.max_speed + float(self.G[f])
             if heading is not None:
-                dh = _turn(heading, lat.heading[f])
+                dh = heading_change(heading, lat.heading[f])
                 if dh > HEADING_EPS:
                     c += dh / kin.rotation_rate
             if c < best:
@@ -253,52 +256,26 @@ class _Backward:
         return path
 
 
-class _RoadmapCache:
-    """Lattice arrays and searches of one roadmap."""
-
-    def __init__(self, roadmap: RoadmapLike) -> None:
-        self.lattice = _Lattice(roadmap)
-        self.searches: dict[tuple[object, ...], _Search] = {}
-        self.forward: dict[Kinematics, Csr] = {}
-        self.reverse: dict[Kinematics, Csr] = {}
-        self.backward: dict[tuple[Kinematics, int], _Backward] = {}
-        self.legs: dict[tuple[object, ...], Leg | None] = {}
-
-
 _MAX_SEARCHES = 512  # per roadmap; robot poses change every replan, stations do not
-_MAX_ROADMAPS = 8
-_lock = threading.RLock()  # re-entrant: leg_after may need the cache while holding it
-# id(roadmap) -> (a way back to the roadmap, its cache). A weak reference where the
-# roadmap allows one, so a dropped roadmap frees its searches; the identity check
-# guards against a recycled id.
-_caches: dict[int, tuple[object, _RoadmapCache]] = {}
 
 
-def _cache_for(roadmap: RoadmapLike) -> _RoadmapCache:
-    key = id(roadmap)
-    with _lock:
-        hit = _caches.get(key)
-        if hit is not None:
-            ref, cache = hit
-            alive = ref() if isinstance(ref, weakref.ref) else ref
-            if alive is roadmap:
-                return cache
-        cache = _RoadmapCache(roadmap)
-        holder: object
-        try:
-            holder = weakref.ref(roadmap)
-        except TypeError:
-            holder = roadmap
-        _caches[key] = (holder, cache)
-        while len(_caches) > _MAX_ROADMAPS:
-            _caches.pop(next(iter(_caches)))
-        return cache
+def _cache_for(roadmap: RoadmapLike) -> LegCache:
+    """The roadmap's own cache, its lattice built on first use."""
+    cache = roadmap.leg_cache
+    with cache.lock:
+        if cache.lattice is None:
+            cache.lattice = _Lattice(roadmap)
+    return cache
 
 
-def clear_cache() -> None:
-    """Forget every cached search (tests; or after a roadmap was mutated in place)."""
-    with _lock:
-        _caches.clear()
+def _lattice(cache: LegCache) -> _Lattice:
+    assert cache.lattice is not None, "LegCache used before _cache_for built its lattice"
+    return cache.lattice
+
+
+def clear_cache(roadmap: RoadmapLike) -> None:
+    """Forget the roadmap's cached searches (to time a cold build; or after it was mutated)."""
+    roadmap.leg_cache.clear()
 
 
 @dataclass(frozen=True)
@@ -450,7 +427,7 @@ def _leg_terms(xy: np.ndarray, threshold: float, eps: float
     ang = np.empty(n - 2)
     turns = 0
     for i in range(n - 2):
-        ang[i] = (h[i + 1] - h[i] + np.pi) % (2 * np.pi) - np.pi
+        ang[i] = _turning_angle(h[i + 1] - h[i])
         if abs(ang[i]) > threshold:
             turns += 1
     turned = _pairwise(np.abs(ang), 0, n - 2)
@@ -468,25 +445,25 @@ def endpoint_for_station(roadmap: RoadmapLike, name: str) -> Endpoint:
     return Endpoint(node, float(p[0]), float(p[1]), None)
 
 
-def _graphs(cache: _RoadmapCache, kin: Kinematics) -> tuple[Csr, Csr]:
+def _graphs(cache: LegCache, kin: Kinematics) -> tuple[Csr, Csr]:
     """The augmented graph of `kin` and its reverse, as CSR arrays (built once)."""
     if kin not in cache.forward:
-        cache.forward[kin], cache.reverse[kin] = _graph_arrays(cache.lattice, kin)
+        cache.forward[kin], cache.reverse[kin] = _graph_arrays(_lattice(cache), kin)
     return cache.forward[kin], cache.reverse[kin]
 
 
-def _backward(cache: _RoadmapCache, kin: Kinematics, target: int) -> _Backward:
+def _backward(cache: LegCache, kin: Kinematics, target: int) -> _Backward:
     b = cache.backward.get((kin, target))
     if b is None:
         if len(cache.backward) >= _MAX_SEARCHES:
             cache.backward.pop(next(iter(cache.backward)))
-        b = cache.backward[(kin, target)] = _Backward(cache.lattice, target,
+        b = cache.backward[(kin, target)] = _Backward(_lattice(cache), target,
                                                       _graphs(cache, kin)[1])
     return b
 
 
-def _search(cache: _RoadmapCache, kin: Kinematics, ep: Endpoint) -> _Search:
-    lat = cache.lattice
+def _search(cache: LegCache, kin: Kinematics, ep: Endpoint) -> _Search:
+    lat = _lattice(cache)
     if ep.node not in lat.pos:
         raise RoadmapError(f"node {ep.node}: not a node of the roadmap")
     if ep.theta is None:
@@ -510,18 +487,6 @@ def _search(cache: _RoadmapCache, kin: Kinematics, ep: Endpoint) -> _Search:
 
 
 @nb.njit(cache=True)
-def _run_time(length: float, v: float, a: float, d: float) -> float:  # pragma: no cover
-    """planner.motion.run_time on plain floats."""
-    if length <= 0:
-        return 0.0
-    ramp = v * v / (2 * a) + v * v / (2 * d)
-    if length >= ramp:
-        return v / a + v / d + (length - ramp) / v
-    peak = math.sqrt(2 * length * a * d / (a + d))
-    return peak / a + peak / d
-
-
-@nb.njit(cache=True)
 def _polyline_time(xy: np.ndarray, theta0: float, v: float, a: float, d: float,
                    rate: float, eps: float) -> float:  # pragma: no cover
     t, theta = 0.0, theta0
@@ -530,30 +495,23 @@ def _polyline_time(xy: np.ndarray, theta0: float, v: float, a: float, d: float,
         dx = xy[k + 1, 0] - xy[k, 0]
         dy = xy[k + 1, 1] - xy[k, 1]
         # motion.time_path's np.allclose(p_k, p_k+1) test for a repeated point.
-        if abs(dx) <= 1e-8 + 1e-5 * abs(xy[k + 1, 0]) and \
-                abs(dy) <= 1e-8 + 1e-5 * abs(xy[k + 1, 1]):
+        if abs(dx) <= REPEAT_ATOL + REPEAT_RTOL * abs(xy[k + 1, 0]) and \
+                abs(dy) <= REPEAT_ATOL + REPEAT_RTOL * abs(xy[k + 1, 1]):
             if running:
-                t += _run_time(run, v, a, d)
+                t += _trapezoid(run, 0.0, v, a, d)[5]
                 run, running = 0.0, False
             continue
         h = math.atan2(dy, dx)
         if running:
-            dh = abs(h - run_h)
-            if dh > math.pi:
-                dh = 2 * math.pi - dh
-            if dh < eps:
+            if _heading_change(run_h, h) < eps:
                 run += math.hypot(dx, dy)
                 continue
-            t += _run_time(run, v, a, d)
-        # rotation_time: |wrap_angle(h - theta)| / rate, wrap to (-pi, pi]
-        w = np.fmod(h - theta + math.pi, 2 * math.pi)
-        if w <= 0:
-            w += 2 * math.pi
-        t += abs(w - math.pi) / rate
+            t += _trapezoid(run, 0.0, v, a, d)[5]
+        t += abs(_wrap_angle(h - theta)) / rate  # motion.rotation_time
         theta = h
         run, run_h, running = math.hypot(dx, dy), h, True
     if running:
-        t += _run_time(run, v, a, d)
+        t += _trapezoid(run, 0.0, v, a, d)[5]
     return t
 
 
@@ -635,12 +593,12 @@ def _pose_row(dist: np.ndarray, pred: np.ndarray, inn_ptr: np.ndarray, inn_idx: 
     return out
 
 
-def _pose_rows(cache: _RoadmapCache, kin: Kinematics, sources: Sequence[Endpoint],
+def _pose_rows(cache: LegCache, kin: Kinematics, sources: Sequence[Endpoint],
                targets: Sequence[Endpoint], threshold: float) -> np.ndarray:
     """(len(sources), len(targets), 7) of `_pose_row`: the table's terms of every leg from a
     robot's pose, without building its `Leg` (seen: 62,000 legs built in Python, 24 s of
     a 200-robot planning run; a route uses one per robot, built on demand)."""
-    lat = cache.lattice
+    lat = _lattice(cache)
     tnodes = np.asarray([t.node for t in targets], dtype=np.int64)
     out = np.empty((len(sources), len(targets), 7))
     for i, src in enumerate(sources):
@@ -658,12 +616,12 @@ def compute_legs(roadmap: RoadmapLike, sources: Sequence[Endpoint],
                  turn_threshold: float) -> list[list[Leg | None]]:
     """legs[i][j]: the fastest leg from sources[i] to targets[j] (None: unreachable)."""
     cache = _cache_for(roadmap)
-    lat = cache.lattice
+    lat = _lattice(cache)
     for t in targets:
         if t.node not in lat.pos:
             raise RoadmapError(f"node {t.node}: not a node of the roadmap")
     out: list[list[Leg | None]] = []
-    with _lock:
+    with cache.lock:
         for src in sources:
             s = _search(cache, kin, src)
             row: list[Leg | None] = []
@@ -687,7 +645,7 @@ def _hkey(h: float) -> int:
     return round(h * 1e6)
 
 
-def _station_leg(cache: _RoadmapCache, kin: Kinematics, src: Endpoint, heading: float | None,
+def _station_leg(cache: LegCache, kin: Kinematics, src: Endpoint, heading: float | None,
                  target: int, threshold: float) -> Leg | None:
     """Fastest leg from station `src` standing with `heading` (None: free) to `target`."""
     key = ("after", kin, src.node, None if heading is None else _hkey(heading), target,
@@ -701,7 +659,7 @@ def _station_leg(cache: _RoadmapCache, kin: Kinematics, src: Endpoint, heading: 
         cache.legs.pop(next(iter(cache.legs)))
     path = _backward(cache, kin, target).path_from(src.node, heading, kin)
     start = Endpoint(src.node, src.x, src.y, heading)
-    made = None if path is None else _make_leg(cache.lattice, start, path, kin, threshold)
+    made = None if path is None else _make_leg(_lattice(cache), start, path, kin, threshold)
     cache.legs[key] = made
     return made
 
@@ -769,9 +727,10 @@ class LegTable:
             return leg
         # A heading the table did not foresee (cannot happen on roadmap legs; kept so a
         # caller with an odd pose still gets the fastest leg).
-        with _lock:
-            return _station_leg(_cache_for(self.roadmap), self.kinematics, src, heading,
-                                self.endpoints[j].node, self.turn_threshold)
+        cache = _cache_for(self.roadmap)
+        with cache.lock:
+            return _station_leg(cache, self.kinematics, src, heading, self.endpoints[j].node,
+                                self.turn_threshold)
 
 
 def build_leg_table(roadmap: RoadmapLike, endpoints: Sequence[Endpoint], kin: Kinematics,
@@ -806,12 +765,12 @@ def _distinct_table(roadmap: RoadmapLike, endpoints: Sequence[Endpoint], kin: Ki
     """
     eps = tuple(endpoints)
     n = len(eps)
+    cache = _cache_for(roadmap)
     for t in eps:
-        if t.node not in _cache_for(roadmap).lattice.pos:
+        if t.node not in _lattice(cache).pos:
             raise RoadmapError(f"node {t.node}: not a node of the roadmap")
     poses = [i for i in range(n) if eps[i].is_pose]
-    cache = _cache_for(roadmap)
-    with _lock:
+    with cache.lock:
         rows = _pose_rows(cache, kin, [eps[i] for i in poses], eps, turn_threshold)
     legs: list[list[Leg | None]] = [[None] * n for _ in range(n)]  # pose rows: on demand
     stations = [i for i in range(n) if not eps[i].is_pose]
@@ -833,7 +792,7 @@ def _distinct_table(roadmap: RoadmapLike, endpoints: Sequence[Endpoint], kin: Ki
                 h = rows[r, j, 5]
                 arrive(eps[j].node, float(eps[i].theta or 0.0) if math.isnan(h) else float(h))
     rep = {eps[i].node: i for i in stations}  # one endpoint per station node
-    with _lock:
+    with cache.lock:
         while work:
             node, h = work.pop()
             src = eps[rep[node]]
