@@ -28,9 +28,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.errors import PlannerError
+from planner.footprint import PoseT, overlap, swept
 from planner.motion import SAME_POINT, TimedPoint, time_path, wrap_angle
 from planner.problem import RoadmapLike
-from robot_agent.conflicts import PoseT, overlap, swept
 from schemas.config import Footprint, Kinematics
 
 MAX_RETREAT_M = 15.0  # farther than this is no back-off but a trip: let the planner decide

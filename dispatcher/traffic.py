@@ -33,10 +33,10 @@ from dispatcher.joint import Mover, joint_plan
 from dispatcher.retreat import Peer, drivable, retreat, turns
 from dispatcher.scheduler import PlanningOutcome
 from dispatcher.tracks import AHEAD_WAYPOINTS, RobotTrack, ahead, busy, goal_ahead, goal_past
-from planner.motion import TimedPoint
+from planner.footprint import PoseT, swept
+from planner.motion import SAME_POINT, TimedPoint
 from planner.problem import RoadmapLike
 from planner.reservations import Unresolved
-from robot_agent.conflicts import PoseT, swept
 from schemas.config import FleetConfig
 from schemas.robot import RobotMode
 
@@ -348,7 +348,7 @@ class Traffic:
 def _first_move(path: Sequence[TimedPoint]) -> list[TimedPoint]:
     """`path` up to the first point it drives to (all of it if it never moves)."""
     x, y = path[0].x, path[0].y
-    k = next((i for i, p in enumerate(path) if math.hypot(p.x - x, p.y - y) > 1e-6),
+    k = next((i for i, p in enumerate(path) if math.hypot(p.x - x, p.y - y) > SAME_POINT),
              len(path) - 1)
     return list(path[:max(k, 1) + 1])
 

@@ -7,10 +7,12 @@ import math
 import fcl
 import numpy as np
 
+from planner.motion import wrap_angle
 from schemas.config import Footprint
 
 # Footprints are extruded to a thin prism so 2-D checks run on fcl's 3-D primitives.
 PRISM_HEIGHT = 1.0
+PoseT = tuple[float, float, float]  # x, y, heading
 
 
 def footprint_geometry(fp: Footprint, inflate: float = 0.0) -> fcl.CollisionGeometry:
@@ -54,7 +56,24 @@ def objects_distance(a: fcl.CollisionObject, b: fcl.CollisionObject) -> float:
     return float(fcl.distance(a, b, fcl.DistanceRequest(), fcl.DistanceResult()))
 
 
+def overlap(fp_a: Footprint, a: PoseT, fp_b: Footprint, b: PoseT, margin: float) -> bool:
+    """Whether footprint `fp_a` at `a`, grown by `margin`, overlaps `fp_b` at `b`."""
+    reach = fp_a.bounding_radius + fp_b.bounding_radius + margin
+    if math.hypot(a[0] - b[0], a[1] - b[1]) > reach:
+        return False  # cheap bounding-circle test first; fcl only for near pairs
+    return objects_collide(footprint_object(fp_a, *a, inflate=margin),
+                           footprint_object(fp_b, *b))
+
+
+def swept(a: PoseT, b: PoseT, step: float = 0.05) -> list[PoseT]:
+    """Poses from `a` to `b` (excluded `a`, included `b`) at most `step` m / 0.1 rad apart."""
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    dth = wrap_angle(b[2] - a[2])  # the way the agent turns (kinematics.advance)
+    n = max(1, math.ceil(max(math.hypot(dx, dy) / step, abs(dth) / 0.1)))
+    return [(a[0] + dx * k / n, a[1] + dy * k / n, a[2] + dth * k / n) for k in range(1, n + 1)]
+
+
 __all__ = [
-    "footprint_geometry", "footprint_object", "footprint_polygon", "objects_collide",
-    "objects_distance", "pose_transform",
+    "PoseT", "footprint_geometry", "footprint_object", "footprint_polygon", "objects_collide",
+    "objects_distance", "overlap", "pose_transform", "swept",
 ]
