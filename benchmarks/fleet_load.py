@@ -67,6 +67,7 @@ import numpy as np
 
 from benchmarks.common import OUT_DIR, print_table, write_json
 from fleetbus import open_session
+from planner.motion import wrap_angle
 from schemas.config import (
     AcoConfig,
     DispatcherConfig,
@@ -188,7 +189,7 @@ class SimRobot:
             mode = RobotMode.MOVING if speed > 0 else RobotMode.WAITING
         self.x, self.y = x, y
         return RobotState(stamp=t, robot_id=self.robot_id,
-                          pose=Pose2D(x=x, y=y, theta=math.remainder(w.theta, 2 * math.pi)),
+                          pose=Pose2D(x=x, y=y, theta=wrap_angle(w.theta)),
                           speed=speed, plan_id=p.plan_id, revision=p.revision,
                           waypoint_index=max(i, 0), mode=mode)
 

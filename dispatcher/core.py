@@ -70,6 +70,7 @@ from dispatcher.scheduler import (
 from dispatcher.tracks import RobotTrack, has
 from dispatcher.traffic import Moves, Traffic
 from planner.errors import RoadmapError
+from planner.motion import SAME_PLACE
 from planner.problem import RoadmapLike
 from schemas.common import ID_MAX_LENGTH
 from schemas.config import DEFAULT_CLIENT, FleetConfig
@@ -1139,7 +1140,7 @@ def _open(task: TaskRecord | None) -> bool:
 
 
 def _same_xy(a: Waypoint, b: Waypoint) -> bool:
-    return math.hypot(a.x - b.x, a.y - b.y) <= 1e-3
+    return math.hypot(a.x - b.x, a.y - b.y) <= SAME_PLACE
 
 
 def _stamp(t: float) -> float:

@@ -31,7 +31,7 @@ import numpy as np
 
 from planner.mapf import Budget, MapfAgent, MapfError, MapfProblem, pbs
 from planner.mapf.joint_astar import joint_astar
-from planner.motion import TimedPoint, time_path
+from planner.motion import SAME_POINT, TimedPoint, time_path
 from planner.problem import RoadmapLike
 from schemas.config import Kinematics
 
@@ -191,7 +191,7 @@ def _steps(movers: Sequence[Mover], nodes: Mapping[str, Sequence[np.ndarray]]
         step: dict[str, list[np.ndarray]] = {}
         for rid, path in nodes.items():
             xy = np.asarray(path[min(k, len(path) - 1)], dtype=float)
-            if math.hypot(*(xy - at[rid])) > 1e-6:
+            if math.hypot(*(xy - at[rid])) > SAME_POINT:
                 step[rid] = [xy]
                 at[rid] = xy
         if not step:

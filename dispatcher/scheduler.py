@@ -24,7 +24,7 @@ import numpy as np
 
 from planner.api import PlanResult, plan
 from planner.errors import PlannerError
-from planner.motion import TimedPoint, time_path, wrap_angle
+from planner.motion import HEADING_EPS, SAME_PLACE, TimedPoint, time_path, wrap_angle
 from planner.problem import PlanningProblem, RoadmapLike, RobotStart, TaskRequest
 from planner.reservations import PathTask, RobotPath, Unresolved, resolve
 from planner.seq.stop import FirstOf, MaxRuntime, NoImprovement, StoppingRule, StopWhen
@@ -43,7 +43,6 @@ LEAD_M = 0.4  # a moving robot's new plan starts this far ahead of where it is t
 # (agents accept a plan starting within 0.75 m of them, ahead or behind)
 MAX_EXTRAPOLATE_M = 0.3  # how far on from its last report a moving robot is assumed to be
 AT_RISK_LATEST = 1e9  # at-risk tasks are planned with an open window (served as soon as can be)
-SAME_EPS = 1e-3
 # Fleet balance: no robot's route takes more than BALANCE_SHARE times its fair share of
 # a run's free tasks (at least MIN_ROUTE_TASKS). Eq. (8) scores total distance, and its
 # makespan term only the longest route, so with many tasks per station (L0 near its
@@ -233,7 +232,7 @@ def _still_at_stop(wps: Sequence[Waypoint], task_index: int, reached: int) -> bo
 
 
 def _same(a: Waypoint | TimedPoint, b: Waypoint | TimedPoint) -> bool:
-    return math.hypot(a.x - b.x, a.y - b.y) <= SAME_EPS
+    return math.hypot(a.x - b.x, a.y - b.y) <= SAME_PLACE
 
 
 def solve(req: PlanningRequest, roadmap: RoadmapLike,
@@ -361,9 +360,9 @@ def home_leg(roadmap: RoadmapLike, last: TimedPoint, home: tuple[float, float],
     except (PlannerError, nx.NetworkXNoPath):
         return []
     xy = np.asarray(roadmap.positions)[np.asarray(nodes, dtype=np.int64)].reshape(-1, 2)
-    if math.hypot(xy[-1, 0] - last.x, xy[-1, 1] - last.y) <= SAME_EPS:
+    if math.hypot(xy[-1, 0] - last.x, xy[-1, 1] - last.y) <= SAME_PLACE:
         return []
-    if math.hypot(xy[0, 0] - last.x, xy[0, 1] - last.y) <= SAME_EPS:
+    if math.hypot(xy[0, 0] - last.x, xy[0, 1] - last.y) <= SAME_PLACE:
         xy = xy[1:]
     pts = np.vstack([[last.x, last.y], xy])
     return time_path(pts, last.theta, last.t, kin)[1:]
@@ -461,7 +460,7 @@ def rebase(out: RobotOutcome, state: RobotState | None, now: float,
         # Walk on along the straight run while the lead is past the segment's end.
         while s >= seg - 0.05 and nxt + 1 < len(wps) and nxt not in tasks_at \
                 and not _same(wps[nxt + 1], b) \
-                and abs(wrap_angle(wps[nxt + 1].theta - b.theta)) < 1e-3:
+                and abs(wrap_angle(wps[nxt + 1].theta - b.theta)) < HEADING_EPS:
             s -= seg
             nxt += 1
             a, b = wps[nxt - 1], wps[nxt]
