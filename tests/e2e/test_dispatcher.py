@@ -188,9 +188,12 @@ def test_orders_are_completed_inside_their_windows(tmp_path: Path, router: str) 
 def test_replan_request_and_a_stalled_robot_get_new_revisions(tmp_path: Path,
                                                                router: str) -> None:
     """A replan request, and a robot stalled behind its plan, each lead to a new revision."""
-    # Both agents stall from fleet t=40 (about when plans start) for 80 s; whichever robot
-    # drives the order falls behind its plan.
-    stall = {"r1": "stall=40:80", "r2": "stall=40:80"}
+    # Both agents stall for 80 fleet s out of every 160 from t=40 (about when plans start
+    # on an idle machine); whichever robot drives the order falls behind its plan. One
+    # stall only (40-120) was missed when a loaded machine brought the order in at fleet
+    # t 115-121: stalls keep coming, so a late start meets the next one.
+    spec = ",".join(f"stall={40 + 160 * k}:80" for k in range(6))
+    stall = {"r1": spec, "r2": spec}
     with fleet(tmp_path, router, 2, agent_faults=stall) as f:
         f.submit(_order("a", ("s02", 0, 400), ("s04", 0, 400)))
 
