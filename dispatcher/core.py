@@ -324,7 +324,7 @@ class DispatcherCore:
                 track.plan = plan
                 track.sent[plan.revision] = plan
         self.restored = bool(snap.orders) or bool(snap.plans)
-        self.dirty = any(True for _ in self.book.open_tasks())
+        self.dirty = self.book.open_task_count > 0
 
     def initial_ops(self) -> list[JournalOp]:
         """Journal writes for a fresh start (the fleet clock)."""
@@ -440,12 +440,11 @@ class DispatcherCore:
                 stamp=_stamp(ev.now), code=RejectCode.FORBIDDEN, message=forbidden).to_bytes()))
             return
         assert ev.client is not None
-        open_orders = sum(1 for _ in self.book.open_orders())
         d = self.config.dispatcher
         ctx = IntakeContext(
             now=ev.now, travel=self.travel, robots=self.availability(ev.now), known=self._known,
-            open_orders=open_orders, max_open_orders=d.max_open_orders,
-            accept_at_risk=d.accept_at_risk, open_tasks=sum(1 for _ in self.book.open_tasks()),
+            open_orders=self.book.open_order_count, max_open_orders=d.max_open_orders,
+            accept_at_risk=d.accept_at_risk, open_tasks=self.book.open_task_count,
             max_open_tasks=d.max_open_tasks)
         res = review(ev.payload, ctx)
         stamp = _stamp(ev.now)
@@ -870,7 +869,7 @@ class DispatcherCore:
         for task in list(self.book.open_tasks()):
             if task.station in self.roadmap.stations:
                 continue
-            task.end(TaskState.UNSERVED, OutcomeCode.UNREACHABLE,
+            self.book.end(task, TaskState.UNSERVED, OutcomeCode.UNREACHABLE,
                      f"station {task.station!r} is not on the map this dispatcher resumed with")
             out.ops.append(SaveTask(task))
             self._order_changed(task.order_id, now, out)

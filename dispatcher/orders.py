@@ -80,8 +80,6 @@ class TaskRecord:
             done_at=_fleet(self.done_at), code=self.code,
             reason=self.reason[:MAX_REASON] if self.reason else None)
 
-    def end(self, state: TaskState, code: OutcomeCode | None, reason: str | None) -> None:
-        self.state, self.code, self.reason = state, code, reason
 
 
 @dataclass
@@ -163,6 +161,11 @@ class OrderBook:
 
     def __init__(self) -> None:
         self._orders: dict[str, OrderRecord] = {}
+        # The open ones apart, in acceptance order, and their open tasks counted: intake
+        # counted both over every held order at each submission (with 1,000 open and
+        # 1,000 final held, 12 ms a submission at 200 robots, profiled).
+        self._open: dict[str, OrderRecord] = {}
+        self._open_tasks = 0
         self._final: deque[str] = deque()  # final orders still held, oldest first
         # No pending task expires before this fleet time (-inf: not known; scan). Every
         # tick scanned every open task otherwise: 4 ms a tick with 1,000 open.
@@ -194,6 +197,9 @@ class OrderBook:
         self._expires_after = -math.inf
         if order.state.final:
             self._final.append(order.order_id)
+        else:
+            self._open[order.order_id] = order
+            self._open_tasks += sum(1 for t in order.tasks.values() if not t.state.final)
 
     def get(self, order_id: str) -> OrderRecord:
         try:
@@ -212,11 +218,29 @@ class OrderBook:
         return iter(self._orders.values())
 
     def open_orders(self) -> Iterator[OrderRecord]:
-        return (o for o in self._orders.values() if not o.state.final)
+        """The orders not final yet, in acceptance order."""
+        return iter(list(self._open.values()))  # a copy: callers may end orders meanwhile
 
     def open_tasks(self) -> Iterator[TaskRecord]:
         for o in self.open_orders():
             yield from (t for t in o.tasks.values() if not t.state.final)
+
+    @property
+    def open_order_count(self) -> int:
+        return len(self._open)
+
+    @property
+    def open_task_count(self) -> int:
+        return self._open_tasks
+
+    def end(self, task: TaskRecord, state: TaskState, code: OutcomeCode | None,
+            reason: str | None) -> None:
+        """Make `task` final (`state` must be final): the one way a task ends."""
+        if not state.final:
+            raise OrderError(f"task {task.task_id!r}: {state.value} is not a final state")
+        if not task.state.final and task.order_id in self._open:
+            self._open_tasks -= 1
+        task.state, task.code, task.reason = state, code, reason
 
     def refresh(self, order_id: str) -> bool:
         """Recompute the order's state from its tasks; True when it changed."""
@@ -225,7 +249,13 @@ class OrderBook:
         if new == order.state:
             return False
         order.state = new
+        if new.final:
+            self._close(order)
         return True
+
+    def _close(self, order: OrderRecord) -> None:
+        if self._open.pop(order.order_id, None) is not None:
+            self._open_tasks -= sum(1 for t in order.tasks.values() if not t.state.final)
 
     # task transitions -------------------------------------------------------------------
 
@@ -271,11 +301,11 @@ class OrderBook:
             return False
         task.robot_id, task.done_at = robot_id, t
         if on_time(task):
-            task.end(TaskState.DONE, None, None)
+            self.end(task, TaskState.DONE, None, None)
         else:
             began = task.started_at if task.started_at is not None else task.arrived_at
             over = f" {began - task.window.latest:.1f} s" if began is not None else ""
-            task.end(TaskState.LATE, OutcomeCode.SERVED_LATE,
+            self.end(task, TaskState.LATE, OutcomeCode.SERVED_LATE,
                      f"served by {robot_id}, service began{over} after the window closed")
         return True
 
@@ -292,7 +322,7 @@ class OrderBook:
             if now > due:
                 code, why = task.hint or (
                     OutcomeCode.WINDOW_EXPIRED, "its window closed before any robot got there")
-                task.end(TaskState.UNSERVED, code, why)
+                self.end(task, TaskState.UNSERVED, code, why)
                 out.append(task)
             else:
                 nxt = min(nxt, due)
@@ -303,8 +333,9 @@ class OrderBook:
         order = self.get(order_id)
         for t in order.tasks.values():
             if not t.state.final:
-                t.end(TaskState.CANCELLED, OutcomeCode.CANCELLED_BY_CLIENT, reason)
+                self.end(t, TaskState.CANCELLED, OutcomeCode.CANCELLED_BY_CLIENT, reason)
         order.state, order.reason = OrderState.CANCELLED, reason
+        self._close(order)
         return order
 
     def counts_by_state(self) -> dict[str, int]:
