@@ -25,6 +25,7 @@ COMMAND_MODULES = [
     "antfleet.cmd_analyze",
     "antfleet.cmd_demo",
     "antfleet.cmd_up",
+    "antfleet.cmd_web",
     "antfleet.cmd_client",
     "antfleet.cmd_plan",
     "antfleet.cmd_agent",
