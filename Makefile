@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test check bench clean warm
+.PHONY: demo test check bench clean warm browser
 
 $(STAMP): pyproject.toml
 	@echo "make: installing antfleet and its dependencies into $(VENV) (a few minutes the first time)"
@@ -21,7 +21,21 @@ warm: $(STAMP)
 demo: warm
 	$(BIN)/antfleet demo --out demo-out
 
-test: warm
+# The dashboard's browser test drives Debian's chromium through Playwright, whose own
+# browser download cannot work here (no internet beyond the package registries).
+# Installed when missing and we are root; otherwise the test fails saying so.
+browser:
+	@command -v chromium >/dev/null 2>&1 || { \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    echo "make: installing Debian's chromium for tests/e2e/test_web.py"; \
+	    { apt-get update -qq && DEBIAN_FRONTEND=noninteractive \
+	      apt-get install -y -qq chromium >/dev/null; } || \
+	      echo "make: could not install chromium: tests/e2e/test_web.py will fail"; \
+	  else \
+	    echo "make: no chromium and no root apt-get to install it: tests/e2e/test_web.py will fail"; \
+	  fi; }
+
+test: warm browser
 	$(BIN)/python -m pytest -q
 
 check: $(STAMP)
