@@ -6,6 +6,7 @@ import argparse
 from collections import Counter
 from pathlib import Path
 
+from antfleet.cmd_up import add_web_args
 from antfleet.demo import DEMO_SPEED, run_demo
 
 
@@ -22,7 +23,15 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--speed", type=float, default=DEMO_SPEED, metavar="X",
                    help="fleet speed factor (fleet seconds per wall second)")
     p.add_argument("--seed", type=int, default=7, help="seed of the order stream")
+    add_web_args(p)  # with --web the fleet keeps running after the orders, until Ctrl-C
     p.set_defaults(func=_run)
+
+
+def _until_stopped() -> None:
+    """Keep the fleet (and its dashboard) running until Ctrl-C, SIGTERM or SIGHUP."""
+    from antfleet.signals import stop_event
+
+    stop_event(grace_s=None).wait()  # the launcher bounds each child's stop itself
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -30,7 +39,8 @@ def _run(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     res = run_demo(out, robots=args.robots, speed=args.speed, n_orders=args.orders,
-                   seed=args.seed)
+                   seed=args.seed, web=args.web, web_allow_submit=args.web_allow_submit,
+                   hold=_until_stopped if args.web else None)
     counts = Counter(res.final_states.values())
     print(f"demo: {res.accepted} orders accepted, {res.rejected} rejected, finished in "
           f"{res.wall_seconds:.1f} s wall: " + ", ".join(f"{k}={v}" for k, v in

@@ -55,7 +55,28 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--keep-going", action="store_true",
                    help="keep the fleet running when its router, dispatcher or recorder dies")
     p.add_argument("--quiet", action="store_true", help="no live status view")
+    add_web_args(p)
     p.set_defaults(func=_run)
+
+
+def add_web_args(p: argparse.ArgumentParser) -> None:
+    """`--web [HOST:PORT]` and `--web-allow-submit`, as `up` and `demo` take them."""
+    from antfleet.web.server import DEFAULT_LISTEN
+
+    p.add_argument("--web", nargs="?", const=DEFAULT_LISTEN, default=None, metavar="HOST:PORT",
+                   help=f"also serve the live dashboard (`antfleet web`; {DEFAULT_LISTEN} "
+                   "when no address is given)")
+    p.add_argument("--web-allow-submit", action="store_true",
+                   help="let the dashboard submit and cancel orders")
+
+
+def fleet_processes(plan: LaunchPlan, args: argparse.Namespace) -> FleetProcesses:
+    """The fleet's children, with the dashboard among them when --web asks for it."""
+    if args.web is None:
+        return FleetProcesses(plan)
+    from antfleet.web.launch import WebFleet
+
+    return WebFleet(plan, args.web, allow_submit=args.web_allow_submit)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -72,7 +93,7 @@ def _run(args: argparse.Namespace) -> int:
         record=Path(args.record) if args.record else None, zenoh_config=args.zenoh_config,
         zenoh_config_dir=Path(args.zenoh_config_dir) if args.zenoh_config_dir else None)
     stop = stop_event(grace_s=None)  # fleet.stop() bounds each child's shutdown itself
-    fleet = FleetProcesses(plan)
+    fleet = fleet_processes(plan, args)
     if not plan.embedded_router:
         check_fleet_absent(plan, fleet.zenoh_config_for(watcher_identity(cfg)))
     print(f"antfleet up: {len(cfg.robots)} robots, speed x{cfg.speed:g}, bus {plan.endpoint}, "
@@ -144,6 +165,10 @@ def _watch(fleet: FleetProcesses, plan: LaunchPlan, stop: threading.Event,
         except Stopped:
             return []
         print(f"antfleet up: fleet ready in {took:.0f} s; Ctrl-C stops it", flush=True)
+        from antfleet.web.launch import WebFleet
+
+        if isinstance(fleet, WebFleet):
+            print(f"antfleet up: dashboard at {fleet.url()}", flush=True)
         _live(fleet, box, stop, quiet, keep_going, reported)
         sub.undeclare()
     return sorted(reported)

@@ -66,8 +66,13 @@ DEMO_SPEED = 10.0  # 4 agents at x10 keep the contract's 10 Hz of fleet time (ro
 
 
 def run_demo(out_dir: Path, robots: int = 4, speed: float = DEMO_SPEED, n_orders: int = 30,
-             seed: int = 7, timeout_s: float = 90.0, log: object = print) -> DemoOutcome:
-    """Run the demo fleet, stream the orders, wait for them to end, stop cleanly."""
+             seed: int = 7, timeout_s: float = 90.0, log: object = print,
+             web: str | None = None, web_allow_submit: bool = False,
+             hold: Callable[[], None] | None = None) -> DemoOutcome:
+    """Run the demo fleet, stream the orders, wait for them to end, stop cleanly.
+
+    `web`: also serve the dashboard there; `hold`: called once the orders ended,
+    before the fleet stops (`demo --web` waits for Ctrl-C in it)."""
     say = log if callable(log) else print
     out_dir.mkdir(parents=True, exist_ok=True)
     cfg = effective_config(None, robots, speed)
@@ -81,7 +86,7 @@ def run_demo(out_dir: Path, robots: int = 4, speed: float = DEMO_SPEED, n_orders
     journal = run_dir / "journal.db"
     for suffix in ("", "-wal", "-shm"):
         Path(f"{journal}{suffix}").unlink(missing_ok=True)
-    fleet = FleetProcesses(plan)
+    fleet = FleetProcesses(plan) if web is None else _web_fleet(plan, web, web_allow_submit)
     t0 = time.monotonic()
     say(f"demo: starting router, dispatcher, recorder and {robots} agents on {endpoint} "
         f"(speed x{speed:g}; process logs in {run_dir})")
@@ -96,6 +101,11 @@ def run_demo(out_dir: Path, robots: int = 4, speed: float = DEMO_SPEED, n_orders
             schedule = demo_orders(stations, n_orders, seed)
             say(f"demo: fleet ready in {took:.0f} s; streaming {len(schedule)} orders over "
                 f"{schedule[-1].submit_at:.0f} fleet s")
+            if web is not None:
+                from antfleet.web.launch import WebFleet
+
+                assert isinstance(fleet, WebFleet)
+                say(f"demo: dashboard at {fleet.url()}")
             with cli.watch() as watch:
                 start = time.monotonic()
                 for item in schedule:
@@ -126,9 +136,18 @@ def run_demo(out_dir: Path, robots: int = 4, speed: float = DEMO_SPEED, n_orders
                         last = time.monotonic()
                 for oid in pending:
                     finals[oid] = "unfinished"
+            if hold is not None:
+                say(f"demo: {len(finals)} orders ended; the fleet keeps running, Ctrl-C stops it")
+                hold()
     finally:
         fleet.stop()
     return DemoOutcome(accepted, rejected, finals, time.monotonic() - t0, mcap, run_dir)
+
+
+def _web_fleet(plan: LaunchPlan, listen: str, allow_submit: bool) -> FleetProcesses:
+    from antfleet.web.launch import WebFleet
+
+    return WebFleet(plan, listen, allow_submit=allow_submit)
 
 
 def status_probe(cli: FleetClient) -> Callable[[float], FleetStatus | None]:

@@ -13,9 +13,6 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from antfleet.web.app import Dashboard, build_app
-from antfleet.web.bridge import Bridge
-from antfleet.web.view import FleetView
 from dispatcher.client import FleetClient
 from schemas.config import FleetConfig
 from schemas.transport import SessionSettings
@@ -70,7 +67,11 @@ def url_of(sock: socket.socket) -> str:
 
 def serve(opts: WebOptions, stop: threading.Event, say: Callable[[str], None] = print) -> int:
     """Serve the dashboard until `stop` is set; 0, or 1 if the HTTP server died first."""
-    import uvicorn
+    import uvicorn  # here, so `up --web` and `demo --web` need not load the web stack
+
+    from antfleet.web.app import Dashboard, build_app
+    from antfleet.web.bridge import Bridge
+    from antfleet.web.view import FleetView
 
     sock = bind(opts.listen)
     footprints = {r.robot_id: r.footprint for r in opts.config.robots} if opts.config else {}
