@@ -102,6 +102,8 @@ def test_dashboard_in_a_real_browser(web: tuple[Fleet, str, subprocess.Popen[byt
                 arg=first, timeout=wall_ms(30.0))
             page.wait_for_selector('#layer-paths polyline', timeout=wall_ms(30.0))
             page.screenshot(path=str(tmp_path / "moving.png"))
+            if os.environ.get(SCREENSHOT_ENV):  # the README's picture: a robot on its way
+                page.screenshot(path=os.environ[SCREENSHOT_ENV])
 
             page.wait_for_selector('tr[data-order="web-1"][data-state="completed"]',
                                    timeout=wall_ms(ORDER_FLEET_S))
@@ -127,8 +129,6 @@ def test_dashboard_in_a_real_browser(web: tuple[Fleet, str, subprocess.Popen[byt
             page.wait_for_selector('#result.err[data-code="unknown_station"]', timeout=20_000)
             assert "unknown_station" in page.inner_text("#result")
             page.screenshot(path=str(tmp_path / "dashboard.png"), full_page=True)
-            if os.environ.get(SCREENSHOT_ENV):
-                page.screenshot(path=os.environ[SCREENSHOT_ENV])
         finally:
             browser.close()
     print(f"browser part took {time.monotonic() - t0:.1f} s wall")

@@ -215,7 +215,8 @@ function installPanZoom() {
 // ---- panels -----------------------------------------------------------------------------
 function drawRobotTable() {
   const body = $("#robots tbody");
-  body.replaceChildren(...Object.values(S.robots).map((r) => el("tr",
+  const robots = Object.values(S.robots).sort((a, b) => (a.robot_id < b.robot_id ? -1 : 1));
+  body.replaceChildren(...robots.map((r) => el("tr",
     { "data-robot": r.robot_id, class: r.alive ? "" : "lost" },
     el("td", { style: `color:${color(r.robot_id)}` }, r.robot_id + (r.alive ? "" : " (lost)")),
     el("td", {}, r.mode || "–"), el("td", {}, r.task_id || "–"),
