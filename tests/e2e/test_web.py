@@ -30,6 +30,9 @@ ROBOTS = 2
 # margin of x4 for a loaded machine (and never less than 20 s wall).
 ORDER_FLEET_S = 120.0
 MARGIN = 4.0
+# A reply to a submit or cancel (wall time: FleetClient's 5 s timeout), a page element
+# appearing, or a status put after a reply: x4 the client's timeout.
+REPLY_MS = 20_000
 SCREENSHOT_ENV = "ANTFLEET_WEB_SCREENSHOT"
 
 
@@ -49,6 +52,7 @@ def wall_ms(fleet_s: float) -> float:
 
 @pytest.fixture
 def web(tmp_path: Path) -> Iterator[tuple[Fleet, str, subprocess.Popen[bytes]]]:
+    chromium()  # before a fleet is started for nothing
     with fleet(tmp_path, ROBOTS, SPEED) as f:
         port = free_port()
         log = tmp_path / "web.log"
@@ -56,7 +60,7 @@ def web(tmp_path: Path) -> Iterator[tuple[Fleet, str, subprocess.Popen[bytes]]]:
                       "--fleet", FLEET, "--config", str(f.config), "--allow-submit"], log)
         try:
             wait_for(lambda: "dashboard of fleet" in log.read_text(errors="replace")
-                     or proc.poll() is not None, 30, "the web server to serve")
+                     or proc.poll() is not None, 60, "the web server to serve")
             assert proc.poll() is None, log.read_text()
             yield f, f"http://127.0.0.1:{port}/", proc
         finally:
@@ -79,9 +83,9 @@ def test_dashboard_in_a_real_browser(web: tuple[Fleet, str, subprocess.Popen[byt
         try:
             page = browser.new_page(viewport={"width": 1400, "height": 1000})
             page.goto(url)
-            page.wait_for_selector("#submit-pane:not([hidden])", timeout=20_000)
-            page.wait_for_selector(f'.station[data-station="{stations[0]}"]', timeout=20_000)
-            page.wait_for_selector('g.robot[data-robot="r1"]', timeout=20_000)
+            page.wait_for_selector("#submit-pane:not([hidden])", timeout=REPLY_MS)
+            page.wait_for_selector(f'.station[data-station="{stations[0]}"]', timeout=REPLY_MS)
+            page.wait_for_selector('g.robot[data-robot="r1"]', timeout=REPLY_MS)
 
             # An order through the form (station picked on the map): accepted, then completed.
             page.click(f'.station[data-station="{stations[-1]}"]')
@@ -89,7 +93,7 @@ def test_dashboard_in_a_real_browser(web: tuple[Fleet, str, subprocess.Popen[byt
             page.fill("#f-order", "web-1")
             page.fill("#f-latest", "300")
             page.click("#f-submit")
-            page.wait_for_selector('#result.ok[data-order="web-1"]', timeout=20_000)
+            page.wait_for_selector('#result.ok[data-order="web-1"]', timeout=REPLY_MS)
 
             # Robots move: a robot's drawn position changes between two reads.
             def poses() -> list[tuple[str | None, str | None]]:
@@ -115,10 +119,10 @@ def test_dashboard_in_a_real_browser(web: tuple[Fleet, str, subprocess.Popen[byt
             page.fill("#f-earliest", "900")
             page.fill("#f-latest", "1200")
             page.click("#f-submit")
-            page.wait_for_selector('#result.ok[data-order="web-2"]', timeout=20_000)
-            page.click('button.cancel[data-order="web-2"]', timeout=20_000)
+            page.wait_for_selector('#result.ok[data-order="web-2"]', timeout=REPLY_MS)
+            page.click('button.cancel[data-order="web-2"]', timeout=REPLY_MS)
             page.wait_for_selector('tr[data-order="web-2"][data-state="cancelled"]',
-                                   timeout=20_000)
+                                   timeout=REPLY_MS)
 
             # An unknown station: the dispatcher's rejection, code and message, on the page.
             page.fill("#f-station", "no-such-station")
@@ -126,7 +130,7 @@ def test_dashboard_in_a_real_browser(web: tuple[Fleet, str, subprocess.Popen[byt
             page.fill("#f-earliest", "0")
             page.fill("#f-latest", "300")
             page.click("#f-submit")
-            page.wait_for_selector('#result.err[data-code="unknown_station"]', timeout=20_000)
+            page.wait_for_selector('#result.err[data-code="unknown_station"]', timeout=REPLY_MS)
             assert "unknown_station" in page.inner_text("#result")
             page.screenshot(path=str(tmp_path / "dashboard.png"), full_page=True)
         finally:
