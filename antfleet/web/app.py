@@ -113,7 +113,10 @@ def build_app(dash: Dashboard) -> Starlette:
 
 async def _pump_loop(dash: Dashboard) -> None:
     while not dash.closing.is_set():
-        dash.pump()
+        try:
+            dash.pump()
+        except Exception:  # noqa: BLE001 - a dead pump would freeze the page for good
+            dash.bridge.view.dropped["failed"] += 1
         await asyncio.sleep(PUMP_S)
 
 

@@ -71,7 +71,8 @@ class Bridge:
                 self._on_sample(reply.ok)
 
         self._map_asked = time.monotonic()
-        self._session.get(self.keys.map(), on_reply, timeout=MAP_QUERY_TIMEOUT_S)
+        if self._session is not None:
+            self._session.get(self.keys.map(), on_reply, timeout=MAP_QUERY_TIMEOUT_S)
 
     def pump(self) -> int:
         """Fold what has arrived into the view (latest state per robot); returns how many."""
@@ -92,7 +93,10 @@ class Bridge:
             except Exception:  # noqa: BLE001 - no payload may stop the dashboard
                 self.view.dropped["failed"] += 1
         if self.view.map_json is None and time.monotonic() - self._map_asked > MAP_RETRY_S:
-            self.ask_map()
+            try:
+                self.ask_map()
+            except Exception:  # noqa: BLE001 - a session in trouble: ask again next time
+                self._map_asked = time.monotonic()
         return len(batch)
 
     def dropped_by_queue(self) -> int:
