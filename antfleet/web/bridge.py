@@ -57,11 +57,15 @@ class Bridge:
 
         self._on_sample = on_sample
         self._session = open_session(self._settings)
-        self._decls = [
-            self._session.declare_subscriber(self.keys.all(), on_sample),
-            self._session.liveliness().declare_subscriber(self.keys.liveliness_all(), on_token,
-                                                          history=True),
-        ]
+        k = self.keys
+        # One subscriber per kind, not one on `**`: the secure deployment's client role may
+        # read states, statuses and the map but not plans or events, and an ACL judges a
+        # declaration by its key, so `**` would show nothing and these show what they may.
+        self._decls = [self._session.declare_subscriber(key, on_sample) for key in (
+            k.robot_state(), k.robot_plan(), k.robot_events(), k.order_status(),
+            k.fleet_status(), k.map())]
+        self._decls += [self._session.liveliness().declare_subscriber(key, on_token, history=True)
+                        for key in (k.robot_alive(), k.dispatcher_alive())]
         self.ask_map()
 
     def ask_map(self) -> None:
