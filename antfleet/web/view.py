@@ -28,6 +28,7 @@ MAX_ROBOTS = 1000  # as many as a fleet/status may list
 MAX_ORDERS = 2000  # the dispatcher's max_open_orders; final ones are evicted first
 MAX_EVENTS = 200
 MAX_PATH_POINTS = 1500  # per plan, after dropping the hold waypoints' repeats
+MAX_HOLDS = 200  # per plan
 MAX_JUMP_M = 5.0  # a pose step longer than this is a restart, not distance driven
 
 
@@ -324,8 +325,25 @@ def plan_frame(r: RobotView) -> dict[str, Any]:
         stride = math.ceil(len(pts) / MAX_PATH_POINTS)
         pts = pts[::stride] + [pts[-1]]
     return {"robot_id": r.robot_id, "plan_id": r.plan.plan_id, "revision": r.plan.revision,
-            "points": pts,
+            "points": pts, "holds": holds(r.plan),
             "tasks": [_task_frame(r.plan, t) for t in r.plan.tasks]}
 
 
-__all__ = ["MAX_EVENTS", "MAX_ORDERS", "MAX_ROBOTS", "FleetView", "plan_frame", "robot_frame"]
+def holds(plan: Plan) -> list[dict[str, Any]]:
+    """Where the plan keeps the robot in place, and from when until when (fleet s): the
+    holds it reserves at stations and where it waits for others, at most MAX_HOLDS."""
+    out: list[dict[str, Any]] = []
+    wps, i = plan.waypoints, 0
+    while i < len(wps) and len(out) < MAX_HOLDS:
+        j = i
+        while j + 1 < len(wps) and (wps[j + 1].x, wps[j + 1].y) == (wps[i].x, wps[i].y):
+            j += 1
+        if wps[j].t > wps[i].t:
+            out.append({"x": wps[i].x, "y": wps[i].y, "from": wps[i].t, "until": wps[j].t,
+                        "last_index": j})
+        i = j + 1
+    return out
+
+
+__all__ = ["MAX_EVENTS", "MAX_ORDERS", "MAX_ROBOTS", "FleetView", "holds", "plan_frame",
+           "robot_frame"]

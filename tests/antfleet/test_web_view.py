@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from antfleet.web import view as view_mod
 from antfleet.web.forms import FormError, order_from_form
 from antfleet.web.orders import is_late
-from antfleet.web.view import FleetView, plan_frame
+from antfleet.web.view import FleetView, holds, plan_frame
 from schemas.fleet import FleetClock, FleetStatus, MapMessage, Station
 from schemas.keys import FleetKeys
 from schemas.orders import OrderState, OrderStatus, TaskState, TaskStatus, TimeWindow
@@ -91,6 +91,7 @@ def test_plan_path_drops_holds_and_next_task_follows_progress() -> None:
     v.apply(K.robot_plan("r1"), p.to_bytes())
     frame = plan_frame(v.robots["r1"])
     assert [q[2] for q in frame["points"]] == [0, 1, 2, 4, 5]
+    assert frame["holds"] == []  # the repeated point has no time span: a corner, not a hold
     v.apply(K.robot_state("r1"), state(plan_id=p.plan_id, revision=1, waypoint_index=3))
     r = v.changes(0, None)["robots"][0]
     assert r["on_plan"] and r["next"]["task_id"] == "b" and r["next"]["x"] == 4.0
@@ -223,3 +224,12 @@ def test_form_makes_a_one_task_order() -> None:
                       ([1, 2], "JSON object")]:
         with pytest.raises(FormError, match=what):
             order_from_form(bad, "web-1")
+
+
+def test_holds_are_where_a_plan_keeps_the_robot_in_place() -> None:
+    """A run of waypoints at one point over a time span is a hold, with its interval."""
+    wps = [Waypoint(x=0, y=0, theta=0, t=0), Waypoint(x=1, y=0, theta=0, t=1),
+           Waypoint(x=1, y=0, theta=1, t=1.5), Waypoint(x=1, y=0, theta=1, t=4),
+           Waypoint(x=2, y=0, theta=0, t=5)]
+    p = Plan(robot_id="r1", plan_id="r1.x", revision=0, waypoints=wps)
+    assert holds(p) == [{"x": 1.0, "y": 0.0, "from": 1.0, "until": 4.0, "last_index": 3}]

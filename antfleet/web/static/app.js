@@ -21,8 +21,9 @@ function el(tag, attrs, ...kids) {
 const $ = (sel) => document.querySelector(sel);
 const fmt = (v, d = 1) => (v === null || v === undefined ? "–" : Number(v).toFixed(d));
 const pct = (v) => (v === null || v === undefined ? "–" : (100 * v).toFixed(0) + " %");
-const color = (rid) => S.colors[rid] ||
-  (S.colors[rid] = COLORS[Object.keys(S.colors).length % COLORS.length]);
+// A robot keeps its colour across reloads: it is a hash of its id, not of arrival order.
+const color = (rid) => S.colors[rid] || (S.colors[rid] = COLORS[
+  [...rid].reduce((h, ch) => (h * 31 + ch.charCodeAt(0)) >>> 0, 7) % COLORS.length]);
 
 // ---- the stream -------------------------------------------------------------------------
 function connect() {
@@ -131,12 +132,13 @@ function pickStation(name) {
 }
 
 function drawRobots() {
-  const paths = $("#layer-paths"), layer = $("#layer-robots");
-  paths.replaceChildren(); layer.replaceChildren();
+  const paths = $("#layer-paths"), layer = $("#layer-robots"), holds = $("#layer-holds");
+  paths.replaceChildren(); layer.replaceChildren(); holds.replaceChildren();
   for (const r of Object.values(S.robots)) {
     if (r.x === undefined) continue;
     const c = color(r.robot_id);
     drawPath(paths, r, c);
+    drawHolds(holds, r, c);
     const deg = -(r.theta * 180) / Math.PI;
     const fp = r.footprint;
     const body = fp.shape === "circle"
@@ -171,6 +173,18 @@ function drawPath(layer, r, c) {
     layer.append(el("svg:circle", { class: "target", cx: r.next.x, cy: -r.next.y, r: 0.35,
                                     stroke: c },
                     el("svg:title", {}, `${r.robot_id} next: ${r.next.order_id}/${r.next.task_id}`)));
+  }
+}
+
+function drawHolds(layer, r, c) {
+  const p = S.plans[r.robot_id];
+  if (!p) return;
+  const from = r.on_plan ? r.waypoint_index : 0;
+  for (const h of p.holds || []) {
+    if (h.last_index < from) continue;
+    layer.append(el("svg:rect", { class: "hold", fill: c, x: h.x - 0.09, y: -h.y - 0.09,
+                                  width: 0.18, height: 0.18, "data-robot": r.robot_id },
+      el("svg:title", {}, `${r.robot_id} holds here ${fmt(h.from)}–${fmt(h.until)} s`)));
   }
 }
 
