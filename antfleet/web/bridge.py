@@ -13,6 +13,7 @@ import time
 from typing import Any
 
 from antfleet.web.view import FleetView
+from dispatcher.client import NoRouter
 from fleetbus import open_session
 from fleetlog.recorder import SampleQueue
 from schemas.keys import FleetKeys
@@ -56,7 +57,12 @@ class Bridge:
             self.queue.put((_ALIVE if alive else _GONE, str(sample.key_expr), b"", 0))
 
         self._on_sample = on_sample
-        self._session = open_session(self._settings)
+        try:
+            self._session = open_session(self._settings)
+        except Exception as exc:  # noqa: BLE001 - zenoh.ZError is zenoh's own
+            where = ", ".join(self._settings.connect) or "the config file's endpoints"
+            raise NoRouter(f"no router at {where}: is antfleet up running? "
+                           f"({str(exc).split(' at ')[0]})") from None
         k = self.keys
         # One subscriber per kind, not one on `**`: the secure deployment's client role may
         # read states, statuses and the map but not plans or events, and an ACL judges a

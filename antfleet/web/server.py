@@ -8,12 +8,13 @@ socket is bound here first, so a port in use is one clear line, and port 0 works
 
 from __future__ import annotations
 
+import dataclasses
 import socket
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from dispatcher.client import FleetClient
+from dispatcher.client import CONNECT_TIMEOUT_S, FleetClient
 from schemas.config import FleetConfig
 from schemas.transport import SessionSettings
 
@@ -75,11 +76,15 @@ def serve(opts: WebOptions, stop: threading.Event, say: Callable[[str], None] = 
 
     sock = bind(opts.listen)
     footprints = {r.robot_id: r.footprint for r in opts.config.robots} if opts.config else {}
-    bridge = Bridge(opts.settings, FleetView(opts.fleet, footprints))
+    # Like every client: no router within the timeout is one line and exit 3, not a page
+    # that waits in silence; once connected, the session follows a restarted router.
+    settings = opts.settings if opts.settings.connect_timeout_s is not None else \
+        dataclasses.replace(opts.settings, connect_timeout_s=CONNECT_TIMEOUT_S)
+    bridge = Bridge(settings, FleetView(opts.fleet, footprints))
     client = None
     try:
         if opts.allow_submit:
-            client = FleetClient(opts.settings, opts.fleet, timeout=CLIENT_TIMEOUT_S,
+            client = FleetClient(settings, opts.fleet, timeout=CLIENT_TIMEOUT_S,
                                  client_id=opts.client_id)
         bridge.open()
         dash = Dashboard(bridge, client)

@@ -103,3 +103,15 @@ def test_listen_address_is_checked() -> None:
             bind(f"127.0.0.1:{sock.getsockname()[1]}")
     finally:
         sock.close()
+
+
+def test_no_router_is_one_error_not_a_silent_wait(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Without a router the server gives up within its connect timeout, naming where."""
+    from dispatcher.client import NoRouter
+    from tests.procs import endpoint, free_port
+
+    monkeypatch.setattr(server_mod, "CONNECT_TIMEOUT_S", 1.0)
+    ep = endpoint(free_port())
+    opts = WebOptions(settings=SessionSettings(connect=(ep,)), listen="127.0.0.1:0")
+    with pytest.raises(NoRouter, match=ep):
+        serve(opts, threading.Event(), lambda line: None)
