@@ -44,6 +44,25 @@ def print_table(rows: Sequence[dict[str, Any]], columns: Sequence[str]) -> None:
         print("  ".join(v.ljust(w) for v, w in zip(row, widths, strict=True)))
 
 
+def peer_summary(rows: Sequence[dict[str, Any]], peer: str) -> dict[str, Any]:
+    """`peer`'s gaps over `rows` (each holding `rows[i][peer]` with gap, feasible,
+    seconds) as summary fields `<peer>_mean_gap` etc.; the feasible-only gaps beside,
+    since a run that leaves jobs out has a shorter, not a better, tour."""
+    runs = [r[peer] for r in rows]
+    gaps = [x["gap"] for x in runs]
+    ok = [x["gap"] for x in runs if x["feasible"]]
+    return {
+        f"{peer}_mean_gap": statistics.mean(gaps),
+        f"{peer}_median_gap": statistics.median(gaps),
+        f"{peer}_max_gap": max(gaps),
+        f"{peer}_feasible": sum(bool(x["feasible"]) for x in runs),
+        f"{peer}_feasible_mean_gap": statistics.mean(ok) if ok else None,
+        f"{peer}_feasible_max_gap": max(ok) if ok else None,
+        f"{peer}_mean_seconds": statistics.mean(x["seconds"] for x in runs),
+        f"{peer}_max_seconds": max(x["seconds"] for x in runs),
+    }
+
+
 def write_json(name: str | Path, data: Any) -> Path:
     """Write `data` to bench-out/<name>.json, or to `name` itself when it is a Path
     (parent directories created); returns the path."""

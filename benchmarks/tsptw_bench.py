@@ -32,7 +32,7 @@ ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT.parent / "shared" / "benchmarks" / "tsptw"
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.common import write_json  # noqa: E402
+from benchmarks.common import peer_summary, write_json  # noqa: E402
 from benchmarks.vroom_peer import EXPLORATION, THREADS, solve_vroom, vroom_version  # noqa: E402
 from planner.seq import warm_up  # noqa: E402
 from planner.seq.evaluate import evaluate  # noqa: E402
@@ -244,21 +244,9 @@ def main(argv: list[str] | None = None) -> int:
             "median_gap": statistics.median(r["ours"]["gap"] for r in rs),
             "mean_seconds": statistics.mean(r["ours"]["seconds"] for r in rs),
         }
-        if all("pyvrp" in r for r in rs):
-            s["pyvrp_mean_gap"] = statistics.mean(r["pyvrp"]["gap"] for r in rs)
-            s["pyvrp_median_gap"] = statistics.median(r["pyvrp"]["gap"] for r in rs)
-            s["pyvrp_max_gap"] = max(r["pyvrp"]["gap"] for r in rs)
-            s["pyvrp_feasible"] = sum(r["pyvrp"]["feasible"] for r in rs)
-        if all("vroom" in r for r in rs):
-            s["vroom_mean_gap"] = statistics.mean(r["vroom"]["gap"] for r in rs)
-            s["vroom_median_gap"] = statistics.median(r["vroom"]["gap"] for r in rs)
-            s["vroom_max_gap"] = max(r["vroom"]["gap"] for r in rs)
-            s["vroom_feasible"] = sum(r["vroom"]["feasible"] for r in rs)
-            ok = [r["vroom"]["gap"] for r in rs if r["vroom"]["feasible"]]
-            s["vroom_feasible_mean_gap"] = statistics.mean(ok) if ok else None
-            s["vroom_feasible_max_gap"] = max(ok) if ok else None
-            s["vroom_mean_seconds"] = statistics.mean(r["vroom"]["seconds"] for r in rs)
-            s["vroom_max_seconds"] = max(r["vroom"]["seconds"] for r in rs)
+        for peer in ("pyvrp", "vroom"):
+            if all(peer in r for r in rs):
+                s.update(peer_summary(rs, peer))
         s["max_gap"] = max(r["ours"]["gap"] for r in rs)
         summary.append(s)
         lines.append(

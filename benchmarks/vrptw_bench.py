@@ -32,7 +32,7 @@ ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT.parent / "shared" / "benchmarks" / "vrptw"
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.common import write_json  # noqa: E402
+from benchmarks.common import peer_summary, write_json  # noqa: E402
 from benchmarks.vroom_peer import EXPLORATION, THREADS, solve_vroom, vroom_version  # noqa: E402
 from planner.seq import warm_up  # noqa: E402
 from planner.seq.evaluate import evaluate  # noqa: E402
@@ -244,25 +244,14 @@ def main(argv: list[str] | None = None) -> int:
             f"mean gap {s['mean_gap']:.2f}%, median {s['median_gap']:.2f}%, max {s['max_gap']:.2f}%"
         )
         if all("pyvrp" in x for x in rs):
-            s["pyvrp_mean_gap"] = statistics.mean(x["pyvrp"]["gap"] for x in rs)
-            s["pyvrp_median_gap"] = statistics.median(x["pyvrp"]["gap"] for x in rs)
-            s["pyvrp_max_gap"] = max(x["pyvrp"]["gap"] for x in rs)
-            s["pyvrp_feasible"] = sum(x["pyvrp"]["feasible"] for x in rs)
+            s.update(peer_summary(rs, "pyvrp"))
             text += (
                 f"; pyvrp feasible {s['pyvrp_feasible']}/{len(rs)}, mean "
                 f"{s['pyvrp_mean_gap']:.2f}%, median {s['pyvrp_median_gap']:.2f}%, "
                 f"max {s['pyvrp_max_gap']:.2f}%"
             )
         if all("vroom" in x for x in rs):
-            s["vroom_mean_gap"] = statistics.mean(x["vroom"]["gap"] for x in rs)
-            s["vroom_median_gap"] = statistics.median(x["vroom"]["gap"] for x in rs)
-            s["vroom_max_gap"] = max(x["vroom"]["gap"] for x in rs)
-            s["vroom_feasible"] = sum(x["vroom"]["feasible"] for x in rs)
-            ok = [x["vroom"]["gap"] for x in rs if x["vroom"]["feasible"]]
-            s["vroom_feasible_mean_gap"] = statistics.mean(ok) if ok else None
-            s["vroom_feasible_max_gap"] = max(ok) if ok else None
-            s["vroom_mean_seconds"] = statistics.mean(x["vroom"]["seconds"] for x in rs)
-            s["vroom_max_seconds"] = max(x["vroom"]["seconds"] for x in rs)
+            s.update(peer_summary(rs, "vroom"))
             text += (
                 f"; vroom feasible {s['vroom_feasible']}/{len(rs)}, mean "
                 f"{s['vroom_mean_gap']:.2f}%, median {s['vroom_median_gap']:.2f}%, "
