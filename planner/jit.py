@@ -18,11 +18,12 @@ import numpy as np
 # The entry points a plan calls; each pulls in the kernels it uses. When all of
 # them have a valid cache entry, a plan loads code instead of compiling it.
 _ENTRY_POINTS = (
-    ("planner.seq._kernels", "construct_colony"),
-    ("planner.seq._kernels", "local_search"),
-    ("planner.seq._kernels", "insert_unserved"),
-    ("planner.seq._kernels", "solution_cost"),
-    ("planner.seq._kernels", "route_stats"),
+    ("planner.seq.entry", "construct_colony"),
+    ("planner.seq.entry", "local_search"),
+    ("planner.seq.entry", "insert_unserved"),
+    ("planner.seq.entry", "solution_cost"),
+    ("planner.seq.entry", "route_stats"),
+    ("planner.seq.entry", "repair_route"),
     ("planner.legs", "_dijkstra"),
     ("planner.legs", "_polyline_time"),
     ("planner.legs", "_leg_terms"),

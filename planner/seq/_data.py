@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from planner.seq._kernels import BIG
+from planner.seq.segments import BIG
 from planner.seq.instance import SeqInstance
 
 
@@ -19,6 +20,7 @@ class Packed:
     S: np.ndarray
     Q: np.ndarray
     cap: float
+    starts: np.ndarray
     x0: np.ndarray  # time each vehicle leaves... is at its start: max(ready, earliest[start])
     ready: np.ndarray
     ends2: np.ndarray  # end node, the dummy node n for open routes
@@ -27,20 +29,11 @@ class Packed:
     tasks: np.ndarray
     width: int  # columns of a route array: tasks + start + end
 
-    def costargs(self) -> tuple:  # type: ignore[type-arg]
-        return (
-            self.T,
-            self.C,
-            self.E,
-            self.L,
-            self.S,
-            self.Q,
-            self.cap,
-            self.x0,
-            self.ready,
-            self.trivial,
-            self.mw,
-        )
+    def arrays(self) -> tuple[Any, ...]:
+        """The fields of `planner.seq.data.Data`, in order: spread them into a
+        `planner.seq.entry` kernel."""
+        return (self.T, self.C, self.E, self.L, self.S, self.Q, self.cap, self.starts,
+                self.x0, self.ready, self.ends2, self.trivial, self.mw, self.tasks)
 
 
 def _finite(a: np.ndarray, big: float) -> np.ndarray:
@@ -75,6 +68,7 @@ def pack(inst: SeqInstance) -> Packed:
         S=S,
         Q=Q,
         cap=cap,
+        starts=inst.starts.astype(np.int64),
         x0=x0.astype(float),
         ready=inst.ready.astype(float),
         ends2=ends2,

@@ -1,0 +1,68 @@
+"""Swap: exchange strings of 1-2 tasks between two routes (1-1, 2-1, 1-2, 2-2)."""
+
+from __future__ import annotations
+
+import numba as nb
+
+from planner.seq.search.state import fits, improves_two, prefix, refresh, suffix
+from planner.seq.segments import cat, finish, node
+
+
+@nb.njit(cache=True, inline="always")
+def _with(d, st, v, i, k, w, j, kw):  # type: ignore[no-untyped-def]
+    """(cost, completion or -1) of route v with its positions i..i+k-1 replaced by
+    route w's j..j+kw-1; -1 also when over capacity."""
+    s = prefix(st, v, i - 1)
+    for t in range(kw):
+        s, ok = cat(s, node(d, st.R[w, j + t]), d.T, d.C)
+        if not ok:
+            return 0.0, -1.0
+    s, ok = cat(s, suffix(st, v, i + k), d.T, d.C)
+    f = finish(d.x0[v], s, ok)
+    if not fits(d, s):
+        f = -1.0
+    return s.c, f
+
+
+@nb.njit(cache=True)
+def _apply(st, a, i, ka, b, j, kb):  # type: ignore[no-untyped-def]
+    R, lens = st.R, st.lens
+    sa = R[a, i : i + ka].copy()
+    sb = R[b, j : j + kb].copy()
+    resta = R[a, i + ka : lens[a] + 2].copy()
+    restb = R[b, j + kb : lens[b] + 2].copy()
+    R[a, i : i + kb] = sb
+    R[a, i + kb : i + kb + resta.shape[0]] = resta
+    R[b, j : j + ka] = sa
+    R[b, j + ka : j + ka + restb.shape[0]] = restb
+    lens[a] += kb - ka
+    lens[b] += ka - kb
+
+
+@nb.njit(cache=True, inline="always")
+def swap(d, st, a, b, i, ms):  # type: ignore[no-untyped-def]
+    """The first improving swap of a string at position i of route a with one of
+    route b, applied; True if one was."""
+    lens, W = st.lens, st.R.shape[1]
+    for ka in range(1, 3):
+        if i + ka - 1 > lens[a]:
+            break
+        for j in range(1, lens[b] + 1):
+            for kb in range(1, 3):
+                if j + kb - 1 > lens[b]:
+                    break
+                if lens[a] - ka + kb + 2 > W or lens[b] - kb + ka + 2 > W:
+                    continue
+                ca, fa = _with(d, st, a, i, ka, b, j, kb)
+                if fa < 0.0:
+                    continue
+                cb, fb = _with(d, st, b, j, kb, a, i, ka)
+                if fb >= 0.0 and improves_two(d, st, a, b, ca, fa, cb, fb, ms):
+                    _apply(st, a, i, ka, b, j, kb)
+                    refresh(d, st, a)
+                    refresh(d, st, b)
+                    return True
+    return False
+
+
+__all__ = ["swap"]

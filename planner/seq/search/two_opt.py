@@ -1,0 +1,37 @@
+"""2-opt: reverse a stretch of one route."""
+
+from __future__ import annotations
+
+import numba as nb
+
+from planner.seq.search.state import improves_one, prefix, refresh, suffix
+from planner.seq.segments import cat, finish, node
+
+
+@nb.njit(cache=True)
+def two_opt(d, st, v, i, ms):  # type: ignore[no-untyped-def]
+    """The first improving reversal of positions i..j (j > i) of route v, applied:
+    prefix[i-1] + reversed(i..j) + suffix[j+1]. True if one was."""
+    R = st.R
+    rev = node(d, R[v, i])
+    for j in range(i + 1, st.lens[v] + 1):
+        rev, ok = cat(node(d, R[v, j]), rev, d.T, d.C)
+        if not ok:
+            break
+        s, ok = cat(prefix(st, v, i - 1), rev, d.T, d.C)
+        if not ok:
+            continue
+        s, ok = cat(s, suffix(st, v, j + 1), d.T, d.C)
+        f = finish(d.x0[v], s, ok)
+        if f >= 0.0 and improves_one(d, st, v, s.c, f, ms):
+            a, b = i, j
+            while a < b:
+                R[v, a], R[v, b] = R[v, b], R[v, a]
+                a += 1
+                b -= 1
+            refresh(d, st, v)
+            return True
+    return False
+
+
+__all__ = ["two_opt"]
