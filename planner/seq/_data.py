@@ -28,12 +28,13 @@ class Packed:
     mw: float
     tasks: np.ndarray
     width: int  # columns of a route array: tasks + start + end
+    N: np.ndarray  # (n+1, 5) each node as a segment: E, L, S, 0, Q
 
     def arrays(self) -> tuple[Any, ...]:
         """The fields of `planner.seq.data.Data`, in order: spread them into a
         `planner.seq.entry` kernel."""
         return (self.T, self.C, self.E, self.L, self.S, self.Q, self.cap, self.starts,
-                self.x0, self.ready, self.ends2, self.trivial, self.mw, self.tasks)
+                self.x0, self.ready, self.ends2, self.trivial, self.mw, self.tasks, self.N)
 
 
 def _finite(a: np.ndarray, big: float) -> np.ndarray:
@@ -76,6 +77,7 @@ def pack(inst: SeqInstance) -> Packed:
         mw=float(inst.makespan_weight),
         tasks=inst.tasks.astype(np.int64),
         width=inst.n_tasks + 2,
+        N=np.ascontiguousarray(np.column_stack([E, L, S, np.zeros(n + 1), Q])),
     )
 
 

@@ -22,7 +22,7 @@ def route_stats(d, R, lens, v):  # type: ignore[no-untyped-def]
     good = True
     for p in range(1, k + 2):
         u = R[v, p]
-        s, ok = cat(s, end(d, u) if p == k + 1 else node(d, u), d.T, d.C)
+        s, ok = cat(s, end(d, u) if p == k + 1 else node(d.N, u), d.T, d.C)
         good = good and ok
     return s.c, finish(d.x0[v], s, good), s.q
 

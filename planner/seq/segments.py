@@ -45,24 +45,24 @@ def cat(a, b, T, C):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True, inline="always")
-def node(d, u):  # type: ignore[no-untyped-def]
-    """A single visit of node `u` (its window and service)."""
-    return Seg(d.E[u], d.L[u], d.S[u], 0.0, d.Q[u], u, u)
+def node(N, u):  # type: ignore[no-untyped-def]
+    """A single visit of node `u` (its window and service), from the node table N."""
+    return Seg(N[u, 0], N[u, 1], N[u, 2], N[u, 3], N[u, 4], u, u)
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def start(d, v, s):  # type: ignore[no-untyped-def]
     """Vehicle `v` at its start node `s`: pinned to its departure time x0."""
     return Seg(d.x0[v], d.x0[v], d.S[s], 0.0, d.Q[s], s, s)
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def end(d, u):  # type: ignore[no-untyped-def]
     """Arrival at the end node `u`: its deadline only, no service."""
     return Seg(-BIG, d.L[u], 0.0, 0.0, d.Q[u], u, u)
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def broken(s):  # type: ignore[no-untyped-def]
     """`s` marked infeasible for any start (kept so later joins stay defined)."""
     return Seg(s.e, -BIG, s.d, s.c, s.q, s.first, s.last)

@@ -21,7 +21,7 @@ from planner.seq.search.two_opt import two_opt
 from planner.seq.search.two_opt_star import two_opt_star
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def _replace_all(d, st, unserved, n_unserved):  # type: ignore[no-untyped-def]
     improved = False
     ms = makespan(st.comp)
@@ -32,7 +32,7 @@ def _replace_all(d, st, unserved, n_unserved):  # type: ignore[no-untyped-def]
     return improved
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def _intra(d, st, v):  # type: ignore[no-untyped-def]
     """Or-opt, then 2-opt, at every position of route v."""
     improved = False
@@ -47,7 +47,7 @@ def _intra(d, st, v):  # type: ignore[no-untyped-def]
     return improved
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def _inter(d, st, a, b):  # type: ignore[no-untyped-def]
     """Relocate, then swap, at every position of route a towards b; then 2-opt*."""
     improved = False

@@ -14,24 +14,26 @@ def _cheapest(d, st, u):  # type: ignore[no-untyped-def]
     """(route, position after which) of u's cheapest feasible insertion, or (-1, -1).
 
     Served first is the objective, so any feasible place beats leaving u out."""
-    m, W = st.R.shape
+    T, C, N, x0, cap, mw = d.T, d.C, d.N, d.x0, d.cap, d.mw
+    R, lens, pre, suf, cost, comp = st.R, st.lens, st.pre, st.suf, st.cost, st.comp
+    m, W = R.shape
     best = BIG
     bv = -1
     bp = -1
     for v in range(m):
-        if st.lens[v] + 2 >= W:
+        if lens[v] + 2 >= W:
             continue
-        for p in range(st.lens[v] + 1):
-            s, ok = cat(prefix(st, v, p), node(d, u), d.T, d.C)
+        for p in range(lens[v] + 1):
+            s, ok = cat(prefix(pre, R, v, p), node(N, u), T, C)
             if not ok:
                 continue
-            s, ok = cat(s, suffix(st, v, p + 1), d.T, d.C)
-            f = finish(d.x0[v], s, ok)
-            if f < 0.0 or not fits(d, s):
+            s, ok = cat(s, suffix(suf, R, lens, v, p + 1), T, C)
+            f = finish(x0[v], s, ok)
+            if f < 0.0 or not fits(cap, s):
                 continue
-            delta = s.c - st.cost[v]
-            if d.mw > 0.0:
-                delta += d.mw * max(makespan_without(st.comp, v, v), f)
+            delta = s.c - cost[v]
+            if mw > 0.0:
+                delta += mw * max(makespan_without(comp, v, v), f)
             if delta < best:
                 best = delta
                 bv = v

@@ -17,26 +17,27 @@ from planner.seq.segments import EPS, cat, finish, node
 def _before(d, st, v, w, u, ms):  # type: ignore[no-untyped-def]
     """u in route v somewhere before w's position w, which it takes out; applied if
     better: prefix[p] + u + mid(p+1..w-1) + suffix[w+1]."""
-    R = st.R
-    mid = node(d, u)
+    T, C, N, x0, mw = d.T, d.C, d.N, d.x0, d.mw
+    R, lens, pre, suf, cost, comp = st.R, st.lens, st.pre, st.suf, st.cost, st.comp
+    mid = node(N, u)
     for p in range(w - 1, -1, -1):
         ok_mid = True
         if p < w - 1:
-            x = node(d, R[v, p + 1])
+            x = node(N, R[v, p + 1])
             if p == w - 2:
                 mid = x
             else:
-                mid, ok = cat(x, mid, d.T, d.C)
+                mid, ok = cat(x, mid, T, C)
                 if not ok:
                     break
-        s, ok = cat(prefix(st, v, p), node(d, u), d.T, d.C)
+        s, ok = cat(prefix(pre, R, v, p), node(N, u), T, C)
         if not ok:
             continue
         if p < w - 1:
-            s, ok_mid = cat(s, mid, d.T, d.C)
-        s, ok = cat(s, suffix(st, v, w + 1), d.T, d.C)
-        f = finish(d.x0[v], s, ok_mid and ok)
-        if f >= 0.0 and improves_one(d, st, v, s.c, f, ms):
+            s, ok_mid = cat(s, mid, T, C)
+        s, ok = cat(s, suffix(suf, R, lens, v, w + 1), T, C)
+        f = finish(x0[v], s, ok_mid and ok)
+        if f >= 0.0 and improves_one(mw, cost, comp, v, s.c, f, ms):
             for t in range(w - 1, p, -1):
                 R[v, t + 1] = R[v, t]
             R[v, p + 1] = u
@@ -48,23 +49,24 @@ def _before(d, st, v, w, u, ms):  # type: ignore[no-untyped-def]
 def _after(d, st, v, w, u, ms):  # type: ignore[no-untyped-def]
     """u in route v somewhere after position w, which it takes out; applied if
     better: prefix[w-1] + mid(w+1..p) + u + suffix[p+1]."""
-    R = st.R
-    mid = node(d, u)
-    for p in range(w + 1, st.lens[v] + 1):
-        x = node(d, R[v, p])
+    T, C, N, x0, mw = d.T, d.C, d.N, d.x0, d.mw
+    R, lens, pre, suf, cost, comp = st.R, st.lens, st.pre, st.suf, st.cost, st.comp
+    mid = node(N, u)
+    for p in range(w + 1, lens[v] + 1):
+        x = node(N, R[v, p])
         if p == w + 1:
             mid = x
         else:
-            mid, ok = cat(mid, x, d.T, d.C)
+            mid, ok = cat(mid, x, T, C)
             if not ok:
                 break
-        s, ok = cat(prefix(st, v, w - 1), mid, d.T, d.C)
+        s, ok = cat(prefix(pre, R, v, w - 1), mid, T, C)
         if not ok:
             break
-        s, ok_u = cat(s, node(d, u), d.T, d.C)
-        s, ok = cat(s, suffix(st, v, p + 1), d.T, d.C)
-        f = finish(d.x0[v], s, ok_u and ok)
-        if f >= 0.0 and improves_one(d, st, v, s.c, f, ms):
+        s, ok_u = cat(s, node(N, u), T, C)
+        s, ok = cat(s, suffix(suf, R, lens, v, p + 1), T, C)
+        f = finish(x0[v], s, ok_u and ok)
+        if f >= 0.0 and improves_one(mw, cost, comp, v, s.c, f, ms):
             for t in range(w, p):
                 R[v, t] = R[v, t + 1]
             R[v, p] = u
@@ -75,12 +77,13 @@ def _after(d, st, v, w, u, ms):  # type: ignore[no-untyped-def]
 @nb.njit(cache=True)
 def replace(d, st, unserved, k, ms):  # type: ignore[no-untyped-def]
     """The first improving replacement by unserved[k], applied; True if one was."""
+    cap, R, lens, pre = d.cap, st.R, st.lens, st.pre
     u = unserved[k]
-    for v in range(st.R.shape[0]):
-        n_v = st.lens[v]
+    for v in range(R.shape[0]):
+        n_v = lens[v]
         for w in range(1, n_v + 1):
-            out = st.R[v, w]
-            if st.pre[v, n_v + 1, 4] - d.Q[out] + d.Q[u] > d.cap + EPS:
+            out = R[v, w]
+            if pre[v, n_v + 1, 4] - d.Q[out] + d.Q[u] > cap + EPS:
                 continue
             if _before(d, st, v, w, u, ms) or _after(d, st, v, w, u, ms):
                 unserved[k] = out

@@ -8,11 +8,14 @@ move in O(1) amortised by growing its middle segment.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any
 
 import numba as nb
 import numpy as np
+from numba.core import types
+from numba.experimental import structref
 
+from planner.seq.borrow import borrowed
 from planner.seq.routes import makespan_without
 from planner.seq.segments import EPS, Seg, broken, cat, end, finish, node, start
 
@@ -20,28 +23,55 @@ from planner.seq.segments import EPS, Seg, broken, cat, end, finish, node, start
 MIN_GAIN = 1e-7
 
 
-class State(NamedTuple):
-    R: np.ndarray  # (m, W) routes, see planner.seq.routes
-    lens: np.ndarray  # (m,) tasks per route
-    pre: np.ndarray  # (m, W, 5) prefix segments
-    suf: np.ndarray  # (m, W, 5) suffix segments
-    cost: np.ndarray  # (m,) arc cost of each route
-    comp: np.ndarray  # (m,) completion time of each route, -1 if infeasible
-    buf: np.ndarray  # (4,) nodes of the segment a move carries
+FIELDS = (
+    "R",  # (m, W) routes, see planner.seq.routes
+    "lens",  # (m,) tasks per route
+    "pre",  # (m, W, 5) prefix segments
+    "suf",  # (m, W, 5) suffix segments
+    "cost",  # (m,) arc cost of each route
+    "comp",  # (m,) completion time of each route, -1 if infeasible
+    "buf",  # (4,) nodes of the segment a move carries
+)
+
+
+@structref.register
+class StateType(types.StructRef):
+    def preprocess_fields(self, fields: Any) -> Any:
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class State(structref.StructRefProxy):
+    """The routes under search with their segments (a struct, as planner.seq.data.Data)."""
+
+    def __new__(cls, *fields: Any) -> State:
+        return structref.StructRefProxy.__new__(cls, *fields)  # type: ignore[no-any-return]
+
+
+structref.define_proxy(State, StateType, list(FIELDS))
 
 
 @nb.njit(cache=True)
-def new_state(d, R, lens):  # type: ignore[no-untyped-def]
-    """The search state of routes R (which it goes on modifying in place)."""
+def workspace(R):  # type: ignore[no-untyped-def]
+    """The arrays a State of routes R needs besides R and lens."""
     m, W = R.shape
-    st = State(R, lens, np.zeros((m, W, 5)), np.zeros((m, W, 5)), np.zeros(m), np.zeros(m),
-               np.empty(4, dtype=np.int64))
-    for v in range(m):
+    return (np.zeros((m, W, 5)), np.zeros((m, W, 5)), np.zeros(m), np.zeros(m),
+            np.empty(4, dtype=np.int64))
+
+
+@nb.njit(cache=True)
+def new_state(d, R, lens, work):  # type: ignore[no-untyped-def]
+    """The search state of routes R (which it goes on modifying in place), made of
+    borrowed views (`planner.seq.borrow`): `R`, `lens` and `work` (from `workspace`)
+    must outlive it."""
+    pre, suf, cost, comp, buf = work
+    st = State(borrowed(R), borrowed(lens), borrowed(pre), borrowed(suf), borrowed(cost),
+               borrowed(comp), borrowed(buf))
+    for v in range(R.shape[0]):
         refresh(d, st, v)
     return st
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def _store(a, v, p, s):  # type: ignore[no-untyped-def]
     a[v, p, 0] = s.e
     a[v, p, 1] = s.l
@@ -51,18 +81,18 @@ def _store(a, v, p, s):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True, inline="always")
-def prefix(st, v, p):  # type: ignore[no-untyped-def]
-    """Route v from its start up to position p."""
-    a = st.pre
-    return Seg(a[v, p, 0], a[v, p, 1], a[v, p, 2], a[v, p, 3], a[v, p, 4], st.R[v, 0], st.R[v, p])
+def prefix(pre, R, v, p):  # type: ignore[no-untyped-def]
+    """Route v from its start up to position p (pre is State.pre)."""
+    a = pre
+    return Seg(a[v, p, 0], a[v, p, 1], a[v, p, 2], a[v, p, 3], a[v, p, 4], R[v, 0], R[v, p])
 
 
 @nb.njit(cache=True, inline="always")
-def suffix(st, v, p):  # type: ignore[no-untyped-def]
-    """Route v from position p to its end."""
-    a = st.suf
-    last = st.R[v, st.lens[v] + 1]
-    return Seg(a[v, p, 0], a[v, p, 1], a[v, p, 2], a[v, p, 3], a[v, p, 4], st.R[v, p], last)
+def suffix(suf, R, lens, v, p):  # type: ignore[no-untyped-def]
+    """Route v from position p to its end (suf is State.suf)."""
+    a = suf
+    return Seg(a[v, p, 0], a[v, p, 1], a[v, p, 2], a[v, p, 3], a[v, p, 4], R[v, p],
+               R[v, lens[v] + 1])
 
 
 @nb.njit(cache=True)
@@ -78,7 +108,7 @@ def refresh(d, st, v):  # type: ignore[no-untyped-def]
     good = True
     for p in range(1, k + 2):
         u = R[v, p]
-        s, ok = cat(s, end(d, u) if p == k + 1 else node(d, u), d.T, d.C)
+        s, ok = cat(s, end(d, u) if p == k + 1 else node(d.N, u), d.T, d.C)
         if not ok:
             s = broken(s)
         good = good and ok
@@ -90,49 +120,50 @@ def refresh(d, st, v):  # type: ignore[no-untyped-def]
     s = end(d, R[v, k + 1])
     _store(st.suf, v, k + 1, s)
     for p in range(k, -1, -1):
-        s, ok = cat(start(d, v, R[v, p]) if p == 0 else node(d, R[v, p]), s, d.T, d.C)
+        s, ok = cat(start(d, v, R[v, p]) if p == 0 else node(d.N, R[v, p]), s, d.T, d.C)
         if not ok:
             s = broken(s)
         _store(st.suf, v, p, s)
 
 
 @nb.njit(cache=True, inline="always")
-def improves_one(d, st, v, c, f, ms):  # type: ignore[no-untyped-def]
-    """Does route v at cost c completing at f lower the objective (makespan now ms)?"""
-    delta = c - st.cost[v]
-    if d.mw > 0.0:
-        delta += d.mw * (max(makespan_without(st.comp, v, v), f) - ms)
+def improves_one(mw, cost, comp, v, c, f, ms):  # type: ignore[no-untyped-def]
+    """Does route v at cost c completing at f lower the objective (arc costs `cost`,
+    completions `comp`, makespan now ms, its weight mw)?"""
+    delta = c - cost[v]
+    if mw > 0.0:
+        delta += mw * (max(makespan_without(comp, v, v), f) - ms)
     return delta < -MIN_GAIN
 
 
 @nb.njit(cache=True, inline="always")
-def improves_two(d, st, a, b, ca, fa, cb, fb, ms):  # type: ignore[no-untyped-def]
+def improves_two(mw, cost, comp, a, b, ca, fa, cb, fb, ms):  # type: ignore[no-untyped-def]
     """Do routes a and b at costs ca, cb completing at fa, fb lower the objective?"""
-    delta = ca + cb - st.cost[a] - st.cost[b]
-    if d.mw > 0.0:
-        delta += d.mw * (max(makespan_without(st.comp, a, b), max(fa, fb)) - ms)
+    delta = ca + cb - cost[a] - cost[b]
+    if mw > 0.0:
+        delta += mw * (max(makespan_without(comp, a, b), max(fa, fb)) - ms)
     return delta < -MIN_GAIN
 
 
 @nb.njit(cache=True, inline="always")
-def fits(d, s):  # type: ignore[no-untyped-def]
+def fits(cap, s):  # type: ignore[no-untyped-def]
     """Within the vehicle capacity."""
-    return s.q <= d.cap + EPS
+    return s.q <= cap + EPS
 
 
 @nb.njit(cache=True, inline="always")
-def carried(d, st, v, i, k, rev):  # type: ignore[no-untyped-def]
+def carried(N, T, C, R, buf, v, i, k, rev):  # type: ignore[no-untyped-def]
     """(segment, ok) of the k nodes of route v from position i, reversed if `rev`;
-    the nodes are left in st.buf for the move to write."""
+    the nodes are left in buf for the move to write."""
     for t in range(k):
-        st.buf[t] = st.R[v, i + k - 1 - t] if rev else st.R[v, i + t]
-    s = node(d, st.buf[0])
+        buf[t] = R[v, i + k - 1 - t] if rev else R[v, i + t]
+    s = node(N, buf[0])
     good = True
     for t in range(1, k):
-        s, ok = cat(s, node(d, st.buf[t]), d.T, d.C)
+        s, ok = cat(s, node(N, buf[t]), T, C)
         good = good and ok
     return s, good
 
 
 __all__ = ["MIN_GAIN", "State", "carried", "fits", "improves_one", "improves_two",
-           "new_state", "prefix", "refresh", "suffix"]
+           "new_state", "prefix", "refresh", "suffix", "workspace"]

@@ -12,14 +12,15 @@ from planner.seq.segments import cat, finish, node
 def _with(d, st, v, i, k, w, j, kw):  # type: ignore[no-untyped-def]
     """(cost, completion or -1) of route v with its positions i..i+k-1 replaced by
     route w's j..j+kw-1; -1 also when over capacity."""
-    s = prefix(st, v, i - 1)
+    T, C, N, x0, cap, R, lens, pre, suf = d.T, d.C, d.N, d.x0, d.cap, st.R, st.lens, st.pre, st.suf
+    s = prefix(pre, R, v, i - 1)
     for t in range(kw):
-        s, ok = cat(s, node(d, st.R[w, j + t]), d.T, d.C)
+        s, ok = cat(s, node(N, R[w, j + t]), T, C)
         if not ok:
             return 0.0, -1.0
-    s, ok = cat(s, suffix(st, v, i + k), d.T, d.C)
-    f = finish(d.x0[v], s, ok)
-    if not fits(d, s):
+    s, ok = cat(s, suffix(suf, R, lens, v, i + k), T, C)
+    f = finish(x0[v], s, ok)
+    if not fits(cap, s):
         f = -1.0
     return s.c, f
 
@@ -39,11 +40,12 @@ def _apply(st, a, i, ka, b, j, kb):  # type: ignore[no-untyped-def]
     lens[b] += ka - kb
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def swap(d, st, a, b, i, ms):  # type: ignore[no-untyped-def]
     """The first improving swap of a string at position i of route a with one of
     route b, applied; True if one was."""
-    lens, W = st.lens, st.R.shape[1]
+    mw, R, cost, comp, lens = d.mw, st.R, st.cost, st.comp, st.lens
+    W = R.shape[1]
     for ka in range(1, 3):
         if i + ka - 1 > lens[a]:
             break
@@ -57,7 +59,7 @@ def swap(d, st, a, b, i, ms):  # type: ignore[no-untyped-def]
                 if fa < 0.0:
                     continue
                 cb, fb = _with(d, st, b, j, kb, a, i, ka)
-                if fb >= 0.0 and improves_two(d, st, a, b, ca, fa, cb, fb, ms):
+                if fb >= 0.0 and improves_two(mw, cost, comp, a, b, ca, fa, cb, fb, ms):
                     _apply(st, a, i, ka, b, j, kb)
                     refresh(d, st, a)
                     refresh(d, st, b)

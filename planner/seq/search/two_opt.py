@@ -12,18 +12,19 @@ from planner.seq.segments import cat, finish, node
 def two_opt(d, st, v, i, ms):  # type: ignore[no-untyped-def]
     """The first improving reversal of positions i..j (j > i) of route v, applied:
     prefix[i-1] + reversed(i..j) + suffix[j+1]. True if one was."""
-    R = st.R
-    rev = node(d, R[v, i])
-    for j in range(i + 1, st.lens[v] + 1):
-        rev, ok = cat(node(d, R[v, j]), rev, d.T, d.C)
+    T, C, N, x0, mw = d.T, d.C, d.N, d.x0, d.mw
+    R, lens, pre, suf, cost, comp = st.R, st.lens, st.pre, st.suf, st.cost, st.comp
+    rev = node(N, R[v, i])
+    for j in range(i + 1, lens[v] + 1):
+        rev, ok = cat(node(N, R[v, j]), rev, T, C)
         if not ok:
             break
-        s, ok = cat(prefix(st, v, i - 1), rev, d.T, d.C)
+        s, ok = cat(prefix(pre, R, v, i - 1), rev, T, C)
         if not ok:
             continue
-        s, ok = cat(s, suffix(st, v, j + 1), d.T, d.C)
-        f = finish(d.x0[v], s, ok)
-        if f >= 0.0 and improves_one(d, st, v, s.c, f, ms):
+        s, ok = cat(s, suffix(suf, R, lens, v, j + 1), T, C)
+        f = finish(x0[v], s, ok)
+        if f >= 0.0 and improves_one(mw, cost, comp, v, s.c, f, ms):
             a, b = i, j
             while a < b:
                 R[v, a], R[v, b] = R[v, b], R[v, a]
