@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -472,3 +472,6 @@ def warm_up() -> None:
 
     solve(inst, MaxIterations(2), 0)
     solve(inst, MaxIterations(2), 0, warm_start=[[1]], insert_only=True)
+    # a task no route can reach in time: the repair kernel runs too
+    late = np.array([9.0, 9.0, 0.5])
+    solve(replace(inst, latest=late), MaxIterations(2), 0)

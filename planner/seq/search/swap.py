@@ -9,20 +9,16 @@ from planner.seq.segments import cat, finish, node
 
 
 @nb.njit(cache=True, inline="always")
-def _with(d, st, v, i, k, w, j, kw):  # type: ignore[no-untyped-def]
-    """(cost, completion or -1) of route v with its positions i..i+k-1 replaced by
-    route w's j..j+kw-1; -1 also when over capacity."""
-    T, C, N, x0, cap, R, lens, pre, suf = d.T, d.C, d.N, d.x0, d.cap, st.R, st.lens, st.pre, st.suf
+def _replaced(N, T, C, pre, suf, R, lens, v, i, k, w, j, kw):  # type: ignore[no-untyped-def]
+    """(segment, ok) of route v with its positions i..i+k-1 replaced by route w's
+    j..j+kw-1 (arrays as in State: this runs per candidate, and reading a field of a
+    struct costs a reference count)."""
     s = prefix(pre, R, v, i - 1)
     for t in range(kw):
         s, ok = cat(s, node(N, R[w, j + t]), T, C)
         if not ok:
-            return 0.0, -1.0
-    s, ok = cat(s, suffix(suf, R, lens, v, i + k), T, C)
-    f = finish(x0[v], s, ok)
-    if not fits(cap, s):
-        f = -1.0
-    return s.c, f
+            return s, False
+    return cat(s, suffix(suf, R, lens, v, i + k), T, C)
 
 
 @nb.njit(cache=True)
@@ -44,7 +40,8 @@ def _apply(st, a, i, ka, b, j, kb):  # type: ignore[no-untyped-def]
 def swap(d, st, a, b, i, ms):  # type: ignore[no-untyped-def]
     """The first improving swap of a string at position i of route a with one of
     route b, applied; True if one was."""
-    mw, R, cost, comp, lens = d.mw, st.R, st.cost, st.comp, st.lens
+    T, C, N, x0, cap, mw = d.T, d.C, d.N, d.x0, d.cap, d.mw
+    R, lens, pre, suf, cost, comp = st.R, st.lens, st.pre, st.suf, st.cost, st.comp
     W = R.shape[1]
     for ka in range(1, 3):
         if i + ka - 1 > lens[a]:
@@ -55,11 +52,15 @@ def swap(d, st, a, b, i, ms):  # type: ignore[no-untyped-def]
                     break
                 if lens[a] - ka + kb + 2 > W or lens[b] - kb + ka + 2 > W:
                     continue
-                ca, fa = _with(d, st, a, i, ka, b, j, kb)
-                if fa < 0.0:
+                sa, ok = _replaced(N, T, C, pre, suf, R, lens, a, i, ka, b, j, kb)
+                fa = finish(x0[a], sa, ok)
+                if fa < 0.0 or not fits(cap, sa):
                     continue
-                cb, fb = _with(d, st, b, j, kb, a, i, ka)
-                if fb >= 0.0 and improves_two(mw, cost, comp, a, b, ca, fa, cb, fb, ms):
+                sb, ok = _replaced(N, T, C, pre, suf, R, lens, b, j, kb, a, i, ka)
+                fb = finish(x0[b], sb, ok)
+                if fb < 0.0 or not fits(cap, sb):
+                    continue
+                if improves_two(mw, cost, comp, a, b, sa.c, fa, sb.c, fb, ms):
                     _apply(st, a, i, ka, b, j, kb)
                     refresh(d, st, a)
                     refresh(d, st, b)
