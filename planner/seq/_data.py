@@ -7,8 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from planner.seq.segments import BIG
 from planner.seq.instance import SeqInstance
+from planner.seq.segments import BIG
 
 
 @dataclass(frozen=True)

@@ -173,6 +173,8 @@ class AcoSearch:
         # restart after this many iterations without improving the restart-best (25 by
         # default: a fresh colony on a paper-size instance mostly hits within ~15)
         self.stall_restart = max(10, params.no_improvement // 8)
+        # the repair's exponential back-off (see _iterate)
+        self.next_repair, self.repair_fails = 1, 0
 
     def _elapsed(self) -> float:
         return time.perf_counter() - self.t0
@@ -342,7 +344,6 @@ class AcoSearch:
         # (Solomon 100 got worse with every restart fresh), hence the alternation.
         cur: _Found | None = best
         since = restarts = it = 0
-        self.next_repair, self.repair_fails = 1, 0
         while self.n_tasks > 0 and not stop(it, self._elapsed(), best.key()):
             it += 1
             cur, cur_improved = self._iterate(it, cur)

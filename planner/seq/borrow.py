@@ -15,13 +15,15 @@ ever returned.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numba as nb
 from numba.core import cgutils
 from numba.extending import intrinsic
 
 
 @intrinsic
-def borrowed(typingctx, arr):  # type: ignore[no-untyped-def]
+def _borrowed(typingctx, arr):  # type: ignore[no-untyped-def]
     """A view of `arr` without its meminfo (not reference-counted)."""
 
     def codegen(context, builder, sig, args):  # type: ignore[no-untyped-def]
@@ -33,8 +35,14 @@ def borrowed(typingctx, arr):  # type: ignore[no-untyped-def]
     return arr(arr), codegen
 
 
+borrowed: Any = _borrowed  # called from compiled code as borrowed(arr); untyped for mypy
+
+
 @nb.njit(cache=True)
 def keep_alive(owner):  # type: ignore[no-untyped-def]
     """A use of `owner` (an array or a tuple of them): numba releases a value after
     its last use, so the views borrowed from it stay valid up to this call."""
     return 0
+
+
+__all__ = ["borrowed", "keep_alive"]
