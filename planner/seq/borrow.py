@@ -1,11 +1,22 @@
-"""Borrowed array views: numba arrays that skip reference counting.
+"""Borrowed array views, and kernels compiled without reference counting.
 
-numba reference-counts every array inside a tuple each time the tuple is passed
-to a function or unpacked (an atomic add and subtract per array). With the
-instance and the search state passed as named tuples of ~20 arrays, that was
-half the local search's time on multi-vehicle instances (perf: 48 % in two
-instructions, NRT_incref and NRT_decref). A view without a meminfo is not
-counted, so the kernels group borrowed views, which cost nothing to pass.
+numba reference-counts every array each time it is passed to a function, read
+from a tuple or struct, or bound to a variable. With the instance and the search
+state as named tuples of ~20 arrays, that was half the local search's time on
+multi-vehicle instances (perf: 48 % in NRT_incref and NRT_decref's atomics).
+Two measures, both needed:
+
+- a view without a meminfo (`borrowed`) is not counted: the atomic is skipped,
+  but each count is still a call (NRT_incref is never inlined), ~20 per call of
+  an operator;
+- so the local search (`planner.seq.search`, `segments`, `routes`) is compiled
+  with ``@nb.njit(cache=True, _nrt=False)``, which emits no counts at all. Such a
+  kernel may not allocate (no np.empty, no .copy(): scratch comes from
+  `search.state.workspace`) nor read a StructRef, and may only call kernels
+  compiled the same way (a counting kernel first compiled from inside one fails
+  with "NRT required but not enabled"). Counting kernels may call it freely.
+  On R101.50 this took the local search from 1.9x to ~1.4x the old
+  single-function kernel's time (StructRefs instead of tuples: 2x).
 
 The caller must keep the owning arrays alive while the views are in use: views
 are made in `planner.seq.entry` from the arguments (alive for the whole call) or
@@ -15,6 +26,7 @@ ever returned.
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numba as nb
@@ -37,6 +49,10 @@ def _borrowed(typingctx, arr):  # type: ignore[no-untyped-def]
 
 borrowed: Any = _borrowed  # called from compiled code as borrowed(arr); untyped for mypy
 
+# @nb.njit(cache=True) without reference counting, as @uncounted or
+# @uncounted(inline="always"): see the module docstring for what it may not do.
+uncounted: Any = functools.partial(nb.njit, cache=True, _nrt=False)
+
 
 @nb.njit(cache=True)
 def keep_alive(owner):  # type: ignore[no-untyped-def]
@@ -45,4 +61,4 @@ def keep_alive(owner):  # type: ignore[no-untyped-def]
     return 0
 
 
-__all__ = ["borrowed", "keep_alive"]
+__all__ = ["borrowed", "keep_alive", "uncounted"]

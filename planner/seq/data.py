@@ -1,18 +1,16 @@
-"""The instance as the compiled kernels see it: one struct of flat arrays.
+"""The instance as the compiled kernels see it: one named tuple of flat arrays.
 
-A numba StructRef rather than a named tuple: passing a tuple to a function
-reference-counts each of its arrays, which on multi-vehicle instances (many
-short calls) cost the local search several times its own work; a struct is one
-reference, whatever it holds.
+Built by `planner.seq.entry` from borrowed views (`planner.seq.borrow`), and read
+by kernels compiled without reference counting (``_nrt=False``), so passing it
+costs no reference counts at all (see `planner.seq.borrow` for the measurements).
 """
 
 from __future__ import annotations
 
+from collections import namedtuple
 from typing import Any
 
 import numpy as np
-from numba.core import types
-from numba.experimental import structref
 
 FIELDS = (
     "T",  # (n+1, n+1) travel time
@@ -33,20 +31,9 @@ FIELDS = (
 )
 
 
-@structref.register
-class DataType(types.StructRef):
-    def preprocess_fields(self, fields: Any) -> Any:
-        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+_namedtuple: Any = namedtuple  # fields from FIELDS: typed by numba, not mypy
+# Nodes 0..n-1 plus a dummy node n that open routes end at (zero travel and cost
+# into it); built by `planner.seq.entry` from `planner.seq._data.Packed.arrays()`.
+Data = _namedtuple("Data", FIELDS)
 
-
-class Data(structref.StructRefProxy):
-    """Nodes 0..n-1 plus a dummy node n that open routes end at (zero travel and cost
-    into it); built by `planner.seq.entry` from `planner.seq._data.Packed.arrays()`."""
-
-    def __new__(cls, *fields: Any) -> Data:
-        return structref.StructRefProxy.__new__(cls, *fields)  # type: ignore[no-any-return]
-
-
-structref.define_proxy(Data, DataType, list(FIELDS))
-
-__all__ = ["Data", "DataType", "FIELDS", "np"]
+__all__ = ["Data", "FIELDS", "np"]

@@ -7,12 +7,11 @@ arc cost plus ``mw`` times the makespan (the latest completion).
 
 from __future__ import annotations
 
-import numba as nb
-
+from planner.seq.borrow import uncounted
 from planner.seq.segments import EPS, cat, end, finish, node, start
 
 
-@nb.njit(cache=True)
+@uncounted
 def route_stats(d, R, lens, v):  # type: ignore[no-untyped-def]
     """(cost, completion or -1 if infeasible, load) of route v."""
     k = lens[v]
@@ -27,7 +26,7 @@ def route_stats(d, R, lens, v):  # type: ignore[no-untyped-def]
     return s.c, finish(d.x0[v], s, good), s.q
 
 
-@nb.njit(cache=True)
+@uncounted
 def solution_cost(d, R, lens):  # type: ignore[no-untyped-def]
     """(objective, feasible) of a whole solution."""
     total = 0.0
@@ -43,7 +42,7 @@ def solution_cost(d, R, lens):  # type: ignore[no-untyped-def]
     return total + d.mw * ms, good
 
 
-@nb.njit(cache=True)
+@uncounted
 def makespan(comp):  # type: ignore[no-untyped-def]
     """The latest route completion (0 when none is later)."""
     ms = 0.0
@@ -53,7 +52,7 @@ def makespan(comp):  # type: ignore[no-untyped-def]
     return ms
 
 
-@nb.njit(cache=True)
+@uncounted
 def makespan_without(comp, a, b):  # type: ignore[no-untyped-def]
     """The latest completion of the routes other than a and b."""
     ms = 0.0

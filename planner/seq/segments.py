@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import numba as nb
+from planner.seq.borrow import uncounted
 
 BIG = 1e15
 EPS = 1e-9
@@ -30,7 +30,7 @@ class Seg(NamedTuple):
     last: int
 
 
-@nb.njit(cache=True, inline="always")
+@uncounted(inline="always")
 def cat(a, b, T, C):  # type: ignore[no-untyped-def]
     """(a then b, ok): ok is False when the join breaks one of b's windows."""
     delta = a.d + T[a.last, b.first]
@@ -44,31 +44,31 @@ def cat(a, b, T, C):  # type: ignore[no-untyped-def]
     return Seg(e, l_, d, a.c + b.c + C[a.last, b.first], a.q + b.q, a.first, b.last), ok
 
 
-@nb.njit(cache=True, inline="always")
+@uncounted(inline="always")
 def node(N, u):  # type: ignore[no-untyped-def]
     """A single visit of node `u` (its window and service), from the node table N."""
     return Seg(N[u, 0], N[u, 1], N[u, 2], N[u, 3], N[u, 4], u, u)
 
 
-@nb.njit(cache=True)
+@uncounted
 def start(d, v, s):  # type: ignore[no-untyped-def]
     """Vehicle `v` at its start node `s`: pinned to its departure time x0."""
     return Seg(d.x0[v], d.x0[v], d.S[s], 0.0, d.Q[s], s, s)
 
 
-@nb.njit(cache=True)
+@uncounted
 def end(d, u):  # type: ignore[no-untyped-def]
     """Arrival at the end node `u`: its deadline only, no service."""
     return Seg(-BIG, d.L[u], 0.0, 0.0, d.Q[u], u, u)
 
 
-@nb.njit(cache=True)
+@uncounted
 def broken(s):  # type: ignore[no-untyped-def]
     """`s` marked infeasible for any start (kept so later joins stay defined)."""
     return Seg(s.e, -BIG, s.d, s.c, s.q, s.first, s.last)
 
 
-@nb.njit(cache=True, inline="always")
+@uncounted(inline="always")
 def finish(x0v, s, ok):  # type: ignore[no-untyped-def]
     """Completion time of a whole route `s` left at x0v, or -1 if infeasible."""
     if not ok or x0v > s.l + EPS:

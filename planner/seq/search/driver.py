@@ -9,8 +9,7 @@ unserved task always wins (served first is the objective).
 
 from __future__ import annotations
 
-import numba as nb
-
+from planner.seq.borrow import uncounted
 from planner.seq.routes import makespan
 from planner.seq.search.insert import insert_unserved
 from planner.seq.search.or_opt import or_opt
@@ -21,7 +20,7 @@ from planner.seq.search.two_opt import two_opt
 from planner.seq.search.two_opt_star import two_opt_star
 
 
-@nb.njit(cache=True)
+@uncounted
 def _replace_all(d, st, unserved, n_unserved):  # type: ignore[no-untyped-def]
     improved = False
     ms = makespan(st.comp)
@@ -32,7 +31,7 @@ def _replace_all(d, st, unserved, n_unserved):  # type: ignore[no-untyped-def]
     return improved
 
 
-@nb.njit(cache=True)
+@uncounted
 def _intra(d, st, v):  # type: ignore[no-untyped-def]
     """Or-opt, then 2-opt, at every position of route v."""
     improved = False
@@ -47,7 +46,7 @@ def _intra(d, st, v):  # type: ignore[no-untyped-def]
     return improved
 
 
-@nb.njit(cache=True)
+@uncounted
 def _inter(d, st, a, b):  # type: ignore[no-untyped-def]
     """Relocate, then swap, at every position of route a towards b; then 2-opt*."""
     improved = False
@@ -69,7 +68,7 @@ def _inter(d, st, a, b):  # type: ignore[no-untyped-def]
     return improved
 
 
-@nb.njit(cache=True)
+@uncounted
 def descend(d, st, unserved, n_unserved, max_rounds):  # type: ignore[no-untyped-def]
     """Rounds of insert, replace, intra- and inter-route moves until a round finds
     nothing (or max_rounds); in place, returns the number of unserved tasks left."""

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import numba as nb
-
+from planner.seq.borrow import uncounted
 from planner.seq.routes import makespan_without
 from planner.seq.search.state import fits, prefix, refresh, suffix
 from planner.seq.segments import BIG, cat, finish, node
 
 
-@nb.njit(cache=True)
+@uncounted
 def _cheapest(d, st, u):  # type: ignore[no-untyped-def]
     """(route, position after which) of u's cheapest feasible insertion, or (-1, -1).
 
@@ -41,7 +40,7 @@ def _cheapest(d, st, u):  # type: ignore[no-untyped-def]
     return bv, bp
 
 
-@nb.njit(cache=True)
+@uncounted
 def insert_unserved(d, st, unserved, n_unserved):  # type: ignore[no-untyped-def]
     """Insert unserved[:n_unserved] one by one where cheapest; in place.
 

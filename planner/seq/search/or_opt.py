@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import numba as nb
-
+from planner.seq.borrow import uncounted
 from planner.seq.search.state import carried, improves_one, prefix, refresh, suffix
 from planner.seq.segments import cat, finish, node
 
 
-@nb.njit(cache=True)
+@uncounted
 def _later(d, st, v, i, k, s, ms):  # type: ignore[no-untyped-def]
     """The string s (positions i..i+k-1) moved after position j > i+k-1, applied if
     better: prefix[i-1] + mid(i+k..j) + s + suffix[j+1]."""
@@ -38,7 +37,7 @@ def _later(d, st, v, i, k, s, ms):  # type: ignore[no-untyped-def]
     return False
 
 
-@nb.njit(cache=True)
+@uncounted
 def _earlier(d, st, v, i, k, s, ms):  # type: ignore[no-untyped-def]
     """The string s (positions i..i+k-1) moved after position j < i-1, applied if
     better: prefix[j] + s + mid(j+1..i-1) + suffix[i+k]."""
@@ -68,7 +67,7 @@ def _earlier(d, st, v, i, k, s, ms):  # type: ignore[no-untyped-def]
     return False
 
 
-@nb.njit(cache=True)
+@uncounted
 def or_opt(d, st, v, i, ms):  # type: ignore[no-untyped-def]
     """The first improving or-opt move of the string starting at position i of
     route v, applied (later places tried before earlier); True if one was."""

@@ -2,18 +2,15 @@
 
 from __future__ import annotations
 
-import numba as nb
-
+from planner.seq.borrow import uncounted
 from planner.seq.search.state import carried, improves_two, prefix, refresh, suffix
 from planner.seq.segments import EPS, cat, finish
 
 
-@nb.njit(cache=True, inline="always")
+@uncounted(inline="always")
 def _place(T, C, x0, mw, pre, suf, R, lens, cost, comp, a, b, s, ca, fa, ms):  # type: ignore[no-untyped-def]
     """The first position p of route b after which the string s improves, or -1;
-    route a without s costs ca and completes at fa. (State's arrays passed one by
-    one: this runs per candidate, and reading a struct field costs a reference
-    count.)"""
+    route a without s costs ca and completes at fa."""
     for p in range(lens[b] + 1):
         t, ok = cat(prefix(pre, R, b, p), s, T, C)
         if not ok:
@@ -25,7 +22,7 @@ def _place(T, C, x0, mw, pre, suf, R, lens, cost, comp, a, b, s, ca, fa, ms):  #
     return -1
 
 
-@nb.njit(cache=True)
+@uncounted
 def _move(R, lens, buf, a, i, k, b, p):  # type: ignore[no-untyped-def]
     """The k nodes in buf (a's positions i..) into b after position p."""
     for x in range(lens[b] + 1, p, -1):
@@ -38,7 +35,7 @@ def _move(R, lens, buf, a, i, k, b, p):  # type: ignore[no-untyped-def]
     lens[a] -= k
 
 
-@nb.njit(cache=True)
+@uncounted
 def relocate(d, st, a, b, i, ms):  # type: ignore[no-untyped-def]
     """The first improving relocation of a string starting at position i of route a
     into route b, applied; True if one was."""

@@ -7,13 +7,12 @@ in the next round.
 
 from __future__ import annotations
 
-import numba as nb
-
+from planner.seq.borrow import uncounted
 from planner.seq.search.state import improves_one, prefix, refresh, suffix
 from planner.seq.segments import EPS, cat, finish, node
 
 
-@nb.njit(cache=True)
+@uncounted
 def _before(d, st, v, w, u, ms):  # type: ignore[no-untyped-def]
     """u in route v somewhere before w's position w, which it takes out; applied if
     better: prefix[p] + u + mid(p+1..w-1) + suffix[w+1]."""
@@ -45,7 +44,7 @@ def _before(d, st, v, w, u, ms):  # type: ignore[no-untyped-def]
     return False
 
 
-@nb.njit(cache=True)
+@uncounted
 def _after(d, st, v, w, u, ms):  # type: ignore[no-untyped-def]
     """u in route v somewhere after position w, which it takes out; applied if
     better: prefix[w-1] + mid(w+1..p) + u + suffix[p+1]."""
@@ -74,7 +73,7 @@ def _after(d, st, v, w, u, ms):  # type: ignore[no-untyped-def]
     return False
 
 
-@nb.njit(cache=True)
+@uncounted
 def replace(d, st, unserved, k, ms):  # type: ignore[no-untyped-def]
     """The first improving replacement by unserved[k], applied; True if one was."""
     cap, R, lens, pre = d.cap, st.R, st.lens, st.pre

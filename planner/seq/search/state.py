@@ -8,14 +8,13 @@ move in O(1) amortised by growing its middle segment.
 
 from __future__ import annotations
 
+from collections import namedtuple
 from typing import Any
 
 import numba as nb
 import numpy as np
-from numba.core import types
-from numba.experimental import structref
 
-from planner.seq.borrow import borrowed
+from planner.seq.borrow import borrowed, uncounted
 from planner.seq.routes import makespan_without
 from planner.seq.segments import EPS, Seg, broken, cat, end, finish, node, start
 
@@ -31,23 +30,13 @@ FIELDS = (
     "cost",  # (m,) arc cost of each route
     "comp",  # (m,) completion time of each route, -1 if infeasible
     "buf",  # (4,) nodes of the segment a move carries
+    "tmp",  # (2 W,) scratch for moves that exchange tails
 )
 
 
-@structref.register
-class StateType(types.StructRef):
-    def preprocess_fields(self, fields: Any) -> Any:
-        return tuple((name, types.unliteral(typ)) for name, typ in fields)
-
-
-class State(structref.StructRefProxy):
-    """The routes under search with their segments (a struct, as planner.seq.data.Data)."""
-
-    def __new__(cls, *fields: Any) -> State:
-        return structref.StructRefProxy.__new__(cls, *fields)  # type: ignore[no-any-return]
-
-
-structref.define_proxy(State, StateType, list(FIELDS))
+_namedtuple: Any = namedtuple  # fields from FIELDS: typed by numba, not mypy
+# The routes under search with their segments (borrowed views, as planner.seq.data.Data).
+State = _namedtuple("State", FIELDS)
 
 
 @nb.njit(cache=True)
@@ -55,7 +44,7 @@ def workspace(R):  # type: ignore[no-untyped-def]
     """The arrays a State of routes R needs besides R and lens."""
     m, W = R.shape
     return (np.zeros((m, W, 5)), np.zeros((m, W, 5)), np.zeros(m), np.zeros(m),
-            np.empty(4, dtype=np.int64))
+            np.empty(4, dtype=np.int64), np.empty(2 * W, dtype=np.int64))
 
 
 @nb.njit(cache=True)
@@ -63,15 +52,15 @@ def new_state(d, R, lens, work):  # type: ignore[no-untyped-def]
     """The search state of routes R (which it goes on modifying in place), made of
     borrowed views (`planner.seq.borrow`): `R`, `lens` and `work` (from `workspace`)
     must outlive it."""
-    pre, suf, cost, comp, buf = work
+    pre, suf, cost, comp, buf, tmp = work
     st = State(borrowed(R), borrowed(lens), borrowed(pre), borrowed(suf), borrowed(cost),
-               borrowed(comp), borrowed(buf))
+               borrowed(comp), borrowed(buf), borrowed(tmp))
     for v in range(R.shape[0]):
         refresh(d, st, v)
     return st
 
 
-@nb.njit(cache=True)
+@uncounted
 def _store(a, v, p, s):  # type: ignore[no-untyped-def]
     a[v, p, 0] = s.e
     a[v, p, 1] = s.l
@@ -80,14 +69,14 @@ def _store(a, v, p, s):  # type: ignore[no-untyped-def]
     a[v, p, 4] = s.q
 
 
-@nb.njit(cache=True, inline="always")
+@uncounted(inline="always")
 def prefix(pre, R, v, p):  # type: ignore[no-untyped-def]
     """Route v from its start up to position p (pre is State.pre)."""
     a = pre
     return Seg(a[v, p, 0], a[v, p, 1], a[v, p, 2], a[v, p, 3], a[v, p, 4], R[v, 0], R[v, p])
 
 
-@nb.njit(cache=True, inline="always")
+@uncounted(inline="always")
 def suffix(suf, R, lens, v, p):  # type: ignore[no-untyped-def]
     """Route v from position p to its end (suf is State.suf)."""
     a = suf
@@ -95,7 +84,7 @@ def suffix(suf, R, lens, v, p):  # type: ignore[no-untyped-def]
                R[v, lens[v] + 1])
 
 
-@nb.njit(cache=True)
+@uncounted
 def refresh(d, st, v):  # type: ignore[no-untyped-def]
     """Recompute route v's segments, cost and completion after it changed.
 
@@ -126,7 +115,7 @@ def refresh(d, st, v):  # type: ignore[no-untyped-def]
         _store(st.suf, v, p, s)
 
 
-@nb.njit(cache=True, inline="always")
+@uncounted(inline="always")
 def improves_one(mw, cost, comp, v, c, f, ms):  # type: ignore[no-untyped-def]
     """Does route v at cost c completing at f lower the objective (arc costs `cost`,
     completions `comp`, makespan now ms, its weight mw)?"""
@@ -136,7 +125,7 @@ def improves_one(mw, cost, comp, v, c, f, ms):  # type: ignore[no-untyped-def]
     return delta < -MIN_GAIN
 
 
-@nb.njit(cache=True, inline="always")
+@uncounted(inline="always")
 def improves_two(mw, cost, comp, a, b, ca, fa, cb, fb, ms):  # type: ignore[no-untyped-def]
     """Do routes a and b at costs ca, cb completing at fa, fb lower the objective?"""
     delta = ca + cb - cost[a] - cost[b]
@@ -145,13 +134,13 @@ def improves_two(mw, cost, comp, a, b, ca, fa, cb, fb, ms):  # type: ignore[no-u
     return delta < -MIN_GAIN
 
 
-@nb.njit(cache=True, inline="always")
+@uncounted(inline="always")
 def fits(cap, s):  # type: ignore[no-untyped-def]
     """Within the vehicle capacity."""
     return s.q <= cap + EPS
 
 
-@nb.njit(cache=True, inline="always")
+@uncounted(inline="always")
 def carried(N, T, C, R, buf, v, i, k, rev):  # type: ignore[no-untyped-def]
     """(segment, ok) of the k nodes of route v from position i, reversed if `rev`;
     the nodes are left in buf for the move to write."""

@@ -2,17 +2,15 @@
 
 from __future__ import annotations
 
-import numba as nb
-
+from planner.seq.borrow import uncounted
 from planner.seq.search.state import fits, improves_two, prefix, refresh, suffix
 from planner.seq.segments import cat, finish, node
 
 
-@nb.njit(cache=True, inline="always")
+@uncounted(inline="always")
 def _replaced(N, T, C, pre, suf, R, lens, v, i, k, w, j, kw):  # type: ignore[no-untyped-def]
     """(segment, ok) of route v with its positions i..i+k-1 replaced by route w's
-    j..j+kw-1 (arrays as in State: this runs per candidate, and reading a field of a
-    struct costs a reference count)."""
+    j..j+kw-1."""
     s = prefix(pre, R, v, i - 1)
     for t in range(kw):
         s, ok = cat(s, node(N, R[w, j + t]), T, C)
@@ -21,22 +19,32 @@ def _replaced(N, T, C, pre, suf, R, lens, v, i, k, w, j, kw):  # type: ignore[no
     return cat(s, suffix(suf, R, lens, v, i + k), T, C)
 
 
-@nb.njit(cache=True)
-def _apply(st, a, i, ka, b, j, kb):  # type: ignore[no-untyped-def]
-    R, lens = st.R, st.lens
-    sa = R[a, i : i + ka].copy()
-    sb = R[b, j : j + kb].copy()
-    resta = R[a, i + ka : lens[a] + 2].copy()
-    restb = R[b, j + kb : lens[b] + 2].copy()
-    R[a, i : i + kb] = sb
-    R[a, i + kb : i + kb + resta.shape[0]] = resta
-    R[b, j : j + ka] = sa
-    R[b, j + ka : j + ka + restb.shape[0]] = restb
+@uncounted
+def _apply(R, lens, tmp, a, i, ka, b, j, kb):  # type: ignore[no-untyped-def]
+    """a's positions i..i+ka-1 exchanged with b's j..j+kb-1 (through tmp: no allocation)."""
+    t = 0
+    for x in range(j, j + kb):  # a from position i: b's string, then a's rest
+        tmp[t] = R[b, x]
+        t += 1
+    for x in range(i + ka, lens[a] + 2):
+        tmp[t] = R[a, x]
+        t += 1
+    u = t
+    for x in range(i, i + ka):  # b from position j: a's string, then b's rest
+        tmp[t] = R[a, x]
+        t += 1
+    for x in range(j + kb, lens[b] + 2):
+        tmp[t] = R[b, x]
+        t += 1
+    for x in range(u):
+        R[a, i + x] = tmp[x]
+    for x in range(t - u):
+        R[b, j + x] = tmp[u + x]
     lens[a] += kb - ka
     lens[b] += ka - kb
 
 
-@nb.njit(cache=True)
+@uncounted
 def swap(d, st, a, b, i, ms):  # type: ignore[no-untyped-def]
     """The first improving swap of a string at position i of route a with one of
     route b, applied; True if one was."""
@@ -61,7 +69,7 @@ def swap(d, st, a, b, i, ms):  # type: ignore[no-untyped-def]
                 if fb < 0.0 or not fits(cap, sb):
                     continue
                 if improves_two(mw, cost, comp, a, b, sa.c, fa, sb.c, fb, ms):
-                    _apply(st, a, i, ka, b, j, kb)
+                    _apply(R, lens, st.tmp, a, i, ka, b, j, kb)
                     refresh(d, st, a)
                     refresh(d, st, b)
                     return True

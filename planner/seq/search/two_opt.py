@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import numba as nb
-
+from planner.seq.borrow import uncounted
 from planner.seq.search.state import improves_one, prefix, refresh, suffix
 from planner.seq.segments import cat, finish, node
 
 
-@nb.njit(cache=True)
+@uncounted
 def two_opt(d, st, v, i, ms):  # type: ignore[no-untyped-def]
     """The first improving reversal of positions i..j (j > i) of route v, applied:
     prefix[i-1] + reversed(i..j) + suffix[j+1]. True if one was."""

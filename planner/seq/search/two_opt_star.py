@@ -2,13 +2,32 @@
 
 from __future__ import annotations
 
-import numba as nb
-
+from planner.seq.borrow import uncounted
 from planner.seq.search.state import fits, improves_two, prefix, refresh, suffix
 from planner.seq.segments import cat, finish
 
 
-@nb.njit(cache=True)
+@uncounted
+def _exchange(R, lens, tmp, a, i, na, b, j, nb_):  # type: ignore[no-untyped-def]
+    """Route a's tail after position i swapped with b's after j, na and nb_ tasks
+    left (through tmp: no allocation)."""
+    t = 0
+    for x in range(j + 1, lens[b] + 2):
+        tmp[t] = R[b, x]
+        t += 1
+    u = t
+    for x in range(i + 1, lens[a] + 2):
+        tmp[t] = R[a, x]
+        t += 1
+    for x in range(u):
+        R[a, i + 1 + x] = tmp[x]
+    for x in range(t - u):
+        R[b, j + 1 + x] = tmp[u + x]
+    lens[a] = na
+    lens[b] = nb_
+
+
+@uncounted
 def two_opt_star(d, st, a, b, i, ms):  # type: ignore[no-untyped-def]
     """The first improving a[..i] + b[j+1..], b[..j] + a[i+1..], applied; True if one was."""
     T, C, x0, ready, trivial, cap, mw = d.T, d.C, d.x0, d.ready, d.trivial, d.cap, d.mw
@@ -36,12 +55,7 @@ def two_opt_star(d, st, a, b, i, ms):  # type: ignore[no-untyped-def]
         if nb_ == 0 and trivial[b]:
             cb, fb = 0.0, ready[b]
         if improves_two(mw, cost, comp, a, b, ca, fa, cb, fb, ms):
-            taila = R[a, i + 1 : lens[a] + 2].copy()
-            tailb = R[b, j + 1 : lens[b] + 2].copy()
-            R[a, i + 1 : i + 1 + tailb.shape[0]] = tailb
-            R[b, j + 1 : j + 1 + taila.shape[0]] = taila
-            lens[a] = na
-            lens[b] = nb_
+            _exchange(R, lens, st.tmp, a, i, na, b, j, nb_)
             refresh(d, st, a)
             refresh(d, st, b)
             return True
