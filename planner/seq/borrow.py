@@ -16,7 +16,12 @@ Two measures, both needed:
   compiled the same way (a counting kernel first compiled from inside one fails
   with "NRT required but not enabled"). Counting kernels may call it freely.
   On R101.50 this took the local search from 1.9x to ~1.4x the old
-  single-function kernel's time (StructRefs instead of tuples: 2x).
+  single-function kernel's time (StructRefs instead of tuples: 2x);
+- they are also ``forceinline`` (LLVM alwaysinline; numba passes the flag on to
+  the kernels they call unless those set it): an operator's many small calls
+  and its ~20 array arguments vanish into the driver's loops, as in the old
+  single function. `search.state.refresh` and `search.driver.descend` opt out
+  (called on success only / once). That took R101.50 to ~0.85x the old time.
 
 The caller must keep the owning arrays alive while the views are in use: views
 are made in `planner.seq.entry` from the arguments (alive for the whole call) or
@@ -49,9 +54,10 @@ def _borrowed(typingctx, arr):  # type: ignore[no-untyped-def]
 
 borrowed: Any = _borrowed  # called from compiled code as borrowed(arr); untyped for mypy
 
-# @nb.njit(cache=True) without reference counting, as @uncounted or
-# @uncounted(inline="always"): see the module docstring for what it may not do.
-uncounted: Any = functools.partial(nb.njit, cache=True, _nrt=False)
+# @nb.njit(cache=True) without reference counting and inlined into its callers, as
+# @uncounted or @uncounted(inline="always"): see the module docstring for what it
+# may not do.
+uncounted: Any = functools.partial(nb.njit, cache=True, _nrt=False, forceinline=True)
 
 
 @nb.njit(cache=True)

@@ -68,7 +68,7 @@ def _inter(d, st, a, b):  # type: ignore[no-untyped-def]
     return improved
 
 
-@uncounted
+@uncounted(forceinline=False)
 def descend(d, st, unserved, n_unserved, max_rounds):  # type: ignore[no-untyped-def]
     """Rounds of insert, replace, intra- and inter-route moves until a round finds
     nothing (or max_rounds); in place, returns the number of unserved tasks left."""

@@ -84,7 +84,7 @@ def suffix(suf, R, lens, v, p):  # type: ignore[no-untyped-def]
                R[v, lens[v] + 1])
 
 
-@uncounted
+@uncounted(forceinline=False)
 def refresh(d, st, v):  # type: ignore[no-untyped-def]
     """Recompute route v's segments, cost and completion after it changed.
 
