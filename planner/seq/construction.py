@@ -7,6 +7,7 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
+from planner.seq.borrow import uncounted
 from planner.seq.routes import solution_cost
 from planner.seq.segments import BIG, EPS
 
@@ -35,23 +36,33 @@ class Ant(NamedTuple):
     closed: np.ndarray  # (m,) nothing more fits in this route
     wbuf: np.ndarray  # (n+1,) weights of the feasible candidates
     jbuf: np.ndarray  # (n+1,) the candidates
+    lost: np.ndarray  # (n+1,) tasks each candidate strands (look-ahead)
 
 
 @nb.njit(cache=True)
-def _new_ant(d, R, lens):  # type: ignore[no-untyped-def]
+def _new_ant(d):  # type: ignore[no-untyped-def]
+    """An ant's arrays, allocated once per colony (`construct` may not allocate)."""
     m, n1 = d.x0.shape[0], d.T.shape[0]
-    ant = Ant(np.zeros(n1, dtype=np.bool_), np.empty(m, dtype=np.int64),
-              np.empty(m, dtype=np.float64), np.zeros(m, dtype=np.float64),
-              np.zeros(m, dtype=np.bool_), np.empty(n1, dtype=np.float64),
-              np.empty(n1, dtype=np.int64))
-    for v in range(m):
+    return Ant(np.zeros(n1, dtype=np.bool_), np.empty(m, dtype=np.int64),
+               np.empty(m, dtype=np.float64), np.zeros(m, dtype=np.float64),
+               np.zeros(m, dtype=np.bool_), np.empty(n1, dtype=np.float64),
+               np.empty(n1, dtype=np.int64), np.empty(n1, dtype=np.int64))
+
+
+@uncounted
+def _start(d, ant, R, lens):  # type: ignore[no-untyped-def]
+    """The ant at the vehicles' starts, nothing visited."""
+    for j in range(ant.visited.shape[0]):
+        ant.visited[j] = False
+    for v in range(ant.cur.shape[0]):
         ant.cur[v] = R[v, 0]
         ant.tm[v] = d.x0[v] + d.S[R[v, 0]]
+        ant.load[v] = 0.0
+        ant.closed[v] = False
         lens[v] = 0
-    return ant
 
 
-@nb.njit(cache=True)
+@uncounted
 def _horizon(d):  # type: ignore[no-untyped-def]
     """The latest finite window close: normalises the slack penalty."""
     horizon = 0.0
@@ -61,7 +72,7 @@ def _horizon(d):  # type: ignore[no-untyped-def]
     return horizon if horizon > 0.0 else 1.0
 
 
-@nb.njit(cache=True)
+@uncounted
 def _weigh(d, rule, ant, tau, pen, cand, horizon, v):  # type: ignore[no-untyped-def]
     """Fill ant.wbuf/jbuf with the feasible next tasks of vehicle v and their weights
     tau^beta * eta^gamma (eq. 7); returns how many.
@@ -101,7 +112,7 @@ def _weigh(d, rule, ant, tau, pen, cand, horizon, v):  # type: ignore[no-untyped
     return cnt
 
 
-@nb.njit(cache=True)
+@uncounted
 def _keep_least_lost(d, ant, v, cnt):  # type: ignore[no-untyped-def]
     """Look-ahead for tight windows: zero the weight of candidates that strand more tasks.
 
@@ -112,7 +123,7 @@ def _keep_least_lost(d, ant, v, cnt):  # type: ignore[no-untyped-def]
     """
     T, L, tm, i = d.T, d.L, ant.tm, ant.cur[v]
     best = 1 << 30
-    lost = np.zeros(cnt, dtype=np.int64)
+    lost = ant.lost
     for c in range(cnt):
         j = ant.jbuf[c]
         dj = max(tm[v] + T[i, j], d.E[j]) + d.S[j]
@@ -132,7 +143,7 @@ def _keep_least_lost(d, ant, v, cnt):  # type: ignore[no-untyped-def]
             ant.wbuf[c] = 0.0
 
 
-@nb.njit(cache=True)
+@uncounted
 def _reachable_by_other(d, ant, v, k):  # type: ignore[no-untyped-def]
     for w in range(ant.cur.shape[0]):
         if w != v and not ant.closed[w] and ant.tm[w] + d.T[ant.cur[w], k] <= d.L[k] + EPS:
@@ -140,7 +151,7 @@ def _reachable_by_other(d, ant, v, k):  # type: ignore[no-untyped-def]
     return False
 
 
-@nb.njit(cache=True)
+@uncounted
 def _pick(wbuf, cnt, q0, r1, r2):  # type: ignore[no-untyped-def]
     """ACS pseudo-random-proportional rule: the heaviest with probability q0, else
     roulette."""
@@ -162,7 +173,7 @@ def _pick(wbuf, cnt, q0, r1, r2):  # type: ignore[no-untyped-def]
     return cnt - 1
 
 
-@nb.njit(cache=True)
+@uncounted
 def _vehicle(rule, ant, v):  # type: ignore[no-untyped-def]
     """The vehicle that extends next: the open one free earliest, or (vehicle by
     vehicle) v itself; -1 when none is left."""
@@ -176,15 +187,16 @@ def _vehicle(rule, ant, v):  # type: ignore[no-untyped-def]
     return v
 
 
-@nb.njit(cache=True)
-def construct(d, rule, tau, pen, cand, q0, rand, R, lens, lookahead):  # type: ignore[no-untyped-def]
-    """One ant (ACS rule, eq. 7): fills R/lens, returns number of tasks served.
+@uncounted
+def construct(d, rule, ant, tau, pen, cand, q0, rand, R, lens, lookahead):  # type: ignore[no-untyped-def]
+    """One ant (ACS rule, eq. 7) in `ant`'s arrays (`_new_ant`): fills R/lens,
+    returns number of tasks served.
 
     ``lookahead``: among feasible candidates keep those that strand the fewest other
     tasks (`_keep_least_lost`); the solver turns it on while tasks go unserved.
     ``rand`` is read two numbers a step, cyclically.
     """
-    ant = _new_ant(d, R, lens)
+    _start(d, ant, R, lens)
     horizon = _horizon(d)
     ri = 0
     served = 0
@@ -232,12 +244,13 @@ def construct_colony(d, rule, tau, pen, cand, q0s, rands, lookahead):  # type: i
     best_lens = np.zeros(m, dtype=np.int64)
     best_served = -1
     best_obj = np.inf
+    ant = _new_ant(d)
     for a in range(rands.shape[0]):
         R[:, :] = 0
         R[:, 0] = d.starts
         R[:, 1] = d.ends2
         lens[:] = 0
-        served = construct(d, rule, tau, pen, cand, q0s[a], rands[a], R, lens, lookahead)
+        served = construct(d, rule, ant, tau, pen, cand, q0s[a], rands[a], R, lens, lookahead)
         obj, _ = solution_cost(d, R, lens)
         if served > best_served or (served == best_served and obj < best_obj):
             best_served = served
