@@ -5,13 +5,22 @@ source (or under `NUMBA_CACHE_DIR`). From a cold cache that takes about a minute
 on two cores, which nobody should meet in the middle of a demo or a planning
 time limit: `make` warms the cache at install (`antfleet warmup`), and the
 processes that plan say so in one line when they still have to compile.
+
+numba keys a cache entry on its own source file only, so a kernel that inlines
+kernels from other files (the local search inlines segments.py, state.py, ...)
+would load stale code after those change. `drop_stale_kernels` guards that: it
+hashes every source the kernels are compiled from (`STAMPED`) and, when the hash
+differs from the one stored beside the cache, deletes those modules' cache files
+so they compile afresh. `planner.seq` calls it on import, before any kernel loads.
 """
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
@@ -28,9 +37,77 @@ _ENTRY_POINTS = (
     ("planner.legs", "_polyline_time"),
     ("planner.legs", "_leg_terms"),
 )
+# Sources of the kernels, relative to the repository root: planner/seq's compile
+# into one another; legs.py's kernels read planner.motion's constants.
+STAMPED = ("planner/seq", "planner/legs.py", "planner/motion.py")
+_ROOT = Path(__file__).resolve().parent.parent
+_STAMP_NAME = "planner-kernels.stamp"
+
 COMPILE_ESTIMATE = "about a minute on 2 cores"
 COMPILE_NOTE = (f"compiling the planner's kernels (first run after install, "
                 f"{COMPILE_ESTIMATE}; cached afterwards)")
+
+
+def _sources() -> list[Path]:
+    out: list[Path] = []
+    for rel in STAMPED:
+        p = _ROOT / rel
+        out.extend(sorted(p.rglob("*.py")) if p.is_dir() else [p])
+    return out
+
+
+def source_stamp() -> str:
+    """A hash of every kernel source (`STAMPED`), paths and contents."""
+    h = hashlib.sha256()
+    for p in _sources():
+        h.update(p.relative_to(_ROOT).as_posix().encode() + b"\0" + p.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def _probe() -> None:
+    """Stands in for a kernel when asking numba where a file's cache lives."""
+
+
+def _cache_dir(py_file: Path) -> Path | None:
+    """Where numba caches the kernels of `py_file` (beside it or under NUMBA_CACHE_DIR)."""
+    try:
+        from numba.core import caching
+
+        impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl")  # noqa: B009
+        for cls in impl._locator_classes:
+            loc = cls.from_function(_probe, str(py_file))
+            if loc is not None:
+                return Path(loc.get_cache_path())
+    except Exception:  # noqa: BLE001 - a numba without these internals
+        return None
+    return None
+
+
+def drop_stale_kernels() -> bool:
+    """Delete the cached kernels of `STAMPED` when any of those sources changed since
+    they were cached (or when no stamp says); True if it did. Cheap when current."""
+    sources = _sources()
+    home = _cache_dir(_ROOT / "planner/seq/entry.py")
+    if home is None:
+        return False
+    stamp = source_stamp()
+    stamp_file = home / _STAMP_NAME
+    try:
+        if stamp_file.read_text() == stamp:
+            return False
+    except OSError:
+        pass
+    for src in sources:
+        where = _cache_dir(src)
+        if where is None:
+            continue
+        for f in [*where.glob(f"{src.stem}.*.nbi"), *where.glob(f"{src.stem}.*.nbc")]:
+            f.unlink(missing_ok=True)
+    try:
+        stamp_file.write_text(stamp)
+    except OSError:
+        pass
+    return True
 
 
 def _has_cache(module: str, name: str) -> bool:
@@ -95,4 +172,5 @@ def _run_tiny_plans() -> None:
     plan(PlanningProblem(roadmap, (start,), tasks), MaxIterations(2), seed=0)
 
 
-__all__ = ["COMPILE_ESTIMATE", "COMPILE_NOTE", "cache_is_warm", "warm"]
+__all__ = ["COMPILE_ESTIMATE", "COMPILE_NOTE", "STAMPED", "cache_is_warm", "drop_stale_kernels",
+           "source_stamp", "warm"]

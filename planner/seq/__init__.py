@@ -1,5 +1,6 @@
 """Sequencing core: multi-vehicle task sequencing under hard time windows (ACO + local search)."""
 
+from planner.jit import drop_stale_kernels
 from planner.seq.aco import IterationInfo, SeqResult, solve, warm_up
 from planner.seq.evaluate import (
     Evaluation,
@@ -17,6 +18,8 @@ from planner.seq.stop import (
     StoppingRule,
     StopWhen,
 )
+
+drop_stale_kernels()  # importing compiles nothing; before any kernel loads (see planner.jit)
 
 __all__ = [
     "SeqInstance",
