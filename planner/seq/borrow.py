@@ -4,15 +4,16 @@ numba reference-counts every array each time it is passed to a function, read
 from a tuple or struct, or bound to a variable. With the instance and the search
 state as named tuples of ~20 arrays, that was half the local search's time on
 multi-vehicle instances (perf: 48 % in NRT_incref and NRT_decref's atomics).
-Two measures, both needed:
+Three measures:
 
 - a view without a meminfo (`borrowed`) is not counted: the atomic is skipped,
   but each count is still a call (NRT_incref is never inlined), ~20 per call of
   an operator;
-- so the local search (`planner.seq.search`, `segments`, `routes`) is compiled
-  with ``@nb.njit(cache=True, _nrt=False)``, which emits no counts at all. Such a
+- so the local search (`planner.seq.search`, `segments`, `routes`) and the ants
+  (`construction.construct`) are compiled with
+  ``@nb.njit(cache=True, _nrt=False)``, which emits no counts at all. Such a
   kernel may not allocate (no np.empty, no .copy(): scratch comes from
-  `search.state.workspace`) nor read a StructRef, and may only call kernels
+  `search.state.workspace`, `construction._new_ant`) nor read a StructRef, and may only call kernels
   compiled the same way (a counting kernel first compiled from inside one fails
   with "NRT required but not enabled"). Counting kernels may call it freely.
   On R101.50 this took the local search from 1.9x to ~1.4x the old
