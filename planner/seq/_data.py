@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from planner.seq._kernels import BIG
 from planner.seq.instance import SeqInstance
+from planner.seq.segments import BIG
 
 
 @dataclass(frozen=True)
@@ -19,6 +20,7 @@ class Packed:
     S: np.ndarray
     Q: np.ndarray
     cap: float
+    starts: np.ndarray
     x0: np.ndarray  # time each vehicle leaves... is at its start: max(ready, earliest[start])
     ready: np.ndarray
     ends2: np.ndarray  # end node, the dummy node n for open routes
@@ -26,21 +28,13 @@ class Packed:
     mw: float
     tasks: np.ndarray
     width: int  # columns of a route array: tasks + start + end
+    N: np.ndarray  # (n+1, 5) each node as a segment: E, L, S, 0, Q
 
-    def costargs(self) -> tuple:  # type: ignore[type-arg]
-        return (
-            self.T,
-            self.C,
-            self.E,
-            self.L,
-            self.S,
-            self.Q,
-            self.cap,
-            self.x0,
-            self.ready,
-            self.trivial,
-            self.mw,
-        )
+    def arrays(self) -> tuple[Any, ...]:
+        """The fields of `planner.seq.data.Data`, in order: spread them into a
+        `planner.seq.entry` kernel."""
+        return (self.T, self.C, self.E, self.L, self.S, self.Q, self.cap, self.starts,
+                self.x0, self.ready, self.ends2, self.trivial, self.mw, self.tasks, self.N)
 
 
 def _finite(a: np.ndarray, big: float) -> np.ndarray:
@@ -75,6 +69,7 @@ def pack(inst: SeqInstance) -> Packed:
         S=S,
         Q=Q,
         cap=cap,
+        starts=inst.starts.astype(np.int64),
         x0=x0.astype(float),
         ready=inst.ready.astype(float),
         ends2=ends2,
@@ -82,6 +77,7 @@ def pack(inst: SeqInstance) -> Packed:
         mw=float(inst.makespan_weight),
         tasks=inst.tasks.astype(np.int64),
         width=inst.n_tasks + 2,
+        N=np.ascontiguousarray(np.column_stack([E, L, S, np.zeros(n + 1), Q])),
     )
 
 
