@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-# The planner's numba kernels compile once into the cache (about a minute on 2 cores),
+# The planner's numba kernels compile once into the cache (about 90 s on 2 cores),
 # so no demo, fleet or test waits for them; a warm cache makes this a second's check.
 warm: $(STAMP)
 	$(BIN)/antfleet warmup

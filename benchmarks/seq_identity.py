@@ -118,7 +118,7 @@ def run_case(build: Callable[[], SeqInstance], seed: int, iters: int) -> dict[st
 
 def run_all() -> dict[str, dict[str, Any]]:
     t0 = time.perf_counter()
-    print("warming the numba cache (about a minute when cold)...", flush=True)
+    print("warming the numba cache (about 90 s when cold)...", flush=True)
     warm_up()
     print(f"  warm after {time.perf_counter() - t0:.1f} s", flush=True)
     out: dict[str, dict[str, Any]] = {}

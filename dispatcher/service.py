@@ -175,7 +175,7 @@ class ProcessPlanner:
 
 _WORKER: dict[str, Any] = {}
 WARM_UP_REPORT_S = 10.0  # a line in the log this often while the planner compiles
-WARM_UP_LIMIT_S = 900.0  # a cold compile takes about a minute; a loaded machine, a few
+WARM_UP_LIMIT_S = 900.0  # a cold compile takes about 90 s; a loaded machine, a few
 
 
 def _worker_init(roadmap: RoadmapLike, kinematics: Any, footprint: Any, hurry: Any) -> None:

@@ -1,7 +1,7 @@
 """The planner's compiled (numba) kernels: is the on-disk cache warm, and warm it.
 
 numba compiles a kernel on its first call and caches the machine code beside the
-source (or under `NUMBA_CACHE_DIR`). From a cold cache that takes about a minute
+source (or under `NUMBA_CACHE_DIR`). From a cold cache that takes about 90 s
 on two cores, which nobody should meet in the middle of a demo or a planning
 time limit: `make` warms the cache at install (`antfleet warmup`), and the
 processes that plan say so in one line when they still have to compile.
@@ -43,7 +43,7 @@ STAMPED = ("planner/seq", "planner/legs.py", "planner/motion.py")
 _ROOT = Path(__file__).resolve().parent.parent
 _STAMP_NAME = "planner-kernels.stamp"
 
-COMPILE_ESTIMATE = "about a minute on 2 cores"
+COMPILE_ESTIMATE = "about 90 s on 2 cores"
 COMPILE_NOTE = (f"compiling the planner's kernels (first run after install, "
                 f"{COMPILE_ESTIMATE}; cached afterwards)")
 
