@@ -870,7 +870,8 @@ class DispatcherCore:
             if task.station in self.roadmap.stations:
                 continue
             self.book.end(task, TaskState.UNSERVED, OutcomeCode.UNREACHABLE,
-                     f"station {task.station!r} is not on the map this dispatcher resumed with")
+                          f"station {task.station!r} is not on the map this dispatcher "
+                          "resumed with")
             out.ops.append(SaveTask(task))
             self._order_changed(task.order_id, now, out)
 

@@ -81,7 +81,6 @@ class TaskRecord:
             reason=self.reason[:MAX_REASON] if self.reason else None)
 
 
-
 @dataclass
 class OrderRecord:
     order_id: str
