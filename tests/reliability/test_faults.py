@@ -41,7 +41,7 @@ SPEED = 10.0
 REASSIGN_FLEET_S = 3.0
 STUCK_FLEET_S = 30.0  # ten times the target: no slow schedule, only a stuck one, takes this
 # The fleet speed of the reassignment test; see _reassign_budget for why it is not SPEED.
-REASSIGN_SPEED = 2.0
+REASSIGN_SPEED = 2.5
 
 
 def _done(f: Fleet) -> set[str]:
@@ -127,14 +127,17 @@ def test_killed_and_frozen_agents_tasks_move_to_the_third_robot(tmp_path: Path) 
     machine, not the product, and is a benchmark's number. At REASSIGN_SPEED that
     schedule, with room for a run overrunning once on a loaded machine, fits the target
     (checked below)."""
-    stations = ["s01", "s04", "s06", "s09", "s11", "s14", "s16", "s03", "s13"]
+    # After both faults one robot does all that is left alone, so the work left sets the
+    # test's length: two tasks an order, a 1 s service, no station in the far rows (nine
+    # tasks there kept the last robot busy 37 s wall at x2).
+    stations = ["s01", "s04", "s06", "s09", "s11", "s14"]
     with fleet(tmp_path, 3, REASSIGN_SPEED) as f:
         cfg = FleetConfig.model_validate_json(f.config.read_text())
         budget, made_of = _reassign_budget(cfg)
         assert budget <= REASSIGN_FLEET_S, (
             f"test set-up: the dispatcher's own schedule ({made_of} = {budget:.2f} fleet s) "
             f"cannot meet {REASSIGN_FLEET_S} fleet s; lower REASSIGN_SPEED")
-        orders = [order(f"o{i}", *stations[3 * i: 3 * i + 3]) for i in range(3)]
+        orders = [order(f"o{i}", *stations[2 * i: 2 * i + 2], service=1.0) for i in range(3)]
         for o in orders:
             f.client.submit(o)
         # Failure timeouts only, in fleet time: a robot finishes a task well within 150
