@@ -26,6 +26,7 @@ COMMAND_MODULES = [
     "antfleet.cmd_demo",
     "antfleet.cmd_up",
     "antfleet.cmd_web",
+    "antfleet.cmd_live",
     "antfleet.cmd_client",
     "antfleet.cmd_plan",
     "antfleet.cmd_agent",
