@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import queue
+import re
 import sys
 import tempfile
 import threading
@@ -56,6 +57,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="keep the fleet running when its router, dispatcher or recorder dies")
     p.add_argument("--quiet", action="store_true", help="no live status view")
     add_web_args(p)
+    from antfleet.live import DEFAULT_LISTEN as LIVE_LISTEN
+
+    p.add_argument("--live", nargs="?", const=LIVE_LISTEN, default=None, metavar="HOST:PORT",
+                   help="also serve the fleet to Foxglove or Lichtblick (`antfleet live`; "
+                   f"{LIVE_LISTEN} when no address is given)")
     p.set_defaults(func=_run)
 
 
@@ -91,7 +97,8 @@ def _run(args: argparse.Namespace) -> int:
         endpoint=args.connect or args.listen or cfg.endpoint,
         embedded_router=args.connect is None,
         record=Path(args.record) if args.record else None, zenoh_config=args.zenoh_config,
-        zenoh_config_dir=Path(args.zenoh_config_dir) if args.zenoh_config_dir else None)
+        zenoh_config_dir=Path(args.zenoh_config_dir) if args.zenoh_config_dir else None,
+        live=args.live)
     stop = stop_event(grace_s=None)  # fleet.stop() bounds each child's shutdown itself
     fleet = fleet_processes(plan, args)
     if not plan.embedded_router:
@@ -169,9 +176,23 @@ def _watch(fleet: FleetProcesses, plan: LaunchPlan, stop: threading.Event,
 
         if isinstance(fleet, WebFleet):
             print(f"antfleet up: dashboard at {fleet.url()}", flush=True)
+        if plan.live is not None:
+            print(f"antfleet up: Foxglove live view at {live_url(fleet)}", flush=True)
         _live(fleet, box, stop, quiet, keep_going, reported)
         sub.undeclare()
     return sorted(reported)
+
+
+def live_url(fleet: FleetProcesses, timeout: float = 30.0) -> str:
+    """The ws:// URL the live child printed (its log), or where it was asked to listen."""
+    child = fleet.child("live")
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and child.running:
+        text = child.log_path.read_text(errors="replace") if child.log_path.exists() else ""
+        if m := re.search(r"antfleet live: fleet .* at (ws://\S+)", text):
+            return m.group(1)
+        time.sleep(0.2)
+    return f"ws://{fleet.plan.live} (not answering yet; see {child.log_path})"
 
 
 def _probe(box: queue.Queue[bytes], stop: threading.Event) -> Callable[[float], FleetStatus | None]:

@@ -56,6 +56,9 @@ class LaunchPlan:
     # then connects with its own credentials.
     zenoh_config_dir: Path | None = None
     agent_faults: dict[str, str] = field(default_factory=dict)
+    # `antfleet live` on this HOST:PORT, or None. It reads all the recorder reads, so it
+    # connects with the recorder's identity; like an agent, its death does not stop the fleet.
+    live: str | None = None
 
 
 def free_tcp_endpoint() -> str:
@@ -143,6 +146,9 @@ class FleetProcesses:
             out.append(Child("recorder", ["record", "--out", str(p.record), "--config", cfg,
                                           *self._bus("recorder"), *self._clock()],
                              logs / "recorder.log"))
+        if p.live is not None:  # as the recorder: hears the fleet from its first message
+            out.append(Child("live", ["live", "--listen", p.live, "--config", cfg,
+                                      *self._bus("recorder")], logs / "live.log"))
         out.append(Child("dispatcher", ["dispatcher", "--config", cfg, "--journal",
                                         str(logs / "journal.db"), *self._bus("dispatcher"),
                                         *self._clock()], logs / "dispatcher.log"))
@@ -158,6 +164,13 @@ class FleetProcesses:
         self.plan.run_dir.mkdir(parents=True, exist_ok=True)
         if self.plan.embedded_router:
             check_port_free(self.plan.endpoint)
+        if self.plan.live is not None:
+            from antfleet.live import LiveError, check_listen_free
+
+            try:
+                check_listen_free(self.plan.live)  # refused before anything starts
+            except LiveError as exc:
+                raise LaunchError(str(exc)) from None
         env = child_env({**os.environ, "PYTHONUNBUFFERED": "1"})
         try:
             self._start_all(env)
