@@ -13,7 +13,7 @@ import subprocess
 import threading
 import time
 from collections import Counter
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -203,11 +203,14 @@ class Fleet:
 
 @contextmanager
 def fleet(tmp: Path, n_robots: int, speed: float, config: FleetConfig | None = None,
-          record: Path | None = None) -> Iterator[Fleet]:
+          record: Path | None = None,
+          before_dispatcher: Callable[[Fleet], None] | None = None) -> Iterator[Fleet]:
     """Router, dispatcher and one agent per robot, all alive; everything stopped on exit.
 
     `config` replaces the fast fleet at the docks (its fleet name must be FLEET);
-    `record` starts a recorder into that file before the dispatcher."""
+    `record` starts a recorder into that file before the dispatcher; `before_dispatcher`
+    is called then too (after the recorder), to start another bystander that must hear
+    the fleet from its first message; what it starts is the caller's to stop."""
     port = free_port()
     cfg = write_config(tmp, n_robots, speed, config)
     f: Fleet | None = None
@@ -228,6 +231,8 @@ def fleet(tmp: Path, n_robots: int, speed: float, config: FleetConfig | None = N
             try:
                 if record is not None:
                     f.start_recorder(record)
+                if before_dispatcher is not None:
+                    before_dispatcher(f)
                 f.start_dispatcher()
                 for rid in robots:
                     f.start_agent(rid)
