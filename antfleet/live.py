@@ -18,7 +18,9 @@ Threads: Zenoh callbacks only put samples on the recorder's bounded `SampleQueue
 costs samples, counted, never memory); the main thread drains it, derives and logs. Of the
 states waiting together in the queue only each robot's newest is sent (states come in bursts
 at up to 100 Hz a robot; a viewer draws far fewer). Nothing a sample holds can stop the
-server: a sample that raises is counted and skipped.
+server: a sample that raises is counted and skipped. Messages over `MAX_MESSAGE_BYTES`
+(1 MiB; maps 8 MiB) are not sent, and the SDK queues at most `BACKLOG` (256) messages for a
+client that lags, so a stalled viewer costs bounded memory.
 
 Late joiners: the SDK's server keeps no history, so a client connecting after the map was
 published would never see it. The latest map (the derived grid and the raw `map` message),
@@ -53,6 +55,13 @@ MAP_RETRY_S = 5.0  # ask again while no map came (the dispatcher may start after
 MAX_QUEUED = 20_000
 MAX_QUEUED_BYTES = 32 * 1024 * 1024
 MAX_BATCH = 5_000  # samples one loop turn takes, so a backlog cannot starve the replay
+MAX_MESSAGE_BYTES = 1024 * 1024
+"""Larger messages are not sent (their channel is still advertised): a 5,000-waypoint plan
+is ~0.6 MB as poses; beyond is junk a viewer cannot use."""
+MAX_MAP_BYTES = 8 * 1024 * 1024  # the map, the contract's largest message (as its model says)
+BACKLOG = 256
+"""Messages the SDK queues per client (its default 1,024); a slow client loses the oldest.
+With the size caps this bounds what a stalled viewer can make the server hold."""
 POLL_S = 0.05
 
 _PUT, _ALIVE, _GONE = 0, 1, 2
@@ -75,6 +84,7 @@ class LiveStats:
     samples: int = 0
     sent: int = 0
     skipped_states: int = 0  # older states of a robot in a batch that held a newer one
+    too_large: int = 0  # over MAX_MESSAGE_BYTES (maps: MAX_MAP_BYTES), not sent
     failed: int = 0
 
 
@@ -135,8 +145,8 @@ class Latch:
 class FoxgloveSink:
     """foxglove-sdk channels made on first use from `Out` items, on a context of our own."""
 
-    def __init__(self, host: str, port: int, name: str, on_subscribe: Callable[[str], None]
-                 ) -> None:
+    def __init__(self, host: str, port: int, name: str, on_subscribe: Callable[[str], None],
+                 big: frozenset[str] = frozenset()) -> None:
         import foxglove
         from foxglove.websocket import ServerListener
 
@@ -147,15 +157,18 @@ class FoxgloveSink:
         self._fg = foxglove
         self._context = foxglove.Context()
         self._channels: dict[tuple[str, str], Any] = {}
+        self._big = big  # topics allowed MAX_MAP_BYTES
         try:
             self.server = foxglove.start_server(name=name, host=host, port=port,
                                                 context=self._context,
-                                                server_listener=Listener())
+                                                server_listener=Listener(),
+                                                message_backlog_size=BACKLOG)
         except RuntimeError as exc:  # FoxgloveError: Failed to bind port: ...
             raise LiveError(f"cannot listen on {host}:{port}: {exc} (another live server? "
                             "pick another with --listen HOST:PORT)") from None
 
-    def log(self, out: Out, log_time_ns: int) -> None:
+    def log(self, out: Out, log_time_ns: int) -> bool:
+        """Log `out` on its channel (made if new); False if it is too large to send."""
         ch = self._channels.get((out.topic, out.encoding))
         if ch is None:
             fg = self._fg
@@ -167,7 +180,10 @@ class FoxgloveSink:
             ch = fg.Channel(out.topic, schema=schema, message_encoding=out.encoding,
                             context=self._context, metadata=dict(out.metadata or {}))
             self._channels[(out.topic, out.encoding)] = ch
+        if len(out.data) > (MAX_MAP_BYTES if out.topic in self._big else MAX_MESSAGE_BYTES):
+            return False
         ch.log(out.data, log_time=log_time_ns)
+        return True
 
     def stop(self) -> None:
         self.server.stop()
@@ -272,7 +288,7 @@ def batch(queue: SampleQueue, timeout: float) -> list[tuple[int, str, bytes, int
     return items
 
 
-def newest_states(items: list[tuple[int, str, bytes, int]]) -> set[int]:
+def superseded_states(items: list[tuple[int, str, bytes, int]]) -> set[int]:
     """Indexes of states superseded by a newer state of the same key in `items`."""
     last = {key: i for i, (kind, key, _, _) in enumerate(items)
             if kind == _PUT and key.endswith("/state")}
@@ -299,7 +315,8 @@ def serve(opts: LiveOptions, stop: threading.Event, say: Callable[[str], None] =
         if latch.latched(topic):
             replay_due.set()
 
-    sink = FoxgloveSink(host, port, f"antfleet {opts.fleet}", on_subscribe)
+    sink = FoxgloveSink(host, port, f"antfleet {opts.fleet}", on_subscribe,
+                        big=frozenset({MAP_TOPIC, bus.keys.map()}))
     stats = LiveStats()
     plans = Once()
     try:
@@ -311,7 +328,7 @@ def serve(opts: LiveOptions, stop: threading.Event, say: Callable[[str], None] =
         next_replay = time.monotonic() + REPLAY_PERIOD_S
         while not stop.is_set():
             items = batch(bus.queue, POLL_S)
-            skip = newest_states(items)
+            skip = superseded_states(items)
             stats.skipped_states += len(skip)
             for i, (kind, key, payload, t) in enumerate(items):
                 if i in skip or (kind == _PUT and key.endswith("/plan")
@@ -323,9 +340,11 @@ def serve(opts: LiveOptions, stop: threading.Event, say: Callable[[str], None] =
                         layout.liveliness(key, kind == _ALIVE, t)
                     for out in outs:
                         if isinstance(out, Out):
-                            latch.keep(out)
-                            sink.log(out, out.log_time_ns)
-                            stats.sent += 1
+                            if sink.log(out, out.log_time_ns):
+                                latch.keep(out)
+                                stats.sent += 1
+                            else:
+                                stats.too_large += 1
                 except Exception:  # noqa: BLE001 - no sample may stop the live view
                     stats.failed += 1
             now = time.monotonic()
@@ -346,7 +365,7 @@ def serve(opts: LiveOptions, stop: threading.Event, say: Callable[[str], None] =
         dropped = sum(bus.queue.dropped().values())
         say(f"antfleet live: stopped; {stats.samples} samples, {stats.sent} messages sent, "
             f"{stats.skipped_states} older states skipped, {dropped} dropped (queue full), "
-            f"{stats.failed} failed")
+            f"{stats.too_large} too large, {stats.failed} failed")
         return 0
     finally:
         bus.close()

@@ -10,7 +10,15 @@ import pytest
 from websockets.sync.client import connect
 from websockets.typing import Subprotocol
 
-from antfleet.live import FoxgloveSink, Latch, LiveError, Once, newest_states, parse_listen
+from antfleet.live import (
+    MAX_MESSAGE_BYTES,
+    FoxgloveSink,
+    Latch,
+    LiveError,
+    Once,
+    parse_listen,
+    superseded_states,
+)
 from fleetlog.channels import KEYED_ENCODING, RAW_ENCODING, FleetChannels, Out
 from tests.fleetlog.samples import FLEET, KEYS, every_message
 
@@ -31,7 +39,7 @@ def test_only_the_newest_state_of_a_robot_in_a_batch_is_kept() -> None:
     s1, s2, plan = KEYS.robot_state("r1"), KEYS.robot_state("r2"), KEYS.robot_plan("r1")
     items = [(0, s1, b"a", 0), (0, s2, b"b", 0), (0, plan, b"p", 0), (0, s1, b"c", 0),
              (0, plan, b"q", 0), (1, s1, b"", 0)]
-    assert newest_states(items) == {0}
+    assert superseded_states(items) == {0}
 
 
 def test_a_plan_both_subscribers_deliver_is_sent_once_and_memory_is_bounded() -> None:
@@ -57,7 +65,8 @@ def test_the_latch_keeps_what_a_late_client_needs() -> None:
 
 def test_the_server_advertises_what_the_recorder_would_write() -> None:
     """Every channel the derivation makes (typed, schema-less, raw, keyed, derived) is
-    advertised with its encoding, schema name and schema, and its bytes arrive."""
+    advertised with its encoding, schema name and schema, and its bytes arrive; a message
+    over the size cap is not sent, but its channel is advertised."""
     subscribed: list[str] = []
     sink = FoxgloveSink("127.0.0.1", 0, "test", subscribed.append)
     try:
@@ -65,12 +74,13 @@ def test_the_server_advertises_what_the_recorder_would_write() -> None:
         outs: list[Out] = []
         samples = [(k, m.to_bytes()) for k, m in every_message()] + [
             (KEYS.robot_state("r3"), b"\xff junk"), (f"antfleet/{FLEET}/new/key", b"{}"),
-            (KEYS.order_status("o2"), b'{"order_id": "o3"}')]
+            (KEYS.order_status("o2"), b'{"order_id": "o3"}'),
+            (KEYS.robot_events("r4"), b"\xfe" * (MAX_MESSAGE_BYTES + 1))]
         for i, (key, payload) in enumerate(samples):
             outs += [o for o in ch.sample(key, payload, T0 + i) if isinstance(o, Out)]
         outs += [o for o in ch.liveliness(KEYS.robot_alive("r1"), True, T0) if isinstance(o, Out)]
-        for o in outs:
-            sink.log(o, o.log_time_ns)
+        sent = [sink.log(o, o.log_time_ns) for o in outs]
+        assert sent.count(False) == 1 and not sent[-2]  # the oversized one: advertised only
         want = {o.topic: (o.encoding, o.schema or "",
                           o.schema_data().decode() if o.schema_data else "") for o in outs}
         assert {RAW_ENCODING, KEYED_ENCODING} <= {e for e, _, _ in want.values()}
@@ -85,13 +95,14 @@ def test_the_server_advertises_what_the_recorder_would_write() -> None:
             got = {c["topic"]: (c["encoding"], c["schemaName"], c["schema"])
                    for c in channels.values()}
             assert got == want
-            raw = next(cid for cid, c in channels.items() if c["encoding"] == RAW_ENCODING)
+            raw = next(cid for cid, c in channels.items()
+                       if c["topic"] == KEYS.robot_state("r3"))
             ws.send(json.dumps({"op": "subscribe",
                                 "subscriptions": [{"id": 7, "channelId": raw}]}))
             deadline = time.monotonic() + 10
             while not subscribed and time.monotonic() < deadline:
                 time.sleep(0.01)
-            sink.log(next(o for o in outs if o.encoding == RAW_ENCODING), T0)
+            sink.log(next(o for o in outs if o.topic == KEYS.robot_state("r3")), T0)
             frame = ws.recv(timeout=10)
             assert isinstance(frame, bytes) and frame[0] == 1 and frame[13:] == b"\xff junk"
         assert subscribed == [KEYS.robot_state("r3")]
