@@ -10,11 +10,6 @@ from schemas.transport import SessionSettings
 
 DEFAULT_LISTEN = "127.0.0.1:8765"  # Foxglove's and Lichtblick's default WebSocket URL
 REPLAY_PERIOD_S = 2.0
-MAP_QUERY_TIMEOUT_S = 2.0
-MAP_RETRY_S = 5.0  # ask again while no map came (the dispatcher may start after us)
-MAX_QUEUED = 20_000
-MAX_QUEUED_BYTES = 32 * 1024 * 1024
-MAX_BATCH = 5_000  # samples one loop turn takes, so a backlog cannot starve the replay
 MAX_MESSAGE_BYTES = 1024 * 1024
 """Larger messages are not sent (their channel is still advertised): a 5,000-waypoint plan
 is ~0.6 MB as poses; beyond is junk a viewer cannot use."""

@@ -8,7 +8,7 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-from antfleet.live.bus import ALIVE, PUT, Item, LiveBus, Once, batch, superseded_states
+from antfleet.live.bus import live_tap
 from antfleet.live.options import (
     POLL_S,
     REPLAY_PERIOD_S,
@@ -18,6 +18,7 @@ from antfleet.live.options import (
     ws_url,
 )
 from antfleet.live.sink import FoxgloveSink, Latch
+from antfleet.tap import ALIVE, PUT, BusTap, Item, Once, superseded_states
 from dispatcher.client import CONNECT_TIMEOUT_S
 
 if TYPE_CHECKING:  # the recorder's modules load when serving, not for `antfleet --help`
@@ -27,7 +28,7 @@ if TYPE_CHECKING:  # the recorder's modules load when serving, not for `antfleet
 class _Loop:
     """One server's state between loop turns."""
 
-    def __init__(self, layout: FleetChannels, bus: LiveBus, sink: FoxgloveSink,
+    def __init__(self, layout: FleetChannels, bus: BusTap, sink: FoxgloveSink,
                  latch: Latch, replay_due: threading.Event) -> None:
         self.layout, self.bus, self.sink, self.latch = layout, bus, sink, latch
         self.replay_due = replay_due
@@ -36,7 +37,7 @@ class _Loop:
         self.next_replay = time.monotonic() + REPLAY_PERIOD_S
 
     def turn(self) -> None:
-        items = batch(self.bus.queue, POLL_S)
+        items = self.bus.drain(POLL_S)
         skip = superseded_states(items)
         self.stats.skipped_states += len(skip)
         for i, item in enumerate(items):
@@ -90,7 +91,7 @@ class _Loop:
                 pass
 
     def summary(self) -> str:
-        s, dropped = self.stats, sum(self.bus.queue.dropped().values())
+        s, dropped = self.stats, self.bus.dropped()
         return (f"antfleet live: stopped; {s.samples} samples, {s.sent} messages sent, "
                 f"{s.skipped_states} older states skipped, {dropped} dropped (queue full), "
                 f"{s.too_large} too large, {s.failed} failed")
@@ -106,7 +107,7 @@ def serve(opts: LiveOptions, stop: threading.Event, say: Callable[[str], None] =
     # connected, the session follows a restarted router.
     settings = opts.settings if opts.settings.connect_timeout_s is not None else \
         dataclasses.replace(opts.settings, connect_timeout_s=CONNECT_TIMEOUT_S)
-    bus = LiveBus(settings, opts.fleet)
+    bus = live_tap(settings, opts.fleet)
     latch = Latch(bus.keys.map())
     replay_due = threading.Event()
 

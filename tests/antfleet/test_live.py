@@ -11,9 +11,9 @@ from websockets.sync.client import connect
 from websockets.typing import Subprotocol
 
 from antfleet.live import LiveError, parse_listen
-from antfleet.live.bus import Once, superseded_states
 from antfleet.live.options import MAX_MESSAGE_BYTES
 from antfleet.live.sink import FoxgloveSink, Latch
+from antfleet.tap import Once, superseded_states
 from fleetlog.channels import KEYED_ENCODING, RAW_ENCODING, FleetChannels, Out
 from tests.fleetlog.samples import FLEET, KEYS, every_message
 
