@@ -160,9 +160,15 @@ def _watch(fleet: FleetProcesses, plan: LaunchPlan, stop: threading.Event,
     Returns the names of the children that died."""
     box: queue.Queue[bytes] = queue.Queue(maxsize=16)
     reported: set[str] = set()
-    conf = fleet.zenoh_config_for(watcher_identity(plan.config))
+    who = watcher_identity(plan.config)
+    conf = fleet.zenoh_config_for(who)
     settings = SessionSettings(connect=(plan.endpoint,), config_file=conf)
-    with open_session(settings) as session:
+    try:
+        session = open_session(settings)
+    except Exception as exc:  # noqa: BLE001 - zenoh.ZError is zenoh's own
+        raise LaunchError(f"cannot watch the fleet at {plan.endpoint} as {who!r} "
+                          f"({conf or 'no Zenoh config'}): {str(exc).split(' at ')[0]}") from None
+    with session:
         sub = session.declare_subscriber(
             FleetKeys(plan.config.fleet).fleet_status(),
             lambda s: _offer(box, s.payload.to_bytes()))

@@ -67,16 +67,25 @@ def free_tcp_endpoint() -> str:
         return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
-def _port_of(endpoint: str) -> tuple[str, int] | None:
-    if not endpoint.startswith("tcp/"):
+STREAM_PROTOCOLS = ("tcp/", "tls/")  # Zenoh links over a TCP socket: a port to probe
+
+
+def port_of(endpoint: str) -> tuple[str, int] | None:
+    """(host, port) of a TCP or TLS endpoint (`tls/127.0.0.1:7447`, its `?...`/`#...`
+    options dropped); None for the others (udp, quic, unixsock, ...)."""
+    if not endpoint.startswith(STREAM_PROTOCOLS):
         return None
-    host, _, port = endpoint[4:].rpartition(":")
+    address = endpoint[4:].split("?")[0].split("#")[0]
+    host, _, port = address.rpartition(":")
+    if not host or not port.isdigit():
+        return None
     return host.strip("[]"), int(port)
 
 
 def listening(endpoint: str) -> bool:
-    """Something accepts TCP connections at `endpoint` (non-TCP endpoints: assume so)."""
-    hp = _port_of(endpoint)
+    """Something accepts TCP connections at `endpoint` (a TLS one too: it is TCP below;
+    other protocols: assume so)."""
+    hp = port_of(endpoint)
     if hp is None:
         return True
     with socket.socket(socket.AF_INET6 if ":" in hp[0] else socket.AF_INET) as s:
@@ -89,7 +98,7 @@ def check_port_free(endpoint: str) -> None:
 
     Two routers cannot share a port; before this check, the second `up` lost its
     router and its dispatcher and agents joined the first fleet."""
-    hp = _port_of(endpoint)
+    hp = port_of(endpoint)
     if hp is None:
         return
     taken = listening(endpoint)

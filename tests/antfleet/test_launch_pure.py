@@ -6,7 +6,7 @@ from pathlib import Path
 
 from antfleet.demo import demo_orders
 from antfleet.fleetconf import effective_config, write_config
-from antfleet.launcher import FleetProcesses, LaunchPlan
+from antfleet.launcher import FleetProcesses, LaunchPlan, port_of
 from schemas.config import load_fleet_config
 
 REPO = Path(__file__).resolve().parents[2]
@@ -74,3 +74,14 @@ def test_per_identity_zenoh_configs(tmp_path: Path) -> None:
     (conf / "robot-r1.json5").unlink()
     with pytest.raises(LaunchError, match="robot-r1.json5 is missing"):
         FleetProcesses(plan).specs()
+
+
+def test_tcp_and_tls_endpoints_have_a_port_to_probe_and_the_others_none() -> None:
+    """TLS runs over TCP, so `up` waits for a tls/ router as for a tcp/ one."""
+    assert port_of("tcp/127.0.0.1:7447") == ("127.0.0.1", 7447)
+    assert port_of("tls/127.0.0.1:7448") == ("127.0.0.1", 7448)
+    assert port_of("tls/[::1]:7449?iface=lo") == ("::1", 7449)
+    assert port_of("tcp/localhost:7450#rel=1") == ("localhost", 7450)
+    for other in ("udp/127.0.0.1:7447", "quic/127.0.0.1:7447", "unixsock-stream//tmp/z",
+                  "tcp/nohost"):
+        assert port_of(other) is None, other

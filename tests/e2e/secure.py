@@ -13,25 +13,32 @@ from pathlib import Path
 from tests.procs import REPO, free_port, spawn, stop, wait_port
 
 
-@contextmanager
-def secure_router(tmp: Path, fleet_toml: str) -> Iterator[str]:
-    """Write the fleet config, certificates (tmp/certs) and configs (tmp/conf), start
-    `antfleet router` on them; yields its endpoint and stops it on exit."""
+def secure_files(tmp: Path, fleet_toml: str, endpoint: str) -> Path:
+    """Write the fleet config (tmp/fleet.toml), certificates (tmp/certs) and per-identity
+    configs for `endpoint` (tmp/conf, returned)."""
     config = tmp / "fleet.toml"
     config.write_text(fleet_toml)
     env = {**os.environ, "PYTHON": sys.executable}
     subprocess.run(["bash", str(REPO / "deploy/secure/gen_certs.sh"), str(tmp / "certs"),
                     str(config)], check=True, cwd=REPO, env=env, capture_output=True, timeout=60)
-    port = free_port()
-    endpoint = f"tls/127.0.0.1:{port}"
     subprocess.run([sys.executable, str(REPO / "deploy/secure/gen_acl.py"), str(config),
                     "--certs", str(tmp / "certs"), "--out", str(tmp / "conf"),
                     "--listen", endpoint, "--connect", endpoint],
                    check=True, cwd=REPO, capture_output=True, timeout=60)
+    return tmp / "conf"
+
+
+@contextmanager
+def secure_router(tmp: Path, fleet_toml: str) -> Iterator[str]:
+    """`secure_files`, then `antfleet router` on them; yields its endpoint and stops it
+    on exit."""
+    port = free_port()
+    endpoint = f"tls/127.0.0.1:{port}"
+    conf = secure_files(tmp, fleet_toml, endpoint)
     # --listen equals the file's listen endpoint: `antfleet router` replaces the file's
     # listen/endpoints with its --listen value.
     proc = spawn(["router", "--listen", endpoint, "--zenoh-config",
-                  str(tmp / "conf" / "router.json5")], tmp / "router.log")
+                  str(conf / "router.json5")], tmp / "router.log")
     try:
         wait_port(port)
         yield endpoint

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import signal
 import subprocess
 import sys
@@ -13,6 +14,7 @@ import pytest
 from dispatcher.client import FleetClient
 from schemas.orders import Order, TaskSpec, TimeWindow
 from schemas.transport import SessionSettings
+from tests.e2e.secure import secure_files
 from tests.procs import REPO, endpoint, free_port, spawn, stop, wait_for, wait_port
 
 pytestmark = pytest.mark.e2e
@@ -67,3 +69,30 @@ def test_up_serves_orders_from_cli_and_client_and_records(tmp_path: Path) -> Non
     assert report["fleet"]["completed"] == 2
     assert report["fleet"]["completion_pct"] == pytest.approx(100.0)
     assert report["clearance"] is None or report["clearance"]["distance"] > 0
+
+
+@pytest.mark.skipif(shutil.which("openssl") is None, reason="openssl is not installed")
+def test_up_over_tls_with_per_identity_configs_serves_an_order(tmp_path: Path) -> None:
+    """`up --zenoh-config-dir` on the secure recipe's files (mTLS, ACL): the fleet gets
+    ready and a client under its own certificate has an order completed. The launcher
+    once took a tls/ endpoint for listening at once and its watcher failed to connect."""
+    port = free_port()
+    ep = f"tls/127.0.0.1:{port}"
+    conf = secure_files(tmp_path, 'fleet = "tls"\nspeed = 20.0\n[[robots]]\nrobot_id = "r1"\n'
+                        'start = "dock1"\n[[robots]]\nrobot_id = "r2"\nstart = "dock2"\n', ep)
+    log = tmp_path / "up.log"
+    up = spawn(["up", "--config", str(tmp_path / "fleet.toml"), "--zenoh-config-dir",
+                str(conf), "--listen", ep, "--run-dir", str(tmp_path / "run"), "--quiet"], log)
+    try:
+        wait_for(lambda: "fleet ready" in log.read_text() or up.poll() is not None, 120.0,
+                 "antfleet up to report the fleet ready")
+        assert up.poll() is None, log.read_text()
+        settings = SessionSettings(connect=(ep,), config_file=str(conf / "client.json5"))
+        with FleetClient(settings, fleet="tls", timeout=10.0) as client:
+            order = Order(order_id="tls-1", tasks=[
+                TaskSpec(task_id="a", station="s03", window=TimeWindow(earliest=0, latest=400),
+                         service_time=1.0)])
+            assert client.submit_and_wait(order, timeout=60.0).state == "completed"
+    finally:
+        code = stop(up, signal.SIGINT, timeout=40.0)
+    assert code == 0, log.read_text()
