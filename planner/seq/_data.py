@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
@@ -30,7 +29,7 @@ class Packed:
     width: int  # columns of a route array: tasks + start + end
     N: np.ndarray  # (n+1, 5) each node as a segment: E, L, S, 0, Q
 
-    def arrays(self) -> tuple[Any, ...]:
+    def arrays(self) -> tuple[np.ndarray | float, ...]:
         """The fields of `planner.seq.data.Data`, in order: spread them into a
         `planner.seq.entry` kernel."""
         return (self.T, self.C, self.E, self.L, self.S, self.Q, self.cap, self.starts,

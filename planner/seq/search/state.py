@@ -8,8 +8,7 @@ move in O(1) amortised by growing its middle segment.
 
 from __future__ import annotations
 
-from collections import namedtuple
-from typing import Any
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -22,21 +21,18 @@ from planner.seq.segments import EPS, Seg, broken, cat, end, finish, node, start
 MIN_GAIN = 1e-7
 
 
-FIELDS = (
-    "R",  # (m, W) routes, see planner.seq.routes
-    "lens",  # (m,) tasks per route
-    "pre",  # (m, W, 5) prefix segments
-    "suf",  # (m, W, 5) suffix segments
-    "cost",  # (m,) arc cost of each route
-    "comp",  # (m,) completion time of each route, -1 if infeasible
-    "buf",  # (4,) nodes of the segment a move carries
-    "tmp",  # (2 W,) scratch for moves that exchange tails
-)
+class State(NamedTuple):
+    """The routes under search with their segments (borrowed views, as
+    `planner.seq.data.Data`). Typed for mypy; numba types it from its values."""
 
-
-_namedtuple: Any = namedtuple  # fields from FIELDS: typed by numba, not mypy
-# The routes under search with their segments (borrowed views, as planner.seq.data.Data).
-State = _namedtuple("State", FIELDS)
+    R: np.ndarray  # (m, W) routes, see planner.seq.routes
+    lens: np.ndarray  # (m,) tasks per route
+    pre: np.ndarray  # (m, W, 5) prefix segments
+    suf: np.ndarray  # (m, W, 5) suffix segments
+    cost: np.ndarray  # (m,) arc cost of each route
+    comp: np.ndarray  # (m,) completion time of each route, -1 if infeasible
+    buf: np.ndarray  # (4,) nodes of the segment a move carries
+    tmp: np.ndarray  # (2 W,) scratch for moves that exchange tails
 
 
 @nb.njit(cache=True)
