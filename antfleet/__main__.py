@@ -1,7 +1,11 @@
 import sys
 
-from antfleet.cli import main
-from antfleet.orphan import guard_parent
+try:  # stopped while still starting (a fleet stopped at start-up): an exit code, no traceback
+    from antfleet.cli import main
+    from antfleet.orphan import guard_parent
 
-guard_parent()
-sys.exit(main())
+    guard_parent()
+    code = main()
+except KeyboardInterrupt:
+    code = 130
+sys.exit(code)

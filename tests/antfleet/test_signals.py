@@ -5,6 +5,7 @@ from __future__ import annotations
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 from antfleet.signals import FORCED_EXIT
@@ -129,3 +130,37 @@ def test_a_supervisor_without_grace_is_never_forced() -> None:
     assert proc.poll() is None  # still stopping: its own timeouts bound it, not ours
     proc.kill()
     proc.communicate(timeout=10)
+
+
+
+def test_a_command_stopped_while_it_imports_exits_without_a_traceback() -> None:
+    """A fleet stopped right after it started SIGINTs children still importing: they end
+    with 130 (or 0 once their own handler is in), never with a KeyboardInterrupt
+    traceback in their logs. The signal is sent when `-X importtime` shows the child
+    has imported a given module, so it lands in our start-up at any load (before
+    antfleet/__main__.py runs, Python's own runpy prints it: not ours to catch)."""
+    from tests.procs import free_port
+
+    def imported(line: str) -> bool:  # "import time: self | cumulative |   name"
+        return line.rsplit("|", 1)[-1].strip() == after
+
+    for after in ("antfleet.cli", "antfleet.cmd_up", "zenoh"):
+        proc = subprocess.Popen(
+            [sys.executable, "-X", "importtime", "-m", "antfleet", "router", "--listen",
+             f"tcp/127.0.0.1:{free_port()}"], stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE, text=True)
+        assert proc.stderr is not None
+        watchdog = threading.Timer(120.0, proc.kill)  # the module never showing: no hang
+        watchdog.start()
+        seen = []
+        for line in proc.stderr:
+            seen.append(line)
+            if imported(line):
+                break
+        proc.send_signal(signal.SIGINT)
+        _, rest = proc.communicate(timeout=60)
+        watchdog.cancel()
+        err = "".join(seen) + rest
+        assert any(imported(x) for x in seen), (after, err[-2000:])
+        assert proc.returncode in (0, 130), (after, proc.returncode, err[-2000:])
+        assert "Traceback" not in err, (after, err[-2000:])
