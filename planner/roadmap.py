@@ -44,6 +44,7 @@ class Roadmap:
     footprint: Footprint
     lattice: float
     radius: float = field(default=0.0)  # disc kept free at nodes (bounding radius + clearance)
+    smoothing: str = "none"  # RoadmapSpec.smoothing: how planner.legs drives its legs
     leg_cache: LegCache = field(default_factory=LegCache, init=False, repr=False, compare=False)
     """planner.legs' searches on this roadmap: they live and die with it."""
 
@@ -335,7 +336,7 @@ def build_roadmap(
     nx.set_node_attributes(
         graph, {i: (float(p[0]), float(p[1])) for i, p in enumerate(positions)}, "pos"
     )
-    return Roadmap(grid, graph, positions, stations, footprint, step, r)
+    return Roadmap(grid, graph, positions, stations, footprint, step, r, spec.smoothing)
 
 
 def _main_component(graph: nx.Graph, station_nodes: Iterable[int]) -> set[int] | None:
