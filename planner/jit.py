@@ -36,10 +36,13 @@ _ENTRY_POINTS = (
     ("planner.legs", "_dijkstra"),
     ("planner.legs", "_polyline_time"),
     ("planner.legs", "_leg_terms"),
+    ("planner.legs", "_pose_row"),
+    ("planner.smoothing", "shortcut_polyline"),
 )
 # Sources of the kernels, relative to the repository root: planner/seq's compile
-# into one another; legs.py's kernels read planner.motion's constants.
-STAMPED = ("planner/seq", "planner/legs.py", "planner/motion.py")
+# into one another; legs.py's kernels read planner.motion's constants and call
+# planner.smoothing's.
+STAMPED = ("planner/seq", "planner/legs.py", "planner/motion.py", "planner/smoothing.py")
 _ROOT = Path(__file__).resolve().parent.parent
 _STAMP_NAME = "planner-kernels.stamp"
 
@@ -166,10 +169,12 @@ def _run_tiny_plans() -> None:
 
     grid = OccupancyGrid(np.zeros((40, 40), dtype=bool), resolution=0.1,
                          stations={"a": (0.5, 0.5), "b": (3.5, 3.5), "c": (0.5, 3.5)})
-    roadmap = build_roadmap(grid, robot.footprint, cfg.roadmap)
     start = RobotStart("warm-up", 0.5, 0.5, 0.0, 0.0, robot.kinematics, robot.footprint)
     tasks = tuple(TaskRequest(f"w{i}", "warm-up", s, 0.0, 1e6) for i, s in enumerate("bc"))
-    plan(PlanningProblem(roadmap, (start,), tasks), MaxIterations(2), seed=0)
+    for smoothing in ("none", "shortcut"):  # the shortcut's kernels are called from Python too
+        spec = cfg.roadmap.model_copy(update={"smoothing": smoothing})
+        roadmap = build_roadmap(grid, robot.footprint, spec)
+        plan(PlanningProblem(roadmap, (start,), tasks), MaxIterations(2), seed=0)
 
 
 __all__ = ["COMPILE_ESTIMATE", "COMPILE_NOTE", "STAMPED", "cache_is_warm", "drop_stale_kernels",

@@ -62,6 +62,7 @@ from planner.motion import (
     wrap_angle,
 )
 from planner.problem import RoadmapLike
+from planner.smoothing import NO_GRID, ShortcutGrid, shortcut, shortcut_grid, shortcut_polyline
 from schemas.config import Kinematics
 
 SNAP_EPS = SAME_POINT  # m; a start pose closer than this to its node is on the node
@@ -75,9 +76,19 @@ _trapezoid = nb.njit(cache=True)(trapezoid)
 
 
 class _Lattice:
-    """The roadmap as directed-edge arrays (the states of the augmented graph)."""
+    """The roadmap as directed-edge arrays (the states of the augmented graph), and the
+    inflated map its legs are shortcut on (None: legs drive the lattice path)."""
 
     def __init__(self, roadmap: RoadmapLike) -> None:
+        # Only a planner.roadmap.Roadmap built with smoothing = "shortcut" has what a
+        # shortcut needs (its grid and disc); any other RoadmapLike drives the lattice.
+        grid = getattr(roadmap, "grid", None)
+        self.shortcut: ShortcutGrid | None = None
+        if getattr(roadmap, "smoothing", "none") == "shortcut" and grid is not None:
+            self.shortcut = shortcut_grid(grid, float(getattr(roadmap, "radius", 0.0)))
+        # Shortcut polylines by (nodes, first point): a station's legs for different
+        # headings mostly share their lattice path.
+        self.smoothed: dict[tuple[object, ...], list[tuple[float, float]]] = {}
         g = roadmap.graph
         self.pos: dict[int, tuple[float, float]] = {}
         for n, data in g.nodes(data=True):
@@ -532,6 +543,13 @@ def _make_leg(lat: _Lattice, src: Endpoint, nodes: list[int], kin: Kinematics,
     pts = [lat.pos[n] for n in nodes]
     if src.is_pose and math.hypot(pts[0][0] - src.x, pts[0][1] - src.y) > SNAP_EPS:
         pts.insert(0, (src.x, src.y))
+    if lat.shortcut is not None:
+        key = (tuple(nodes), pts[0])
+        cut = lat.smoothed.get(key)
+        if cut is None:
+            cut = lat.smoothed[key] = [
+                (float(x), float(y)) for x, y in shortcut(lat.shortcut, np.asarray(pts)).tolist()]
+        pts = cut
     steps = [(b[0] - a[0], b[1] - a[1]) for a, b in zip(pts[:-1], pts[1:], strict=True)]
     moving = [d for d in steps if math.hypot(d[0], d[1]) > SNAP_EPS]
     dep = math.atan2(moving[0][1], moving[0][0]) if moving else None
@@ -548,10 +566,12 @@ def _make_leg(lat: _Lattice, src: Endpoint, nodes: list[int], kin: Kinematics,
 def _pose_row(dist: np.ndarray, pred: np.ndarray, inn_ptr: np.ndarray, inn_idx: np.ndarray,
               tail: np.ndarray, xy: np.ndarray, source: int, targets: np.ndarray,
               sx: float, sy: float, theta0: float, snap: float, v: float, a: float,
-              d: float, rate: float, heading_eps: float, threshold: float, min_step: float
-              ) -> np.ndarray:  # pragma: no cover
+              d: float, rate: float, heading_eps: float, threshold: float, min_step: float,
+              smooth: bool, blocked: np.ndarray, gx0: float, gy0: float, gres: float,
+              gstep: float) -> np.ndarray:  # pragma: no cover
     """Per target: (time, f1, f3, turned, f4, arrive heading or nan, reachable) of the leg
-    from a robot's pose, as `_Search.node_path` + `_make_leg` would build it."""
+    from a robot's pose, as `_Search.node_path` + `_make_leg` would build it (`smooth`:
+    shortcut on `blocked`, planner.smoothing)."""
     out = np.full((targets.shape[0], 7), np.nan)
     nodes = np.empty(tail.shape[0] + 1, dtype=np.int64)
     for k in range(targets.shape[0]):
@@ -582,6 +602,8 @@ def _pose_row(dist: np.ndarray, pred: np.ndarray, inn_ptr: np.ndarray, inn_idx: 
         for i in range(count):
             n = nodes[count - 1 - i]
             pts[lead + i, 0], pts[lead + i, 1] = xy[n, 0], xy[n, 1]
+        if smooth:
+            pts = shortcut_polyline(pts, blocked, gx0, gy0, gres, gstep)
         for i in range(pts.shape[0] - 2, -1, -1):
             dx, dy = pts[i + 1, 0] - pts[i, 0], pts[i + 1, 1] - pts[i, 1]
             if math.hypot(dx, dy) > snap:
@@ -600,6 +622,9 @@ def _pose_rows(cache: LegCache, kin: Kinematics, sources: Sequence[Endpoint],
     a 200-robot planning run; a route uses one per robot, built on demand)."""
     lat = _lattice(cache)
     tnodes = np.asarray([t.node for t in targets], dtype=np.int64)
+    sg = lat.shortcut
+    grid = (True, sg.blocked, sg.x0, sg.y0, sg.resolution, sg.step) if sg is not None else \
+        (False, NO_GRID, 0.0, 0.0, 1.0, 1.0)
     out = np.empty((len(sources), len(targets), 7))
     for i, src in enumerate(sources):
         srch = _search(cache, kin, src)
@@ -607,7 +632,7 @@ def _pose_rows(cache: LegCache, kin: Kinematics, sources: Sequence[Endpoint],
         out[i] = _pose_row(srch.dist, srch.pred, lat.inn_ptr, lat.inn_idx, lat.tail_a, lat.xy,
                            src.node, tnodes, src.x, src.y, src.theta, SNAP_EPS, kin.max_speed,
                            kin.max_accel, kin.max_decel, kin.rotation_rate, HEADING_EPS,
-                           threshold, MIN_STEP)
+                           threshold, MIN_STEP, *grid)
     return out
 
 
