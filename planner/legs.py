@@ -86,9 +86,9 @@ class _Lattice:
         self.shortcut: ShortcutGrid | None = None
         if getattr(roadmap, "smoothing", "none") == "shortcut" and grid is not None:
             self.shortcut = shortcut_grid(grid, float(getattr(roadmap, "radius", 0.0)))
-        # Shortcut polylines by (nodes, first point): a station's legs for different
-        # headings mostly share their lattice path.
-        self.smoothed: dict[tuple[object, ...], list[tuple[float, float]]] = {}
+        # Shortcut polylines of legs that start on a node, by their nodes: a station's
+        # legs for different headings mostly share their lattice path.
+        self.smoothed: dict[tuple[int, ...], list[tuple[float, float]]] = {}
         g = roadmap.graph
         self.pos: dict[int, tuple[float, float]] = {}
         for n, data in g.nodes(data=True):
@@ -282,6 +282,13 @@ def _cache_for(roadmap: RoadmapLike) -> LegCache:
 def _lattice(cache: LegCache) -> _Lattice:
     assert cache.lattice is not None, "LegCache used before _cache_for built its lattice"
     return cache.lattice
+
+
+def shortcut_path(roadmap: RoadmapLike, xy: np.ndarray) -> np.ndarray:
+    """`xy` shortcut as the roadmap's legs are (`[roadmap] smoothing`), or `xy` itself when
+    the roadmap's legs drive the lattice: for drives planned outside the leg tables."""
+    sg = _lattice(_cache_for(roadmap)).shortcut
+    return xy if sg is None else shortcut(sg, xy)
 
 
 def clear_cache(roadmap: RoadmapLike) -> None:
@@ -541,14 +548,19 @@ def polyline_time(xy: np.ndarray, theta0: float, kin: Kinematics) -> float:
 def _make_leg(lat: _Lattice, src: Endpoint, nodes: list[int], kin: Kinematics,
               threshold: float) -> Leg:
     pts = [lat.pos[n] for n in nodes]
-    if src.is_pose and math.hypot(pts[0][0] - src.x, pts[0][1] - src.y) > SNAP_EPS:
+    lead = src.is_pose and math.hypot(pts[0][0] - src.x, pts[0][1] - src.y) > SNAP_EPS
+    if lead:
         pts.insert(0, (src.x, src.y))
     if lat.shortcut is not None:
-        key = (tuple(nodes), pts[0])
-        cut = lat.smoothed.get(key)
+        key = tuple(nodes)
+        cut = None if lead else lat.smoothed.get(key)
         if cut is None:
-            cut = lat.smoothed[key] = [
-                (float(x), float(y)) for x, y in shortcut(lat.shortcut, np.asarray(pts)).tolist()]
+            cut = [(float(x), float(y))
+                   for x, y in shortcut(lat.shortcut, np.asarray(pts)).tolist()]
+            if not lead:  # a robot's pose is seldom met twice: not kept
+                if len(lat.smoothed) >= 64 * _MAX_SEARCHES:
+                    lat.smoothed.pop(next(iter(lat.smoothed)))
+                lat.smoothed[key] = cut
         pts = cut
     steps = [(b[0] - a[0], b[1] - a[1]) for a, b in zip(pts[:-1], pts[1:], strict=True)]
     moving = [d for d in steps if math.hypot(d[0], d[1]) > SNAP_EPS]
@@ -868,5 +880,6 @@ def _distinct_table(roadmap: RoadmapLike, endpoints: Sequence[Endpoint], kin: Ki
 
 __all__ = [
     "Endpoint", "Leg", "LegTable", "build_leg_table", "clear_cache", "compute_legs",
-    "endpoint_for_pose", "endpoint_for_station", "polyline_time", "stop_penalty",
+    "endpoint_for_pose", "endpoint_for_station", "polyline_time", "shortcut_path",
+    "stop_penalty",
 ]
