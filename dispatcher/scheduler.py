@@ -24,6 +24,7 @@ import numpy as np
 
 from planner.api import PlanResult, plan
 from planner.errors import PlannerError
+from planner.legs import shortcut_path
 from planner.motion import HEADING_EPS, SAME_PLACE, TimedPoint, time_path, wrap_angle
 from planner.problem import PlanningProblem, RoadmapLike, RobotStart, TaskRequest
 from planner.reservations import PathTask, RobotPath, Unresolved, resolve
@@ -364,7 +365,7 @@ def home_leg(roadmap: RoadmapLike, last: TimedPoint, home: tuple[float, float],
         return []
     if math.hypot(xy[0, 0] - last.x, xy[0, 1] - last.y) <= SAME_PLACE:
         xy = xy[1:]
-    pts = np.vstack([[last.x, last.y], xy])
+    pts = shortcut_path(roadmap, np.vstack([[last.x, last.y], xy]))
     return time_path(pts, last.theta, last.t, kin)[1:]
 
 

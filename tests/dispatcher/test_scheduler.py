@@ -150,3 +150,26 @@ def test_rebase_close_before_waypoint_0_still_leads_past_it() -> None:
     plan = _line_plan()
     rb = rebase(_outcome(plan), _state(-0.2, 0, 1.0, stamp=1.0), now=1.0, in_service={})
     assert rb is not None and 0.0 <= rb.waypoints[0].x <= 0.55
+
+
+def test_the_drive_home_is_shortcut_like_the_legs() -> None:
+    """`[roadmap] smoothing = "shortcut"` also cuts the drive back to the park: fewer
+    waypoints, no longer, the same end; "none" keeps the lattice's."""
+    from dispatcher.scheduler import home_leg
+    from planner.mapgen import generate_warehouse
+    from planner.metrics import path_metrics
+    from planner.motion import TimedPoint
+    from planner.roadmap import build_roadmap
+    from schemas.mapspec import RoadmapSpec, WarehouseMapSpec
+
+    grid = generate_warehouse(WarehouseMapSpec())
+    kin = Kinematics()
+    drives = {}
+    for mode in ("none", "shortcut"):
+        rm = build_roadmap(grid, Footprint(), RoadmapSpec.model_validate({"smoothing": mode}))
+        x, y = rm.station_xy("s13")
+        drives[mode] = home_leg(rm, TimedPoint(x, y, 0.0, 0.0), rm.station_xy("dock1"), kin)
+    lat, cut = ([(p.x, p.y) for p in drives[m]] for m in ("none", "shortcut"))
+    assert cut[-1] == lat[-1] and len(cut) < len(lat)
+    assert path_metrics(cut, math.pi / 8).length <= path_metrics(lat, math.pi / 8).length
+    assert drives["shortcut"][-1].t < drives["none"][-1].t
