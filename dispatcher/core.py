@@ -277,7 +277,8 @@ class DispatcherCore:
         self.incarnation = incarnation  # this dispatcher process: in every plan_id
         self.clock = clock
         self.roadmap = roadmap
-        self.travel = TravelTable(roadmap.graph, roadmap.stations)
+        self.travel = TravelTable(roadmap.graph, roadmap.stations,
+                                  any_angle=config.roadmap.smoothing != "none")
         self.book = OrderBook()
         self.robots = {r.robot_id: RobotTrack(r, starts[r.robot_id]) for r in config.robots}
         self.parks = dict(parks if parks is not None else starts)  # where idle robots wait

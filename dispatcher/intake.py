@@ -10,7 +10,9 @@ gives the earliest possible arrival). With `accept_at_risk` an infeasible task
 is accepted and listed in `at_risk` instead.
 
 Feasibility uses a lower bound on arrival — the robot's ready time plus one
-rest-to-rest run over the roadmap's shortest distance (turns ignored) — from
+rest-to-rest run over the roadmap's shortest distance (turns ignored; with shortcut
+legs, that distance over the 8-connected lattice's stretch 1/cos(pi/8), since a
+shortcut can cut a lattice staircase to its straight line) — from
 distance tables built once per roadmap, so a reply takes well under a
 millisecond. A task that passes may still turn out unservable once robots are
 busy; the scheduler then reports it and the order fails when its window passes.
@@ -44,11 +46,22 @@ class RobotAvailability:
     kinematics: Kinematics
 
 
-class TravelTable:
-    """Shortest roadmap distances from every station to every node (built once)."""
+# The most an 8-connected lattice path is longer than the straight line it follows. A
+# shortcut run is at least the lattice distance of its ends over this wherever the
+# lattice beside it is free: nearly everywhere on a warehouse map, but not a proof.
+LATTICE_STRETCH = 1.0 / math.cos(math.pi / 8)
 
-    def __init__(self, graph: nx.Graph, stations: Mapping[str, int]) -> None:
+
+class TravelTable:
+    """Shortest roadmap distances from every station to every node (built once).
+
+    `any_angle`: legs are shortcut (`[roadmap] smoothing`), so a robot may drive less
+    than the lattice distance; the bound divides it by LATTICE_STRETCH."""
+
+    def __init__(self, graph: nx.Graph, stations: Mapping[str, int],
+                 any_angle: bool = False) -> None:
         self.stations = dict(stations)
+        self.scale = 1.0 / LATTICE_STRETCH if any_angle else 1.0
         self._dist: dict[str, dict[int, float]] = {
             name: nx.single_source_dijkstra_path_length(graph, node, weight="length")
             for name, node in self.stations.items()
@@ -69,6 +82,8 @@ class TravelTable:
         for r in robots:
             d = self.distance(station, r.node)
             if math.isfinite(d):
+                if self.scale != 1.0:
+                    d *= self.scale
                 t = r.ready_at + run_time(d, r.kinematics)
                 if t < best:
                     best, who = t, r.robot_id

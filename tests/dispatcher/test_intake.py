@@ -171,3 +171,34 @@ def test_two_hundred_malformed_then_a_good_one() -> None:
         rej = _rejected(h, bad[i % len(bad)])
         assert rej.code == RejectCode.MALFORMED
     assert isinstance(h.submit(order("good", ("s01", 0, 300))), OrderAccepted)
+
+
+def test_the_feasibility_bound_stays_below_shortcut_legs() -> None:
+    """With `[roadmap] smoothing = "shortcut"` a robot may drive less than the lattice
+    distance; the intake bound (scaled by the lattice's stretch) still never exceeds the
+    driven time of a shortcut leg, which the unscaled one does."""
+    import math
+
+    from dispatcher.intake import RobotAvailability, TravelTable
+    from planner.legs import compute_legs, endpoint_for_station
+    from planner.mapgen import generate_warehouse
+    from planner.roadmap import build_roadmap
+    from schemas.config import Footprint, Kinematics
+    from schemas.mapspec import RoadmapSpec, WarehouseMapSpec
+
+    rm = build_roadmap(generate_warehouse(WarehouseMapSpec()), Footprint(),
+                       RoadmapSpec(smoothing="shortcut"))
+    kin = Kinematics()
+    scaled = TravelTable(rm.graph, rm.stations, any_angle=True)
+    plain = TravelTable(rm.graph, rm.stations)
+    names = sorted(rm.stations)
+    over = 0
+    for a in names:
+        robot = [RobotAvailability("r1", rm.stations[a], 0.0, kin)]
+        targets = [endpoint_for_station(rm, b) for b in names]
+        for b, leg in zip(names, compute_legs(rm, [endpoint_for_station(rm, a)], targets, kin,
+                                              math.pi / 8)[0], strict=True):
+            assert leg is not None
+            assert scaled.earliest_arrival(b, robot)[0] <= leg.time + 1e-9, (a, b)
+            over += plain.earliest_arrival(b, robot)[0] > leg.time + 1e-9
+    assert over > 0
