@@ -14,20 +14,25 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
+import pytest
+
 from schemas.config import FleetConfig, RobotConfig
-from schemas.mapspec import WarehouseMapSpec
+from schemas.mapspec import RoadmapSpec, WarehouseMapSpec
 from schemas.orders import Order, OrderState
+from schemas.robot import EventKind, Plan
 from tests.e2e.traffic import pose, scenario_config, separation, wait_parked, write_grid_map
 from tests.procs import write_fast_fleet
 from tests.reliability.harness import FLEET, fleet, order
 
 SPEED = 4.0
+MIN_CENTRES_M = 0.25  # issue 20: every pair of robots this far apart, centre to centre
 BUDGET_FLEET_S = 240.0  # a few deadlock rounds (detection, joint plan or back-off) and drives
 
 
 def _run(tmp_path: Path, cfg: FleetConfig, orders: Sequence[Order] = (),
-         budget: float = BUDGET_FLEET_S) -> None:
-    """Run the fleet until every order is final and every robot parked; check the MCAP."""
+         budget: float = BUDGET_FLEET_S) -> list[Plan]:
+    """Run the fleet until every order is final and every robot parked; check the MCAP.
+    Returns the plans the fleet was sent."""
     run = tmp_path / "run.mcap"
     with fleet(tmp_path, len(cfg.robots), cfg.speed, config=cfg, record=run) as f:
         for o in orders:
@@ -37,10 +42,28 @@ def _run(tmp_path: Path, cfg: FleetConfig, orders: Sequence[Order] = (),
         for o in orders:
             last = f.watch.last(o.order_id)
             assert last is not None and last.state == OrderState.COMPLETED, last
+        with f.watch.lock:
+            plans = [p for _, p in f.watch.plans]
+            refused = [e for _, e in f.watch.events if e.kind == EventKind.PLAN_REJECTED]
+    assert refused == [], refused[:3]
     sep = separation(run, cfg)
     print(f"{sep.checks} pairwise checks, closest centres {sep.closest_m:.2f} m")
     assert sep.overlaps == (), sep.overlaps[:5]
     assert sep.checks > 100
+    assert sep.closest_m >= MIN_CENTRES_M
+    return plans
+
+
+def _any_angle_runs(plans: Sequence[Plan]) -> int:
+    """Segments of the plans, past each plan's first, off the lattice's 45-degree headings."""
+    n = 0
+    for p in plans:
+        for a, b in zip(p.waypoints[1:], p.waypoints[2:], strict=False):
+            if math.hypot(b.x - a.x, b.y - a.y) < 1e-3:
+                continue
+            h = math.atan2(b.y - a.y, b.x - a.x) / (math.pi / 4)
+            n += abs(h - round(h)) > 1e-6
+    return n
 
 
 def test_head_on_swap_in_a_one_lane_aisle(tmp_path: Path) -> None:
@@ -99,3 +122,23 @@ def test_eight_robots_on_the_paper_map_cross_over(tmp_path: Path) -> None:
     budget = 3 * BUDGET_FLEET_S  # 226 fleet s at x4 on an idle machine
     _run(tmp_path, cfg, [order(f"o{i + 1}", s, latest=budget) for i, s in enumerate(stations)],
          budget)
+
+
+@pytest.mark.parametrize("smoothing", ["none", "shortcut"])
+def test_four_robots_serve_the_paper_map_with_smoothing(tmp_path: Path, smoothing: str) -> None:
+    """`[roadmap] smoothing`: four robots at the docks serve a station each across the
+    paper's warehouse and park at the mirrored dock. With "shortcut" the dispatcher's plans
+    carry any-angle runs, and the agents accept and drive them: no refusal, no overlap,
+    every pair of centres at least 0.25 m apart in the MCAP (as with "none")."""
+    base = FleetConfig.model_validate_json(write_fast_fleet(tmp_path, FLEET, 4, 8.0)
+                                           .read_text())
+    robots = [r.model_copy(update={"park": f"dock{4 - i}"}) for i, r in enumerate(base.robots)]
+    spec = RoadmapSpec.model_validate({"smoothing": smoothing})
+    cfg = base.model_copy(update={"robots": robots, "roadmap": spec})
+    stations = ["s16", "s07", "s10", "s01"]
+    plans = _run(tmp_path, cfg, [order(f"o{i + 1}", s, latest=BUDGET_FLEET_S)
+                                 for i, s in enumerate(stations)])
+    cut = _any_angle_runs(plans)
+    print(f"{len(plans)} plans, {cut} any-angle runs")
+    if smoothing == "shortcut":
+        assert cut > 0
