@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-OURS = {"schemas", "fleetbus", "planner", "dispatcher", "robot_agent", "fleetlog", "antfleet",
-        "benchmarks", "tests"}
+OURS = {"schemas", "fleetbus", "planner", "dispatcher", "robot_agent", "fleetlog", "vda5050",
+        "antfleet", "benchmarks", "tests"}
 # package -> our packages it may import (besides itself)
 ALLOWED = {
     "schemas": set(),
@@ -20,7 +20,9 @@ ALLOWED = {
     "robot_agent": {"schemas", "planner", "fleetbus"},
     "dispatcher": {"schemas", "planner", "fleetbus"},
     "fleetlog": {"schemas", "planner", "fleetbus"},
-    "antfleet": {"schemas", "planner", "fleetbus", "dispatcher", "robot_agent", "fleetlog"},
+    "vda5050": {"schemas"},
+    "antfleet": {"schemas", "planner", "fleetbus", "dispatcher", "robot_agent", "fleetlog",
+                 "vda5050"},
 }
 
 
@@ -50,3 +52,9 @@ def test_schemas_needs_nothing_but_pydantic() -> None:
     """The models load (and are testable) without the transport or the planner's stack."""
     third = {m for m in imports("schemas") if m not in OURS and m not in sys.stdlib_module_names}
     assert third == {"pydantic"}
+
+
+def test_vda5050_needs_nothing_but_pydantic() -> None:
+    """The VDA 5050 models and mappings are pure: no MQTT client, no transport, no planner."""
+    third = {m for m in imports("vda5050") if m not in OURS and m not in sys.stdlib_module_names}
+    assert third <= {"pydantic"}
