@@ -1,14 +1,18 @@
-"""The parts of the `factsheet` message (6.15) that the bridge checks against the config.
+"""The parts of the `factsheet` message (6.15) that the bridge checks or sends.
 
 typeSpecification, physicalParameters, protocolFeatures and agvGeometry.envelopes2d are
-modelled; protocolLimits, loadSpecification, vehicleConfig, wheel definitions and 3D
+modelled as the spec has them; protocolLimits and loadSpecification only loosely (kept,
+so a factsheet we send stays schema-valid); vehicleConfig, wheel definitions and 3D
 envelopes are accepted and ignored. The schema requires only version, manufacturer
-and serialNumber of the header.
+and serialNumber of the header, and protocolLimits, protocolFeatures, agvGeometry and
+loadSpecification of the rest: a factsheet without the last four is still read here.
 """
 
 from __future__ import annotations
 
 from enum import StrEnum
+
+from pydantic import JsonValue
 
 from vda5050.messages.common import BlockingType, Decodable, NonNegative, UInt32, VdaModel
 
@@ -115,6 +119,36 @@ class AgvGeometry(VdaModel):
     envelopes2d: list[Envelope2d] | None = None
 
 
+class MaxStringLens(VdaModel):
+    msgLen: UInt32 | None = None
+    topicSerialLen: UInt32 | None = None
+    topicElemLen: UInt32 | None = None
+    idLen: UInt32 | None = None
+    idNumericalOnly: bool | None = None
+    enumLen: UInt32 | None = None
+    loadIdLen: UInt32 | None = None
+
+
+class Timing(VdaModel):
+    minOrderInterval: float
+    minStateInterval: float
+    defaultStateInterval: float | None = None
+    visualizationInterval: float | None = None
+
+
+class ProtocolLimits(VdaModel):
+    """Zero or absent: no limit. maxArrayLens's keys are dotted (`order.nodes`)."""
+
+    maxStringLens: MaxStringLens
+    maxArrayLens: dict[str, UInt32]
+    timing: Timing
+
+
+class LoadSpecification(VdaModel):
+    loadPositions: list[str] | None = None
+    loadSets: list[dict[str, JsonValue]] | None = None
+
+
 class Factsheet(Decodable):
     headerId: UInt32 | None = None
     timestamp: str | None = None
@@ -123,12 +157,15 @@ class Factsheet(Decodable):
     serialNumber: str
     typeSpecification: TypeSpecification
     physicalParameters: PhysicalParameters
+    protocolLimits: ProtocolLimits | None = None
     protocolFeatures: ProtocolFeatures | None = None
     agvGeometry: AgvGeometry | None = None
+    loadSpecification: LoadSpecification | None = None
 
 
 __all__ = [
     "ActionScope", "AgvAction", "AgvActionParameter", "AgvClass", "AgvGeometry", "AgvKinematic",
-    "Envelope2d", "Factsheet", "OptionalParameter", "PhysicalParameters", "PolygonPoint",
-    "ProtocolFeatures", "Support", "TypeSpecification", "ValueDataType",
+    "Envelope2d", "Factsheet", "LoadSpecification", "MaxStringLens", "OptionalParameter",
+    "PhysicalParameters", "PolygonPoint", "ProtocolFeatures", "ProtocolLimits", "Support",
+    "Timing", "TypeSpecification", "ValueDataType",
 ]
