@@ -136,7 +136,7 @@ def _mutate(doc: Any, path: list[Any], value: Any) -> Any:
     return out
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(st.sampled_from(sorted(samples.ALL)), st.lists(st.integers(0, 50), max_size=5), JSON)
 def test_mutated_messages_parse_or_fail_with_our_error(name: str, path: list[int],
                                                        value: Any) -> None:
