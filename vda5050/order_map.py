@@ -15,13 +15,13 @@ plan is a HARD `pick` (or `drop`) action on its stop's node, with actionId
 unique within their order), so its actionState maps back to the task.
 
 The base is released up to a waypoint index that the caller grants (the
-reservations: `granted_base_end`); later stops are the horizon, at most
-`max_horizon_nodes` of them. `stitch` extends the base of the order sent: same
-orderId, orderUpdateId + 1, the previous decision point as first node, unchanged. A
-new plan revision is stitched too when it drives the remaining base unchanged;
-otherwise (another route, different actions on a released node, a stop before the
-decision point) `base_change` says why, and `replace_order` gives the cancelOrder
-and the new order the spec asks for (6.6.3).
+reservations: `granted_base_end`), at most `max_release_nodes` further per message;
+later stops are the horizon, at most `max_horizon_nodes` of them. `stitch` extends
+the base of the order sent: same orderId, orderUpdateId + 1, the previous decision
+point as first node, unchanged. A new plan revision is stitched too when it drives
+the remaining base unchanged; otherwise (another route, different actions on a
+released node, a stop before the decision point) `base_change` says why, and
+`replace_order` gives the cancelOrder and the new order the spec asks for (6.6.3).
 """
 
 from __future__ import annotations
@@ -81,6 +81,9 @@ class OrderSettings(StrictModel):
         None)
     """allowedDeviationXY of the other nodes; None: the AGV's own tolerance."""
     max_horizon_nodes: Annotated[int, Field(ge=0, le=10_000)] = 100
+    max_release_nodes: Annotated[int, Field(ge=1, le=10_000)] = 200
+    """Nodes one message releases at most after its first: a robot late on a long plan
+    would otherwise get all of it at once (5,000 waypoints are megabytes of order)."""
     service_time_key: Annotated[str, Field(min_length=1, max_length=64)] | None = None
     """Action parameter carrying the task's service time in s (our simulated agent's
     `duration`); None: not sent, the AGV takes the time its pick takes."""
@@ -264,7 +267,7 @@ def new_order(plan: Plan, base_end: int, header: HeaderFields, settings: OrderSe
     task is a pick (antfleet tasks carry no load semantics of their own).
     """
     stops = route(plan)
-    b = _base_stop(plan, stops, base_end)
+    b = min(_base_stop(plan, stops, base_end), settings.max_release_nodes)
     end = min(len(stops), b + 1 + settings.max_horizon_nodes)
     nodes = tuple(_node(stops[k], 2 * k, k <= b, settings, drops, k == 0) for k in range(end))
     edges = [_edge(stops[k - 1], stops[k], 2 * k - 1, k <= b) for k in range(1, end)]
@@ -365,7 +368,7 @@ def stitch(track: OrderTrack, plan: Plan, base_end: int, header: HeaderFields,
     stops, anchor = found.stops, found.anchor
     seq0 = track.nodes[anchor].sequenceId
     k_dec = track.decision - anchor
-    b = stop_of(stops, base_end)
+    b = min(stop_of(stops, base_end), k_dec + settings.max_release_nodes)
     end = min(len(stops), b + 1 + settings.max_horizon_nodes)
     new = tuple(_node(stops[k], seq0 + 2 * k, k <= b, settings, drops, False)
                 for k in range(k_dec + 1, end))

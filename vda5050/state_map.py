@@ -143,15 +143,21 @@ class TaskSignal:
     vda_order_id: str
     description: str | None
 
+    @property
+    def key(self) -> tuple[str, str]:
+        """(VDA orderId, actionId): what `task_signals(seen=...)` skips."""
+        return self.vda_order_id, self.action_id
 
-def task_signals(msg: State, seen: Collection[str] = ()) -> list[TaskSignal]:
-    """The task actions of `msg` that ended, except those whose actionId is in `seen`.
+
+def task_signals(msg: State, seen: Collection[tuple[str, str]] = ()) -> list[TaskSignal]:
+    """The task actions of `msg` that ended, except those in `seen` (`TaskSignal.key`s).
 
     A state repeats its action states until the next order; `seen` keeps a signal
-    from being given twice."""
+    from being given twice. The key holds the VDA orderId, since a task cancelled
+    (FAILED) in one order may be sent again, and finished, in the next."""
     out = []
     for a in msg.actionStates:
-        if a.actionStatus not in _FINAL or a.actionId in seen:
+        if a.actionStatus not in _FINAL or (msg.orderId, a.actionId) in seen:
             continue
         task = task_of_action(a.actionId)
         if task is None:

@@ -118,6 +118,18 @@ def test_only_the_granted_base_is_released(stamper: HeaderStamper, schema_valid:
     assert track.decision_node.nodeId == node_id(1.5, 0.0)
 
 
+def test_one_message_releases_a_bounded_base(stamper: HeaderStamper) -> None:
+    """A robot late on a long plan gets the base in slices, stitched one after another."""
+    plan = make_plan(line(30))
+    capped = SETTINGS.model_copy(update={"max_release_nodes": 10, "max_horizon_nodes": 5})
+    order, track = new_order(plan, 29, stamper.stamp(Topic.ORDER, NOW), capped)
+    assert sum(n.released for n in order.nodes) == 11 and len(order.nodes) == 16
+    upd, track = stitch(track, plan, 29, stamper.stamp(Topic.ORDER, NOW), capped)
+    assert [n.sequenceId for n in upd.nodes if n.released] == list(range(20, 42, 2))
+    upd, track = stitch(track, plan, 29, stamper.stamp(Topic.ORDER, NOW), capped)
+    assert track.base_end == 29 and len(upd.nodes) == 10
+
+
 def test_drops_are_named_by_the_caller(stamper: HeaderStamper) -> None:
     plan = make_plan(line(4), tasks=[("o1", "t1", 1), ("o1", "t2", 3)])
     order, _ = new_order(plan, 3, stamper.stamp(Topic.ORDER, NOW), SETTINGS,

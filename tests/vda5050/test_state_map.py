@@ -134,7 +134,8 @@ def test_finished_and_failed_task_actions_are_signals() -> None:
     assert [(s.order_id, s.task_id, s.outcome) for s in sigs] == [
         ("o1", "t1", TaskOutcome.DONE), ("o1", "t2", TaskOutcome.FAILED)]
     assert all(s.vda_order_id == "1234" for s in sigs)
-    assert [s.task_id for s in task_signals(msg, seen={"o1:t1"})] == ["t2"]
+    assert [s.task_id for s in task_signals(msg, seen={sigs[0].key})] == ["t2"]
+    assert len(task_signals(msg, seen={("an earlier order", "o1:t1")})) == 2
     done = signal_event(sigs[0], "r1", 4.0, "r1.inc7", 6)
     assert (done.kind, done.task_id, done.order_id, done.revision) == (
         EventKind.TASK_DONE, "t1", "o1", 6)

@@ -78,9 +78,6 @@ class Decodable(VdaModel):
         """Compact JSON without the unset optional fields."""
         return self.model_dump_json(exclude_none=True).encode()
 
-    def to_dict(self) -> dict[str, object]:
-        return self.model_dump(mode="json", exclude_none=True)
-
     @classmethod
     def from_bytes(cls, payload: bytes | bytearray | memoryview) -> Self:
         """Decode an untrusted payload; any failure is a `VdaDecodeError` naming the field."""
