@@ -106,7 +106,12 @@ class Stop:
     tasks: tuple[PlanTask, ...]
 
 
+MAX_COORDINATE_M = 1e9  # far past any map; keeps the millimetre ids exact integers
+
+
 def _mm(v: float) -> str:
+    if not abs(v) <= MAX_COORDINATE_M:
+        raise PlanNotMappable(f"coordinate {v:g} m is past {MAX_COORDINATE_M:g} m")
     m = round(v * 1000)
     sign = "-" if m < 0 else ""
     m = abs(m)

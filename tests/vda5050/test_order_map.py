@@ -171,6 +171,8 @@ def test_an_unmappable_plan_is_our_error(stamper: HeaderStamper) -> None:
         new_order(make_plan(line(3)), 3, stamper.stamp(Topic.ORDER, NOW), SETTINGS)
     with pytest.raises(PlanNotMappable):
         granted_base_end(empty, 0.0, 1.0)
+    with pytest.raises(PlanNotMappable, match="past"):
+        new_order(make_plan([(1e300, 0.0, 0.0)]), 0, stamper.stamp(Topic.ORDER, NOW), SETTINGS)
 
 
 def _released(orders: Sequence[Order]) -> list[tuple[str, int]]:
@@ -320,3 +322,39 @@ def test_orders_dump_as_compact_json_without_nulls(stamper: HeaderStamper) -> No
     assert "null" not in text and ": " not in text
     assert Order.from_bytes(text.encode()) == order
     assert json.loads(text)["nodes"][0]["sequenceId"] == 0
+
+
+STEPS = st.lists(st.tuples(st.sampled_from([(0.5, 0.0), (-0.5, 0.0), (0.0, 0.5), (0.0, -0.5)]),
+                           st.sampled_from([0.0, 0.0, 2.0])), min_size=1, max_size=25)
+
+
+@settings(max_examples=30, deadline=None)
+@given(steps=STEPS, data=st.data())
+def test_random_plans_give_valid_orders(steps: list[tuple[tuple[float, float], float]],
+                                        data: st.DataObject, schema_valid: Check) -> None:
+    """Walks on a lattice with holds, tasks and reversed legs: every order and update is
+    schema-valid, an edge is released exactly when its end node is, and no released
+    element follows an unreleased one (6.6.1)."""
+    points: list[Point] = [(0.0, 0.0, 0.0)]
+    for (dx, dy), hold in steps:
+        points.append((points[-1][0] + dx, points[-1][1] + dy, hold))
+    n_wp = len(make_plan(points).waypoints)
+    task_wps = data.draw(st.lists(st.integers(0, n_wp - 1), max_size=4, unique=True))
+    reverse = data.draw(st.lists(st.integers(1, len(points) - 1), max_size=3))
+    plan = make_plan(points, tasks=[("o1", f"t{w}", w) for w in task_wps], reverse=reverse)
+    stamper = HeaderStamper("antfleet", "r1")
+    ends = sorted(data.draw(st.lists(st.integers(0, n_wp - 1), min_size=1, max_size=4)))
+    order, track = new_order(plan, ends[0], stamper.stamp(Topic.ORDER, NOW), SETTINGS)
+    orders = [order]
+    for end in ends[1:]:
+        order, track = stitch(track, plan, end, stamper.stamp(Topic.ORDER, NOW), SETTINGS)
+        orders.append(order)
+    for o in orders:
+        schema_valid("order", o)
+        released = [n.released for n in o.nodes]
+        assert released == sorted(released, reverse=True)
+        by_id = {n.sequenceId: n.released for n in o.nodes}
+        assert all(e.released == by_id[e.sequenceId + 1] for e in o.edges)
+    held = {n.sequenceId: [a.actionId for a in n.actions] for o in orders for n in o.nodes}
+    assert sorted(a for ids in held.values() for a in ids) == sorted(f"o1:t{w}"
+                                                                     for w in task_wps)
