@@ -1,9 +1,19 @@
-"""Sample messages built from the spec's examples and field tables (VDA 5050 2.1.0)."""
+"""Sample messages built from the spec's examples and field tables (VDA 5050 2.1.0),
+sample plans, and junk JSON for the property tests."""
 
 from __future__ import annotations
 
 import copy
+import math
+from collections.abc import Sequence
+from datetime import UTC, datetime
 from typing import Any
+
+from hypothesis import strategies as st
+
+from schemas.orders import TimeWindow
+from schemas.robot import Plan, PlanTask, Waypoint
+from vda5050.order_map import OrderSettings
 
 HEAD = {"headerId": 7, "timestamp": "2017-04-15T11:40:03.12Z", "version": "2.1.0",
         "manufacturer": "KIT", "serialNumber": "0001"}  # 6.3's example topic uagv/v2/KIT/0001
@@ -144,3 +154,49 @@ def deep(d: dict[str, Any]) -> dict[str, Any]:
 
 ALL = {"order": order, "instantActions": instant_actions, "state": state,
        "connection": connection, "factsheet": factsheet}
+
+
+NOW = datetime(2026, 12, 21, 18, 0, tzinfo=UTC)
+SETTINGS = OrderSettings(map_id="warehouse")
+
+Point = tuple[float, float, float]  # x, y, hold seconds (0: pass through)
+
+
+def make_plan(points: Sequence[Point], tasks: Sequence[tuple[str, str, int]] = (),
+              revision: int = 0, reverse: Sequence[int] = (), t0: float = 0.0) -> Plan:
+    """Waypoints 1 s apart; a point with a hold gets a second waypoint `hold` s later."""
+    wps: list[Waypoint] = []
+    t = t0
+    for i, (x, y, hold) in enumerate(points):
+        heading = 0.0 if i == 0 else math.atan2(y - points[i - 1][1], x - points[i - 1][0])
+        wps.append(Waypoint(x=x, y=y, theta=heading, t=t, reverse=i in reverse))
+        if hold:
+            t += hold
+            wps.append(Waypoint(x=x, y=y, theta=heading, t=t))
+        t += 1.0
+    plan_tasks = [PlanTask(task_id=tid, order_id=oid, waypoint_index=wi,
+                           window=TimeWindow(earliest=0, latest=1000), service_time=2.0)
+                  for oid, tid, wi in tasks]
+    return Plan(robot_id="r1", plan_id="r1.inc7", revision=revision, waypoints=wps,
+                tasks=plan_tasks)
+
+
+def line(n: int, hold_at: Sequence[int] = (), y: float = 0.0) -> list[Point]:
+    return [(0.5 * i, y, 3.0 if i in hold_at else 0.0) for i in range(n)]
+
+
+JSON = st.recursive(
+    st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=8),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner,
+                                                                  max_size=4),
+    max_leaves=20)
+
+
+def mutate(doc: Any, path: list[Any], value: Any) -> Any:
+    """`doc` with the value at the first reachable step of `path` replaced."""
+    if not path or not isinstance(doc, dict | list) or not doc:
+        return value
+    key = path[0] % len(doc) if isinstance(doc, list) else sorted(doc)[path[0] % len(doc)]
+    out = list(doc) if isinstance(doc, list) else dict(doc)
+    out[key] = mutate(doc[key], path[1:], value)
+    return out

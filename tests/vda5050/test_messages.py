@@ -119,29 +119,12 @@ def test_junk_bytes_never_raise_anything_else(payload: bytes) -> None:
             pass
 
 
-JSON = st.recursive(
-    st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=8),
-    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner,
-                                                                  max_size=4),
-    max_leaves=20)
-
-
-def _mutate(doc: Any, path: list[Any], value: Any) -> Any:
-    """`doc` with the value at the first reachable step of `path` replaced."""
-    if not path or not isinstance(doc, dict | list) or not doc:
-        return value
-    key = path[0] % len(doc) if isinstance(doc, list) else sorted(doc)[path[0] % len(doc)]
-    out = list(doc) if isinstance(doc, list) else dict(doc)
-    out[key] = _mutate(doc[key], path[1:], value)
-    return out
-
-
 @settings(max_examples=100, deadline=None)
-@given(st.sampled_from(sorted(samples.ALL)), st.lists(st.integers(0, 50), max_size=5), JSON)
+@given(st.sampled_from(sorted(samples.ALL)), st.lists(st.integers(0, 50), max_size=5), samples.JSON)
 def test_mutated_messages_parse_or_fail_with_our_error(name: str, path: list[int],
                                                        value: Any) -> None:
     """A valid message with any value anywhere: it parses, or the error is ours."""
-    doc = _mutate(samples.ALL[name](), path, value)
+    doc = samples.mutate(samples.ALL[name](), path, value)
     try:
         payload = json.dumps(doc).encode()
     except ValueError:

@@ -5,19 +5,17 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Sequence
-from datetime import UTC, datetime
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from schemas.orders import TimeWindow
-from schemas.robot import Plan, PlanTask, Waypoint
+from schemas.robot import Plan
 from tests.vda5050.conftest import Check
+from tests.vda5050.samples import NOW, SETTINGS, Point, line, make_plan
 from vda5050.errors import BaseChanged, PlanNotMappable
 from vda5050.messages import Order
 from vda5050.order_map import (
-    OrderSettings,
     OrderTrack,
     action_id,
     base_change,
@@ -30,34 +28,6 @@ from vda5050.order_map import (
     task_of_action,
 )
 from vda5050.topics import HeaderStamper, Topic
-
-NOW = datetime(2026, 12, 21, 18, 0, tzinfo=UTC)
-SETTINGS = OrderSettings(map_id="warehouse")
-
-Point = tuple[float, float, float]  # x, y, hold seconds (0: pass through)
-
-
-def make_plan(points: Sequence[Point], tasks: Sequence[tuple[str, str, int]] = (),
-              revision: int = 0, reverse: Sequence[int] = (), t0: float = 0.0) -> Plan:
-    """Waypoints 1 s apart; a point with a hold gets a second waypoint `hold` s later."""
-    wps: list[Waypoint] = []
-    t = t0
-    for i, (x, y, hold) in enumerate(points):
-        heading = 0.0 if i == 0 else math.atan2(y - points[i - 1][1], x - points[i - 1][0])
-        wps.append(Waypoint(x=x, y=y, theta=heading, t=t, reverse=i in reverse))
-        if hold:
-            t += hold
-            wps.append(Waypoint(x=x, y=y, theta=heading, t=t))
-        t += 1.0
-    plan_tasks = [PlanTask(task_id=tid, order_id=oid, waypoint_index=wi,
-                           window=TimeWindow(earliest=0, latest=1000), service_time=2.0)
-                  for oid, tid, wi in tasks]
-    return Plan(robot_id="r1", plan_id="r1.inc7", revision=revision, waypoints=wps,
-                tasks=plan_tasks)
-
-
-def line(n: int, hold_at: Sequence[int] = (), y: float = 0.0) -> list[Point]:
-    return [(0.5 * i, y, 3.0 if i in hold_at else 0.0) for i in range(n)]
 
 
 @pytest.fixture

@@ -1,32 +1,23 @@
-"""state -> RobotState and task signals; connection, instant actions, factsheet check."""
+"""state -> RobotState, and task actions that ended -> task signals."""
 
 from __future__ import annotations
 
 import json
 import math
-from datetime import UTC, datetime
 from typing import Any
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from schemas.config import Footprint, Kinematics, RobotConfig
 from schemas.robot import EventKind, RobotMode
 from tests.vda5050 import samples
-from tests.vda5050.conftest import Check
-from tests.vda5050.test_messages import JSON, _mutate
-from tests.vda5050.test_order_map import SETTINGS, line, make_plan
-from vda5050.connection_map import Link, connection, link_of
+from tests.vda5050.samples import NOW, SETTINGS, line, make_plan
 from vda5050.errors import PositionUnknown, VdaError
-from vda5050.factsheet_check import check_factsheet
-from vda5050.instant_map import cancel_order, factsheet_request, start_pause, stop_pause
-from vda5050.messages import Connection, ConnectionState, Factsheet, State
+from vda5050.messages import State
 from vda5050.order_map import OrderTrack, action_id, new_order
 from vda5050.state_map import TaskOutcome, read_state, signal_event, task_signals
 from vda5050.topics import HeaderStamper, Topic
-
-NOW = datetime(2026, 12, 21, 18, 0, tzinfo=UTC)
 
 
 def state(**changes: Any) -> State:
@@ -145,87 +136,12 @@ def test_finished_and_failed_task_actions_are_signals() -> None:
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.lists(st.integers(0, 50), max_size=5), JSON)
+@given(st.lists(st.integers(0, 50), max_size=5), samples.JSON)
 def test_any_parsed_state_maps_or_fails_with_our_error(path: list[int], value: Any) -> None:
     track, doc = tracked()
     try:
-        msg = State.from_bytes(json.dumps(_mutate(doc, path, value)).encode())
+        msg = State.from_bytes(json.dumps(samples.mutate(doc, path, value)).encode())
         read_state(msg, "r1", 1.0, track)
         task_signals(msg)
     except VdaError:
         pass
-
-
-def test_connection_states_map_to_liveliness(schema_valid: Check) -> None:
-    st_ = HeaderStamper("KIT", "0001")
-    for cs, link, alive in [(ConnectionState.ONLINE, Link.ONLINE, True),
-                            (ConnectionState.OFFLINE, Link.OFFLINE, False),
-                            (ConnectionState.CONNECTIONBROKEN, Link.BROKEN, False)]:
-        msg = connection(st_.stamp(Topic.CONNECTION, NOW), cs)
-        schema_valid("connection", msg)
-        change = link_of(Connection.from_bytes(msg.to_bytes()))
-        assert (change.serial_number, change.link, change.alive) == ("0001", link, alive)
-
-
-def test_instant_actions_are_schema_valid(schema_valid: Check) -> None:
-    st_ = HeaderStamper("antfleet", "r1")
-    made = [f(st_.stamp(Topic.INSTANT_ACTIONS, NOW))
-            for f in (cancel_order, start_pause, stop_pause, factsheet_request)]
-    for msg in made:
-        schema_valid("instantActions", msg)
-    assert [m.actions[0].actionType for m in made] == ["cancelOrder", "startPause", "stopPause",
-                                                       "factsheetRequest"]
-    assert len({m.actions[0].actionId for m in made}) == 4
-    assert made[0].actions[0].blockingType.value == "HARD"
-
-
-def _sheet(**phys: Any) -> Factsheet:
-    doc = samples.factsheet()
-    doc["physicalParameters"].update(phys)
-    return Factsheet.from_bytes(json.dumps(doc).encode())
-
-
-ROBOT = RobotConfig(robot_id="r1", start="dock1",
-                    kinematics=Kinematics(max_speed=1.0, max_accel=1.0, max_decel=1.0,
-                                          rotation_rate=1.5),
-                    footprint=Footprint(length=0.6, width=0.4))
-
-
-def test_a_factsheet_that_fits_has_no_mismatch() -> None:
-    assert check_factsheet(_sheet(), ROBOT) == []
-    assert check_factsheet(_sheet(speedMax=2.0, width=0.3), ROBOT) == []  # we are cautious
-
-
-def test_factsheet_mismatches_name_field_ours_and_theirs() -> None:
-    found = check_factsheet(_sheet(speedMax=0.5, accelerationMax=0.5, angularSpeedMax=1.0,
-                                   length=0.9), ROBOT)
-    assert [(m.field, m.ours, m.theirs) for m in found] == [
-        ("physicalParameters.speedMax", "1 m/s", "0.5 m/s"),
-        ("physicalParameters.accelerationMax", "1 m/s^2", "0.5 m/s^2"),
-        ("physicalParameters.angularSpeedMax", "1.5 rad/s", "1 rad/s"),
-        ("physicalParameters.length/width", "rectangle 0.6 x 0.4 m", "0.9 x 0.4 m"),
-    ]
-
-
-def test_envelopes_kinematics_actions_and_optional_fields_are_checked() -> None:
-    doc = samples.factsheet()
-    doc["typeSpecification"]["agvKinematic"] = "THREEWHEEL"
-    doc["agvGeometry"]["envelopes2d"].append(
-        {"set": "safety", "polygonPoints": [{"x": 1.5, "y": 0.0}, {"x": 0, "y": 0.5},
-                                            {"x": 0, "y": -0.5}]})
-    doc["protocolFeatures"]["agvActions"] = doc["protocolFeatures"]["agvActions"][:1]
-    doc["protocolFeatures"]["optionalParameters"].pop()
-    sheet = Factsheet.from_bytes(json.dumps(doc).encode())
-    fields = [m.field for m in check_factsheet(sheet, ROBOT)]
-    assert fields == ["typeSpecification.agvKinematic", "agvGeometry.envelopes2d[safety]"] + [
-        "protocolFeatures.agvActions"] * 4 + ["protocolFeatures.optionalParameters"]
-    assert "agvGeometry.envelopes2d[safety]" not in [
-        m.field for m in check_factsheet(sheet, ROBOT, envelope_sets={"mechanical"})]
-
-
-def test_a_circle_footprint_must_hold_the_agv() -> None:
-    round_robot = ROBOT.model_copy(update={"footprint": Footprint(shape="circle", radius=0.3)})
-    found = check_factsheet(_sheet(), round_robot)
-    assert "physicalParameters.length/width" in [m.field for m in found]  # 0.36 m corners
-    big = ROBOT.model_copy(update={"footprint": Footprint(shape="circle", radius=0.4)})
-    assert check_factsheet(_sheet(), big) == []
