@@ -80,7 +80,10 @@ def serve(opts: WebOptions, stop: threading.Event, say: Callable[[str], None] = 
     # that waits in silence; once connected, the session follows a restarted router.
     settings = opts.settings if opts.settings.connect_timeout_s is not None else \
         dataclasses.replace(opts.settings, connect_timeout_s=CONNECT_TIMEOUT_S)
-    bridge = Bridge(settings, FleetView(opts.fleet, footprints))
+    view = FleetView(opts.fleet, footprints)
+    if opts.config is not None:
+        view.turn_threshold = opts.config.planner.turn_threshold_rad
+    bridge = Bridge(settings, view)
     client = None
     try:
         if opts.allow_submit:

@@ -17,7 +17,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from antfleet.web.orders import is_late, next_task, order_row
-from schemas.config import Footprint
+from antfleet.web.paths import DrivenPath, PathSums
+from schemas.config import Footprint, PlannerConfig
 from schemas.errors import SchemaError
 from schemas.fleet import FleetClock, FleetStatus, MapMessage
 from schemas.keys import parse_key
@@ -30,6 +31,9 @@ MAX_EVENTS = 200
 MAX_PATH_POINTS = 1500  # per plan, after dropping the hold waypoints' repeats
 MAX_HOLDS = 200  # per plan
 MAX_JUMP_M = 5.0  # a pose step longer than this is a restart, not distance driven
+# f1-f4 are worked out again once this many states per robot came in (about once a
+# second at the contract's 10 Hz), not for every frame a page asks for.
+METRICS_EVERY_STATES = 10
 
 
 @dataclass
@@ -40,6 +44,7 @@ class RobotView:
     state: RobotState | None = None
     plan: Plan | None = None
     distance_m: float = 0.0
+    path: DrivenPath | None = None
     seq: int = 0
     plan_seq: int = 0
 
@@ -58,6 +63,10 @@ class Kpis:
     conflicts: int = 0
     plan_rejections: int = 0
     faults: int = 0
+    first_accepted: float | None = None  # the run start for f2, as the analysis takes it
+    last_done: float | None = None  # fleet time of the latest task_done
+    states_since: int = 0  # states folded since f1-f4 were last worked out
+    paths: PathSums | None = None
 
 
 @dataclass
@@ -67,6 +76,7 @@ class FleetView:
     fleet: str
     footprints: dict[str, Footprint] = field(default_factory=dict)
     default_footprint: Footprint = field(default_factory=Footprint)
+    turn_threshold: float = PlannerConfig().turn_threshold_rad  # f3's, from the config
     seq: int = 0
     robots: dict[str, RobotView] = field(default_factory=dict)
     orders: dict[str, OrderView] = field(default_factory=dict)
@@ -157,6 +167,10 @@ class FleetView:
         if old is not None:
             step = math.hypot(st.pose.x - old.pose.x, st.pose.y - old.pose.y)
             robot.distance_m += step if step <= MAX_JUMP_M else 0.0
+        if robot.path is None:
+            robot.path = DrivenPath(self.turn_threshold)
+        robot.path.add(st.pose.x, st.pose.y)
+        self.kpis.states_since += 1
         robot.state, robot.alive, robot.seq = st, True, self._next()
         return True
 
@@ -182,6 +196,8 @@ class FleetView:
             k.plan_rejections += 1
         elif ev.kind == EventKind.FAULT:
             k.faults += 1
+        elif ev.kind == EventKind.TASK_DONE:
+            k.last_done = ev.stamp if k.last_done is None else max(k.last_done, ev.stamp)
         what = ev.kind.value + "".join(f" {x}" for x in (ev.order_id, ev.task_id) if x)
         self._note(ev.robot_id, what, ev.reason, ev.stamp)
         return True
@@ -191,6 +207,10 @@ class FleetView:
             return self._drop("order_status")
         old = self.orders.get(st.order_id)
         row = order_row(st)
+        if st.accepted_at is not None:
+            k = self.kpis
+            k.first_accepted = st.accepted_at if k.first_accepted is None else \
+                min(k.first_accepted, st.accepted_at)
         if old is not None and old.row == row:
             return True  # a status put again (dispatcher restart): nothing moved
         if old is None and len(self.orders) >= MAX_ORDERS:
@@ -280,8 +300,25 @@ class FleetView:
             "deadlocks_resolved": self.status.deadlocks_resolved if self.status else 0,
             "deadlocks_unresolved": self.status.deadlocks_unresolved if self.status else 0,
             "distance_m": round(sum(r.distance_m for r in self.robots.values()), 1),
+            **self._paper_metrics(),
             "dropped": sum(self.dropped.values()),
         }
+
+    def _paper_metrics(self) -> dict[str, Any]:
+        """f1-f4 so far, as `antfleet analyze` works them out of a run file: f1, f3 and f4
+        on each robot's simplified driven path (`paths.py`), f2 from the first accepted
+        order to the latest task done."""
+        k = self.kpis
+        if k.paths is None or k.states_since >= METRICS_EVERY_STATES * max(1, len(self.robots)):
+            total = PathSums()
+            for r in self.robots.values():
+                if r.path is not None:
+                    total = total + r.path.sums()
+            k.paths, k.states_since = total, 0
+        f2 = None if k.last_done is None or k.first_accepted is None else \
+            max(0.0, k.last_done - k.first_accepted)
+        return {"f1_m": round(k.paths.length, 1), "f2_s": None if f2 is None else round(f2, 1),
+                "f3_turns": k.paths.turns, "f4_rad": round(k.paths.f4, 2)}
 
 
 def robot_frame(r: RobotView) -> dict[str, Any]:

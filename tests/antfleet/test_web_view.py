@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -233,3 +234,28 @@ def test_holds_are_where_a_plan_keeps_the_robot_in_place() -> None:
            Waypoint(x=2, y=0, theta=0, t=5)]
     p = Plan(robot_id="r1", plan_id="r1.x", revision=0, waypoints=wps)
     assert holds(p) == [{"x": 1.0, "y": 0.0, "from": 1.0, "until": 4.0, "last_index": 3}]
+
+
+def test_f1_to_f4_so_far_are_the_run_analysis_figures() -> None:
+    """A robot drives an L (4 m east, 4 m north, states 0.1 m apart) after an order was
+    accepted at t=5 and a task is done at t=25: the KPIs show f1-f4 as `antfleet analyze`
+    works them out (simplified path, planner.metrics), f2 from acceptance to the task."""
+    from fleetlog.analyze import simplify
+    from planner.metrics import path_metrics
+
+    v = FleetView("f", turn_threshold=0.3)
+    assert v.apply(K.order_status("o1"), status("o1", OrderState.ACCEPTED))
+    pts = [(0.1 * i, 0.0) for i in range(41)] + [(4.0, 0.1 * i) for i in range(1, 41)]
+    for i, (x, y) in enumerate(pts):
+        assert v.apply(K.robot_state("r1"), RobotState(
+            robot_id="r1", pose=Pose2D(x=x, y=y, theta=0.0), speed=1.0,
+            mode=RobotMode.MOVING, stamp=5.0 + 0.1 * i).to_bytes())
+    assert v.apply(K.robot_events("r1"), RobotEvent(
+        robot_id="r1", kind=EventKind.TASK_DONE, order_id="o1", task_id="t1",
+        stamp=25.0).to_bytes())
+    v.kpis.states_since = 10**6  # as after a second of states: worked out again
+    k = v.changes(0, None)["kpis"]
+    ref = path_metrics(simplify(np.asarray(pts)), 0.3)
+    assert (k["f1_m"], k["f3_turns"], k["f4_rad"]) == (round(ref.length, 1), ref.turns,
+                                                       round(ref.f4, 2))
+    assert k["f1_m"] == 8.0 and k["f3_turns"] == 1 and k["f2_s"] == 20.0

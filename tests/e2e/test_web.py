@@ -105,6 +105,11 @@ def test_dashboard_in_a_real_browser(web: tuple[Fleet, str, subprocess.Popen[byt
                 "first[i] && (g.dataset.x !== first[i][0] || g.dataset.y !== first[i][1]))",
                 arg=first, timeout=wall_ms(30.0))
             page.wait_for_selector('#layer-paths polyline', timeout=wall_ms(30.0))
+            # The paper's f1 so far grows as they drive (f1-f4 as the run analysis has them).
+            page.wait_for_function(
+                "() => parseFloat(document.querySelector('[data-kpi=\"f1 length\"] b')"
+                ".textContent) > 0", timeout=wall_ms(30.0))
+            assert page.query_selector('[data-kpi="f4 smoothness"]') is not None
             page.screenshot(path=str(tmp_path / "moving.png"))
             if os.environ.get(SCREENSHOT_ENV):  # the README's picture: a robot on its way
                 page.screenshot(path=os.environ[SCREENSHOT_ENV])

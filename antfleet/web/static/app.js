@@ -245,7 +245,9 @@ function drawKpis() {
     ["orders", Object.entries(by).map(([s, n]) => `${s} ${n}`).join(", ") || "none"],
     ["plans", k.plans], ["replans asked", k.replans_requested], ["conflicts", k.conflicts],
     ["deadlocks", `${k.deadlocks_resolved} resolved, ${k.deadlocks_unresolved} not`],
-    ["driven (f1)", fmt(k.distance_m) + " m"], ["dropped", k.dropped]];
+    ["f1 length", fmt(k.f1_m) + " m"], ["f2 makespan", k.f2_s == null ? "–" : fmt(k.f2_s) + " s"],
+    ["f3 turns", k.f3_turns], ["f4 smoothness", fmt(k.f4_rad) + " rad"],
+    ["dropped", k.dropped]];
   $("#kpis").replaceChildren(...items.map(([n, v]) =>
     el("span", { class: "kpi", "data-kpi": n }, n, el("b", {}, v))));
 }
