@@ -20,6 +20,7 @@ import sys
 import threading
 import time
 import traceback
+from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -223,6 +224,9 @@ def _log(msg: str) -> None:
     print(f"dispatcher: {msg}", file=sys.stderr, flush=True)
 
 
+QUERIES_KEPT = 10_000  # inbox waits of recent queries kept for the exit log
+
+
 @dataclass
 class ServiceStats:
     events: int = 0
@@ -231,10 +235,21 @@ class ServiceStats:
     internal_errors: int = 0
     handle_s: dict[str, tuple[int, float, float]] = field(default_factory=dict)
     """Per event kind: (count, total seconds, slowest seconds) spent in the loop."""
+    query_wait_s: deque[float] = field(default_factory=lambda: deque(maxlen=QUERIES_KEPT))
+    """Wall seconds each recent query waited in the inbox before the loop took it up: the
+    dispatcher's share of a reply's latency besides its handling (`handle_s`)."""
 
     def timed(self, kind: str, seconds: float) -> None:
         n, total, worst = self.handle_s.get(kind, (0, 0.0, 0.0))
         self.handle_s[kind] = (n + 1, total + seconds, max(worst, seconds))
+
+    def waits(self) -> str:
+        """`n=.. p50=..ms p99=..ms max=..ms` of the queries' inbox waits."""
+        xs = sorted(self.query_wait_s)
+        if not xs:
+            return "n=0"
+        p50, p99 = (1e3 * xs[min(len(xs) - 1, round(f * (len(xs) - 1)))] for f in (0.5, 0.99))
+        return f"n={len(xs)} p50={p50:.1f}ms p99={p99:.1f}ms max={1e3 * xs[-1]:.1f}ms"
 
     def summary(self) -> str:
         return ", ".join(f"{k} n={n} mean={1e3 * t / n:.2f}ms max={1e3 * w:.1f}ms"
@@ -269,20 +284,63 @@ class Inbox:
     before it being handled first. A planning result goes before queued states too: its
     plans are what new orders wait for, and it is rebased on the latest state handled,
     tens of ms old at most, which the lead point of a moving robot's plan covers.
-    Within a rank, arrival order."""
+    Within a rank, arrival order.
+
+    States (`put_state`) are kept latest per key: a state that a newer one of the same
+    robot overtakes while both wait is dropped unread, and the newer one is handled
+    at its own place in the order. Every state is the robot's whole report, and the
+    fields the core must not miss are repeated in each until acted on: completions
+    until the dispatcher acknowledges them (`done`, the last 32), the refused plan
+    (`rejected_*`); the rest (pose, mode, waypoint reached) the newest supersedes.
+    Decoding states was 37 % of the loop at 200 robots (py-spy), and a burst queued
+    behind a planning result was decoded only to be overwritten. The one report lost
+    is that of an agent process that died while a state of its successor (a new
+    `incarnation`) came in behind its last one unhandled: a restart takes seconds, the
+    inbox is milliseconds behind."""
 
     def __init__(self) -> None:
         self._q: queue.PriorityQueue[tuple[int, int, tuple[str, Any]]] = queue.PriorityQueue()
         self._seq = itertools.count()
+        self._lock = threading.Lock()
+        self._latest: dict[str, tuple[int, bytes]] = {}  # state key -> (seq, payload)
+        self.superseded = 0
+        """States dropped unread because a newer one of the same robot came in."""
 
     def put(self, item: tuple[str, Any], rank: int = INPUT) -> None:
         self._q.put((rank, next(self._seq), item))
 
+    def put_state(self, key: str, payload: bytes) -> None:
+        """A robot state on `key`; it replaces one of that key still waiting."""
+        with self._lock:  # seq and slot together: the slot always holds the newest seq
+            seq = next(self._seq)
+            self._latest[key] = (seq, payload)
+        self._q.put((INPUT, seq, ("state", key)))
+
     def get(self, timeout: float) -> tuple[str, Any]:
-        return self._q.get(timeout=timeout)[2]
+        item = self._live(*self._q.get(timeout=timeout))
+        # A superseded state's newer marker is queued behind it (same rank, later seq),
+        # so this does not wait again; only when two callback threads raced on one key
+        # may nothing be left: queue.Empty then, as after a timeout.
+        return item if item is not None else self.get_nowait()
 
     def get_nowait(self) -> tuple[str, Any]:
-        return self._q.get_nowait()[2]
+        while True:
+            item = self._live(*self._q.get_nowait())
+            if item is not None:
+                return item
+
+    def _live(self, rank: int, seq: int, item: tuple[str, Any]) -> tuple[str, Any] | None:
+        """The item as the loop handles it; None for a state that a newer one replaced."""
+        kind, data = item
+        if kind != "state" or not isinstance(data, str):
+            return item
+        with self._lock:
+            slot = self._latest.get(data)
+            if slot is None or slot[0] != seq:
+                self.superseded += 1
+                return None
+            del self._latest[data]
+        return "state", (data, slot[1])
 
 
 class DispatcherService:
@@ -300,7 +358,7 @@ class DispatcherService:
         self.map_payload = map_payload
         self.tick_s = tick_s
         self.stats = ServiceStats()
-        self._inbox = Inbox()
+        self.inbox = Inbox()
         self._queries: dict[int, IncomingQuery] = {}
         self._qid = 0
         self._qlock = threading.Lock()
@@ -324,11 +382,11 @@ class DispatcherService:
         if self.map_payload is not None:
             payload = self.map_payload
             self.bus.serve(k.map(), lambda q: q.reply_ok(payload))  # immutable: no loop needed
-        self.bus.subscribe(k.robot_state("*"), lambda key, p: self._inbox.put(("state", (key, p))))
+        self.bus.subscribe(k.robot_state("*"), self.inbox.put_state)
         self.bus.subscribe(k.robot_events("*"),
-                           lambda key, p: self._inbox.put(("event", (key, p))))
+                           lambda key, p: self.inbox.put(("event", (key, p))))
         self.bus.watch_liveliness(k.robot_alive("*"),
-                                  lambda key, alive: self._inbox.put(("alive", (key, alive))))
+                                  lambda key, alive: self.inbox.put(("alive", (key, alive))))
         self.bus.declare_token(k.dispatcher_alive())
         if self.map_payload is not None:
             self.bus.publish(k.map(), self.map_payload)
@@ -348,7 +406,7 @@ class DispatcherService:
             qid = self._qid
             self._queries[qid] = q
         data = q.key if kind == "status" else (q.payload, client_of(q.key))
-        self._inbox.put((kind, (qid, data, time.monotonic())), QUERY)
+        self.inbox.put((kind, (qid, data, time.monotonic())), QUERY)
 
     # --- loop ------------------------------------------------------------------------------
 
@@ -360,11 +418,11 @@ class DispatcherService:
         """Handle queued inputs (waiting up to `timeout` for the first), then a due tick."""
         n = 0
         try:
-            item = self._inbox.get(timeout=timeout) if timeout > 0 else self._inbox.get_nowait()
+            item = self.inbox.get(timeout=timeout) if timeout > 0 else self.inbox.get_nowait()
             while True:
                 self._dispatch(item)
                 n += 1
-                item = self._inbox.get_nowait()
+                item = self.inbox.get_nowait()
         except queue.Empty:
             pass
         if time.monotonic() >= self._next_tick:
@@ -391,6 +449,8 @@ class DispatcherService:
         kind, data = item
         now = self.clock.now()
         ev: Event | None = None
+        if kind in ("submit", "cancel", "status"):
+            self.stats.query_wait_s.append(time.monotonic() - data[2])
         if kind == "submit":
             qid, (payload, client), _ = data
             ev = OrderSubmitted(now, qid, payload, client)
@@ -467,7 +527,7 @@ class DispatcherService:
                 self.bus.publish(k.fleet_status(), c.status.to_bytes())
             elif isinstance(c, StartPlanning):
                 self.planner.submit(c.request,
-                                    lambda ev: self._inbox.put(("planned", ev), RESULT))
+                                    lambda ev: self.inbox.put(("planned", ev), RESULT))
             elif isinstance(c, HurryPlanning):
                 self.planner.hurry()
             elif isinstance(c, Notice):
@@ -588,6 +648,8 @@ def run_dispatcher(opts: DispatcherOptions, stop: threading.Event) -> int:
             service.close()
             bus.close()
             _log(f"loop time per event: {service.stats.summary()}")
+            _log(f"queries' wait in the inbox: {service.stats.waits()}; states superseded "
+                 f"unread: {service.inbox.superseded}")
             _log("core: " + ", ".join(f"{k}={v}" for k, v in sorted(service.core.stats.items())))
             _log("planning runs, request to result: " + run_summary(service.core.run_wall))
             _log(f"full garbage collections: {service.collector.runs}, longest "

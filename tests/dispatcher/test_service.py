@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import queue
 import time
 
 from dispatcher.bus import MemoryBus, key_matches
@@ -18,7 +20,7 @@ from dispatcher.service import (
 from schemas.fleet import FleetClock, FleetStatus
 from schemas.keys import FleetKeys
 from schemas.orders import OrderAccepted, OrderRejected, OrderState, OrderStatus, RejectCode
-from schemas.robot import Plan
+from schemas.robot import Plan, Pose2D, RobotMode, RobotState
 from tests.dispatcher.harness import fast_fleet, order, warehouse_roadmap
 
 KEYS = FleetKeys()
@@ -140,3 +142,58 @@ def test_queries_then_planning_results_are_handled_before_states_queued_earlier(
     out = [box.get_nowait() for _ in range(7)]
     assert out == [("submit", 1), ("status", 2), ("planned", 0), ("state", 0), ("state", 1),
                    ("state", 2), ("event", 3)]
+
+
+def test_a_burst_of_states_of_one_robot_is_decoded_once_keeping_the_latest(
+        monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """States of a robot queued behind each other: only the newest is decoded and taken;
+    another robot's state between them and an event after them are handled as before."""
+    svc, bus = _service()
+    decoded: list[bytes] = []
+    real = RobotState.from_bytes.__func__  # type: ignore[attr-defined]
+
+    def counting(cls, payload):  # type: ignore[no-untyped-def]
+        decoded.append(bytes(payload))
+        return real(cls, payload)
+
+    monkeypatch.setattr(RobotState, "from_bytes", classmethod(counting))
+    now = svc.clock.now()
+
+    def state(rid: str, x: float, dt: float) -> bytes:
+        return RobotState(stamp=now + dt, robot_id=rid, pose=Pose2D(x=x, y=1.0), speed=0.0,
+                          mode=RobotMode.IDLE).to_bytes()
+
+    burst = [state("r1", 1.0 + i, 0.01 * i) for i in range(5)]
+    for i, payload in enumerate(burst):
+        bus.put(KEYS.robot_state("r1"), payload)
+        if i == 2:
+            bus.put(KEYS.robot_state("r2"), state("r2", 9.0, 0.0))
+    bus.put(KEYS.robot_events("r1"), b"{}")  # an event is never dropped
+    svc.pump()
+    assert decoded == [state("r2", 9.0, 0.0), burst[-1]]
+    st = svc.core.robots["r1"].state
+    assert st is not None and st.pose.x == 5.0
+    assert svc.inbox.superseded == 4
+    assert svc.core.stats["bad_events"] == 1
+    # The next state of r1 is decoded again: nothing is held back once handled.
+    bus.put(KEYS.robot_state("r1"), state("r1", 7.0, 0.1))
+    svc.pump()
+    assert len(decoded) == 3 and svc.core.robots["r1"].state.pose.x == 7.0  # type: ignore[union-attr]
+
+
+def test_a_superseded_state_gives_way_to_its_successor_in_arrival_order() -> None:
+    """The newest state of a key comes out where it arrived, after what came before it;
+    keys do not replace each other, and a query still goes first."""
+    box = Inbox()
+    box.put_state("a", b"a1")
+    box.put(("event", 1))
+    box.put_state("b", b"b1")
+    box.put_state("a", b"a2")
+    box.put(("submit", 2), QUERY)
+    out = []
+    with contextlib.suppress(queue.Empty):
+        while True:
+            out.append(box.get_nowait())
+    assert out == [("submit", 2), ("event", 1), ("state", ("b", b"b1")),
+                   ("state", ("a", b"a2"))]
+    assert box.superseded == 1
