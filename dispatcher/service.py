@@ -53,6 +53,7 @@ from dispatcher.core import (
 )
 from dispatcher.errors import DispatcherError
 from dispatcher.journal import Journal, Snapshot
+from dispatcher.plancache import PackedRequest, PlanSender, PlanStore
 from dispatcher.scheduler import PlanningRequest, solve, warm_up
 from planner.errors import PlannerError, RoadmapError
 from planner.problem import RoadmapLike
@@ -101,7 +102,8 @@ class ProcessPlanner:
     The planner's compiled kernels keep the GIL while they run (tens of
     milliseconds at a time), which delayed intake replies on a planner thread;
     a process keeps intake replies in the low milliseconds. The roadmap goes to
-    the worker once, at start, and the worker warms the planner up there.
+    the worker once, at start, and the worker warms the planner up there. Each
+    request carries only the plans the worker does not hold yet (`plancache`).
     """
 
     def __init__(self, roadmap: RoadmapLike, kinematics: Any, footprint: Any,
@@ -126,6 +128,7 @@ class ProcessPlanner:
 
         self._pool = ProcessPoolExecutor(max_workers=1, mp_context=self._ctx,
                                          initializer=_worker_init, initargs=self._args)
+        self._sender = PlanSender()  # a fresh worker holds no plans
         ready = self._pool.submit(_worker_ready)
         t0 = reported = time.monotonic()
         while True:
@@ -150,18 +153,21 @@ class ProcessPlanner:
 
         self._hurry.clear()
         try:
-            fut = self._pool.submit(_worker_plan, request)
+            fut = self._pool.submit(_worker_plan, self._sender.pack(request))
         except BrokenProcessPool:
             # The worker died (killed for memory, say): a new one, and this run on it.
             _log("planning worker died: starting a new one")
             self._pool.shutdown(wait=False, cancel_futures=True)
             self.restarts += 1
             self._start(None, None)
-            fut = self._pool.submit(_worker_plan, request)
+            fut = self._pool.submit(_worker_plan, self._sender.pack(request))
 
         def finished(f: Any) -> None:
             exc = f.exception()
             if exc is not None:
+                # Whatever failed, the worker may not hold this request's plans: the next
+                # request carries them all (the core retries on the next tick).
+                self._sender.forget()
                 _log(f"planning failed: {exc!r}")
                 done(PlanFailed(request.now, repr(exc)))
             else:
@@ -196,6 +202,7 @@ def _worker_init(roadmap: RoadmapLike, kinematics: Any, footprint: Any, hurry: A
     threading.Thread(target=watch_parent, name="parent-watch", daemon=True).start()
     _WORKER["roadmap"] = roadmap
     _WORKER["hurry"] = hurry.is_set
+    _WORKER["plans"] = PlanStore()
     try:
         _WORKER["warm"] = warm_up(roadmap, kinematics, footprint)
     except Exception:  # noqa: BLE001 - logged; each plan then fails visibly as PlanFailed
@@ -207,7 +214,8 @@ def _worker_ready() -> float:
     return float(_WORKER["warm"])
 
 
-def _worker_plan(request: PlanningRequest) -> Event:
+def _worker_plan(packed: PackedRequest) -> Event:
+    request = _WORKER["plans"].unpack(packed)
     return _run_plan(request, _WORKER["roadmap"], _WORKER["hurry"])
 
 

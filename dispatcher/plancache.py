@@ -1,0 +1,101 @@
+"""The plans the planning worker already holds: a request carries only new ones.
+
+A planning request holds every robot's current plan (up to 2,500 waypoints each, as
+pydantic models), and `ProcessPoolExecutor` pickles it in a feeder thread of the
+dispatcher that holds the GIL meanwhile: 10-30 ms a request at 200 robots, up to four
+a second, while the loop thread could answer no query (py-spy). A plan once sent never
+changes (a new one has a new revision), and most robots drive the same plan from one
+run to the next, so the worker keeps the plans of the last request by (robot, plan id,
+revision) and the next request names those instead of carrying them.
+
+Both sides keep exactly the plans of the last request: the sender (`PlanSender`, in the
+dispatcher) as it packs one, the worker (`PlanStore`) as it unpacks it. The sender
+forgets them when its worker is replaced or a run fails, and a worker asked for a plan
+it does not hold (a fresh one) raises `PlanCacheMiss`: that run fails, and the next
+request carries every plan again.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+from dispatcher.errors import DispatcherError
+from dispatcher.scheduler import PlanningRequest, RobotView
+from schemas.robot import Plan
+
+PlanKey = tuple[str, str, int]
+"""(robot id, plan id, revision): one plan, for the life of a dispatcher process."""
+
+
+def plan_key(plan: Plan) -> PlanKey:
+    return (plan.robot_id, plan.plan_id, plan.revision)
+
+
+class PlanCacheMiss(DispatcherError):
+    """The worker was named a plan it does not hold (it was restarted, say)."""
+
+
+@dataclass(frozen=True)
+class PackedRequest:
+    """A planning request without its robots' plans, and where to find each."""
+
+    request: PlanningRequest
+    """The request, every `RobotView.plan` None."""
+    plans: tuple[Plan | PlanKey | None, ...]
+    """Per robot of `request`: its plan, the key of one the worker holds, or None."""
+
+
+class PlanSender:
+    """The dispatcher's side: packs requests, remembering what the worker holds."""
+
+    def __init__(self) -> None:
+        self._held: set[PlanKey] = set()
+
+    def pack(self, request: PlanningRequest) -> PackedRequest:
+        """`request` with only the plans the worker does not hold yet."""
+        robots: list[RobotView] = []
+        plans: list[Plan | PlanKey | None] = []
+        for v in request.robots:
+            if v.plan is None:
+                robots.append(v)
+                plans.append(None)
+                continue
+            key = plan_key(v.plan)
+            plans.append(key if key in self._held else v.plan)
+            robots.append(dataclasses.replace(v, plan=None))
+        self._held = {plan_key(v.plan) for v in request.robots if v.plan is not None}
+        return PackedRequest(dataclasses.replace(request, robots=tuple(robots)), tuple(plans))
+
+    def forget(self) -> None:
+        """The worker may hold nothing (replaced, or a run failed): send every plan next."""
+        self._held = set()
+
+
+class PlanStore:
+    """The worker's side: the plans of the last request, to fill in the next."""
+
+    def __init__(self) -> None:
+        self._plans: dict[PlanKey, Plan] = {}
+
+    def unpack(self, packed: PackedRequest) -> PlanningRequest:
+        """The request as the dispatcher built it; raises PlanCacheMiss for a plan not held."""
+        kept: dict[PlanKey, Plan] = {}
+        robots: list[RobotView] = []
+        for v, p in zip(packed.request.robots, packed.plans, strict=True):
+            if isinstance(p, tuple):
+                held = self._plans.get(p)
+                if held is None:
+                    raise PlanCacheMiss(f"the planning worker does not hold plan {p[1]!r} "
+                                        f"revision {p[2]} of robot {p[0]!r}")
+                p = held
+            if p is None:
+                robots.append(v)
+                continue
+            kept[plan_key(p)] = p
+            robots.append(dataclasses.replace(v, plan=p))
+        self._plans = kept
+        return dataclasses.replace(packed.request, robots=tuple(robots))
+
+
+__all__ = ["PackedRequest", "PlanCacheMiss", "PlanKey", "PlanSender", "PlanStore", "plan_key"]

@@ -1,0 +1,111 @@
+"""The planning worker's plan cache: requests carry only plans it does not hold."""
+
+from __future__ import annotations
+
+import os
+import pickle
+import signal
+import threading
+
+import pytest
+
+from dispatcher.core import Event, PlanFailed, PlanReady
+from dispatcher.plancache import PlanCacheMiss, PlanSender, PlanStore, plan_key
+from dispatcher.scheduler import PlanningRequest
+from dispatcher.service import ProcessPlanner
+from schemas.robot import Plan
+from tests.dispatcher.harness import Harness, fast_fleet, order
+
+
+def _planned_request(n_robots: int = 3) -> tuple[Harness, PlanningRequest]:
+    """A request whose robots all drive plans (every robot got a task)."""
+    h = Harness.make(fast_fleet(n_robots))
+    h.all_alive()
+    h.submit(order("o1", *((f"s0{i + 1}", 0, 600) for i in range(2 * n_robots))))
+    h.tick(0.2)
+    req = h.core.planning_request(h.now + 0.5)
+    assert req is not None and sum(v.plan is not None for v in req.robots) >= 2
+    return h, req
+
+
+def _plans(packed_plans: tuple[object, ...]) -> int:
+    return sum(isinstance(p, Plan) for p in packed_plans)
+
+
+def test_only_plans_the_worker_does_not_hold_are_sent_and_unpacked_as_they_were() -> None:
+    """The first request carries every plan, the next one with the same plans none; both
+    come out of the worker's store equal to the request built, and far smaller."""
+    h, req = _planned_request()
+    sender, store = PlanSender(), PlanStore()
+    first = sender.pack(req)
+    with_plans = sum(v.plan is not None for v in req.robots)
+    assert _plans(first.plans) == with_plans
+    assert all(v.plan is None for v in first.request.robots)
+    assert store.unpack(pickle.loads(pickle.dumps(first))) == req
+    again = sender.pack(req)
+    assert _plans(again.plans) == 0
+    assert len(pickle.dumps(again)) < len(pickle.dumps(first)) / 2
+    assert store.unpack(pickle.loads(pickle.dumps(again))) == req
+    # New plans for some robots (another order planned): only those travel.
+    h.submit(order("o2", ("s11", 0, 600), ("s12", 0, 600)))
+    h.tick(0.2)
+    nxt = h.core.planning_request(h.now + 0.5)
+    assert nxt is not None
+    held = {plan_key(v.plan) for v in req.robots if v.plan is not None}
+    new = {v.robot_id for v in nxt.robots if v.plan is not None and plan_key(v.plan) not in held}
+    assert new  # the test means something: some robot's plan changed
+    packed = sender.pack(nxt)
+    assert {v.robot_id for v, p in zip(nxt.robots, packed.plans, strict=True)
+            if isinstance(p, Plan)} == new
+    assert store.unpack(packed) == nxt
+
+
+def test_a_fresh_worker_refuses_a_plan_it_never_got_and_a_forgetful_sender_sends_all() -> None:
+    """A restarted worker holds nothing: a request naming its plans fails; once the sender
+    forgets, the next request carries every plan again."""
+    _, req = _planned_request()
+    sender = PlanSender()
+    sender.pack(req)
+    named = sender.pack(req)
+    with pytest.raises(PlanCacheMiss):
+        PlanStore().unpack(named)
+    sender.forget()
+    full = sender.pack(req)
+    assert _plans(full.plans) == sum(v.plan is not None for v in req.robots)
+    assert PlanStore().unpack(full) == req
+
+
+def test_a_restarted_worker_gets_every_plan_again() -> None:
+    """The worker process killed between two runs: the next run (or, if the death was not
+    yet noticed, the one after it, as the core retries) plans with a full view again."""
+    _, req = _planned_request()
+    rm = Harness.make(fast_fleet(3)).core.roadmap
+    robot = fast_fleet(3).robots[0]
+    planner = ProcessPlanner(rm, robot.kinematics, robot.footprint)
+    try:
+        def run() -> Event:
+            got: list[Event] = []
+            done = threading.Event()
+
+            def finished(ev: Event) -> None:
+                got.append(ev)
+                done.set()
+
+            planner.submit(req, finished)
+            assert done.wait(120), "no planning result"
+            return got[0]
+
+        first = run()
+        assert isinstance(first, PlanReady), first
+        pids = list(planner._pool._processes)  # noqa: SLF001 - the worker to kill
+        assert len(pids) == 1
+        os.kill(pids[0], signal.SIGKILL)
+        results = [run()]
+        if isinstance(results[0], PlanFailed):
+            results.append(run())  # the death was seen by this run: the core retries
+        assert isinstance(results[-1], PlanReady), results
+        assert planner.restarts == 1
+        assert {rid: [t.key for t in ro.tasks] for rid, ro in results[-1].outcome.robots.items()} \
+            == {rid: [t.key for t in ro.tasks] for rid, ro in first.outcome.robots.items()}
+    finally:
+        planner.close()
