@@ -1,4 +1,4 @@
-"""The plans the planning worker already holds: a request carries only new ones.
+"""What crosses to the planning worker and back: only what the other side lacks or reads.
 
 A planning request holds every robot's current plan (up to 2,500 waypoints each, as
 pydantic models), and `ProcessPoolExecutor` pickles it in a feeder thread of the
@@ -13,6 +13,13 @@ dispatcher) as it packs one, the worker (`PlanStore`) as it unpacks it. The send
 forgets them when its worker is replaced or a run fails, and a worker asked for a plan
 it does not hold (a fresh one) raises `PlanCacheMiss`: that run fails, and the next
 request carries every plan again.
+
+The result comes back the same way, unpickled in the executor's manager thread with
+the GIL held: every robot's outcome holds its waypoints, those of the robots left as
+they were too (a quick run at 200 robots changes a handful). The core reads the
+waypoints of changed robots (their new plans) and of the robot named first in an
+unresolved conflict (traffic handling: where it meets the other), so `slim` drops the
+rest.
 """
 
 from __future__ import annotations
@@ -21,7 +28,7 @@ import dataclasses
 from dataclasses import dataclass
 
 from dispatcher.errors import DispatcherError
-from dispatcher.scheduler import PlanningRequest, RobotView
+from dispatcher.scheduler import PlanningOutcome, PlanningRequest, RobotView
 from schemas.robot import Plan
 
 PlanKey = tuple[str, str, int]
@@ -98,4 +105,14 @@ class PlanStore:
         return dataclasses.replace(packed.request, robots=tuple(robots))
 
 
-__all__ = ["PackedRequest", "PlanCacheMiss", "PlanKey", "PlanSender", "PlanStore", "plan_key"]
+def slim(outcome: PlanningOutcome) -> PlanningOutcome:
+    """`outcome` without the waypoints the core never reads (of robots left unchanged)."""
+    read = {u.robot_id for u in outcome.unresolved}
+    robots = {rid: ro if ro.changed or rid in read or not ro.waypoints
+              else dataclasses.replace(ro, waypoints=())
+              for rid, ro in outcome.robots.items()}
+    return dataclasses.replace(outcome, robots=robots)
+
+
+__all__ = ["PackedRequest", "PlanCacheMiss", "PlanKey", "PlanSender", "PlanStore", "plan_key",
+           "slim"]

@@ -53,7 +53,7 @@ from dispatcher.core import (
 )
 from dispatcher.errors import DispatcherError
 from dispatcher.journal import Journal, Snapshot
-from dispatcher.plancache import PackedRequest, PlanSender, PlanStore
+from dispatcher.plancache import PackedRequest, PlanSender, PlanStore, slim
 from dispatcher.scheduler import PlanningRequest, solve, warm_up
 from planner.errors import PlannerError, RoadmapError
 from planner.problem import RoadmapLike
@@ -216,7 +216,8 @@ def _worker_ready() -> float:
 
 def _worker_plan(packed: PackedRequest) -> Event:
     request = _WORKER["plans"].unpack(packed)
-    return _run_plan(request, _WORKER["roadmap"], _WORKER["hurry"])
+    ev = _run_plan(request, _WORKER["roadmap"], _WORKER["hurry"])
+    return PlanReady(ev.now, slim(ev.outcome)) if isinstance(ev, PlanReady) else ev
 
 
 def _run_plan(request: PlanningRequest, roadmap: RoadmapLike,

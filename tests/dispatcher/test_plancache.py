@@ -1,4 +1,4 @@
-"""The planning worker's plan cache: requests carry only plans it does not hold."""
+"""What crosses to the planning worker: only the plans it lacks; back, only what is read."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import threading
 import pytest
 
 from dispatcher.core import Event, PlanFailed, PlanReady
-from dispatcher.plancache import PlanCacheMiss, PlanSender, PlanStore, plan_key
-from dispatcher.scheduler import PlanningRequest
+from dispatcher.plancache import PlanCacheMiss, PlanSender, PlanStore, plan_key, slim
+from dispatcher.scheduler import PlanningRequest, solve
 from dispatcher.service import ProcessPlanner
 from schemas.robot import Plan
 from tests.dispatcher.harness import Harness, fast_fleet, order
@@ -109,3 +109,31 @@ def test_a_restarted_worker_gets_every_plan_again() -> None:
             == {rid: [t.key for t in ro.tasks] for rid, ro in first.outcome.robots.items()}
     finally:
         planner.close()
+
+
+def test_a_slim_outcome_makes_the_same_plans_as_the_full_one() -> None:
+    """The waypoints of robots a run left unchanged do not travel back, and the core,
+    handed the slim result, sends the same plans and statuses as with the full one."""
+    def setup() -> Harness:
+        h = Harness.make(fast_fleet(4))
+        h.all_alive()
+        h.submit(order("o1", *((f"s0{i + 1}", 0, 600) for i in range(4))))
+        h.tick(0.2)
+        h.inline_planning = False
+        h.submit(order("o2", ("s11", 0, 600)))  # a quick run: most robots held as they are
+        return h
+
+    full, lean = setup(), setup()
+    req = full.pending.pop().request
+    assert req == lean.pending.pop().request
+    outcome = solve(req, full.core.roadmap)
+    slimmed = slim(outcome)
+    unchanged = [rid for rid, ro in outcome.robots.items() if not ro.changed and ro.waypoints]
+    assert unchanged and all(slimmed.robots[r].waypoints == () for r in unchanged)
+    assert all(slimmed.robots[r] == ro for r, ro in outcome.robots.items() if ro.changed)
+    assert len(pickle.dumps(slimmed)) < len(pickle.dumps(outcome))
+    n = len(full.plans)
+    full.feed(PlanReady(full.now, outcome))
+    lean.feed(PlanReady(lean.now, slimmed))
+    assert full.plans[n:] and full.plans[n:] == lean.plans[n:]
+    assert full.statuses == lean.statuses
