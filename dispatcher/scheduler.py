@@ -27,7 +27,14 @@ from planner.errors import PlannerError
 from planner.motion import HEADING_EPS, SAME_PLACE, TimedPoint, time_path, wrap_angle
 from planner.problem import PlanningProblem, RoadmapLike, RobotStart, TaskRequest
 from planner.reservations import PathTask, RobotPath, Unresolved, resolve
-from planner.seq.stop import FirstOf, MaxRuntime, NoImprovement, StoppingRule, StopWhen
+from planner.seq.stop import (
+    FirstOf,
+    MaxRuntime,
+    NoImprovement,
+    StopFlag,
+    StoppingRule,
+    StopWhen,
+)
 from schemas.config import AcoConfig, Footprint, Kinematics, PlannerConfig
 from schemas.orders import TimeWindow
 from schemas.robot import Plan, PlanTask, Pose2D, RobotMode, RobotState, Waypoint
@@ -236,10 +243,11 @@ def _same(a: Waypoint | TimedPoint, b: Waypoint | TimedPoint) -> bool:
 
 
 def solve(req: PlanningRequest, roadmap: RoadmapLike,
-          hurry: Callable[[], bool] | None = None) -> PlanningOutcome:
+          hurry: StopFlag | Callable[[], bool] | None = None) -> PlanningOutcome:
     """Plan every robot of `req`: assignment and sequence by ACO, then reservations.
 
-    `hurry()` turning true stops the ACO at its next iteration with its best so far."""
+    `hurry` turning true stops the ACO with its best so far: a `StopFlag` inside its
+    local search too, a callable at its next iteration."""
     open_tasks = {t.key: t for t in req.tasks}
     commits = {v.robot_id: commit(v, open_tasks, req.now, req.latency) for v in req.robots
                if not v.frozen and not v.held}
@@ -260,7 +268,9 @@ def solve(req: PlanningRequest, roadmap: RoadmapLike,
     warm = {rid: [ids[k] for k in c.later if k in ids] for rid, c in commits.items()}
     aco: AcoConfig = req.planner.aco
     rules: list[StoppingRule] = [MaxRuntime(req.time_limit), NoImprovement(aco.no_improvement)]
-    if hurry is not None:
+    if isinstance(hurry, StopFlag):
+        rules.append(hurry)
+    elif hurry is not None:
         rules.append(StopWhen(hurry))
     result: PlanResult = plan(problem, FirstOf(*rules), seed=req.seed, params=aco, warm_start=warm,
                               insert_only=req.quick)

@@ -58,6 +58,7 @@ from dispatcher.scheduler import PlanningRequest, solve, warm_up
 from planner.errors import PlannerError, RoadmapError
 from planner.problem import RoadmapLike
 from planner.roadmap import Roadmap
+from planner.seq.stop import StopFlag
 from schemas.config import FleetConfig
 from schemas.fleet import FleetClock
 from schemas.keys import FleetKeys, client_of, parse_key
@@ -114,8 +115,9 @@ class ProcessPlanner:
         # spawn, not fork: the parent holds zenoh and sqlite threads and handles.
         self._ctx = multiprocessing.get_context("spawn")
         # One run at a time (one worker, and the core waits for each result), so one
-        # flag shared with the worker is enough: cleared at submit, set by hurry().
-        self._hurry = self._ctx.Event()
+        # flag shared with the worker is enough: cleared at submit, set by hurry(). Shared
+        # memory, not an Event: the worker's compiled local search reads it too (StopFlag).
+        self._hurry = self._ctx.RawArray("B", 1)
         self._args = (roadmap, kinematics, footprint, self._hurry)
         self.restarts = 0
         self.warm_up_s = self._start(progress, stop)
@@ -146,12 +148,12 @@ class ProcessPlanner:
                     progress(now - t0)
 
     def hurry(self) -> None:
-        self._hurry.set()
+        self._hurry[0] = 1
 
     def submit(self, request: PlanningRequest, done: Callable[[Event], None]) -> None:
         from concurrent.futures.process import BrokenProcessPool
 
-        self._hurry.clear()
+        self._hurry[0] = 0
         try:
             fut = self._pool.submit(_worker_plan, self._sender.pack(request))
         except BrokenProcessPool:
@@ -176,7 +178,7 @@ class ProcessPlanner:
         fut.add_done_callback(finished)
 
     def close(self) -> None:
-        self._hurry.set()  # a run under way returns its best at once: shutdown waits for it
+        self._hurry[0] = 1  # a run under way returns its best at once: shutdown waits for it
         self._pool.shutdown(wait=True, cancel_futures=True)
 
 
@@ -201,7 +203,9 @@ def _worker_init(roadmap: RoadmapLike, kinematics: Any, footprint: Any, hurry: A
 
     threading.Thread(target=watch_parent, name="parent-watch", daemon=True).start()
     _WORKER["roadmap"] = roadmap
-    _WORKER["hurry"] = hurry.is_set
+    import numpy as np
+
+    _WORKER["hurry"] = StopFlag(np.frombuffer(hurry, dtype=np.uint8))
     _WORKER["plans"] = PlanStore()
     try:
         _WORKER["warm"] = warm_up(roadmap, kinematics, footprint)
@@ -221,7 +225,7 @@ def _worker_plan(packed: PackedRequest) -> Event:
 
 
 def _run_plan(request: PlanningRequest, roadmap: RoadmapLike,
-              hurry: Callable[[], bool] | None = None) -> Event:
+              hurry: StopFlag | None = None) -> Event:
     try:
         return PlanReady(request.now, solve(request, roadmap, hurry))
     except PlannerError as exc:

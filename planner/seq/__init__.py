@@ -15,6 +15,7 @@ from planner.seq.stop import (
     MaxIterations,
     MaxRuntime,
     NoImprovement,
+    StopFlag,
     StoppingRule,
     StopWhen,
 )
@@ -38,5 +39,6 @@ __all__ = [
     "NoImprovement",
     "FirstOf",
     "StopWhen",
+    "StopFlag",
     "StoppingRule",
 ]

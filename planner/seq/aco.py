@@ -40,7 +40,7 @@ from planner.seq.construction import LOOKAHEAD_MAX_TASKS
 from planner.seq.evaluate import to_solution
 from planner.seq.instance import SeqInstance, SeqSolution
 from planner.seq.segments import EPS
-from planner.seq.stop import StoppingRule
+from planner.seq.stop import StoppingRule, kernel_flag
 from schemas.config import AcoConfig
 
 K: Any = entry  # numba dispatchers are untyped for mypy
@@ -170,6 +170,7 @@ class AcoSearch:
         # every fourth ant explores with the plain random-proportional rule (q0 = 0)
         self.ant_q0 = np.array([params.q0 if a % 4 else 0.0 for a in range(params.n_ants)])
         self.small = self.n_tasks <= LOOKAHEAD_MAX_TASKS
+        self.stop_flag = np.zeros(1, dtype=np.uint8)  # run(stop) takes a StopFlag's own
         # restart after this many iterations without improving the restart-best (25 by
         # default: a fresh colony on a paper-size instance mostly hits within ~15)
         self.stall_restart = max(10, params.no_improvement // 8)
@@ -190,7 +191,7 @@ class AcoSearch:
         uns = np.array([t for t in self.p.tasks if not present[t]], dtype=np.int64)
         if shuffle:
             self.gen.shuffle(uns)
-        left = K.local_search(*self.arrays, R, lens, uns, uns.shape[0], 10_000)
+        left = K.local_search(*self.arrays, R, lens, uns, uns.shape[0], 10_000, self.stop_flag)
         obj, _ = K.solution_cost(*self.arrays, R, lens)
         return _Found(R, lens, self.n_tasks - int(left), float(obj))
 
@@ -328,7 +329,12 @@ class AcoSearch:
         return cur, improved
 
     def run(self, stop: StoppingRule) -> SeqResult:
-        """Iterate until ``stop`` says so; the best found, with its history."""
+        """Iterate until ``stop`` says so; the best found, with its history.
+
+        A `StopFlag` among the rules also cuts a local search short (`kernel_flag`)."""
+        flag = kernel_flag(stop)
+        if flag is not None:
+            self.stop_flag = flag
         best, warm = self._start(stop)
         scale = max(abs(best.obj), 1e-9)
         self.colony = _Colony(self.p.T.shape[0], 1.0 / (max(self.n_tasks, 1) * scale),

@@ -31,12 +31,13 @@ def _data(T, C, E, L, S, Q, cap, starts, x0, ready, ends2, trivial, mw, tasks, N
 
 @nb.njit(cache=True)
 def local_search(T, C, E, L, S, Q, cap, starts, x0, ready, ends2, trivial, mw, tasks, N,  # type: ignore[no-untyped-def]
-                 R, lens, unserved, n_unserved, max_rounds):
-    """Time-window-aware descent on R/lens in place (`search.driver.descend`);
-    returns the number of unserved[:n_unserved] left unserved."""
+                 R, lens, unserved, n_unserved, max_rounds, stop):
+    """Time-window-aware descent on R/lens in place (`search.driver.descend`), cut
+    short once stop[0] is set; returns the number of unserved[:n_unserved] left unserved."""
     d = _data(T, C, E, L, S, Q, cap, starts, x0, ready, ends2, trivial, mw, tasks, N)
     work = workspace(R)
-    left = descend(d, new_state(d, R, lens, work), borrowed(unserved), n_unserved, max_rounds)
+    left = descend(d, new_state(d, R, lens, work), borrowed(unserved), n_unserved, max_rounds,
+                   borrowed(stop))
     keep_alive(work)
     return left
 

@@ -11,7 +11,10 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Protocol
 
-__all__ = ["StoppingRule", "MaxRuntime", "MaxIterations", "NoImprovement", "FirstOf", "StopWhen"]
+import numpy as np
+
+__all__ = ["StoppingRule", "MaxRuntime", "MaxIterations", "NoImprovement", "FirstOf", "StopWhen",
+           "StopFlag", "kernel_flag"]
 
 
 class StoppingRule(Protocol):
@@ -88,3 +91,41 @@ class StopWhen:
 
     def __call__(self, iteration: int, elapsed: float, best: tuple[int, float]) -> bool:
         return bool(self.flag())
+
+
+class StopFlag:
+    """Stop once ``flag[0]`` is non-zero, between iterations and inside the local search.
+
+    `StopWhen` is seen only between iterations, and a run's first iteration comes after
+    the local search of its warm start: seconds at 200 robots x 1,000 tasks, during
+    which a hurried dispatcher run could not stop. The compiled descent reads this
+    array between operator passes (`search.driver.descend`). It may live in shared
+    memory (``np.frombuffer`` of a ``multiprocessing.RawArray``), set by another
+    process: the dispatcher hurrying its planning worker."""
+
+    def __init__(self, flag: np.ndarray | None = None) -> None:
+        flag = np.zeros(1, dtype=np.uint8) if flag is None else flag
+        if flag.dtype != np.uint8 or flag.shape != (1,):
+            raise ValueError(f"StopFlag: needs a uint8 array of shape (1,), got {flag.dtype} "
+                             f"{flag.shape}")
+        self.flag = flag
+
+    def set(self) -> None:
+        self.flag[0] = 1
+
+    def clear(self) -> None:
+        self.flag[0] = 0
+
+    def __call__(self, iteration: int, elapsed: float, best: tuple[int, float]) -> bool:
+        return bool(self.flag[0])
+
+
+def kernel_flag(rule: StoppingRule) -> np.ndarray | None:
+    """The array of the first `StopFlag` in ``rule`` (itself or among `FirstOf`'s rules)."""
+    if isinstance(rule, StopFlag):
+        return rule.flag
+    for sub in getattr(rule, "rules", ()) if isinstance(rule, FirstOf) else ():
+        found = kernel_flag(sub)
+        if found is not None:
+            return found
+    return None

@@ -15,6 +15,8 @@ from planner.seq import (
     NoImprovement,
     SeqInstance,
     SeqSolution,
+    StopFlag,
+    StopWhen,
     check_solution,
     evaluate,
     solve,
@@ -309,3 +311,27 @@ def test_a_run_stopped_before_it_starts_answers_with_the_warm_start_searched() -
         differs += cold.routes != runs[0].routes
         assert cold.feasible
     assert differs  # the greedy solution would have been another one
+
+
+def test_a_stop_flag_set_stops_the_local_search_too() -> None:
+    """Hurried with a `StopFlag` already set, a run answers with its warm start as given
+    (each route cut where it stops being feasible): the compiled local search sees the
+    flag and makes no move. A stop the kernels cannot see (`StopWhen`) lets that search
+    run: its answer is the warm start improved. A flag never set changes nothing."""
+    searched = 0
+    for seed in range(12):
+        inst = random_instance(seed, n_tasks=12, m=3, mw=0.2, open_routes=True, tight=60.0)
+        tasks = [int(t) for t in inst.tasks]
+        warm = [tasks[0::3], tasks[1::3], tasks[2::3]]
+        flag = StopFlag()
+        flag.set()
+        stopped = solve(inst, FirstOf(MaxIterations(50), flag), 1, warm_start=warm).best
+        assert stopped.feasible
+        assert [list(r) for r in stopped.routes] == [w[:len(r)] for w, r in
+                                                     zip(warm, stopped.routes, strict=True)]
+        after_search = solve(inst, FirstOf(MaxIterations(50), StopWhen(lambda: True)), 1,
+                             warm_start=warm).best
+        searched += after_search.routes != stopped.routes
+        quiet = solve(inst, FirstOf(MaxIterations(20), StopFlag()), 3, warm_start=warm).best
+        assert quiet == solve(inst, MaxIterations(20), 3, warm_start=warm).best
+    assert searched  # the local search would have moved tasks

@@ -69,17 +69,27 @@ def _inter(d, st, a, b):  # type: ignore[no-untyped-def]
 
 
 @uncounted(forceinline=False)
-def descend(d, st, unserved, n_unserved, max_rounds):  # type: ignore[no-untyped-def]
+def descend(d, st, unserved, n_unserved, max_rounds, stop):  # type: ignore[no-untyped-def]
     """Rounds of insert, replace, intra- and inter-route moves until a round finds
-    nothing (or max_rounds); in place, returns the number of unserved tasks left."""
+    nothing (or max_rounds); in place, returns the number of unserved tasks left.
+
+    ``stop[0]`` non-zero ends it after the pass under way (`stop.StopFlag`): every move
+    leaves the routes feasible, so it stops with a solution, only a less improved one.
+    Read once per route pass, it is never seen where it is never set."""
     m = st.R.shape[0]
     for _ in range(max_rounds):
+        if stop[0]:
+            break
         n_unserved, improved = insert_unserved(d, st, unserved, n_unserved)
         improved |= _replace_all(d, st, unserved, n_unserved)
         for v in range(m):
+            if stop[0]:
+                return n_unserved
             improved |= _intra(d, st, v)
         if m > 1:
             for a in range(m):
+                if stop[0]:
+                    return n_unserved
                 for b in range(m):
                     if a != b:
                         improved |= _inter(d, st, a, b)
