@@ -49,8 +49,10 @@ class PackedRequest:
 
     request: PlanningRequest
     """The request, every `RobotView.plan` None."""
-    plans: tuple[Plan | PlanKey | None, ...]
-    """Per robot of `request`: its plan, the key of one the worker holds, or None."""
+    plans: tuple[bytes | PlanKey | None, ...]
+    """Per robot of `request`: its plan in its wire JSON, the key of one the worker holds,
+    or None. JSON, not the model: pydantic encodes a 1,000-waypoint plan in 0.7 ms, and
+    pickle took 1.6 ms (the feeder thread holds the GIL for it), 3.1 ms to load."""
 
 
 class PlanSender:
@@ -62,14 +64,14 @@ class PlanSender:
     def pack(self, request: PlanningRequest) -> PackedRequest:
         """`request` with only the plans the worker does not hold yet."""
         robots: list[RobotView] = []
-        plans: list[Plan | PlanKey | None] = []
+        plans: list[bytes | PlanKey | None] = []
         for v in request.robots:
             if v.plan is None:
                 robots.append(v)
                 plans.append(None)
                 continue
             key = plan_key(v.plan)
-            plans.append(key if key in self._held else v.plan)
+            plans.append(key if key in self._held else v.plan.model_dump_json().encode())
             robots.append(dataclasses.replace(v, plan=None))
         self._held = {plan_key(v.plan) for v in request.robots if v.plan is not None}
         return PackedRequest(dataclasses.replace(request, robots=tuple(robots)), tuple(plans))
@@ -89,18 +91,20 @@ class PlanStore:
         """The request as the dispatcher built it; raises PlanCacheMiss for a plan not held."""
         kept: dict[PlanKey, Plan] = {}
         robots: list[RobotView] = []
-        for v, p in zip(packed.request.robots, packed.plans, strict=True):
-            if isinstance(p, tuple):
-                held = self._plans.get(p)
-                if held is None:
-                    raise PlanCacheMiss(f"the planning worker does not hold plan {p[1]!r} "
-                                        f"revision {p[2]} of robot {p[0]!r}")
-                p = held
-            if p is None:
+        for v, sent in zip(packed.request.robots, packed.plans, strict=True):
+            if sent is None:
                 robots.append(v)
                 continue
-            kept[plan_key(p)] = p
-            robots.append(dataclasses.replace(v, plan=p))
+            if isinstance(sent, bytes):
+                plan = Plan.model_validate_json(sent)
+            else:
+                held = self._plans.get(sent)
+                if held is None:
+                    raise PlanCacheMiss(f"the planning worker does not hold plan {sent[1]!r} "
+                                        f"revision {sent[2]} of robot {sent[0]!r}")
+                plan = held
+            kept[plan_key(plan)] = plan
+            robots.append(dataclasses.replace(v, plan=plan))
         self._plans = kept
         return dataclasses.replace(packed.request, robots=tuple(robots))
 

@@ -13,7 +13,6 @@ from dispatcher.core import Event, PlanFailed, PlanReady
 from dispatcher.plancache import PlanCacheMiss, PlanSender, PlanStore, plan_key, slim
 from dispatcher.scheduler import PlanningRequest, solve
 from dispatcher.service import ProcessPlanner
-from schemas.robot import Plan
 from tests.dispatcher.harness import Harness, fast_fleet, order
 
 
@@ -29,7 +28,7 @@ def _planned_request(n_robots: int = 3) -> tuple[Harness, PlanningRequest]:
 
 
 def _plans(packed_plans: tuple[object, ...]) -> int:
-    return sum(isinstance(p, Plan) for p in packed_plans)
+    return sum(isinstance(p, bytes) for p in packed_plans)
 
 
 def test_only_plans_the_worker_does_not_hold_are_sent_and_unpacked_as_they_were() -> None:
@@ -56,7 +55,7 @@ def test_only_plans_the_worker_does_not_hold_are_sent_and_unpacked_as_they_were(
     assert new  # the test means something: some robot's plan changed
     packed = sender.pack(nxt)
     assert {v.robot_id for v, p in zip(nxt.robots, packed.plans, strict=True)
-            if isinstance(p, Plan)} == new
+            if isinstance(p, bytes)} == new
     assert store.unpack(packed) == nxt
 
 
