@@ -55,11 +55,26 @@ class PackedRequest:
     pickle took 1.6 ms (the feeder thread holds the GIL for it), 3.1 ms to load."""
 
 
+WIRE_KEPT = 8  # published payloads kept per robot (the core reads states of its last 8 plans)
+
+
 class PlanSender:
-    """The dispatcher's side: packs requests, remembering what the worker holds."""
+    """The dispatcher's side: packs requests, remembering what the worker holds.
+
+    The JSON of a plan is what was published for it (`published`): a full run at 200
+    robots sends about every robot a new plan, and encoding them all again for the next
+    request held the loop for a few hundred ms."""
 
     def __init__(self) -> None:
         self._held: set[PlanKey] = set()
+        self._wire: dict[str, dict[PlanKey, bytes]] = {}
+
+    def published(self, plan: Plan, payload: bytes) -> None:
+        """`plan` went out as `payload`, its wire JSON: a request may carry these bytes."""
+        kept = self._wire.setdefault(plan.robot_id, {})
+        kept[plan_key(plan)] = payload
+        while len(kept) > WIRE_KEPT:
+            del kept[next(iter(kept))]
 
     def pack(self, request: PlanningRequest) -> PackedRequest:
         """`request` with only the plans the worker does not hold yet."""
@@ -71,7 +86,11 @@ class PlanSender:
                 plans.append(None)
                 continue
             key = plan_key(v.plan)
-            plans.append(key if key in self._held else v.plan.model_dump_json().encode())
+            if key in self._held:
+                plans.append(key)
+            else:
+                wire = self._wire.get(v.robot_id, {}).get(key)
+                plans.append(wire if wire is not None else v.plan.model_dump_json().encode())
             robots.append(dataclasses.replace(v, plan=None))
         self._held = {plan_key(v.plan) for v in request.robots if v.plan is not None}
         return PackedRequest(dataclasses.replace(request, robots=tuple(robots)), tuple(plans))
@@ -118,5 +137,5 @@ def slim(outcome: PlanningOutcome) -> PlanningOutcome:
     return dataclasses.replace(outcome, robots=robots)
 
 
-__all__ = ["PackedRequest", "PlanCacheMiss", "PlanKey", "PlanSender", "PlanStore", "plan_key",
-           "slim"]
+__all__ = ["WIRE_KEPT", "PackedRequest", "PlanCacheMiss", "PlanKey", "PlanSender", "PlanStore",
+           "plan_key", "slim"]

@@ -63,7 +63,7 @@ from schemas.config import FleetConfig
 from schemas.fleet import FleetClock
 from schemas.keys import FleetKeys, client_of, parse_key
 from schemas.orders import OrderRejected, RejectCode
-from schemas.robot import Pose2D
+from schemas.robot import Plan, Pose2D
 from schemas.transport import SessionSettings
 
 
@@ -72,6 +72,10 @@ class PlannerRunner(Protocol):
 
     def hurry(self) -> None:
         """Make the running run return its best so far (no-op when none runs)."""
+        ...
+
+    def published(self, plan: Plan, payload: bytes) -> None:
+        """`plan` went out as `payload` (its wire JSON), for a worker to be sent as it is."""
         ...
 
     def close(self) -> None: ...
@@ -88,6 +92,9 @@ class InlinePlanner:
 
     def hurry(self) -> None:
         pass  # runs are synchronous: nothing is ever under way here
+
+    def published(self, plan: Plan, payload: bytes) -> None:
+        pass  # requests are never encoded here
 
     def close(self) -> None:
         pass
@@ -149,6 +156,9 @@ class ProcessPlanner:
 
     def hurry(self) -> None:
         self._hurry[0] = 1
+
+    def published(self, plan: Plan, payload: bytes) -> None:
+        self._sender.published(plan, payload)
 
     def submit(self, request: PlanningRequest, done: Callable[[Event], None]) -> None:
         from concurrent.futures.process import BrokenProcessPool
@@ -534,7 +544,9 @@ class DispatcherService:
             elif isinstance(c, PublishStatus):
                 self.bus.publish(k.order_status(c.status.order_id), c.status.to_bytes())
             elif isinstance(c, PublishPlan):
-                self.bus.publish_cached(k.robot_plan(c.plan.robot_id), c.plan.to_bytes())
+                payload = c.plan.to_bytes()
+                self.bus.publish_cached(k.robot_plan(c.plan.robot_id), payload)
+                self.planner.published(c.plan, payload)
                 self.stats.plans += 1
             elif isinstance(c, PublishFleetStatus):
                 self.bus.publish(k.fleet_status(), c.status.to_bytes())

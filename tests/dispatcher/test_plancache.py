@@ -136,3 +136,20 @@ def test_a_slim_outcome_makes_the_same_plans_as_the_full_one() -> None:
     lean.feed(PlanReady(lean.now, slimmed))
     assert full.plans[n:] and full.plans[n:] == lean.plans[n:]
     assert full.statuses == lean.statuses
+
+
+def test_a_published_plan_travels_as_the_bytes_published() -> None:
+    """A plan the service published goes to the worker as that very payload, not encoded
+    again; one never published is encoded, to the same bytes."""
+    _, req = _planned_request()
+    with_plan = [v for v in req.robots if v.plan is not None]
+    first, rest = with_plan[0], with_plan[1:]
+    assert first.plan is not None
+    payload = first.plan.to_bytes()
+    sender = PlanSender()
+    sender.published(first.plan, payload)
+    packed = sender.pack(req)
+    sent = dict(zip((v.robot_id for v in req.robots), packed.plans, strict=True))
+    assert sent[first.robot_id] is payload
+    assert all(sent[v.robot_id] == v.plan.to_bytes() for v in rest if v.plan is not None)
+    assert PlanStore().unpack(packed) == req
