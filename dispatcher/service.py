@@ -20,6 +20,7 @@ import sys
 import threading
 import time
 import traceback
+from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -52,15 +53,17 @@ from dispatcher.core import (
 )
 from dispatcher.errors import DispatcherError
 from dispatcher.journal import Journal, Snapshot
+from dispatcher.plancache import PackedRequest, PlanSender, PlanStore, slim
 from dispatcher.scheduler import PlanningRequest, solve, warm_up
 from planner.errors import PlannerError, RoadmapError
 from planner.problem import RoadmapLike
 from planner.roadmap import Roadmap
+from planner.seq.stop import StopFlag
 from schemas.config import FleetConfig
 from schemas.fleet import FleetClock
 from schemas.keys import FleetKeys, client_of, parse_key
 from schemas.orders import OrderRejected, RejectCode
-from schemas.robot import Pose2D
+from schemas.robot import Plan, Pose2D
 from schemas.transport import SessionSettings
 
 
@@ -69,6 +72,10 @@ class PlannerRunner(Protocol):
 
     def hurry(self) -> None:
         """Make the running run return its best so far (no-op when none runs)."""
+        ...
+
+    def published(self, plan: Plan, payload: bytes) -> None:
+        """`plan` went out as `payload` (its wire JSON), for a worker to be sent as it is."""
         ...
 
     def close(self) -> None: ...
@@ -86,6 +93,9 @@ class InlinePlanner:
     def hurry(self) -> None:
         pass  # runs are synchronous: nothing is ever under way here
 
+    def published(self, plan: Plan, payload: bytes) -> None:
+        pass  # requests are never encoded here
+
     def close(self) -> None:
         pass
 
@@ -100,7 +110,8 @@ class ProcessPlanner:
     The planner's compiled kernels keep the GIL while they run (tens of
     milliseconds at a time), which delayed intake replies on a planner thread;
     a process keeps intake replies in the low milliseconds. The roadmap goes to
-    the worker once, at start, and the worker warms the planner up there.
+    the worker once, at start, and the worker warms the planner up there. Each
+    request carries only the plans the worker does not hold yet (`plancache`).
     """
 
     def __init__(self, roadmap: RoadmapLike, kinematics: Any, footprint: Any,
@@ -111,8 +122,9 @@ class ProcessPlanner:
         # spawn, not fork: the parent holds zenoh and sqlite threads and handles.
         self._ctx = multiprocessing.get_context("spawn")
         # One run at a time (one worker, and the core waits for each result), so one
-        # flag shared with the worker is enough: cleared at submit, set by hurry().
-        self._hurry = self._ctx.Event()
+        # flag shared with the worker is enough: cleared at submit, set by hurry(). Shared
+        # memory, not an Event: the worker's compiled local search reads it too (StopFlag).
+        self._hurry = self._ctx.RawArray("B", 1)
         self._args = (roadmap, kinematics, footprint, self._hurry)
         self.restarts = 0
         self.warm_up_s = self._start(progress, stop)
@@ -125,6 +137,7 @@ class ProcessPlanner:
 
         self._pool = ProcessPoolExecutor(max_workers=1, mp_context=self._ctx,
                                          initializer=_worker_init, initargs=self._args)
+        self._sender = PlanSender()  # a fresh worker holds no plans
         ready = self._pool.submit(_worker_ready)
         t0 = reported = time.monotonic()
         while True:
@@ -142,25 +155,31 @@ class ProcessPlanner:
                     progress(now - t0)
 
     def hurry(self) -> None:
-        self._hurry.set()
+        self._hurry[0] = 1
+
+    def published(self, plan: Plan, payload: bytes) -> None:
+        self._sender.published(plan, payload)
 
     def submit(self, request: PlanningRequest, done: Callable[[Event], None]) -> None:
         from concurrent.futures.process import BrokenProcessPool
 
-        self._hurry.clear()
+        self._hurry[0] = 0
         try:
-            fut = self._pool.submit(_worker_plan, request)
+            fut = self._pool.submit(_worker_plan, self._sender.pack(request))
         except BrokenProcessPool:
             # The worker died (killed for memory, say): a new one, and this run on it.
             _log("planning worker died: starting a new one")
             self._pool.shutdown(wait=False, cancel_futures=True)
             self.restarts += 1
             self._start(None, None)
-            fut = self._pool.submit(_worker_plan, request)
+            fut = self._pool.submit(_worker_plan, self._sender.pack(request))
 
         def finished(f: Any) -> None:
             exc = f.exception()
             if exc is not None:
+                # Whatever failed, the worker may not hold this request's plans: the next
+                # request carries them all (the core retries on the next tick).
+                self._sender.forget()
                 _log(f"planning failed: {exc!r}")
                 done(PlanFailed(request.now, repr(exc)))
             else:
@@ -169,7 +188,7 @@ class ProcessPlanner:
         fut.add_done_callback(finished)
 
     def close(self) -> None:
-        self._hurry.set()  # a run under way returns its best at once: shutdown waits for it
+        self._hurry[0] = 1  # a run under way returns its best at once: shutdown waits for it
         self._pool.shutdown(wait=True, cancel_futures=True)
 
 
@@ -194,7 +213,10 @@ def _worker_init(roadmap: RoadmapLike, kinematics: Any, footprint: Any, hurry: A
 
     threading.Thread(target=watch_parent, name="parent-watch", daemon=True).start()
     _WORKER["roadmap"] = roadmap
-    _WORKER["hurry"] = hurry.is_set
+    import numpy as np
+
+    _WORKER["hurry"] = StopFlag(np.frombuffer(hurry, dtype=np.uint8))
+    _WORKER["plans"] = PlanStore()
     try:
         _WORKER["warm"] = warm_up(roadmap, kinematics, footprint)
     except Exception:  # noqa: BLE001 - logged; each plan then fails visibly as PlanFailed
@@ -206,12 +228,14 @@ def _worker_ready() -> float:
     return float(_WORKER["warm"])
 
 
-def _worker_plan(request: PlanningRequest) -> Event:
-    return _run_plan(request, _WORKER["roadmap"], _WORKER["hurry"])
+def _worker_plan(packed: PackedRequest) -> Event:
+    request = _WORKER["plans"].unpack(packed)
+    ev = _run_plan(request, _WORKER["roadmap"], _WORKER["hurry"])
+    return PlanReady(ev.now, slim(ev.outcome)) if isinstance(ev, PlanReady) else ev
 
 
 def _run_plan(request: PlanningRequest, roadmap: RoadmapLike,
-              hurry: Callable[[], bool] | None = None) -> Event:
+              hurry: StopFlag | None = None) -> Event:
     try:
         return PlanReady(request.now, solve(request, roadmap, hurry))
     except PlannerError as exc:
@@ -223,6 +247,9 @@ def _log(msg: str) -> None:
     print(f"dispatcher: {msg}", file=sys.stderr, flush=True)
 
 
+QUERIES_KEPT = 10_000  # inbox waits of recent queries kept for the exit log
+
+
 @dataclass
 class ServiceStats:
     events: int = 0
@@ -231,10 +258,21 @@ class ServiceStats:
     internal_errors: int = 0
     handle_s: dict[str, tuple[int, float, float]] = field(default_factory=dict)
     """Per event kind: (count, total seconds, slowest seconds) spent in the loop."""
+    query_wait_s: deque[float] = field(default_factory=lambda: deque(maxlen=QUERIES_KEPT))
+    """Wall seconds each recent query waited in the inbox before the loop took it up: the
+    dispatcher's share of a reply's latency besides its handling (`handle_s`)."""
 
     def timed(self, kind: str, seconds: float) -> None:
         n, total, worst = self.handle_s.get(kind, (0, 0.0, 0.0))
         self.handle_s[kind] = (n + 1, total + seconds, max(worst, seconds))
+
+    def waits(self) -> str:
+        """`n=.. p50=..ms p99=..ms max=..ms` of the queries' inbox waits."""
+        xs = sorted(self.query_wait_s)
+        if not xs:
+            return "n=0"
+        p50, p99 = (1e3 * xs[min(len(xs) - 1, round(f * (len(xs) - 1)))] for f in (0.5, 0.99))
+        return f"n={len(xs)} p50={p50:.1f}ms p99={p99:.1f}ms max={1e3 * xs[-1]:.1f}ms"
 
     def summary(self) -> str:
         return ", ".join(f"{k} n={n} mean={1e3 * t / n:.2f}ms max={1e3 * w:.1f}ms"
@@ -269,20 +307,63 @@ class Inbox:
     before it being handled first. A planning result goes before queued states too: its
     plans are what new orders wait for, and it is rebased on the latest state handled,
     tens of ms old at most, which the lead point of a moving robot's plan covers.
-    Within a rank, arrival order."""
+    Within a rank, arrival order.
+
+    States (`put_state`) are kept latest per key: a state that a newer one of the same
+    robot overtakes while both wait is dropped unread, and the newer one is handled
+    at its own place in the order. Every state is the robot's whole report, and the
+    fields the core must not miss are repeated in each until acted on: completions
+    until the dispatcher acknowledges them (`done`, the last 32), the refused plan
+    (`rejected_*`); the rest (pose, mode, waypoint reached) the newest supersedes.
+    Decoding states was 37 % of the loop at 200 robots (py-spy), and a burst queued
+    behind a planning result was decoded only to be overwritten. The one report lost
+    is that of an agent process that died while a state of its successor (a new
+    `incarnation`) came in behind its last one unhandled: a restart takes seconds, the
+    inbox is milliseconds behind."""
 
     def __init__(self) -> None:
         self._q: queue.PriorityQueue[tuple[int, int, tuple[str, Any]]] = queue.PriorityQueue()
         self._seq = itertools.count()
+        self._lock = threading.Lock()
+        self._latest: dict[str, tuple[int, bytes]] = {}  # state key -> (seq, payload)
+        self.superseded = 0
+        """States dropped unread because a newer one of the same robot came in."""
 
     def put(self, item: tuple[str, Any], rank: int = INPUT) -> None:
         self._q.put((rank, next(self._seq), item))
 
+    def put_state(self, key: str, payload: bytes) -> None:
+        """A robot state on `key`; it replaces one of that key still waiting."""
+        with self._lock:  # seq and slot together: the slot always holds the newest seq
+            seq = next(self._seq)
+            self._latest[key] = (seq, payload)
+        self._q.put((INPUT, seq, ("state", key)))
+
     def get(self, timeout: float) -> tuple[str, Any]:
-        return self._q.get(timeout=timeout)[2]
+        item = self._live(*self._q.get(timeout=timeout))
+        # A superseded state's newer marker is queued behind it (same rank, later seq),
+        # so this does not wait again; only when two callback threads raced on one key
+        # may nothing be left: queue.Empty then, as after a timeout.
+        return item if item is not None else self.get_nowait()
 
     def get_nowait(self) -> tuple[str, Any]:
-        return self._q.get_nowait()[2]
+        while True:
+            item = self._live(*self._q.get_nowait())
+            if item is not None:
+                return item
+
+    def _live(self, rank: int, seq: int, item: tuple[str, Any]) -> tuple[str, Any] | None:
+        """The item as the loop handles it; None for a state that a newer one replaced."""
+        kind, data = item
+        if kind != "state" or not isinstance(data, str):
+            return item
+        with self._lock:
+            slot = self._latest.get(data)
+            if slot is None or slot[0] != seq:
+                self.superseded += 1
+                return None
+            del self._latest[data]
+        return "state", (data, slot[1])
 
 
 class DispatcherService:
@@ -300,7 +381,7 @@ class DispatcherService:
         self.map_payload = map_payload
         self.tick_s = tick_s
         self.stats = ServiceStats()
-        self._inbox = Inbox()
+        self.inbox = Inbox()
         self._queries: dict[int, IncomingQuery] = {}
         self._qid = 0
         self._qlock = threading.Lock()
@@ -324,11 +405,11 @@ class DispatcherService:
         if self.map_payload is not None:
             payload = self.map_payload
             self.bus.serve(k.map(), lambda q: q.reply_ok(payload))  # immutable: no loop needed
-        self.bus.subscribe(k.robot_state("*"), lambda key, p: self._inbox.put(("state", (key, p))))
+        self.bus.subscribe(k.robot_state("*"), self.inbox.put_state)
         self.bus.subscribe(k.robot_events("*"),
-                           lambda key, p: self._inbox.put(("event", (key, p))))
+                           lambda key, p: self.inbox.put(("event", (key, p))))
         self.bus.watch_liveliness(k.robot_alive("*"),
-                                  lambda key, alive: self._inbox.put(("alive", (key, alive))))
+                                  lambda key, alive: self.inbox.put(("alive", (key, alive))))
         self.bus.declare_token(k.dispatcher_alive())
         if self.map_payload is not None:
             self.bus.publish(k.map(), self.map_payload)
@@ -348,7 +429,7 @@ class DispatcherService:
             qid = self._qid
             self._queries[qid] = q
         data = q.key if kind == "status" else (q.payload, client_of(q.key))
-        self._inbox.put((kind, (qid, data, time.monotonic())), QUERY)
+        self.inbox.put((kind, (qid, data, time.monotonic())), QUERY)
 
     # --- loop ------------------------------------------------------------------------------
 
@@ -360,11 +441,11 @@ class DispatcherService:
         """Handle queued inputs (waiting up to `timeout` for the first), then a due tick."""
         n = 0
         try:
-            item = self._inbox.get(timeout=timeout) if timeout > 0 else self._inbox.get_nowait()
+            item = self.inbox.get(timeout=timeout) if timeout > 0 else self.inbox.get_nowait()
             while True:
                 self._dispatch(item)
                 n += 1
-                item = self._inbox.get_nowait()
+                item = self.inbox.get_nowait()
         except queue.Empty:
             pass
         if time.monotonic() >= self._next_tick:
@@ -391,6 +472,8 @@ class DispatcherService:
         kind, data = item
         now = self.clock.now()
         ev: Event | None = None
+        if kind in ("submit", "cancel", "status"):
+            self.stats.query_wait_s.append(time.monotonic() - data[2])
         if kind == "submit":
             qid, (payload, client), _ = data
             ev = OrderSubmitted(now, qid, payload, client)
@@ -461,13 +544,15 @@ class DispatcherService:
             elif isinstance(c, PublishStatus):
                 self.bus.publish(k.order_status(c.status.order_id), c.status.to_bytes())
             elif isinstance(c, PublishPlan):
-                self.bus.publish_cached(k.robot_plan(c.plan.robot_id), c.plan.to_bytes())
+                payload = c.plan.to_bytes()
+                self.bus.publish_cached(k.robot_plan(c.plan.robot_id), payload)
+                self.planner.published(c.plan, payload)
                 self.stats.plans += 1
             elif isinstance(c, PublishFleetStatus):
                 self.bus.publish(k.fleet_status(), c.status.to_bytes())
             elif isinstance(c, StartPlanning):
                 self.planner.submit(c.request,
-                                    lambda ev: self._inbox.put(("planned", ev), RESULT))
+                                    lambda ev: self.inbox.put(("planned", ev), RESULT))
             elif isinstance(c, HurryPlanning):
                 self.planner.hurry()
             elif isinstance(c, Notice):
@@ -588,6 +673,8 @@ def run_dispatcher(opts: DispatcherOptions, stop: threading.Event) -> int:
             service.close()
             bus.close()
             _log(f"loop time per event: {service.stats.summary()}")
+            _log(f"queries' wait in the inbox: {service.stats.waits()}; states superseded "
+                 f"unread: {service.inbox.superseded}")
             _log("core: " + ", ".join(f"{k}={v}" for k, v in sorted(service.core.stats.items())))
             _log("planning runs, request to result: " + run_summary(service.core.run_wall))
             _log(f"full garbage collections: {service.collector.runs}, longest "
