@@ -27,7 +27,7 @@ from schemas.keys import FleetKeys
 from schemas.orders import Order, OrderState, OrderStatus, RejectCode, TaskSpec, TimeWindow
 from schemas.robot import EventKind, Plan, RobotEvent
 from schemas.transport import SessionSettings
-from tests.procs import spawn, stop, wait_for, write_fast_fleet
+from tests.procs import START_WALL_S, spawn, stop, wait_for, write_fast_fleet
 
 pytestmark = pytest.mark.e2e
 
@@ -105,7 +105,7 @@ class Fleet:
             ["agent", "--id", rid, "--config", str(self.config), "--connect", self.router,
              "--epoch", repr(self.epoch), *extra], self.tmp / f"agent-{rid}.log")
 
-    def wait_alive(self, robots: list[str], timeout: float = 30.0) -> None:
+    def wait_alive(self, robots: list[str], timeout: float = START_WALL_S) -> None:
         def all_alive() -> bool:
             try:
                 fs = self.client.fleet_status(timeout=3.0)
@@ -188,11 +188,13 @@ def test_orders_are_completed_inside_their_windows(tmp_path: Path, router: str) 
 def test_replan_request_and_a_stalled_robot_get_new_revisions(tmp_path: Path,
                                                                router: str) -> None:
     """A replan request, and a robot stalled behind its plan, each lead to a new revision."""
-    # Both agents stall for 80 fleet s out of every 160 from t=40 (about when plans start
-    # on an idle machine); whichever robot drives the order falls behind its plan. One
-    # stall only (40-120) was missed when a loaded machine brought the order in at fleet
-    # t 115-121: stalls keep coming, so a late start meets the next one.
-    spec = ",".join(f"stall={40 + 160 * k}:80" for k in range(6))
+    # Both agents stall for 30 fleet s out of every 40 from t=40 (about when plans start
+    # on an idle machine) to t=560; whichever robot drives the order falls behind its
+    # plan. The 10 s between stalls is shorter than the order's driving (~25 s), so an
+    # order that starts late still meets one: with one stall (40-120), and then with
+    # 80 s gaps, a loaded machine brought the order in after a stall and it was done
+    # before the next.
+    spec = ",".join(f"stall={40 + 40 * k}:30" for k in range(13))
     stall = {"r1": spec, "r2": spec}
     with fleet(tmp_path, router, 2, agent_faults=stall) as f:
         f.submit(_order("a", ("s02", 0, 400), ("s04", 0, 400)))
@@ -200,7 +202,7 @@ def test_replan_request_and_a_stalled_robot_get_new_revisions(tmp_path: Path,
         def busy() -> str | None:
             with f.watch.lock:
                 return next((p.robot_id for p in f.watch.plans if p.tasks), None)
-        wait_for(lambda: busy() is not None, 20, "a plan with tasks")
+        wait_for(lambda: busy() is not None, 60, "a plan with tasks")
         rid = busy()
         assert rid is not None
         rev = f.watch.revisions(rid)[-1]
@@ -217,7 +219,7 @@ def test_replan_request_and_a_stalled_robot_get_new_revisions(tmp_path: Path,
                        for r in ("r1", "r2"))
         rev = newest()
         wait_for(lambda: newest() > rev, 30, "a new plan for a stalled robot")
-        f.wait_final(["a"], timeout=40)
+        f.wait_final(["a"], timeout=90)  # driving 1 fleet s in 4: ~15 wall s when idle
 
 
 def test_killed_agent_has_its_tasks_finished_by_another(tmp_path: Path, router: str) -> None:

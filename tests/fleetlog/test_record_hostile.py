@@ -369,11 +369,18 @@ def test_writer_loop_survives_failures_and_reports_drops(tmp_path: Path,
     lines: list[str] = []
     loop = threading.Thread(target=write_loop, args=(q, w, stop, opts, lines.append))
     loop.start()
+    idle = threading.Event()  # never set: a sleep that reads as one
+
+    def drained() -> None:
+        while len(q) and not idle.wait(0.01):
+            pass
+
+    # Tokens only once the loop has drained the full queue: put earlier, on a loaded
+    # machine, they met a queue still full and were dropped too.
+    drained()
     for i in range(10):
         q.put((1, KEYS.robot_alive(f"r{i}"), b"", T0 + 100 + i))
-    deadline = threading.Event()
-    while len(q) and not deadline.wait(0.01):
-        pass
+    drained()
     stop.set()
     loop.join(10)
     assert not loop.is_alive()

@@ -27,7 +27,16 @@ from schemas.keys import FleetKeys, parse_key
 from schemas.orders import Order, OrderStatus, TaskSpec, TimeWindow
 from schemas.robot import EventKind, Plan, RobotEvent, RobotState
 from schemas.transport import SessionSettings
-from tests.procs import endpoint, free_port, spawn, stop, wait_for, wait_port, write_fast_fleet
+from tests.procs import (
+    START_WALL_S,
+    endpoint,
+    free_port,
+    spawn,
+    stop,
+    wait_for,
+    wait_port,
+    write_fast_fleet,
+)
 
 FLEET = "faults"
 KEYS = FleetKeys(FLEET)
@@ -171,7 +180,7 @@ class Fleet:
         wait_for(lambda: "recording antfleet/" in log.read_text(errors="replace"), 20,
                  "the recorder to subscribe")
 
-    def wait_alive(self, robots: list[str], timeout: float = 40.0) -> None:
+    def wait_alive(self, robots: list[str], timeout: float = START_WALL_S) -> None:
         def all_alive() -> bool:
             try:
                 fs = self.client.fleet_status(timeout=3.0)
