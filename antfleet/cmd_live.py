@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from antfleet.cli import CliError
-from antfleet.common_args import add_bus_args, session_settings
+from antfleet.common_args import add_bus_args, watcher_context
 from antfleet.signals import stop_event
 
 
@@ -30,17 +30,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 def _run(args: argparse.Namespace) -> int:
     from antfleet.live import LiveError, LiveOptions, parse_listen, serve
-    from schemas.config import load_fleet_config
-    from schemas.keys import check_id
 
-    config = load_fleet_config(args.config) if args.config else None
-    fleet = args.fleet or (config.fleet if config else "default")
-    endpoint = config.endpoint if config else None
-    settings = session_settings(args, endpoint) if endpoint else session_settings(args)
+    config, fleet, settings = watcher_context(args)
     try:
         parse_listen(args.listen)
-        opts = LiveOptions(settings=settings, fleet=check_id(fleet, "--fleet"),
-                           listen=args.listen, config=config)
+        opts = LiveOptions(settings=settings, fleet=fleet, listen=args.listen, config=config)
         return serve(opts, stop_event(), say=lambda line: print(line, flush=True))
     except LiveError as exc:
         raise CliError(str(exc)) from None

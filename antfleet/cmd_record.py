@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from antfleet.cli import CliError
-from antfleet.common_args import add_bus_args, session_settings
+from antfleet.common_args import add_bus_args, watcher_context
 from antfleet.signals import stop_event
 
 
@@ -32,18 +32,14 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 def _run(args: argparse.Namespace) -> int:
     from fleetlog.errors import FleetLogError
     from fleetlog.recorder import RecorderOptions, record
-    from schemas.config import load_fleet_config
     from schemas.fleet import FleetClock
 
-    config = load_fleet_config(args.config) if args.config else None
-    fleet = args.fleet or (config.fleet if config else "default")
+    config, fleet, settings = watcher_context(args)
     clock = None
     if args.epoch is not None:
         clock = FleetClock(epoch=args.epoch, speed=args.speed or (config.speed if config else 1.0))
     if args.flush <= 0:
         raise CliError(f"--flush must be > 0 (got {args.flush:g})")
-    endpoint = config.endpoint if config else None
-    settings = (session_settings(args, endpoint) if endpoint else session_settings(args))
     opts = RecorderOptions(out=args.out, fleet=fleet, config=config, clock=clock,
                            flush_period_s=args.flush)
     try:

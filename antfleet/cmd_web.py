@@ -6,7 +6,7 @@ import argparse
 
 from antfleet.cli import CliError
 from antfleet.cmd_client import add_client_arg
-from antfleet.common_args import add_bus_args, session_settings
+from antfleet.common_args import add_bus_args, watcher_context
 from antfleet.signals import stop_event
 
 
@@ -30,14 +30,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 def _run(args: argparse.Namespace) -> int:
     from antfleet.web.server import WebError, WebOptions, serve
-    from schemas.config import load_fleet_config
     from schemas.keys import check_id
 
-    config = load_fleet_config(args.config) if args.config else None
-    fleet = args.fleet or (config.fleet if config else "default")
-    endpoint = config.endpoint if config else None
-    settings = session_settings(args, endpoint) if endpoint else session_settings(args)
-    opts = WebOptions(settings=settings, fleet=check_id(fleet, "--fleet"), listen=args.listen,
+    config, fleet, settings = watcher_context(args)
+    opts = WebOptions(settings=settings, fleet=fleet, listen=args.listen,
                       allow_submit=args.allow_submit,
                       client_id=check_id(args.client, "--client"), config=config)
     try:

@@ -42,6 +42,18 @@ def fleet_config(args: argparse.Namespace) -> FleetConfig:
     return config
 
 
+def watcher_context(args: argparse.Namespace
+                    ) -> tuple[FleetConfig | None, str, SessionSettings]:
+    """For commands that only watch a fleet (record, web, live): the `--config` if given
+    (none is needed), the fleet's name (`--fleet`, else the config's, else 'default';
+    checked) and the session settings (the config's endpoint as the default)."""
+    config = load_fleet_config(args.config) if args.config else None
+    fleet = check_id(args.fleet or (config.fleet if config else "default"), "--fleet")
+    endpoint = config.endpoint if config else None
+    settings = session_settings(args, endpoint) if endpoint else session_settings(args)
+    return config, fleet, settings
+
+
 def check_clock_args(args: argparse.Namespace) -> None:
     """Refuse a `--speed` or `--epoch` no fleet clock could have, naming the flag."""
     from antfleet.cli import CliError
