@@ -8,7 +8,7 @@ simplified, and all up to its last interior turning point becomes settled. The t
 then starts on a turning point, as a stretch of the whole-run simplification would,
 so the seam adds no false vertex. Past MAX_VERTICES settled points the older half is
 folded into running sums; at that seam one f4 term (a pair of consecutive turning
-angles) is lost, once per fold: after tens of thousands of turns.
+angles) is lost, once per fold: every 2,000 turns or so.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from fleetlog.analyze import simplify
 from planner.metrics import MIN_STEP, path_metrics
 
 FOLD_POINTS = 500  # raw points in a tail before it is simplified (50 s at 10 Hz)
-MAX_VERTICES = 20_000  # settled turning points kept before the older half is folded
+MAX_VERTICES = 4_000  # settled turning points kept (~0.3 MB a robot) before the older half folds
 
 
 @dataclass
