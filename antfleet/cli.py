@@ -30,6 +30,7 @@ COMMAND_MODULES = [
     "antfleet.cmd_client",
     "antfleet.cmd_plan",
     "antfleet.cmd_agent",
+    "antfleet.cmd_vda5050_bridge",
     "antfleet.cmd_bench",
     "antfleet.cmd_warmup",
 ]
@@ -125,6 +126,7 @@ def describe(exc: BaseException) -> tuple[int | None, list[str]]:
     from planner.errors import PlannerError
     from schemas.common import format_errors
     from schemas.errors import DecodeError, SchemaError
+    from vda5050_bridge.errors import BridgeError, BrokerUnreachable, RouterUnreachable
 
     if isinstance(exc, ValidationError):
         return EXIT_INPUT, format_errors(exc)
@@ -132,10 +134,10 @@ def describe(exc: BaseException) -> tuple[int | None, list[str]]:
         return EXIT_INPUT, [f"{exc.what}: {p}" for p in exc.problems]
     if isinstance(exc, Refused):
         return EXIT_REFUSED, [str(exc)]
-    if isinstance(exc, Unreachable):
+    if isinstance(exc, Unreachable | BrokerUnreachable | RouterUnreachable):
         return EXIT_UNREACHABLE, [str(exc)]
     if isinstance(exc, CliError | SchemaError | PlannerError | DispatcherError | FleetLogError
-                  | LaunchError | OSError | ValueError):
+                  | LaunchError | BridgeError | OSError | ValueError):
         return EXIT_INPUT, [str(exc)]
     return None, []
 

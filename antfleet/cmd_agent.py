@@ -8,6 +8,8 @@ from pathlib import Path
 from antfleet.cli import CliError
 from antfleet.common_args import add_bus_args, check_clock_args, fleet_config, session_settings
 from antfleet.signals import stop_event
+from schemas.config import FleetConfig
+from schemas.robot import Pose2D
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -31,6 +33,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="fleet epoch (default: from the first fleet/status)")
     p.add_argument("--speed", type=float, default=None,
                    help="fleet speed factor (default: the config's, or fleet/status's)")
+    p.add_argument("--vda5050", metavar="mqtt://HOST:PORT", default=None,
+                   help="be a VDA 5050 AGV on this MQTT broker instead (no Zenoh: pair it "
+                        "with antfleet vda5050-bridge; --epoch defaults to now, --faults "
+                        "is not supported)")
     p.set_defaults(func=_run)
 
 
@@ -46,9 +52,23 @@ def _run(args: argparse.Namespace) -> int:
         faults = parse_faults(args.faults)
         base = Path(args.config).parent if args.config else None
         start = resolve_start(config, args.robot_id, args.start, base)
+        if args.vda5050 is not None:
+            return _run_vda(args, config, start)
         opts = AgentOptions(robot_id=args.robot_id, config=config,
                             settings=session_settings(args, config.endpoint), start=start,
                             faults=faults, epoch=args.epoch, speed=args.speed)
         return run_agent(opts, stop_event())
     except AgentError as exc:
         raise CliError(str(exc)) from None
+
+
+def _run_vda(args: argparse.Namespace, config: FleetConfig, start: Pose2D) -> int:
+    from vda5050_bridge.agv_service import VdaAgentOptions, run_vda_agent
+    from vda5050_bridge.mqtt import parse_broker
+
+    if args.faults:
+        raise CliError("--faults is not supported with --vda5050")
+    opts = VdaAgentOptions(robot_id=args.robot_id, config=config,
+                           broker=parse_broker(args.vda5050), start=start, epoch=args.epoch,
+                           speed=args.speed)
+    return run_vda_agent(opts, stop_event())

@@ -43,6 +43,18 @@ class Footprint(StrictModel):
         return math.hypot(self.length / 2, self.width / 2)
 
 
+_VDA_SERIAL = r"^[A-Za-z0-9_.:-]{1,256}$"  # VDA 5050 6.3: a serialNumber's characters
+_VDA_LEVEL = r"^[^/$+#\x00]{1,256}$"  # one MQTT topic level: no separator or wildcard
+
+
+class VdaIdentity(StrictModel):
+    """How a robot is known on VDA 5050 topics: `uagv/v2/<manufacturer>/<serial_number>/...`."""
+
+    manufacturer: Annotated[str, Field(pattern=_VDA_LEVEL)] = "antfleet"
+    serial_number: Annotated[str, Field(pattern=_VDA_SERIAL)] | None = None
+    """None: the robot id (every antfleet id is a valid serial number)."""
+
+
 class RobotConfig(StrictModel):
     """One robot: id, start (a pose or a station name), kinematics, footprint, yield priority.
 
@@ -56,6 +68,12 @@ class RobotConfig(StrictModel):
     kinematics: Kinematics = Kinematics()
     footprint: Footprint = Footprint()
     priority: Annotated[int, Field(ge=0, le=1000)] = 0
+    vda5050: VdaIdentity = VdaIdentity()
+    """Its VDA 5050 identity, for `antfleet vda5050-bridge` and `agent --vda5050`."""
+
+    def vda_identity(self) -> tuple[str, str]:
+        """(manufacturer, serialNumber) of this robot's VDA 5050 topics."""
+        return self.vda5050.manufacturer, self.vda5050.serial_number or self.robot_id
 
 
 class ObjectiveWeights(StrictModel):
@@ -178,6 +196,10 @@ class FleetConfig(StrictModel):
             dup = sorted({i for i in ids if ids.count(i) > 1})
             if dup:
                 raise ValueError(f"{what} repeated: {dup}")
+        agvs = [r.vda_identity() for r in self.robots]
+        dup_agvs = sorted({a for a in agvs if agvs.count(a) > 1})
+        if dup_agvs:
+            raise ValueError(f"vda5050 (manufacturer, serial_number) repeated: {dup_agvs}")
         return self
 
     def client_ids(self) -> list[str]:
@@ -222,5 +244,5 @@ def load_fleet_config(path: str | Path) -> FleetConfig:
 __all__ = [
     "DEFAULT_CLIENT", "AcoConfig", "AgentConfig", "ClientConfig", "DispatcherConfig",
     "FleetConfig", "Footprint", "Kinematics", "ObjectiveWeights", "PlannerConfig", "Positive",
-    "RobotConfig", "default_fleet", "load_fleet_config",
+    "RobotConfig", "VdaIdentity", "default_fleet", "load_fleet_config",
 ]

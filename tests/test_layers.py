@@ -11,7 +11,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 OURS = {"schemas", "fleetbus", "planner", "dispatcher", "robot_agent", "fleetlog", "vda5050",
-        "antfleet", "benchmarks", "tests"}
+        "vda5050_bridge", "antfleet", "benchmarks", "tests"}
 # package -> our packages it may import (besides itself)
 ALLOWED = {
     "schemas": set(),
@@ -21,8 +21,9 @@ ALLOWED = {
     "dispatcher": {"schemas", "planner", "fleetbus"},
     "fleetlog": {"schemas", "planner", "fleetbus"},
     "vda5050": {"schemas"},
+    "vda5050_bridge": {"schemas", "planner", "fleetbus", "vda5050"},
     "antfleet": {"schemas", "planner", "fleetbus", "dispatcher", "robot_agent", "fleetlog",
-                 "vda5050"},
+                 "vda5050", "vda5050_bridge"},
 }
 
 

@@ -1,0 +1,110 @@
+"""The bridge's per-robot link and the simulated AGV, wired together in memory (no MQTT)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from schemas.config import RobotConfig
+from schemas.robot import DoneAck, RobotMode
+from tests.vda5050.conftest import Check
+from tests.vda5050.samples import NOW, line, make_plan
+from vda5050.messages.instant_actions import InstantActions
+from vda5050.messages.order import Order
+from vda5050.messages.state import ActionStatus, State
+from vda5050.order_map import OrderSettings
+from vda5050.topics import Topic
+from vda5050_bridge.agv import SimAgv
+from vda5050_bridge.link import Outgoing, RobotLink
+
+SETTINGS = OrderSettings(map_id="warehouse", service_time_key="duration")
+
+
+def _pair() -> tuple[RobotLink, SimAgv]:
+    link = RobotLink("r1", "antfleet", "r1", SETTINGS, lookahead_s=2.0, incarnation="inc")
+    agv = SimAgv(RobotConfig(robot_id="r1", start="dock1"), "warehouse", 0.0, 0.0, 0.0, 0.0)
+    return link, agv
+
+
+def _deliver(agv: SimAgv, out: list[Outgoing], t: float) -> None:
+    for o in out:
+        if o.topic is Topic.ORDER:
+            assert isinstance(o.message, Order)
+            assert agv.on_order(o.message), agv.errors
+        else:
+            assert isinstance(o.message, InstantActions)
+            agv.on_instant(o.message, t)
+
+
+def _run(link: RobotLink, agv: SimAgv, until: float, sent: list[Any],
+         step: float = 0.1) -> list[Any]:
+    readings = []
+    t = 0.0
+    while t <= until:
+        agv.tick(t)
+        out = link.tick(t, NOW)
+        sent += out
+        _deliver(agv, out, t)
+        agv.tick(t)
+        reading = link.on_state(agv.state(t, NOW).to_bytes(), t)
+        readings.append(reading)
+        t += step
+    return readings
+
+
+def test_a_plan_is_driven_and_its_task_done_once(schema_valid: Check) -> None:
+    """The AGV drives the released base, the base grows past the hold, the pick finishes
+    once, and the bridge lists it in RobotState.done until a plan acknowledges it."""
+    link, agv = _pair()
+    plan = make_plan(line(6, hold_at=[2]), tasks=[("o1", "t1", 5)])
+    out, events, lines = link.on_plan(plan.to_bytes(), 0.0, NOW)
+    assert not events and not lines and [o.topic for o in out] == [Topic.ORDER]
+    sent = list(out)
+    _deliver(agv, out, 0.0)
+    readings = _run(link, agv, 20.0, sent)
+    for o in sent:
+        schema_valid(o.topic.value, o.message)
+    schema_valid("state", agv.state(20.0, NOW))
+    assert len([o for o in sent if o.topic is Topic.ORDER]) >= 2  # stitched as holds pass
+    done_events = [e for r in readings for e in r.events if e.kind.value == "task_done"]
+    assert [(e.order_id, e.task_id) for e in done_events] == [("o1", "t1")]
+    last = readings[-1].state
+    assert last is not None and last.mode is RobotMode.IDLE
+    assert [(d.order_id, d.task_id, d.seq) for d in last.done] == [("o1", "t1", 1)]
+    assert abs(last.pose.x - 2.5) < 1e-6
+    acked = plan.model_copy(update={"revision": 1, "done_ack": DoneAck(incarnation="inc",
+                                                                       seq=1)})
+    link.on_plan(acked.to_bytes(), 21.0, NOW)
+    after = link.on_state(agv.state(21.0, NOW).to_bytes(), 21.0).state
+    assert after is not None and after.done == [] and after.done_seq == 1
+
+
+def test_a_changed_route_cancels_and_replaces(schema_valid: Check) -> None:
+    """A revision that leaves the released base: cancelOrder, then a new order the AGV takes."""
+    link, agv = _pair()
+    out, _, _ = link.on_plan(make_plan(line(4), tasks=[("o1", "t1", 3)]).to_bytes(), 0.0, NOW)
+    _deliver(agv, out, 0.0)
+    agv.tick(0.3)
+    link.on_state(agv.state(0.3, NOW).to_bytes(), 0.3)
+    other = make_plan([(0.0, 0.0, 0.0), (0.0, 0.5, 0.0)], revision=1)
+    out, _, _ = link.on_plan(other.to_bytes(), 0.3, NOW)
+    assert [o.topic for o in out] == [Topic.INSTANT_ACTIONS, Topic.ORDER]
+    for o in out:
+        schema_valid(o.topic.value, o.message)
+    _deliver(agv, out[:1], 0.3)
+    st = agv.state(0.3, NOW)
+    pick = next(a for a in st.actionStates if a.actionType == "pick")
+    assert pick.actionStatus is ActionStatus.FAILED  # cancelled with its order
+    reading = link.on_state(st.to_bytes(), 0.3)
+    assert reading.events == []  # a cancelled order's FAILED actions are no fault
+    _deliver(agv, out[1:], 0.3)
+    assert agv.order_id == "r1.inc7.1"
+
+
+def test_junk_and_foreign_states_never_raise() -> None:
+    """Undecodable bytes and a payload naming another AGV are logged, not mapped."""
+    link, agv = _pair()
+    assert link.on_state(b"\xff{", 0.0).log
+    other = agv.state(0.0, NOW).model_copy(update={"serialNumber": "r2"})
+    r = link.on_state(State.model_validate(other.model_dump()).to_bytes(), 0.0)
+    assert r.state is None and "ignored" in r.log[0]
+    assert link.on_connection(b"[]")[0] is None
