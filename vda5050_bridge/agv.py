@@ -93,6 +93,10 @@ class _Run:
     turn_s: float
     profile: RunProfile
     reverse: bool
+    nodes: int = 1
+    """Nodes this run reaches: the ones before the last it drives through, one straight run."""
+    passes: tuple[float, ...] = ()
+    """Distance along the run of each node driven through (all but the last)."""
 
     @property
     def end(self) -> float:
@@ -257,7 +261,16 @@ class SimAgv:
                 changed = True
                 continue
             if self.run is not None:
-                if t < self.run.end:
+                run = self.run
+                if run.passes:
+                    covered = run.profile.at(t - run.t0 - run.turn_s)[0] if (
+                        t >= run.t0 + run.turn_s) else 0.0
+                    while run.passes and covered >= run.passes[0]:
+                        run.passes = run.passes[1:]
+                        run.nodes -= 1
+                        self._arrive()  # driven through: no actions on it
+                        changed = True
+                if t < run.end:
                     break
                 self.x, self.y, self.theta = self.run.x1, self.run.y1, self.run.theta1
                 self._ready = self.run.end
@@ -291,13 +304,34 @@ class SimAgv:
             self._ready = t  # idle: whatever comes next starts now, not in the past
         return changed
 
+    def _reverse(self, node: Node) -> bool:
+        edge = next((e for e in self.edges if e.endNodeId == node.nodeId and e.released), None)
+        return edge is not None and edge.orientation is not None and abs(
+            abs(edge.orientation) - math.pi) < 1e-6
+
     def _run_to(self, node: Node, t0: float) -> _Run:
+        """One rest-to-rest run: to `node`, and on through the released nodes after it that
+        lie straight ahead with no action, as the plan's motion model drives (a stop costs
+        time the reservations did not plan)."""
         pos = node.nodePosition
         x1, y1 = (pos.x, pos.y) if pos is not None else (self.x, self.y)
-        edge = next((e for e in self.edges if e.endNodeId == node.nodeId and e.released), None)
-        reverse = edge is not None and edge.orientation is not None and abs(
-            abs(edge.orientation) - math.pi) < 1e-6
+        reverse = self._reverse(node)
         dist = math.hypot(x1 - self.x, y1 - self.y)
+        passes: list[float] = []
+        if dist >= SAME_POINT_M and not node.actions:
+            ux, uy = (x1 - self.x) / dist, (y1 - self.y) / dist
+            for nxt in self.nodes[1:]:
+                p = nxt.nodePosition
+                if not nxt.released or p is None or self._reverse(nxt) != reverse:
+                    break
+                d = math.hypot(p.x - x1, p.y - y1)
+                if d < SAME_POINT_M or abs((p.x - x1) * uy - (p.y - y1) * ux) > 1e-3 or (
+                        (p.x - x1) * ux + (p.y - y1) * uy) <= 0:
+                    break
+                passes.append(dist)
+                x1, y1, dist = p.x, p.y, dist + d
+                if nxt.actions:
+                    break
         kin = self.robot.kinematics
         if dist < SAME_POINT_M:
             heading = self.theta
@@ -306,7 +340,7 @@ class SimAgv:
             heading = wrap_angle(heading)
         turn = rotation_time(heading - self.theta, kin) if dist >= SAME_POINT_M else 0.0
         return _Run(t0, self.x, self.y, self.theta, x1, y1, heading, turn,
-                    RunProfile.build(dist, 0.0, kin), reverse)
+                    RunProfile.build(dist, 0.0, kin), reverse, len(passes) + 1, tuple(passes))
 
     def _arrive(self) -> None:
         node = self.nodes.pop(0)
