@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test check bench clean warm browser
+.PHONY: demo test check bench clean warm browser broker
 
 $(STAMP): pyproject.toml
 	@echo "make: installing antfleet and its dependencies into $(VENV) (a few minutes the first time)"
@@ -35,7 +35,20 @@ browser:
 	    echo "make: no chromium and no root apt-get to install it: tests/e2e/test_web.py will fail"; \
 	  fi; }
 
-test: warm browser
+# The VDA 5050 tests run a real MQTT broker: Debian's mosquitto, installed the same way.
+# Without it those tests skip, saying why.
+broker:
+	@command -v mosquitto >/dev/null 2>&1 || test -x /usr/sbin/mosquitto || { \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    echo "make: installing Debian's mosquitto for the VDA 5050 tests"; \
+	    { apt-get update -qq && DEBIAN_FRONTEND=noninteractive \
+	      apt-get install -y -qq mosquitto >/dev/null; } || \
+	      echo "make: could not install mosquitto: the VDA 5050 broker tests will skip"; \
+	  else \
+	    echo "make: no mosquitto and no root apt-get to install it: the VDA 5050 broker tests will skip"; \
+	  fi; }
+
+test: warm browser broker
 	$(BIN)/python -m pytest -q
 
 check: $(STAMP)
