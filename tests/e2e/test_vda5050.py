@@ -175,6 +175,21 @@ def test_orders_complete_through_the_bridge_once_each(vda_fleet: VdaFleet) -> No
             assert log.count(f"action {aid} (pick) FINISHED") == 1, aid
     assert finished == Counter({f"vda-1:vda-1-{k}": 1 for k in range(3)}), finished
 
+    # A cancel reaches the AGV serving the order as cancelOrder (the replan changes the
+    # actions on its released base); a long service keeps the task open meanwhile.
+    f.client.submit(order("vda-2", stations[1], service=300.0))
+    wait_for(lambda: (st := f.watch.last("vda-2")) is not None
+             and st.tasks[0].robot_id is not None, 30.0, "vda-2 to be assigned")
+    robot = f.watch.last("vda-2").tasks[0].robot_id  # type: ignore[union-attr]
+    t_cancel = time.monotonic()
+    f.client.cancel("vda-2")
+    wait_for(lambda: any(t >= t_cancel and any(a["actionType"] == "cancelOrder"
+                                               for a in m["actions"])
+                         for t, m in f.sniffer.of(str(robot), "instantActions")), 30.0,
+             f"cancelOrder to reach {robot}")
+    wait_for(lambda: (st := f.watch.last("vda-2")) is not None and st.state == "cancelled",
+             30.0, "vda-2 cancelled")
+
     # SIGKILL: no OFFLINE, the broker publishes the last will; the bridge drops the token.
     t_kill = time.monotonic()
     f.agents["r2"].send_signal(signal.SIGKILL)

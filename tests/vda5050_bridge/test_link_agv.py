@@ -108,3 +108,25 @@ def test_junk_and_foreign_states_never_raise() -> None:
     r = link.on_state(State.model_validate(other.model_dump()).to_bytes(), 0.0)
     assert r.state is None and "ignored" in r.log[0]
     assert link.on_connection(b"[]")[0] is None
+
+
+def test_config_gives_each_robot_a_unique_vda_identity() -> None:
+    """robots.vda5050 defaults to antfleet/<robot id>; a bad serial or a repeated pair is
+    refused naming the field."""
+    import pytest
+    from pydantic import ValidationError
+
+    from schemas.config import FleetConfig, VdaIdentity
+
+    r1 = RobotConfig(robot_id="r1", start="dock1")
+    assert r1.vda_identity() == ("antfleet", "r1")
+    kit = RobotConfig(robot_id="r2", start="dock2",
+                      vda5050=VdaIdentity(manufacturer="KIT", serial_number="0001"))
+    assert kit.vda_identity() == ("KIT", "0001")
+    with pytest.raises(ValidationError, match="serial_number"):
+        VdaIdentity(serial_number="a/b")
+    with pytest.raises(ValidationError, match="manufacturer"):
+        VdaIdentity(manufacturer="x+y")
+    twin = RobotConfig(robot_id="r3", start="dock3", vda5050=VdaIdentity(serial_number="r1"))
+    with pytest.raises(ValidationError, match="vda5050"):
+        FleetConfig(robots=[r1, twin])
