@@ -61,6 +61,7 @@ class VdaFleet:
     sniffer: Sniffer
     agents: dict[str, subprocess.Popen[bytes]]
     session: Any
+    broker: Broker
 
     def logs(self) -> str:
         return "\n".join(f"--- {p.name}\n" + p.read_text(errors="replace")[-3000:]
@@ -92,7 +93,8 @@ def vda_fleet(tmp_path: Path, broker: Broker) -> Iterator[VdaFleet]:  # noqa: F8
             watch = Watch()
             subs = watch.attach(session)
             client = FleetClient(SessionSettings(connect=(ep,)), fleet=FLEET, timeout=20.0)
-            f = VdaFleet(tmp_path, ep, epoch, client, watch, sniffer, agents, session)
+            f = VdaFleet(tmp_path, ep, epoch, client, watch, sniffer, agents, session,
+                         broker)
             try:
                 procs.append(spawn(["dispatcher", "--config", str(cfg), "--connect", ep,
                                     "--journal", str(tmp_path / "journal.db"), *clock],
@@ -151,9 +153,10 @@ def _validate_all(sniffer: Sniffer) -> int:
 
 
 def test_orders_complete_through_the_bridge_once_each(vda_fleet: VdaFleet) -> None:
-    """An order of 3 tasks completes over MQTT, each task FINISHED exactly once; a VDA agent
-    killed with SIGKILL goes CONNECTIONBROKEN (its last will) and its token drops; every
-    MQTT message of the run is schema-valid."""
+    """An order of 3 tasks completes over MQTT; a cancel arrives as cancelOrder; after a
+    broker restart (tokens dropped, robots back) another order completes, every task
+    FINISHED exactly once; a VDA agent killed with SIGKILL goes CONNECTIONBROKEN (its
+    last will) and its token drops; every MQTT message of the run is schema-valid."""
     f = vda_fleet
     t0 = time.monotonic()
     stations = sorted(s.name for s in f.client.fleet_map().stations)
@@ -189,6 +192,27 @@ def test_orders_complete_through_the_bridge_once_each(vda_fleet: VdaFleet) -> No
              f"cancelOrder to reach {robot}")
     wait_for(lambda: (st := f.watch.last("vda-2")) is not None and st.state == "cancelled",
              30.0, "vda-2 cancelled")
+
+    # The broker restarts: the bridge drops every token while it is away (the dispatcher
+    # sees the robots lost), the agents come back ONLINE, and an order after it is served
+    # once, nothing before it twice.
+    t_down = time.monotonic()
+    f.broker.stop()
+    wait_for(lambda: all(f.watch.drop_time(r, after=t_down) is not None for r in ROBOTS),
+             20.0, "both tokens to drop with the broker")
+    f.broker.start()
+    wait_for(lambda: f.watch.live() >= set(ROBOTS), 30.0, "both robots back after the broker")
+    final = f.client.submit_and_wait(order("vda-3", stations[2], stations[-2], service=2.0),
+                                     timeout=90.0)
+    assert final.state == "completed", final
+    ends: Counter[str] = Counter()
+    for rid in ROBOTS:
+        log = (f.tmp / f"agent-{rid}.log").read_text()
+        ends.update(line.split(" action ")[1].split(" ")[0] for line in log.splitlines()
+                    if " action " in line and line.endswith("(pick) FINISHED"))
+    # every task of vda-1 and vda-3 FINISHED once over both robots, vda-2 (cancelled) never
+    assert ends == Counter({**{f"vda-1:vda-1-{k}": 1 for k in range(3)},
+                            **{f"vda-3:vda-3-{k}": 1 for k in range(2)}}), ends
 
     # SIGKILL: no OFFLINE, the broker publishes the last will; the bridge drops the token.
     t_kill = time.monotonic()
