@@ -26,6 +26,7 @@ from schemas.errors import SchemaError
 from schemas.robot import MAX_DONE_LISTED, DoneTask, EventKind, Plan, RobotEvent, RobotState
 from vda5050.connection_map import link_of
 from vda5050.errors import PlanNotMappable, PositionUnknown, VdaDecodeError
+from vda5050.instant_map import cancel_order
 from vda5050.messages.common import Decodable
 from vda5050.messages.connection import Connection
 from vda5050.messages.state import ActionStatus, State
@@ -63,6 +64,8 @@ class Reading:
     state: RobotState | None = None
     events: list[RobotEvent] = field(default_factory=list)
     log: list[str] = field(default_factory=list)
+    send: list[Outgoing] = field(default_factory=list)
+    """Messages for the AGV: the current plan again when it came back without our order."""
 
 
 @dataclass
@@ -102,6 +105,7 @@ class RobotLink:
         self.last_seq: int | None = None
         self.order_finished = False
         self.alive = False
+        self.resync = False  # back ONLINE: check its first state holds our order
         self.cancelled: deque[str] = deque(maxlen=64)  # orderIds we cancelled
         self._seen: dict[tuple[str, str], None] = {}
         self._started: dict[tuple[str, str], float] = {}  # task action -> first RUNNING
@@ -182,7 +186,29 @@ class RobotLink:
 
     # -- state / connection -> bus ------------------------------------------------------
 
-    def on_state(self, payload: bytes, now: float) -> Reading:
+    def _resend(self, msg: State, now: float, wall: datetime) -> list[Outgoing]:
+        """The plan followed as a new order, for an AGV that came back without it (an order
+        sent while it was away is lost: MQTT keeps no non-retained message for it)."""
+        plan = self.plan
+        if plan is None or not plan.waypoints:
+            return []
+        busy = bool(msg.nodeStates) or any(
+            a.actionStatus not in _FINAL for a in msg.actionStates
+            if task_of_action(a.actionId) is not None)
+        out: list[Outgoing] = []
+        if busy:
+            out.append(Outgoing(Topic.INSTANT_ACTIONS,
+                                cancel_order(self.stamper.stamp(Topic.INSTANT_ACTIONS, wall))))
+            self.cancelled.append(msg.orderId)
+        try:
+            order, self.track = new_order(plan, granted_base_end(plan, now, self.lookahead_s),
+                                          self.stamper.stamp(Topic.ORDER, wall), self.settings)
+        except PlanNotMappable:
+            return out
+        self._new_order()
+        return [*out, Outgoing(Topic.ORDER, order)]
+
+    def on_state(self, payload: bytes, now: float, wall: datetime | None = None) -> Reading:
         """A `state` from this AGV's topic; never raises on what the AGV sent."""
         out = Reading()
         try:
@@ -196,6 +222,13 @@ class RobotLink:
             return out
         track = self.track
         ours = track is not None and msg.orderId == track.order_id
+        if self.resync:
+            self.resync = False
+            if track is not None and not ours and wall is not None:
+                out.send = self._resend(msg, now, wall)
+                out.log.append(f"back without order {track.order_id} (has "
+                               f"{msg.orderId or 'none'}): sent again")
+                track = None  # this state is about another order
         if ours:
             self.last_seq = msg.lastNodeSequenceId
             self.order_finished = not msg.nodeStates and all(
@@ -222,7 +255,8 @@ class RobotLink:
         while len(self._seen) > SEEN_KEEP:
             self._seen.pop(next(iter(self._seen)))
         try:
-            reading = read_state(msg, self.robot_id, max(now, 0.0), track if ours else None,
+            reading = read_state(msg, self.robot_id, max(now, 0.0),
+                                 track if ours and track is not None else None,
                                  incarnation=self.completions.incarnation,
                                  done=list(self.completions.listed),
                                  done_seq=self.completions.seq)
@@ -249,6 +283,7 @@ class RobotLink:
         if change.alive == self.alive:
             return None, line
         self.alive = change.alive
+        self.resync = change.alive
         return change.alive, line
 
 

@@ -22,6 +22,10 @@ DEFAULT_PORT = 1883
 CONNECT_TIMEOUT_S = 10.0
 PUBLISH_TIMEOUT_S = 5.0
 KEEPALIVE_S = 5  # the broker sends the last will after 1.5 x this without a packet
+# Messages waiting for the loop at most: a flood from the broker is dropped (and counted),
+# not queued without bound. paho itself bounds nothing it receives.
+MAX_INBOX = 10_000
+MAX_MESSAGE_BYTES = 1024 * 1024 + 1  # past vda5050's payload bound: refused before the queue
 
 
 @dataclass(frozen=True)
@@ -66,7 +70,8 @@ class MqttLink:
                  will: Will | None = None,
                  on_connect: Callable[[], None] | None = None) -> None:
         self.broker = broker
-        self.inbox: queue.SimpleQueue[Received] = queue.SimpleQueue()
+        self.inbox: queue.Queue[Received] = queue.Queue(maxsize=MAX_INBOX)
+        self.dropped = 0
         self._subs = list(subscriptions)
         self._connected = threading.Event()
         self._on_connect_hook = on_connect
@@ -96,7 +101,13 @@ class MqttLink:
 
     def _on_message(self, client: mqtt.Client, userdata: object,
                     msg: mqtt.MQTTMessage) -> None:
-        self.inbox.put((msg.topic, bytes(msg.payload)))
+        if len(msg.payload) > MAX_MESSAGE_BYTES:
+            self.dropped += 1
+            return
+        try:
+            self.inbox.put_nowait((msg.topic, bytes(msg.payload)))
+        except queue.Full:
+            self.dropped += 1
 
     @property
     def connected(self) -> bool:

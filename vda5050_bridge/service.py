@@ -170,7 +170,8 @@ def run_bridge(opts: BridgeOptions, stop: threading.Event) -> int:
                     continue
                 link = found
                 if t.topic is Topic.STATE:
-                    reading = link.on_state(payload, now)
+                    reading = link.on_state(payload, now, wall)
+                    send(link, reading.send)
                     for line in reading.log:
                         _log(f"bridge {link.robot_id}: {line}")
                     for ev in reading.events:
@@ -201,7 +202,8 @@ def run_bridge(opts: BridgeOptions, stop: threading.Event) -> int:
                 undeclare()
         mqtt.stop()
         session.close()
-    _log("antfleet vda5050-bridge: stopped")
+    _log(f"antfleet vda5050-bridge: stopped ({mqtt.dropped} MQTT messages dropped: over "
+         "1 MiB or the inbox full)")
     return 0
 
 

@@ -130,3 +130,26 @@ def test_config_gives_each_robot_a_unique_vda_identity() -> None:
     twin = RobotConfig(robot_id="r3", start="dock3", vda5050=VdaIdentity(serial_number="r1"))
     with pytest.raises(ValidationError, match="vda5050"):
         FleetConfig(robots=[r1, twin])
+
+
+def test_an_agv_back_without_its_order_gets_it_again() -> None:
+    """An AGV restarted (or an order lost while it was away) comes back ONLINE without our
+    order: its first state makes the bridge send the plan again as a new order."""
+    from vda5050.connection_map import connection
+    from vda5050.messages.connection import ConnectionState
+
+    link, agv = _pair()
+    hdr = agv.stamper.stamp(Topic.CONNECTION, NOW)
+    assert link.on_connection(connection(hdr, ConnectionState.ONLINE).to_bytes())[0] is True
+    link.on_plan(make_plan(line(4), tasks=[("o1", "t1", 3)]).to_bytes(), 0.0, NOW)  # lost
+    hdr = agv.stamper.stamp(Topic.CONNECTION, NOW)
+    assert link.on_connection(connection(hdr, ConnectionState.CONNECTIONBROKEN).to_bytes())[0] \
+        is False
+    fresh = _pair()[1]
+    hdr = fresh.stamper.stamp(Topic.CONNECTION, NOW)
+    assert link.on_connection(connection(hdr, ConnectionState.ONLINE).to_bytes())[0] is True
+    reading = link.on_state(fresh.state(1.0, NOW).to_bytes(), 1.0, NOW)
+    assert [o.topic for o in reading.send] == [Topic.ORDER], reading.log
+    _deliver(fresh, reading.send, 1.0)
+    assert fresh.order_id == "r1.inc7.0"
+    assert link.on_state(fresh.state(1.1, NOW).to_bytes(), 1.1, NOW).send == []
