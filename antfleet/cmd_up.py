@@ -62,7 +62,15 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--live", nargs="?", const=LIVE_LISTEN, default=None, metavar="HOST:PORT",
                    help="also serve the fleet to Foxglove or Lichtblick (`antfleet live`; "
                    f"{LIVE_LISTEN} when no address is given)")
+    p.add_argument("--vda5050", nargs="?", const=START_BROKER, default=None,
+                   metavar="mqtt://HOST:PORT",
+                   help="run the robots as VDA 5050 agents behind `antfleet vda5050-bridge` "
+                        "on this MQTT broker; without a value, start Debian's mosquitto on a "
+                        "free loopback port")
     p.set_defaults(func=_run)
+
+
+START_BROKER = "start"
 
 
 def add_web_args(p: argparse.ArgumentParser) -> None:
@@ -92,13 +100,14 @@ def _run(args: argparse.Namespace) -> int:
     if args.fleet:
         cfg = cfg.model_copy(update={"fleet": check_id(args.fleet, "--fleet")})
     run_dir = Path(args.run_dir or tempfile.mkdtemp(prefix="antfleet-up-"))
+    vda_url, vda_start = _vda(args)
     plan = LaunchPlan(
         config=cfg, config_path=write_config(cfg, run_dir), run_dir=run_dir,
         endpoint=args.connect or args.listen or cfg.endpoint,
         embedded_router=args.connect is None,
         record=Path(args.record) if args.record else None, zenoh_config=args.zenoh_config,
         zenoh_config_dir=Path(args.zenoh_config_dir) if args.zenoh_config_dir else None,
-        live=args.live)
+        live=args.live, vda5050=vda_url, vda5050_broker=vda_start)
     stop = stop_event(grace_s=None)  # fleet.stop() bounds each child's shutdown itself
     fleet = fleet_processes(plan, args)
     if not plan.embedded_router:
@@ -120,6 +129,20 @@ def _run(args: argparse.Namespace) -> int:
         print(f"antfleet up: recorded {plan.record}", flush=True)
     print("antfleet up: stopped", flush=True)
     return EXIT_CHILD_DIED if died or bad else 0
+
+
+def _vda(args: argparse.Namespace) -> tuple[str | None, bool]:
+    """(broker URL, whether up starts it) from `--vda5050 [URL]`."""
+    if args.vda5050 is None:
+        return None, False
+    if args.vda5050 == START_BROKER:
+        from antfleet.launcher import free_tcp_endpoint
+
+        port = free_tcp_endpoint().rpartition(":")[2]
+        return f"mqtt://127.0.0.1:{port}", True
+    from vda5050_bridge.mqtt import parse_broker
+
+    return str(parse_broker(args.vda5050)), False
 
 
 def check_fleet_absent(plan: LaunchPlan, zenoh_config: str | None) -> None:

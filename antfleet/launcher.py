@@ -33,6 +33,7 @@ class Child:
     proc: subprocess.Popen[bytes] | None = None
     log: IO[bytes] | None = None
     expected_exit: bool = False
+    program: list[str] | None = None  # None: `python -m antfleet ARGS`; else this argv
 
     @property
     def running(self) -> bool:
@@ -59,6 +60,23 @@ class LaunchPlan:
     # `antfleet live` on this HOST:PORT, or None. It reads all the recorder reads, so it
     # connects with the recorder's identity; like an agent, its death does not stop the fleet.
     live: str | None = None
+    # `up --vda5050`: the robots are VDA 5050 agents behind `antfleet vda5050-bridge` on
+    # this broker (mqtt://HOST:PORT); `vda5050_broker` also starts Debian's mosquitto on it.
+    vda5050: str | None = None
+    vda5050_broker: bool = False
+
+
+def mosquitto_argv(conf: Path, port: int) -> list[str]:
+    """Debian's broker on loopback `port` (no persistence), or LaunchError naming the way out."""
+    import shutil
+
+    exe = shutil.which("mosquitto") or next(
+        (p for p in ("/usr/sbin/mosquitto",) if Path(p).exists()), None)
+    if exe is None:
+        raise LaunchError("up --vda5050: no mosquitto to start (apt-get install mosquitto, "
+                          "or `make broker`); or pass --vda5050 mqtt://HOST:PORT of a broker")
+    conf.write_text(f"listener {port} 127.0.0.1\nallow_anonymous true\npersistence false\n")
+    return [exe, "-c", str(conf)]
 
 
 def free_tcp_endpoint() -> str:
@@ -161,7 +179,21 @@ class FleetProcesses:
         out.append(Child("dispatcher", ["dispatcher", "--config", cfg, "--journal",
                                         str(logs / "journal.db"), *self._bus("dispatcher"),
                                         *self._clock()], logs / "dispatcher.log"))
+        if p.vda5050 is not None:
+            if p.vda5050_broker:
+                where = port_of(p.vda5050.replace("mqtt://", "tcp/"))
+                assert where is not None
+                out.append(Child("broker", [], logs / "broker.log",
+                                 program=mosquitto_argv(logs / "mosquitto.conf", where[1])))
+            out.append(Child("vda5050-bridge", ["vda5050-bridge", "--broker", p.vda5050,
+                                                "--config", cfg, *self._bus("dispatcher"),
+                                                *self._clock()], logs / "bridge.log"))
         for r in p.config.robots:
+            if p.vda5050 is not None:
+                out.append(Child(r.robot_id, ["agent", "--vda5050", p.vda5050, "--id",
+                                              r.robot_id, "--config", cfg, *self._clock()],
+                                 logs / f"agent-{r.robot_id}.log"))
+                continue
             args = ["agent", "--id", r.robot_id, "--config", cfg,
                     *self._bus(f"robot-{r.robot_id}"), *self._clock()]
             if r.robot_id in p.agent_faults:
@@ -193,10 +225,24 @@ class FleetProcesses:
             self.children.append(child)
             if child.name == "router":
                 self._wait_router()
+            elif child.name == "broker" and self.plan.vda5050 is not None:
+                self._wait_broker(self.plan.vda5050.replace("mqtt://", "tcp/"))
+
+    def _wait_broker(self, endpoint: str, timeout: float = 30.0) -> None:
+        broker = self.child("broker")
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if not broker.running:
+                raise LaunchError(f"mosquitto exited at start; log {broker.log_path}")
+            if listening(endpoint):
+                return
+            time.sleep(0.05)
+        raise LaunchError(f"mosquitto did not listen on {endpoint} within {timeout:g} s")
 
     def _spawn(self, child: Child, env: dict[str, str], mode: str) -> None:
         child.log = open(child.log_path, mode)  # noqa: SIM115 - closed in stop()
-        child.proc = subprocess.Popen([sys.executable, "-m", "antfleet", *child.args],
+        argv = child.program or [sys.executable, "-m", "antfleet", *child.args]
+        child.proc = subprocess.Popen(argv,
                                       stdout=child.log, stderr=subprocess.STDOUT, env=env,
                                       start_new_session=True)
         child.expected_exit = False
@@ -253,7 +299,8 @@ class FleetProcesses:
 
     def stop(self, timeout: float = 15.0) -> dict[str, int]:
         """SIGINT in reverse dependency order; returns each child's exit code."""
-        services = ("dispatcher", "recorder", "router")
+        # VDA agents first, then the bridge (it hears their OFFLINE), then the broker.
+        services = ("vda5050-bridge", "broker", "dispatcher", "recorder", "router")
         groups = [[c for c in self.children if c.name not in services]] + [
             [c for c in self.children if c.name == name] for name in services]
         codes: dict[str, int] = {}

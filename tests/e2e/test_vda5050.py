@@ -241,3 +241,41 @@ def test_orders_complete_through_the_bridge_once_each(vda_fleet: VdaFleet) -> No
     print(f"vda5050 e2e: order served in {served:.1f} s wall, "
           f"{len(f.sniffer.seen)} MQTT messages, kill to token drop "
           f"{(f.watch.drop_time('r2', after=t_kill) or 0) - t_kill:.1f} s")
+
+
+def test_up_vda5050_runs_the_fleet_through_a_broker_it_starts(tmp_path: Path) -> None:
+    """`up --vda5050` starts mosquitto, the bridge and VDA agents; an order completes and
+    Ctrl-C stops everything cleanly."""
+    from schemas.orders import Order, TaskSpec, TimeWindow
+    from tests.vda5050_bridge.conftest import MOSQUITTO
+
+    if MOSQUITTO is None:
+        pytest.skip("no mosquitto (Debian's MQTT broker): `make broker` installs it as root")
+    port = free_port()
+    ep = endpoint(port)
+    run = tmp_path / "run"
+    up = spawn(["up", "--robots", "2", "--speed", "20", "--listen", ep, "--vda5050",
+                "--run-dir", str(run), "--quiet"], tmp_path / "up.log")
+    try:
+        wait_port(port, 60.0)
+        with FleetClient(SessionSettings(connect=(ep,)), timeout=10.0) as client:
+            def ready() -> bool:
+                try:
+                    st = client.fleet_status(timeout=1.0)
+                except Exception:  # noqa: BLE001 - dispatcher still starting
+                    return False
+                return sum(r.alive for r in st.robots) == 2
+
+            wait_for(ready, 90.0, "2 live VDA robots behind the bridge")
+            station = sorted(s.name for s in client.fleet_map().stations)[0]
+            final = client.submit_and_wait(Order(order_id="up-vda", tasks=[
+                TaskSpec(task_id="a", station=station, window=TimeWindow(earliest=0, latest=400),
+                         service_time=1.0)]), timeout=60.0)
+            assert final.state == "completed", final
+        up.send_signal(signal.SIGINT)
+        assert up.wait(60) == 0, (tmp_path / "up.log").read_text()
+    finally:
+        if up.poll() is None:
+            stop(up)
+    assert "FINISHED" in (run / "agent-r1.log").read_text() + (run / "agent-r2.log").read_text()
+    assert "OFFLINE: token dropped" in (run / "bridge.log").read_text()
