@@ -74,6 +74,7 @@ from vda5050.order_map import DROP, OPTIONAL_FIELDS, PICK
 from vda5050.topics import HeaderDict, HeaderStamper, Topic
 
 SERVICE_KEY = "duration"
+FINISHED_KEEP = 4096
 MAX_ERRORS = 16
 SAME_POINT_M = 1e-3
 INSTANTS = (CANCEL_ORDER, START_PAUSE, STOP_PAUSE, STATE_REQUEST, FACTSHEET_REQUEST)
@@ -149,6 +150,9 @@ class SimAgv:
     _ready: float = 0.0
     _speed: float = 0.0
     want_factsheet: bool = False
+    finished_ids: dict[str, None] = field(default_factory=dict)
+    """Task actions done, across orders (bounded): actionIds are unique (6.6), so one sent
+    again is reported FINISHED at once and not served twice."""
 
     def __post_init__(self) -> None:
         if not self.manufacturer or not self.serial_number:
@@ -189,6 +193,11 @@ class SimAgv:
             self.nodes = released + [n for n in order.nodes[1:]]
             self.edges = [e for e in self.edges if e.released] + list(order.edges)
             self._add_actions(order.nodes[1:])
+            # The horizon may change freely (6.6.2): actions it no longer holds are gone.
+            ahead = {a.actionId for n in self.nodes for a in n.actions} | {
+                a.actionId for a in self.pending}
+            self.actions = {k: v for k, v in self.actions.items()
+                            if v.actionStatus is not ActionStatus.WAITING or k in ahead}
             return True
         if self._busy():
             self._error("orderError", f"order {order.orderId} while {self.order_id} is active",
@@ -204,9 +213,11 @@ class SimAgv:
     def _add_actions(self, nodes: list[Node]) -> None:
         for n in nodes:
             for a in n.actions:
+                done = a.actionId in self.finished_ids
                 self.actions.setdefault(a.actionId, ActionState(
                     actionId=a.actionId, actionType=a.actionType,
-                    actionStatus=ActionStatus.WAITING))
+                    actionStatus=ActionStatus.FINISHED if done else ActionStatus.WAITING,
+                    resultDescription="already done" if done else None))
 
     def _set(self, action_id: str, status: ActionStatus, result: str | None = None) -> None:
         old = self.actions.get(action_id)
@@ -256,6 +267,9 @@ class SimAgv:
                 if t < self.service.end:
                     break
                 self._set(self.service.action_id, ActionStatus.FINISHED)
+                self.finished_ids[self.service.action_id] = None
+                while len(self.finished_ids) > FINISHED_KEEP:
+                    self.finished_ids.pop(next(iter(self.finished_ids)))
                 self._ready = self.service.end
                 self.service = None
                 changed = True

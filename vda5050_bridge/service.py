@@ -142,19 +142,8 @@ def run_bridge(opts: BridgeOptions, stop: threading.Event) -> int:
                 for link in links.values():
                     link.alive = False
                     set_alive(link, False)
-            while True:
-                try:
-                    kind, rid, payload = zin.get_nowait()
-                except queue.Empty:
-                    break
-                if kind == "plan":
-                    link = by_robot[rid]
-                    out, events, lines = link.on_plan(payload, now, wall)
-                    for ev in events:
-                        event_pubs[rid].put(ev.to_bytes())
-                    for line in lines:
-                        _log(f"bridge {rid}: {line}")
-                    send(link, out)
+            # The AGVs' states first: a plan made before a task finished must meet the
+            # completion already counted, so the order for it leaves the task out.
             while True:
                 try:
                     name, payload = mqtt.inbox.get_nowait()
@@ -188,6 +177,19 @@ def run_bridge(opts: BridgeOptions, stop: threading.Event) -> int:
                         set_alive(link, alive)
                 elif t.topic is Topic.FACTSHEET:
                     _check_factsheet(cfg, link, payload)
+            while True:
+                try:
+                    kind, rid, payload = zin.get_nowait()
+                except queue.Empty:
+                    break
+                if kind == "plan":
+                    link = by_robot[rid]
+                    out, events, lines = link.on_plan(payload, now, wall)
+                    for ev in events:
+                        event_pubs[rid].put(ev.to_bytes())
+                    for line in lines:
+                        _log(f"bridge {rid}: {line}")
+                    send(link, out)
             if time.monotonic() >= next_tick:
                 next_tick = time.monotonic() + TICK_S
                 for link in links.values():

@@ -118,6 +118,9 @@ def vda_fleet(tmp_path: Path, broker: Broker) -> Iterator[VdaFleet]:  # noqa: F8
                 yield f
             except BaseException:
                 print(f.logs())
+                for rid in ROBOTS:
+                    last = sniffer.of(rid, "state")[-1:]
+                    print(f"last state of {rid}:", json.dumps(last[0][1]) if last else None)
                 raise
             finally:
                 for p in [*agents.values(), *procs[1:]]:
@@ -178,18 +181,28 @@ def test_orders_complete_through_the_bridge_once_each(vda_fleet: VdaFleet) -> No
             assert log.count(f"action {aid} (pick) FINISHED") == 1, aid
     assert finished == Counter({f"vda-1:vda-1-{k}": 1 for k in range(3)}), finished
 
-    # A cancel reaches the AGV serving the order as cancelOrder (the replan changes the
-    # actions on its released base); a long service keeps the task open meanwhile.
+    # A cancel reaches the AGV: as cancelOrder when the task's node is on the released
+    # base (6.6.3), else as an update whose horizon no longer holds its pick (6.6.2).
     f.client.submit(order("vda-2", stations[1], service=300.0))
     wait_for(lambda: (st := f.watch.last("vda-2")) is not None
              and st.tasks[0].robot_id is not None, 30.0, "vda-2 to be assigned")
-    robot = f.watch.last("vda-2").tasks[0].robot_id  # type: ignore[union-attr]
+    robot = str(f.watch.last("vda-2").tasks[0].robot_id)  # type: ignore[union-attr]
     t_cancel = time.monotonic()
     f.client.cancel("vda-2")
-    wait_for(lambda: any(t >= t_cancel and any(a["actionType"] == "cancelOrder"
-                                               for a in m["actions"])
-                         for t, m in f.sniffer.of(str(robot), "instantActions")), 30.0,
-             f"cancelOrder to reach {robot}")
+
+    def pending(st: dict[str, Any]) -> bool:
+        return any(a["actionId"] == "vda-2:vda-2-0" and a["actionStatus"] in (
+            "WAITING", "INITIALIZING", "RUNNING") for a in st["actionStates"])
+
+    def cancel_reached() -> bool:
+        if any(t >= t_cancel and any(a["actionType"] == "cancelOrder" for a in m["actions"])
+               for t, m in f.sniffer.of(robot, "instantActions")):
+            return True
+        states = f.sniffer.of(robot, "state")
+        return any(pending(m) for _, m in states) and bool(states) and not pending(
+            states[-1][1]) and states[-1][0] >= t_cancel
+
+    wait_for(cancel_reached, 30.0, f"the cancel to reach {robot}")
     wait_for(lambda: (st := f.watch.last("vda-2")) is not None and st.state == "cancelled",
              30.0, "vda-2 cancelled")
 
