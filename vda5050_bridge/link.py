@@ -106,6 +106,7 @@ class RobotLink:
         self.order_finished = False
         self.alive = False
         self.resync = False  # back ONLINE: check its first state holds our order
+        self._resent: deque[str] = deque(maxlen=64)  # orderIds sent again after a refusal
         self.cancelled: deque[str] = deque(maxlen=64)  # orderIds we cancelled
         self._seen: dict[tuple[str, str], None] = {}
         self._started: dict[tuple[str, str], float] = {}  # task action -> first RUNNING
@@ -151,6 +152,7 @@ class RobotLink:
         if track is not None and base_change(track, plan, end, self.last_seq) is None:
             order, self.track = stitch(track, plan, end, self.stamper.stamp(Topic.ORDER, wall),
                                        self.settings, last_node_sequence_id=self.last_seq)
+            self.order_finished = False  # it has nodes again; only a state says otherwise
             return [Outgoing(Topic.ORDER, order)]
         if track is None or self.order_finished:
             order, self.track = new_order(plan, end, self.stamper.stamp(Topic.ORDER, wall),
@@ -229,6 +231,18 @@ class RobotLink:
                 out.log.append(f"back without order {track.order_id} (has "
                                f"{msg.orderId or 'none'}): sent again")
                 track = None  # this state is about another order
+        refused = track is not None and not ours and track.order_id not in self._resent and any(
+            e.errorType in ("orderError", "orderUpdateError") and any(
+                r.referenceKey == "orderId" and r.referenceValue == track.order_id
+                for r in e.errorReferences or ()) for e in msg.errors)
+        if refused and wall is not None and track is not None:
+            # The AGV refused our order (busy with another: our view of it was stale):
+            # cancel what it has and send ours again, once.
+            self._resent.append(track.order_id)
+            out.log.append(f"order {track.order_id} refused by the AGV (has "
+                           f"{msg.orderId or 'none'}): cancelled that, sent again")
+            out.send = self._resend(msg, now, wall)
+            track = None
         if ours:
             self.last_seq = msg.lastNodeSequenceId
             self.order_finished = not msg.nodeStates and all(

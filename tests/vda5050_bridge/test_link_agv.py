@@ -153,3 +153,22 @@ def test_an_agv_back_without_its_order_gets_it_again() -> None:
     _deliver(fresh, reading.send, 1.0)
     assert fresh.order_id == "r1.inc7.0"
     assert link.on_state(fresh.state(1.1, NOW).to_bytes(), 1.1, NOW).send == []
+
+
+def test_a_stitch_after_a_finished_order_keeps_the_next_replacement_a_cancel() -> None:
+    """The AGV finished its order, an update gives it nodes again, then a base change: the
+    bridge must cancel first (it may not trust the stale 'finished'), and the AGV takes it."""
+    link, agv = _pair()
+    out, _, _ = link.on_plan(make_plan(line(2)).to_bytes(), 0.0, NOW)
+    _deliver(agv, out, 0.0)
+    readings = _run(link, agv, 5.0, [])
+    assert link.order_finished, readings[-1].log
+    more = make_plan(line(5), revision=1, t0=0.0)
+    out, _, _ = link.on_plan(more.to_bytes(), 5.0, NOW)
+    assert [o.topic for o in out] == [Topic.ORDER]  # stitched on
+    _deliver(agv, out, 5.0)
+    other = make_plan([(0.5, 0.0, 0.0), (0.5, 0.5, 0.0)], revision=2)
+    out, _, _ = link.on_plan(other.to_bytes(), 5.0, NOW)
+    assert [o.topic for o in out] == [Topic.INSTANT_ACTIONS, Topic.ORDER]
+    _deliver(agv, out, 5.0)
+    assert agv.order_id == "r1.inc7.2"
