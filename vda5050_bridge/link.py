@@ -107,6 +107,7 @@ class RobotLink:
         self.alive = False
         self.resync = False  # back ONLINE: check its first state holds our order
         self._resent: deque[str] = deque(maxlen=64)  # orderIds sent again after a refusal
+        self._sent: deque[str] = deque(maxlen=64)  # orderIds sent to this AGV
         self.cancelled: deque[str] = deque(maxlen=64)  # orderIds we cancelled
         self._seen: dict[tuple[str, str], None] = {}
         self._started: dict[tuple[str, str], float] = {}  # task action -> first RUNNING
@@ -169,6 +170,8 @@ class RobotLink:
     def _new_order(self) -> None:
         self.last_seq = None
         self.order_finished = False
+        if self.track is not None:
+            self._sent.append(self.track.order_id)
 
     def tick(self, now: float, wall: datetime) -> list[Outgoing]:
         """Release more of the plan followed as its holds pass (an update, same orderId)."""
@@ -226,7 +229,10 @@ class RobotLink:
         ours = track is not None and msg.orderId == track.order_id
         if self.resync:
             self.resync = False
-            if track is not None and not ours and wall is not None:
+            # An older order of ours: the newer one may still be in flight (a lost one is
+            # refused by the AGV when updated, below). One we never sent: it lost ours.
+            if (track is not None and not ours and wall is not None
+                    and msg.orderId not in self._sent):
                 out.send = self._resend(msg, now, wall)
                 out.log.append(f"back without order {track.order_id} (has "
                                f"{msg.orderId or 'none'}): sent again")
