@@ -12,6 +12,7 @@ Plan handling (6.6): the first plan is a new order released to
 no cancel when the AGV already finished the order). `tick` stitches the same plan
 further as its holds pass. A plan that brings back a task the AGV already finished
 gets the task dropped from the order and `task_done` again (`already done`).
+An AGV back ONLINE without any order of ours, or refusing ours, gets it again.
 """
 
 from __future__ import annotations
