@@ -1,0 +1,174 @@
+"""The bridge's per-robot link and the simulated AGV, wired together in memory (no MQTT)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from schemas.config import RobotConfig
+from schemas.robot import DoneAck, RobotMode
+from tests.vda5050.conftest import Check
+from tests.vda5050.samples import NOW, line, make_plan
+from vda5050.messages.instant_actions import InstantActions
+from vda5050.messages.order import Order
+from vda5050.messages.state import ActionStatus, State
+from vda5050.order_map import OrderSettings
+from vda5050.topics import Topic
+from vda5050_bridge.agv import SimAgv
+from vda5050_bridge.link import Outgoing, RobotLink
+
+SETTINGS = OrderSettings(map_id="warehouse", service_time_key="duration")
+
+
+def _pair() -> tuple[RobotLink, SimAgv]:
+    link = RobotLink("r1", "antfleet", "r1", SETTINGS, lookahead_s=2.0, incarnation="inc")
+    agv = SimAgv(RobotConfig(robot_id="r1", start="dock1"), "warehouse", 0.0, 0.0, 0.0, 0.0)
+    return link, agv
+
+
+def _deliver(agv: SimAgv, out: list[Outgoing], t: float) -> None:
+    for o in out:
+        if o.topic is Topic.ORDER:
+            assert isinstance(o.message, Order)
+            assert agv.on_order(o.message), agv.errors
+        else:
+            assert isinstance(o.message, InstantActions)
+            agv.on_instant(o.message, t)
+
+
+def _run(link: RobotLink, agv: SimAgv, until: float, sent: list[Any],
+         step: float = 0.1) -> list[Any]:
+    readings = []
+    t = 0.0
+    while t <= until:
+        agv.tick(t)
+        out = link.tick(t, NOW)
+        sent += out
+        _deliver(agv, out, t)
+        agv.tick(t)
+        reading = link.on_state(agv.state(t, NOW).to_bytes(), t)
+        readings.append(reading)
+        t += step
+    return readings
+
+
+def test_a_plan_is_driven_and_its_task_done_once(schema_valid: Check) -> None:
+    """The AGV drives the released base, the base grows past the hold, the pick finishes
+    once, and the bridge lists it in RobotState.done until a plan acknowledges it."""
+    link, agv = _pair()
+    plan = make_plan(line(6, hold_at=[2]), tasks=[("o1", "t1", 5)])
+    out, events, lines = link.on_plan(plan.to_bytes(), 0.0, NOW)
+    assert not events and not lines and [o.topic for o in out] == [Topic.ORDER]
+    sent = list(out)
+    _deliver(agv, out, 0.0)
+    readings = _run(link, agv, 20.0, sent)
+    for o in sent:
+        schema_valid(o.topic.value, o.message)
+    schema_valid("state", agv.state(20.0, NOW))
+    assert len([o for o in sent if o.topic is Topic.ORDER]) >= 2  # stitched as holds pass
+    done_events = [e for r in readings for e in r.events if e.kind.value == "task_done"]
+    assert [(e.order_id, e.task_id) for e in done_events] == [("o1", "t1")]
+    last = readings[-1].state
+    assert last is not None and last.mode is RobotMode.IDLE
+    assert [(d.order_id, d.task_id, d.seq) for d in last.done] == [("o1", "t1", 1)]
+    assert abs(last.pose.x - 2.5) < 1e-6
+    acked = plan.model_copy(update={"revision": 1, "done_ack": DoneAck(incarnation="inc",
+                                                                       seq=1)})
+    link.on_plan(acked.to_bytes(), 21.0, NOW)
+    after = link.on_state(agv.state(21.0, NOW).to_bytes(), 21.0).state
+    assert after is not None and after.done == [] and after.done_seq == 1
+
+
+def test_a_changed_route_cancels_and_replaces(schema_valid: Check) -> None:
+    """A revision that leaves the released base: cancelOrder, then a new order the AGV takes."""
+    link, agv = _pair()
+    out, _, _ = link.on_plan(make_plan(line(4), tasks=[("o1", "t1", 3)]).to_bytes(), 0.0, NOW)
+    _deliver(agv, out, 0.0)
+    agv.tick(0.3)
+    link.on_state(agv.state(0.3, NOW).to_bytes(), 0.3)
+    other = make_plan([(0.0, 0.0, 0.0), (0.0, 0.5, 0.0)], revision=1)
+    out, _, _ = link.on_plan(other.to_bytes(), 0.3, NOW)
+    assert [o.topic for o in out] == [Topic.INSTANT_ACTIONS, Topic.ORDER]
+    for o in out:
+        schema_valid(o.topic.value, o.message)
+    _deliver(agv, out[:1], 0.3)
+    st = agv.state(0.3, NOW)
+    pick = next(a for a in st.actionStates if a.actionType == "pick")
+    assert pick.actionStatus is ActionStatus.FAILED  # cancelled with its order
+    reading = link.on_state(st.to_bytes(), 0.3)
+    assert reading.events == []  # a cancelled order's FAILED actions are no fault
+    _deliver(agv, out[1:], 0.3)
+    assert agv.order_id == "r1.inc7.1"
+
+
+def test_junk_and_foreign_states_never_raise() -> None:
+    """Undecodable bytes and a payload naming another AGV are logged, not mapped."""
+    link, agv = _pair()
+    assert link.on_state(b"\xff{", 0.0).log
+    other = agv.state(0.0, NOW).model_copy(update={"serialNumber": "r2"})
+    r = link.on_state(State.model_validate(other.model_dump()).to_bytes(), 0.0)
+    assert r.state is None and "ignored" in r.log[0]
+    assert link.on_connection(b"[]")[0] is None
+
+
+def test_config_gives_each_robot_a_unique_vda_identity() -> None:
+    """robots.vda5050 defaults to antfleet/<robot id>; a bad serial or a repeated pair is
+    refused naming the field."""
+    import pytest
+    from pydantic import ValidationError
+
+    from schemas.config import FleetConfig, VdaIdentity
+
+    r1 = RobotConfig(robot_id="r1", start="dock1")
+    assert r1.vda_identity() == ("antfleet", "r1")
+    kit = RobotConfig(robot_id="r2", start="dock2",
+                      vda5050=VdaIdentity(manufacturer="KIT", serial_number="0001"))
+    assert kit.vda_identity() == ("KIT", "0001")
+    with pytest.raises(ValidationError, match="serial_number"):
+        VdaIdentity(serial_number="a/b")
+    with pytest.raises(ValidationError, match="manufacturer"):
+        VdaIdentity(manufacturer="x+y")
+    twin = RobotConfig(robot_id="r3", start="dock3", vda5050=VdaIdentity(serial_number="r1"))
+    with pytest.raises(ValidationError, match="vda5050"):
+        FleetConfig(robots=[r1, twin])
+
+
+def test_an_agv_back_without_its_order_gets_it_again() -> None:
+    """An AGV restarted (or an order lost while it was away) comes back ONLINE without our
+    order: its first state makes the bridge send the plan again as a new order."""
+    from vda5050.connection_map import connection
+    from vda5050.messages.connection import ConnectionState
+
+    link, agv = _pair()
+    hdr = agv.stamper.stamp(Topic.CONNECTION, NOW)
+    assert link.on_connection(connection(hdr, ConnectionState.ONLINE).to_bytes())[0] is True
+    link.on_plan(make_plan(line(4), tasks=[("o1", "t1", 3)]).to_bytes(), 0.0, NOW)  # lost
+    hdr = agv.stamper.stamp(Topic.CONNECTION, NOW)
+    assert link.on_connection(connection(hdr, ConnectionState.CONNECTIONBROKEN).to_bytes())[0] \
+        is False
+    fresh = _pair()[1]
+    hdr = fresh.stamper.stamp(Topic.CONNECTION, NOW)
+    assert link.on_connection(connection(hdr, ConnectionState.ONLINE).to_bytes())[0] is True
+    reading = link.on_state(fresh.state(1.0, NOW).to_bytes(), 1.0, NOW)
+    assert [o.topic for o in reading.send] == [Topic.ORDER], reading.log
+    _deliver(fresh, reading.send, 1.0)
+    assert fresh.order_id == "r1.inc7.0"
+    assert link.on_state(fresh.state(1.1, NOW).to_bytes(), 1.1, NOW).send == []
+
+
+def test_a_stitch_after_a_finished_order_keeps_the_next_replacement_a_cancel() -> None:
+    """The AGV finished its order, an update gives it nodes again, then a base change: the
+    bridge must cancel first (it may not trust the stale 'finished'), and the AGV takes it."""
+    link, agv = _pair()
+    out, _, _ = link.on_plan(make_plan(line(2)).to_bytes(), 0.0, NOW)
+    _deliver(agv, out, 0.0)
+    readings = _run(link, agv, 5.0, [])
+    assert link.order_finished, readings[-1].log
+    more = make_plan(line(5), revision=1, t0=0.0)
+    out, _, _ = link.on_plan(more.to_bytes(), 5.0, NOW)
+    assert [o.topic for o in out] == [Topic.ORDER]  # stitched on
+    _deliver(agv, out, 5.0)
+    other = make_plan([(0.5, 0.0, 0.0), (0.5, 0.5, 0.0)], revision=2)
+    out, _, _ = link.on_plan(other.to_bytes(), 5.0, NOW)
+    assert [o.topic for o in out] == [Topic.INSTANT_ACTIONS, Topic.ORDER]
+    _deliver(agv, out, 5.0)
+    assert agv.order_id == "r1.inc7.2"
