@@ -8,7 +8,6 @@ out of the JSON (`to_bytes`), since the schemas allow no `null`.
 
 from __future__ import annotations
 
-import json
 from enum import StrEnum
 from typing import Annotated, ClassVar, Self
 
@@ -22,6 +21,7 @@ from pydantic import (
     ValidationError,
 )
 
+from schemas.common import format_errors
 from vda5050.errors import PayloadTooLarge, VdaDecodeError
 
 VERSION = "2.1.0"
@@ -54,21 +54,6 @@ class VdaModel(BaseModel):
     )
 
 
-def _problems(exc: ValidationError) -> list[str]:
-    lines = []
-    for err in exc.errors(include_url=False):
-        path = ".".join(str(p) for p in err["loc"]) or "<document>"
-        msg = err["msg"]
-        if err["type"] not in ("missing", "json_invalid") and "input" in err:
-            try:
-                shown = json.dumps(err["input"])
-            except (TypeError, ValueError):
-                shown = repr(err["input"])
-            msg = f"{msg} (got {shown if len(shown) <= 60 else shown[:57] + '...'})"
-        lines.append(f"{path}: {msg}")
-    return lines
-
-
 class Decodable(VdaModel):
     """A top-level message: JSON bytes in and out, bounded and never raising foreign errors."""
 
@@ -87,7 +72,7 @@ class Decodable(VdaModel):
         try:
             return cls.model_validate_json(data)
         except ValidationError as exc:
-            raise VdaDecodeError(cls.__name__, _problems(exc)) from None
+            raise VdaDecodeError(cls.__name__, format_errors(exc)) from None
         except (RecursionError, MemoryError, ValueError, UnicodeError) as exc:
             raise VdaDecodeError(
                 cls.__name__, [f"<document>: cannot be parsed ({type(exc).__name__})"]) from None
