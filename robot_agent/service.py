@@ -167,8 +167,10 @@ def run_agent(opts: AgentOptions, stop: threading.Event) -> int:
 
             def publish(events: list[RobotEvent]) -> None:
                 for ev in events:
-                    event_pub.put(ev.to_bytes())
+                    # The log first: it is the robot's own record of what it did, and a
+                    # process killed the moment its event is heard has written it by then.
                     _log(f"agent {rid}: {_describe(ev)}")
+                    event_pub.put(ev.to_bytes())
 
             next_wall = time.monotonic()
             while not stop.is_set():
