@@ -10,6 +10,7 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -59,6 +60,19 @@ def wait_for(pred: Callable[[], bool], timeout: float, what: str, period: float 
             return
         time.sleep(period)
     raise AssertionError(f"timed out after {timeout:g}s waiting for {what}")
+
+
+def wait_live_robots(client: Any, count: int, timeout: float, what: str) -> None:
+    """Until `client` (a FleetClient) gets a fleet status with `count` robots alive; a
+    dispatcher still starting (no answer, or an error) is waited for too."""
+    def ready() -> bool:
+        try:
+            st = client.fleet_status(timeout=1.0)
+        except Exception:  # noqa: BLE001 - dispatcher still starting
+            return False
+        return sum(r.alive for r in st.robots) == count
+
+    wait_for(ready, timeout, what)
 
 
 def wait_port(port: int, timeout: float = 10.0) -> None:

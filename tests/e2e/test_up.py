@@ -15,7 +15,16 @@ from dispatcher.client import FleetClient
 from schemas.orders import Order, TaskSpec, TimeWindow
 from schemas.transport import SessionSettings
 from tests.e2e.secure import secure_files
-from tests.procs import REPO, endpoint, free_port, spawn, stop, wait_for, wait_port
+from tests.procs import (
+    REPO,
+    endpoint,
+    free_port,
+    spawn,
+    stop,
+    wait_for,
+    wait_live_robots,
+    wait_port,
+)
 
 pytestmark = pytest.mark.e2e
 
@@ -37,14 +46,7 @@ def test_up_serves_orders_from_cli_and_client_and_records(tmp_path: Path) -> Non
         # wait for up's router first; a loaded machine takes seconds to start it.
         wait_port(port, 60.0)
         with FleetClient(SessionSettings(connect=(ep,)), timeout=10.0) as client:
-            def ready() -> bool:
-                try:
-                    st = client.fleet_status(timeout=1.0)
-                except Exception:  # noqa: BLE001 - dispatcher still starting
-                    return False
-                return sum(r.alive for r in st.robots) == 2
-
-            wait_for(ready, 60.0, "dispatcher to report 2 live robots")
+            wait_live_robots(client, 2, 60.0, "dispatcher to report 2 live robots")
             stations = sorted(s.name for s in client.fleet_map().stations)
             cli = _cli("submit", "--task", stations[0], "--window", "0", "400",
                        "--service", "1", "--order-id", "cli-1", "--wait", "--wait-timeout", "60",

@@ -23,7 +23,16 @@ import pytest
 from dispatcher.client import FleetClient, NoDispatcher
 from fleetbus import open_session
 from schemas.transport import SessionSettings
-from tests.procs import endpoint, free_port, spawn, stop, wait_for, wait_port, write_fast_fleet
+from tests.procs import (
+    endpoint,
+    free_port,
+    spawn,
+    stop,
+    wait_for,
+    wait_live_robots,
+    wait_port,
+    write_fast_fleet,
+)
 from tests.reliability.harness import FLEET, KEYS, Watch, order
 from tests.vda5050.conftest import SCHEMA_DIR, TOPICS
 from tests.vda5050_bridge.conftest import Broker, broker  # noqa: F401 - fixture
@@ -272,14 +281,7 @@ def test_up_vda5050_runs_the_fleet_through_a_broker_it_starts(tmp_path: Path) ->
     try:
         wait_port(port, 60.0)
         with FleetClient(SessionSettings(connect=(ep,)), timeout=10.0) as client:
-            def ready() -> bool:
-                try:
-                    st = client.fleet_status(timeout=1.0)
-                except Exception:  # noqa: BLE001 - dispatcher still starting
-                    return False
-                return sum(r.alive for r in st.robots) == 2
-
-            wait_for(ready, 90.0, "2 live VDA robots behind the bridge")
+            wait_live_robots(client, 2, 90.0, "2 live VDA robots behind the bridge")
             station = sorted(s.name for s in client.fleet_map().stations)[0]
             final = client.submit_and_wait(Order(order_id="up-vda", tasks=[
                 TaskSpec(task_id="a", station=station, window=TimeWindow(earliest=0, latest=400),
