@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test check bench clean warm browser broker
+.PHONY: demo test check bench clean warm browser broker etcd
 
 $(STAMP): pyproject.toml
 	@echo "make: installing antfleet and its dependencies into $(VENV) (a few minutes the first time)"
@@ -48,7 +48,20 @@ broker:
 	    echo "make: no mosquitto and no root apt-get to install it: the VDA 5050 broker tests will skip"; \
 	  fi; }
 
-test: warm browser broker
+# The hot-standby tests (tests/ha) run a real 3-member etcd cluster on loopback: Debian's
+# etcd-server, installed the same way. Without it those tests skip, saying why.
+etcd:
+	@command -v etcd >/dev/null 2>&1 || test -x /usr/bin/etcd || { \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    echo "make: installing Debian's etcd-server for the hot-standby tests"; \
+	    { apt-get update -qq && DEBIAN_FRONTEND=noninteractive \
+	      apt-get install -y -qq etcd-server >/dev/null; } || \
+	      echo "make: could not install etcd-server: the hot-standby tests will skip"; \
+	  else \
+	    echo "make: no etcd and no root apt-get to install it: the hot-standby tests will skip"; \
+	  fi; }
+
+test: warm browser broker etcd
 	$(BIN)/python -m pytest -q
 
 check: $(STAMP)
