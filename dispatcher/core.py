@@ -270,11 +270,13 @@ class DispatcherCore:
     def __init__(self, config: FleetConfig, clock: FleetClock, roadmap: RoadmapLike,
                  starts: Mapping[str, Pose2D], snapshot: Snapshot | None = None,
                  seed: int = 0, incarnation: str = "d0", archive: Archive | None = None,
-                 keep_final: int = KEEP_FINAL, parks: Mapping[str, Pose2D] | None = None) -> None:
+                 keep_final: int = KEEP_FINAL, parks: Mapping[str, Pose2D] | None = None,
+                 epoch: int = 0) -> None:
         self.config = config
         self.keep_final = keep_final
         self.archive: Archive = archive if archive is not None else MemoryArchive()
         self.incarnation = incarnation  # this dispatcher process: in every plan_id
+        self.epoch = epoch  # the leadership term (etcd journal), in every plan; 0 with SQLite
         self.clock = clock
         self.roadmap = roadmap
         self.travel = TravelTable(roadmap.graph, roadmap.stations,
@@ -322,10 +324,20 @@ class DispatcherCore:
         for rid, plan in snap.plans.items():
             track = self.robots.get(rid)
             if track is not None:
+                if plan.epoch != self.epoch:  # republished under this leader's epoch
+                    plan = plan.model_copy(update={"epoch": self.epoch})
                 track.plan = plan
                 track.sent[plan.revision] = plan
         self.restored = bool(snap.orders) or bool(snap.plans)
         self.dirty = self.book.open_task_count > 0
+
+    def restore(self, snap: Snapshot, epoch: int) -> None:
+        """Resume from `snap` as leader of `epoch`: a hot standby's core, built without a
+        snapshot ahead of time (its travel table takes 0.2-0.4 s), takes over."""
+        if self.ticks or self.revision >= 0 or len(self.book):
+            raise ValueError("restore() is for a core that has handled nothing yet")
+        self.epoch = epoch
+        self._restore(snap)
 
     def initial_ops(self) -> list[JournalOp]:
         """Journal writes for a fresh start (the fleet clock)."""
@@ -827,6 +839,8 @@ class DispatcherCore:
         if track.incarnation is not None:
             plan = plan.model_copy(update={"done_ack": DoneAck(
                 incarnation=track.incarnation, seq=track.applied)})
+        if self.epoch:
+            plan = plan.model_copy(update={"epoch": self.epoch})
         self.revision = plan.revision
         track.plan = plan
         track.sent[plan.revision] = plan

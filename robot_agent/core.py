@@ -144,6 +144,8 @@ class AgentCore:
         st = self.motion
         decision = self.follower.decide_bytes(payload, st.x, st.y)
         plan = decision.plan
+        if decision.verdict == Verdict.OLD_EPOCH:
+            return []  # not even its acknowledgement: a deposed dispatcher's word
         if plan is not None and plan.robot_id == self.robot_id:
             self.completions.acknowledge(plan.done_ack)
         if decision.verdict == Verdict.STALE:
@@ -223,6 +225,9 @@ class AgentCore:
         if plan.robot_id == self.robot_id or (key_robot is not None
                                               and plan.robot_id != key_robot):
             return
+        self.follower.saw_epoch(plan.epoch)
+        if plan.epoch < self.follower.epoch:
+            return  # a deposed dispatcher's: the peer drops it too
         peer = self._peer(plan.robot_id)
         peer.plans[(plan.plan_id, plan.revision)] = plan
         while len(peer.plans) > PLANS_KEPT:

@@ -7,6 +7,11 @@ is accepted only if its first waypoint is within `tolerance` metres of the
 robot's pose; the robot then drives from where it is to that waypoint. A
 refused plan delivered again is refused again, with the same reason: the first
 refusal may have been lost, and the agent's state names it too (`rejected`).
+
+A plan whose `epoch` is lower than the highest seen on any plan key comes from a
+dispatcher that has lost the leadership (a paused leader waking up, its cache
+re-served): it is dropped (`OLD_EPOCH`), whatever its id. A higher epoch is learnt even
+from a plan otherwise stale: a new leader republishes the current plans under its epoch.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ class Verdict(StrEnum):
     ACCEPT = "accept"
     REJECT = "reject"
     STALE = "stale"
+    OLD_EPOCH = "old_epoch"
 
 
 @dataclass(frozen=True)
@@ -48,6 +54,13 @@ class PlanFollower:
         self._seen: tuple[str, int] | None = None
         self.rejected: tuple[str, int] | None = None  # the last plan refused
         self._why = ""
+        self.epoch = 0  # the highest plan epoch seen
+        self.old_epoch = 0  # plans dropped for their epoch
+        self.dropped = ""  # why the last one was
+
+    def saw_epoch(self, epoch: int) -> None:
+        """A plan of `epoch` exists (this robot's or a peer's): lower ones are deposed."""
+        self.epoch = max(self.epoch, epoch)
 
     def decide_bytes(self, payload: bytes, x: float, y: float) -> Decision:
         """Decode a plan-key payload and decide; a malformed one is refused, never raised."""
@@ -62,6 +75,12 @@ class PlanFollower:
             return Decision(Verdict.REJECT, plan,
                             f"plan {plan.plan_id!r} is for robot {plan.robot_id!r}, "
                             f"not {self.robot_id!r}")
+        if plan.epoch < self.epoch:
+            self.old_epoch += 1
+            self.dropped = (f"dropped plan {plan.plan_id!r} rev {plan.revision} of epoch "
+                            f"{plan.epoch}: epoch {self.epoch} seen, its dispatcher was deposed")
+            return Decision(Verdict.OLD_EPOCH, plan, self.dropped)
+        self.saw_epoch(plan.epoch)
         cur = self.current
         if cur is not None and plan.plan_id == cur.plan_id and plan.revision <= cur.revision:
             return Decision(Verdict.STALE, plan)

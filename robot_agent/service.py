@@ -181,7 +181,10 @@ def run_agent(opts: AgentOptions, stop: threading.Event) -> int:
                         break
                     kind, _, sender = kind.partition(":")
                     if kind == "plan":
+                        dropped = core.follower.old_epoch
                         publish(core.on_own_plan(payload))
+                        if core.follower.old_epoch != dropped:
+                            _log(f"agent {rid}: {core.follower.dropped}")
                     elif kind == "peer_state":
                         core.on_peer_state(payload, sender or None)
                     elif kind == "peer_plan":

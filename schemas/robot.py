@@ -61,7 +61,12 @@ class Plan(Message):
 
     `plan_id` is `<robot_id>.<dispatcher incarnation>`: a plan from a restarted
     dispatcher (without its journal its revisions start again) has a new id, and an
-    agent takes a plan whose id differs from its current one."""
+    agent takes a plan whose id differs from its current one.
+
+    `epoch` is the leadership term of the dispatcher that sent it: with an etcd journal,
+    the revision at which it became the fleet's leader (higher for every later leader);
+    0 with SQLite or none. An agent drops a plan whose epoch is lower than the highest
+    it has seen: it comes from a leader that was deposed."""
 
     robot_id: Id
     plan_id: Id
@@ -69,6 +74,7 @@ class Plan(Message):
     waypoints: Annotated[list[Waypoint], Field(max_length=MAX_WAYPOINTS)]
     tasks: Annotated[list[PlanTask], Field(max_length=MAX_PLAN_TASKS)] = []
     done_ack: DoneAck | None = None
+    epoch: Annotated[int, Field(ge=0, le=MAX_REVISION)] = 0
 
     @model_validator(mode="after")
     def _consistent(self) -> Self:

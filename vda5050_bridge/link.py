@@ -102,6 +102,7 @@ class RobotLink:
         self.stamper = HeaderStamper(manufacturer, serial_number)
         self.completions = Completions(incarnation or secrets.token_hex(4))
         self.plan: Plan | None = None
+        self.epoch = 0  # the highest plan epoch seen
         self.track: OrderTrack | None = None
         self.last_seq: int | None = None
         self.order_finished = False
@@ -124,6 +125,10 @@ class RobotLink:
             return [], [], [f"bad plan ignored: {str(exc)[:300]}"]
         if plan.robot_id != self.robot_id:
             return [], [], [f"plan for {plan.robot_id!r} on {self.robot_id!r}'s key ignored"]
+        if plan.epoch < self.epoch:  # from a deposed dispatcher (robot_agent.follower)
+            return [], [], [f"dropped plan {plan.plan_id} rev {plan.revision} of epoch "
+                            f"{plan.epoch}: epoch {self.epoch} seen, its dispatcher was deposed"]
+        self.epoch = plan.epoch
         cur = self.plan
         if cur is not None and plan.plan_id == cur.plan_id and plan.revision <= cur.revision:
             return [], [], []

@@ -321,3 +321,34 @@ def test_a_peer_state_from_the_future_is_ignored() -> None:
     real = forged.model_copy(update={"stamp": 0.1})
     r1.on_peer_state(real.to_bytes())
     assert r1.peers["r2"].state == real
+
+
+def test_plans_of_a_deposed_dispatchers_epoch_are_dropped() -> None:
+    """Once a plan of epoch 7 was seen (own or a peer's), an epoch-5 plan is dropped whatever
+    its id: no adoption, no event, no acknowledgement; a republished plan teaches the epoch."""
+    cfg = _fleet(("r1", 0), ("r2", 1))
+    core = AgentCore(cfg, "r1", Pose2D(x=1.0, y=1.0), 0.0)
+    kin = cfg.robot("r1").kinematics
+    old = timed_plan("r1", [(1.2, 1.0), (4.0, 1.0)], 0.0, 0.0, kin, plan_id="r1.a",
+                     revision=3).model_copy(update={"epoch": 5})
+    assert _kinds(core.on_own_plan(old.to_bytes())) == [EventKind.PLAN_ACCEPTED]
+    # The new leader republishes the same plan under its epoch: stale, but epoch 7 learnt.
+    assert core.on_own_plan(old.model_copy(update={"epoch": 7}).to_bytes()) == []
+    assert core.follower.epoch == 7
+    from schemas.robot import DoneAck
+
+    deposed = timed_plan("r1", [(1.2, 1.0), (2.0, 3.0)], 0.0, 0.5, kin, plan_id="r1.a",
+                         revision=4).model_copy(update={
+                             "epoch": 5, "done_ack": DoneAck(incarnation="x", seq=1)})
+    assert core.on_own_plan(deposed.to_bytes()) == []
+    assert core.follower.old_epoch == 1 and "epoch 5" in core.follower.dropped
+    core.tick(0.5)
+    assert (core.state_message(0.5).plan_id, core.state_message(0.5).revision) == ("r1.a", 3)
+    # Learnt from a peer's plan too: an epoch-8 plan of r2 makes epoch-7 plans of r1 stale.
+    peer = timed_plan("r2", [(9.0, 9.0), (9.0, 8.0)], 0.0, 0.5, kin, plan_id="r2.b",
+                      revision=9).model_copy(update={"epoch": 8})
+    core.on_peer_plan(peer.to_bytes(), "r2")
+    new = deposed.model_copy(update={"plan_id": "r1.b", "revision": 10, "epoch": 7})
+    assert core.on_own_plan(new.to_bytes()) == [] and core.follower.old_epoch == 2
+    newer = new.model_copy(update={"epoch": 8})
+    assert _kinds(core.on_own_plan(newer.to_bytes())) == [EventKind.PLAN_ACCEPTED]

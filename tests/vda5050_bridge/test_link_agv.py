@@ -172,3 +172,14 @@ def test_a_stitch_after_a_finished_order_keeps_the_next_replacement_a_cancel() -
     assert [o.topic for o in out] == [Topic.INSTANT_ACTIONS, Topic.ORDER]
     _deliver(agv, out, 5.0)
     assert agv.order_id == "r1.inc7.2"
+
+
+def test_a_deposed_dispatchers_plan_is_dropped() -> None:
+    """The bridge keeps the agents' rule: after epoch 4, an epoch-3 plan sends nothing."""
+    link, _ = _pair()
+    out, _, _ = link.on_plan(make_plan(line(4)).model_copy(update={"epoch": 4}).to_bytes(),
+                             0.0, NOW)
+    assert out
+    old = make_plan(line(2)).model_copy(update={"plan_id": "other", "epoch": 3})
+    out, events, lines = link.on_plan(old.to_bytes(), 0.5, NOW)
+    assert out == [] and events == [] and "epoch 3" in lines[0]
