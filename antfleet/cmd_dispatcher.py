@@ -15,8 +15,14 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--config", metavar="fleet.toml", default=None,
                    help="fleet config (default: the built-in fleet, the paper's map, 4 robots)")
     add_bus_args(p)
-    p.add_argument("--journal", metavar="PATH", default=None,
-                   help="SQLite journal to resume from and write to (default: none, in memory)")
+    p.add_argument("--journal", metavar="PATH|etcd://HOST:PORT[,...]/PREFIX", default=None,
+                   help="SQLite journal to resume from and write to (default: none, in "
+                        "memory); or an etcd cluster: the journal on etcd, with leader "
+                        "election and fencing (hot standby: see --standby)")
+    p.add_argument("--standby", action="store_true",
+                   help="with an etcd journal: while another dispatcher leads the fleet, "
+                        "follow its journal as a hot standby and take over when its lease "
+                        "expires (without it: lead, or refuse to start)")
     p.add_argument("--epoch", type=float, default=None, metavar="UNIX_SECONDS",
                    help="fleet epoch (default: the journal's, else now)")
     p.add_argument("--speed", type=float, default=None,
@@ -26,6 +32,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 
 def _run(args: argparse.Namespace) -> int:
+    from dispatcher.etcd_client import EtcdError, is_etcd_url, parse_etcd_url
+    from dispatcher.ha import LeaderConflict, LostLeadership, run_ha_dispatcher
     from dispatcher.journal import JournalError
     from dispatcher.service import (
         DispatcherConflict,
@@ -36,14 +44,25 @@ def _run(args: argparse.Namespace) -> int:
 
     config = fleet_config(args)
     check_clock_args(args)
+    ha = is_etcd_url(args.journal)
+    if args.standby and not ha:
+        raise CliError("--standby needs an etcd journal: --journal etcd://HOST:PORT/PREFIX")
+    try:
+        if ha:
+            parse_etcd_url(args.journal)  # a bad URL is refused before anything loads
+    except EtcdError as exc:
+        raise CliError(str(exc)) from None
     opts = DispatcherOptions(
         config=config, settings=session_settings(args, config.endpoint), journal=args.journal,
         epoch=args.epoch, speed=args.speed,
         base_dir=Path(args.config).parent if args.config else None, seed=args.seed)
     stop = stop_event()
     try:
+        if ha:
+            return run_ha_dispatcher(opts, args.standby, stop)
         return run_dispatcher(opts, stop)
-    except (JournalError, DispatcherConflict) as exc:
+    except (JournalError, DispatcherConflict, EtcdError, LeaderConflict,
+            LostLeadership) as exc:
         raise CliError(str(exc)) from None
     except PlannerStartError as exc:
         if stop.is_set():  # asked to stop before it served: a clean stop

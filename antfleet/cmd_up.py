@@ -67,6 +67,12 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="run the robots as VDA 5050 agents behind `antfleet vda5050-bridge` "
                         "on this MQTT broker; without a value, start Debian's mosquitto on a "
                         "free loopback port")
+    p.add_argument("--ha", type=int, default=0, metavar="N",
+                   help="run N dispatchers on an etcd journal: one leads, the others stand "
+                        "by and take over when it dies (starts a 3-member etcd cluster on "
+                        "loopback unless --etcd names one)")
+    p.add_argument("--etcd", default=None, metavar="etcd://HOST:PORT[,...]/PREFIX",
+                   help="with --ha: the etcd journal to use instead of a local cluster")
     p.set_defaults(func=_run)
 
 
@@ -96,6 +102,7 @@ def fleet_processes(plan: LaunchPlan, args: argparse.Namespace) -> FleetProcesse
 def _run(args: argparse.Namespace) -> int:
     if args.robots is not None and args.robots < 1:
         raise SchemaError(f"--robots must be >= 1 (got {args.robots})")
+    _check_ha(args)
     cfg = effective_config(args.config, args.robots, args.speed)
     if args.fleet:
         cfg = cfg.model_copy(update={"fleet": check_id(args.fleet, "--fleet")})
@@ -107,7 +114,8 @@ def _run(args: argparse.Namespace) -> int:
         embedded_router=args.connect is None,
         record=Path(args.record) if args.record else None, zenoh_config=args.zenoh_config,
         zenoh_config_dir=Path(args.zenoh_config_dir) if args.zenoh_config_dir else None,
-        live=args.live, vda5050=vda_url, vda5050_broker=vda_start)
+        live=args.live, vda5050=vda_url, vda5050_broker=vda_start, ha=args.ha,
+        etcd=args.etcd)
     stop = stop_event(grace_s=None)  # fleet.stop() bounds each child's shutdown itself
     fleet = fleet_processes(plan, args)
     if not plan.embedded_router:
@@ -129,6 +137,20 @@ def _run(args: argparse.Namespace) -> int:
         print(f"antfleet up: recorded {plan.record}", flush=True)
     print("antfleet up: stopped", flush=True)
     return EXIT_CHILD_DIED if died or bad else 0
+
+
+def _check_ha(args: argparse.Namespace) -> None:
+    if args.ha < 0:
+        raise SchemaError(f"--ha must be >= 1 dispatchers (got {args.ha})")
+    if args.etcd is not None:
+        from dispatcher.etcd_client import EtcdError, parse_etcd_url
+
+        if not args.ha:
+            raise SchemaError("--etcd is the journal of --ha N: give --ha too")
+        try:
+            parse_etcd_url(args.etcd)
+        except EtcdError as exc:
+            raise SchemaError(str(exc).replace("--journal", "--etcd")) from None
 
 
 def _vda(args: argparse.Namespace) -> tuple[str | None, bool]:
@@ -224,6 +246,17 @@ def live_url(fleet: FleetProcesses, timeout: float = 30.0) -> str:
     return f"ws://{fleet.plan.live} (not answering yet; see {child.log_path})"
 
 
+def _vital(fleet: FleetProcesses, name: str) -> bool:
+    """Whether the fleet stops without child `name`: with --ha, the dispatchers stand in
+    for one another (the fleet stops when the last one is gone); an etcd member is one of
+    three (a majority is enough)."""
+    if not fleet.plan.ha:
+        return name in SERVICES
+    if name.startswith("dispatcher"):
+        return not any(c.running for c in fleet.children if c.name.startswith("dispatcher"))
+    return name in SERVICES and name != "dispatcher"
+
+
 def _probe(box: queue.Queue[bytes], stop: threading.Event) -> Callable[[float], FleetStatus | None]:
     def probe(timeout: float) -> FleetStatus | None:
         if stop.is_set():
@@ -248,7 +281,7 @@ def _live(fleet: FleetProcesses, box: queue.Queue[bytes], stop: threading.Event,
             code = c.proc.returncode if c.proc else None
             print(f"antfleet up: child {c.name} died (exit {code}), log {c.log_path}: "
                   f"{last_lines(c.log_path)}", flush=True)
-            if c.name in SERVICES and not keep_going:
+            if _vital(fleet, c.name) and not keep_going:
                 print(f"antfleet up: the fleet cannot run without its {c.name}: stopping "
                       "(--keep-going keeps the rest running)", flush=True)
                 return

@@ -83,7 +83,7 @@ def member_argv(exe: str, member: Member, cluster: list[Member], token: str) -> 
             "--listen-peer-urls", member.peer_url,
             "--initial-advertise-peer-urls", member.peer_url,
             "--initial-cluster", initial, "--initial-cluster-state", "new",
-            "--initial-cluster-token", token, "--logger", "zap", "--log-level", "warn"]
+            "--initial-cluster-token", token, "--logger", "zap", "--log-level", "error"]
 
 
 def journal_url(members: list[Member], prefix: str = "antfleet") -> str:

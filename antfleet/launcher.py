@@ -15,7 +15,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 from antfleet.orphan import child_env
 from schemas.config import FleetConfig
@@ -64,6 +64,14 @@ class LaunchPlan:
     # this broker (mqtt://HOST:PORT); `vda5050_broker` also starts Debian's mosquitto on it.
     vda5050: str | None = None
     vda5050_broker: bool = False
+    # `up --ha N`: N dispatchers on an etcd journal (one leads, the others stand by);
+    # `etcd` is that journal (etcd://HOST:PORT[,...]/PREFIX), or None to start a local
+    # cluster of ETCD_MEMBERS on free loopback ports (`antfleet.etcd_local`).
+    ha: int = 0
+    etcd: str | None = None
+
+
+ETCD_MEMBERS = 3
 
 
 def mosquitto_argv(conf: Path, port: int) -> list[str]:
@@ -141,6 +149,8 @@ class FleetProcesses:
     def __init__(self, plan: LaunchPlan) -> None:
         self.plan = plan
         self.children: list[Child] = []
+        self.etcd_members: list[Any] = []  # antfleet.etcd_local.Member, when up starts etcd
+        self.journal_url: str | None = None  # the dispatchers' etcd journal, with --ha
 
     def zenoh_config_for(self, identity: str) -> str | None:
         """The config file a child with `identity` uses (a per-identity file wins)."""
@@ -176,9 +186,7 @@ class FleetProcesses:
         if p.live is not None:  # as the recorder: hears the fleet from its first message
             out.append(Child("live", ["live", "--listen", p.live, "--config", cfg,
                                       *self._bus("recorder")], logs / "live.log"))
-        out.append(Child("dispatcher", ["dispatcher", "--config", cfg, "--journal",
-                                        str(logs / "journal.db"), *self._bus("dispatcher"),
-                                        *self._clock()], logs / "dispatcher.log"))
+        out += self._dispatchers(cfg)
         if p.vda5050 is not None:
             if p.vda5050_broker:
                 where = port_of(p.vda5050.replace("mqtt://", "tcp/"))
@@ -199,6 +207,34 @@ class FleetProcesses:
             if r.robot_id in p.agent_faults:
                 args += ["--faults", p.agent_faults[r.robot_id]]
             out.append(Child(r.robot_id, args, logs / f"agent-{r.robot_id}.log"))
+        return out
+
+    def _dispatchers(self, cfg: str) -> list[Child]:
+        """The dispatcher (SQLite journal), or `ha` of them on etcd after its members."""
+        p, logs = self.plan, self.plan.run_dir
+        args = ["dispatcher", "--config", cfg, *self._bus("dispatcher"), *self._clock()]
+        if not p.ha:
+            return [Child("dispatcher", [*args, "--journal", str(logs / "journal.db")],
+                          logs / "dispatcher.log")]
+        out: list[Child] = []
+        url = p.etcd
+        if url is None:
+            from antfleet.etcd_local import etcd_exe, journal_url, member_argv, plan_members
+
+            try:
+                exe = etcd_exe()
+            except Exception as exc:  # noqa: BLE001 - EtcdMissing: say it as a launch error
+                raise LaunchError(f"up --ha: {exc}") from None
+            self.etcd_members = plan_members(logs / "etcd", ETCD_MEMBERS)
+            token = f"antfleet-{os.getpid()}-{int(time.time())}"
+            out += [Child(m.name, [], logs / f"{m.name}.log",
+                          program=member_argv(exe, m, self.etcd_members, token))
+                    for m in self.etcd_members]
+            url = journal_url(self.etcd_members)
+        self.journal_url = url
+        for i in range(p.ha):
+            name = "dispatcher" if i == 0 else f"dispatcher-{i + 1}"
+            out.append(Child(name, [*args, "--journal", url, "--standby"], logs / f"{name}.log"))
         return out
 
     def start(self) -> None:
@@ -225,6 +261,8 @@ class FleetProcesses:
             self.children.append(child)
             if child.name == "router":
                 self._wait_router()
+            elif self.etcd_members and child.name == self.etcd_members[-1].name:
+                self._wait_etcd()
             elif child.name == "broker" and self.plan.vda5050 is not None:
                 self._wait_broker(self.plan.vda5050.replace("mqtt://", "tcp/"))
 
@@ -238,6 +276,14 @@ class FleetProcesses:
                 return
             time.sleep(0.05)
         raise LaunchError(f"mosquitto did not listen on {endpoint} within {timeout:g} s")
+
+    def _wait_etcd(self, timeout: float = 60.0) -> None:
+        from antfleet.etcd_local import EtcdStartError, wait_healthy
+
+        try:
+            wait_healthy(self.etcd_members, timeout, lambda m: self.child(m.name).running)
+        except EtcdStartError as exc:
+            raise LaunchError(f"up --ha: {exc} (logs in {self.plan.run_dir})") from None
 
     def _spawn(self, child: Child, env: dict[str, str], mode: str) -> None:
         child.log = open(child.log_path, mode)  # noqa: SIM115 - closed in stop()
@@ -299,10 +345,13 @@ class FleetProcesses:
 
     def stop(self, timeout: float = 15.0) -> dict[str, int]:
         """SIGINT in reverse dependency order; returns each child's exit code."""
-        # VDA agents first, then the bridge (it hears their OFFLINE), then the broker.
-        services = ("vda5050-bridge", "broker", "dispatcher", "recorder", "router")
-        groups = [[c for c in self.children if c.name not in services]] + [
-            [c for c in self.children if c.name == name] for name in services]
+        # VDA agents first, then the bridge (it hears their OFFLINE), then the broker;
+        # every dispatcher together (the leader resigns on its etcd), then the etcd
+        # members one at a time (together each waits ~7 s for the others' votes).
+        etcd = [m.name for m in self.etcd_members]
+        services = ("vda5050-bridge", "broker", "dispatcher", *etcd, "recorder", "router")
+        groups = [[c for c in self.children if _group(c.name) not in services]] + [
+            [c for c in self.children if _group(c.name) == name] for name in services]
         codes: dict[str, int] = {}
         for group in groups:
             for c in group:
@@ -321,6 +370,11 @@ class FleetProcesses:
                 if c.log is not None:
                     c.log.close()
         return codes
+
+
+def _group(name: str) -> str:
+    """The stop group of child `name`: every dispatcher of `up --ha` stops with the first."""
+    return "dispatcher" if name.startswith("dispatcher-") else name
 
 
 __all__ = ["Child", "FleetProcesses", "LaunchError", "LaunchPlan", "check_port_free",
