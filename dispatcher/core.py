@@ -836,11 +836,11 @@ class DispatcherCore:
         out.cmds += [Notice(n) for n in moves.notes]
 
     def _send(self, track: RobotTrack, plan: Plan, out: _Out) -> None:
+        stamp: dict[str, object] = {"epoch": self.epoch} if self.epoch else {}
         if track.incarnation is not None:
-            plan = plan.model_copy(update={"done_ack": DoneAck(
-                incarnation=track.incarnation, seq=track.applied)})
-        if self.epoch:
-            plan = plan.model_copy(update={"epoch": self.epoch})
+            stamp["done_ack"] = DoneAck(incarnation=track.incarnation, seq=track.applied)
+        if stamp:
+            plan = plan.model_copy(update=stamp)
         self.revision = plan.revision
         track.plan = plan
         track.sent[plan.revision] = plan

@@ -28,7 +28,7 @@ from typing import Any
 
 from dispatcher.core import DispatcherCore
 from dispatcher.errors import DispatcherError
-from dispatcher.etcd_client import EtcdClient, EtcdError, EtcdUnavailable, parse_etcd_url
+from dispatcher.etcd_client import EtcdClient, EtcdError, EtcdUnavailable, Kv, parse_etcd_url
 from dispatcher.etcd_journal import Deposed, EtcdJournal, Fence, JournalKeys, fleet_root
 from dispatcher.ha_term import KeepPlanner, LeaderBus, TermEnd, TermJournal, run_term
 from dispatcher.journal import JournalError, SaveMeta, Snapshot
@@ -160,28 +160,41 @@ def _new_core(node: Node, clock: FleetClock) -> DispatcherCore:
 def _follow(node: Node, stop: threading.Event) -> DispatcherCore | None:
     """Stand by until elected: the core to lead with (restored later), or None if stopped."""
     core: DispatcherCore | None = None
-    seen: tuple[str, int] | None = None
-    said = 0.0
+    seen = Seen()
     while not stop.is_set():
         if core is None and (clock := _clock(node, now_if_unknown=False)) is not None:
             core = _new_core(node, clock)
         try:
             _, got = node.journal.catch_up(also=[node.jkeys.leader])
+            kv = got[node.jkeys.leader]
+            epoch = _campaign(node) if kv is None else _ours(node, kv)
+            if epoch is not None:
+                node.journal.catch_up()  # nothing can be written after the key went
         except EtcdUnavailable as exc:
             _log(f"standby: etcd unreachable ({exc}); retrying")
             stop.wait(1.0)
             continue
-        kv = got[node.jkeys.leader]
-        if kv is None:
-            epoch = _campaign(node)
-            if epoch is not None:
-                core = core or _new_core(node, _clock(node, now_if_unknown=True) or FleetClock(
-                    epoch=time.time(), speed=node.opts.config.speed))
-                node.journal.catch_up()  # nothing can be written after the key went
-                node.journal.fence = Fence(node.jkeys.leader, epoch)
-                return core
-        elif seen != (kv.value.decode(errors="replace"), kv.create_revision):
-            seen = (kv.value.decode(errors="replace"), kv.create_revision)
+        if epoch is not None:
+            clock = _clock(node, now_if_unknown=True)
+            assert clock is not None
+            node.journal.fence = Fence(node.jkeys.leader, epoch)
+            return core or _new_core(node, clock)
+        if kv is not None:
+            seen.note(node, kv)
+        stop.wait(FOLLOW_S)
+    return None
+
+
+@dataclass
+class Seen:
+    """The leader a standby last reported, and when."""
+
+    key: tuple[bytes, int] | None = None
+    said: float = 0.0
+
+    def note(self, node: Node, kv: Kv) -> None:
+        if self.key != (kv.value, kv.create_revision):
+            self.key, self.said = (kv.value, kv.create_revision), time.monotonic()
             holder = holder_of(kv.value, kv.create_revision)
             if not node.standby:
                 raise LeaderConflict(
@@ -189,11 +202,17 @@ def _follow(node: Node, stop: threading.Event) -> DispatcherCore | None:
                     "add --standby to run this one as its hot standby")
             _log(f"standby for fleet {node.fleet!r}: leader {holder.name} at epoch "
                  f"{holder.epoch}; journal at batch {node.journal.seq}")
-            said = time.monotonic()
-        elif time.monotonic() - said > REPORT_S:
-            said = time.monotonic()
+        elif time.monotonic() - self.said > REPORT_S:
+            self.said = time.monotonic()
             _log(f"standby: following the journal, batch {node.journal.seq}")
-        stop.wait(FOLLOW_S)
+
+
+def _ours(node: Node, kv: Kv) -> int | None:
+    """The epoch, when the key is this process's own on its live lease (it won, then lost
+    the answer, or the read after winning failed): it leads."""
+    if kv.lease == node.lease.id and node.lease.valid() \
+            and holder_of(kv.value, kv.create_revision).name == node.name:
+        return kv.create_revision
     return None
 
 

@@ -225,9 +225,9 @@ class AgentCore:
         if plan.robot_id == self.robot_id or (key_robot is not None
                                               and plan.robot_id != key_robot):
             return
+        # Its epoch is learnt (own plans of a lower one are then dropped), but the plan is
+        # kept whatever its epoch: it predicts the peer only while the peer's state names it.
         self.follower.saw_epoch(plan.epoch)
-        if plan.epoch < self.follower.epoch:
-            return  # a deposed dispatcher's: the peer drops it too
         peer = self._peer(plan.robot_id)
         peer.plans[(plan.plan_id, plan.revision)] = plan
         while len(peer.plans) > PLANS_KEPT:

@@ -119,10 +119,6 @@ class HaFleet:
                                                      ["epoch"])))
         return out
 
-    def plan_epochs_seen_at(self, t0: float) -> dict[str, set[int]]:
-        return {rid: {p.epoch for t, p in self.watch.plans if t >= t0 and p.robot_id == rid}
-                for rid in ("r1", "r2")}
-
     def restart(self, child: Child) -> None:
         """Start a dispatcher that was killed again; wait until it stands by."""
         n = child.log_path.read_text(errors="replace").count("standby for fleet")
@@ -145,17 +141,21 @@ def both_dispatchers_up(f: HaFleet) -> bool:
 
 
 @contextmanager
-def ha_fleet(tmp: Path, cluster_url: str, robots: int = 2, speed: float = 10.0,
+def ha_fleet(tmp: Path, cluster_url: str | None, robots: int = 2, speed: float = 10.0,
              dispatchers: int = 2) -> Iterator[HaFleet]:
-    """Router, `dispatchers` on etcd (a prefix of their own), agents; all up; then stopped."""
-    prefix = f"ha{secrets.token_hex(3)}"
-    url = cluster_url.rsplit("/", 1)[0] + "/" + prefix
+    """Router, `dispatchers` on etcd, agents; all up; then stopped. On `cluster_url`'s
+    cluster under a prefix of their own, or (None) on a cluster the launcher starts."""
+    url = None if cluster_url is None else \
+        cluster_url.rsplit("/", 1)[0] + "/" + f"ha{secrets.token_hex(3)}"
     cfg_path = write_fast_fleet(tmp, FLEET, robots, speed)
     cfg = FleetConfig.model_validate_json(cfg_path.read_text())
     plan = LaunchPlan(config=cfg, config_path=cfg_path, run_dir=tmp, endpoint=free_tcp_endpoint(),
                       embedded_router=True, ha=dispatchers, etcd=url)
     fleet = FleetProcesses(plan)
     fleet.start()
+    url = fleet.journal_url
+    assert url is not None
+    prefix = url.rsplit("/", 1)[1]
     subs: list[Any] = []
     try:
         with open_session(SessionSettings(connect=(plan.endpoint,))) as session:
@@ -165,7 +165,8 @@ def ha_fleet(tmp: Path, cluster_url: str, robots: int = 2, speed: float = 10.0,
                                  timeout=10.0)
             f = HaFleet(fleet, watch, client, url, fleet_root(prefix, FLEET), speed)
             try:
-                wait_for(lambda: {"r1", "r2"} <= watch.live(), START_WALL_S, "agents alive")
+                ids = {r.robot_id for r in cfg.robots}
+                wait_for(lambda: ids <= watch.live(), START_WALL_S, "agents alive")
                 wait_for(lambda: both_dispatchers_up(f), START_WALL_S, "both dispatchers",
                          period=0.2)
                 yield f
