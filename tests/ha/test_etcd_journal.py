@@ -7,8 +7,9 @@ import random
 import pytest
 
 from antfleet.etcd_local import LocalCluster
+from dispatcher import etcd_journal
 from dispatcher.etcd_client import EtcdClient, EtcdError, delete_op, parse_etcd_url, prefix_end
-from dispatcher.etcd_journal import CHUNK_BYTES, Deposed, EtcdJournal
+from dispatcher.etcd_journal import Deposed, EtcdJournal
 from dispatcher.journal import SaveMeta, SavePlan
 from schemas.robot import Plan, Waypoint
 from tests.ha.helpers import claim, client_of, fresh_root, writer
@@ -80,21 +81,24 @@ def test_a_reader_left_behind_by_a_snapshot_loads_it_again(etcd_cluster: LocalCl
     r.close()
 
 
-def test_a_batch_larger_than_a_request_is_written_in_chunks(etcd_cluster: LocalCluster) -> None:
-    """Plans of incompressible waypoints past CHUNK_BYTES: chunked, read back whole."""
+def test_a_batch_larger_than_a_request_is_written_in_chunks(
+        etcd_cluster: LocalCluster, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Plans of incompressible waypoints past CHUNK_BYTES (64 KiB here, 1 MiB in use):
+    written in parts, read back whole."""
+    monkeypatch.setattr(etcd_journal, "CHUNK_BYTES", 64 << 10)
     rnd = random.Random(7)
     one = Plan(stamp=0.0, robot_id="r0", plan_id="r0.x", revision=0, waypoints=[
         Waypoint(x=rnd.random(), y=rnd.random(), theta=rnd.random(), t=float(i))
         for i in range(2500)])
     # zlib's window (32 KiB) is far shorter than a plan: copies do not compress away.
     plans = [SavePlan(one.model_copy(update={"robot_id": f"r{k}", "plan_id": f"r{k}.x",
-                                             "revision": k})) for k in range(14)]
+                                             "revision": k})) for k in range(3)]
     root = fresh_root()
     w = writer(etcd_cluster, root)
     w.write(plans)
-    assert w.stats.chunked == 1 and w.stats.bytes > CHUNK_BYTES
+    assert w.stats.chunked == 1 and w.stats.bytes > 3 * etcd_journal.CHUNK_BYTES
     r = EtcdJournal(client_of(etcd_cluster), root)
-    assert r.load().plans == w.state.load().plans and len(r.state.plans) == 14
+    assert r.load().plans == w.state.load().plans and len(r.state.plans) == 3
     w.close()
     r.close()
 

@@ -1,7 +1,7 @@
 """Hot standby end to end: a real 3-member etcd cluster, a real router, real agents.
 
-One fleet for the module (two dispatchers on etcd, two agents at x10); each test
-leaves both dispatchers running. Takeover times are wall seconds from the fault to
+One fleet for the module (three dispatchers on etcd, two agents at x10); each test
+leaves at least two dispatchers running. Takeover times are wall seconds from the fault to
 the watcher's first plan of the new epoch (the new leader republishes every robot's
 plan at once). The product target is LEASE_TTL_S + 1 s; benchmarks/failover.py
 reports it PASS/MISS over 10 takeovers. Here the bound has LOAD_MARGIN_S on top: a
@@ -35,7 +35,8 @@ PAUSE_S = LEASE_TTL_S + 2.0  # the paused leader sleeps past its lease
 @pytest.fixture(scope="module")
 def ha(etcd_cluster: LocalCluster, tmp_path_factory: pytest.TempPathFactory
        ) -> Iterator[HaFleet]:
-    with ha_fleet(tmp_path_factory.mktemp("ha-fleet"), etcd_cluster.url) as f:
+    # Three dispatchers: after the SIGKILL two are left, so no test waits for a restart.
+    with ha_fleet(tmp_path_factory.mktemp("ha-fleet"), etcd_cluster.url, dispatchers=3) as f:
         yield f
 
 
@@ -77,7 +78,6 @@ def test_leader_sigkilled_mid_run_the_standby_takes_over(ha: HaFleet) -> None:
     ha.submit("s05")
     ha.wait_completed(ORDERS_WAIT_S)
     _exactly_once(ha)
-    ha.restart(leader)
 
 
 def test_a_paused_leader_is_fenced_and_its_plans_dropped(ha: HaFleet) -> None:
