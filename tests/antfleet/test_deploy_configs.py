@@ -68,20 +68,27 @@ def _unit(path: Path) -> dict[str, dict[str, list[str]]]:
     return sections
 
 
-def test_the_four_units_are_shipped() -> None:
-    """router, dispatcher, recorder and the per-robot agent template."""
+def test_the_units_are_shipped() -> None:
+    """router, dispatcher, recorder, the per-robot agent template; for the hot standby an
+    etcd member and the dispatcher on etcd."""
     assert {p.name for p in UNITS} == {"antfleet-router.service", "antfleet-dispatcher.service",
-                                       "antfleet-recorder.service", "antfleet-agent@.service"}
+                                       "antfleet-recorder.service", "antfleet-agent@.service",
+                                       "antfleet-etcd.service",
+                                       "antfleet-dispatcher-ha.service"}
 
 
 @pytest.mark.parametrize("path", UNITS, ids=lambda p: p.name)
 def test_unit_has_restart_and_clean_stop(path: Path) -> None:
-    """Restart=on-failure, SIGINT for a clean shutdown, a stop timeout, an install target."""
+    """Restart=on-failure, SIGINT for a clean shutdown (etcd: its own SIGTERM, whose
+    re-raised signal is its clean exit), a stop timeout, an install target."""
     unit = _unit(path)
     service = unit["Service"]
     assert unit["Unit"]["Description"]
     assert service["Restart"] == ["on-failure"]
-    assert service["KillSignal"] == ["SIGINT"]
+    if path.name == "antfleet-etcd.service":
+        assert "KillSignal" not in service and service["SuccessExitStatus"] == ["SIGTERM"]
+    else:
+        assert service["KillSignal"] == ["SIGINT"]
     assert int(service["TimeoutStopSec"][0]) > 0
     assert service["ExecStart"][0].startswith("/")
     assert unit["Install"]["WantedBy"] == ["multi-user.target"]
@@ -91,6 +98,9 @@ def test_unit_has_restart_and_clean_stop(path: Path) -> None:
 def test_unit_command_line_parses(path: Path) -> None:
     """The antfleet arguments in ExecStart parse with the real CLI (if that command exists)."""
     exec_start = _unit(path)["Service"]["ExecStart"][0]
+    if path.name == "antfleet-etcd.service":
+        assert exec_start == "/usr/bin/etcd"  # every flag from ETCD_* in its EnvironmentFile
+        return
     tail = exec_start.split("bin/antfleet ", 1)[1].rstrip("'")
     tail = re.sub(r"\$\([^)]*\)", "TIME", tail)  # the recorder's $(date ...) in its file name
     tail = re.sub(r"\$\{?(\w+)\}?", r"\1", tail).replace("%i", "r1").replace('"', "")

@@ -181,7 +181,11 @@ def ha_fleet(tmp: Path, cluster_url: str | None, robots: int = 2, speed: float =
         for c in fleet.children:  # a paused process would not hear SIGINT
             if c.proc is not None and c.proc.poll() is None:
                 c.proc.send_signal(signal.SIGCONT)
-        fleet.stop()
+        running = {c.name for c in fleet.children if c.running}
+        codes = fleet.stop()
+    # Leader or standby, a dispatcher stops cleanly on SIGINT (the leader resigns).
+    unclean = {n: codes[n] for n in running if n.startswith("dispatcher") and codes[n] != 0}
+    assert not unclean, f"dispatchers exited uncleanly: {unclean}"
 
 
 __all__ = ["HaFleet", "both_dispatchers_up", "ha_fleet"]
