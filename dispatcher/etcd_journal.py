@@ -301,7 +301,11 @@ class EtcdJournal:
                            "replica is behind the log (it must not lead)")
 
     def _put_parts(self, data: bytes, key_of: Callable[[int], str]) -> bytes:
-        """Write `data` in CHUNK_BYTES parts (fenced); returns the header's JSON."""
+        """Write `data` in CHUNK_BYTES parts (fenced); returns the header's JSON. Parts a
+        writer left there before (it died before its header) go first: a reader counts
+        every part under the prefix."""
+        prefix = key_of(0)[:-6]
+        self._fenced([delete_op(prefix, prefix_end(prefix))])
         n = 0
         for n, i in enumerate(range(0, len(data), CHUNK_BYTES), start=1):
             self._fenced([put_op(key_of(n - 1), data[i:i + CHUNK_BYTES])])
@@ -313,14 +317,13 @@ class EtcdJournal:
         data = self.state.dump()
         head = json.loads(self._put_parts(data, lambda i: self.keys.snapdata_key(seq, i)))
         head["seq"] = seq
-        old, _, _ = self.client.range(self.keys.snap)
+        mine = self.keys.snapdata_key(seq, 0)[:-6]
+        # The log and chunks up to seq, and every other snapshot's data (the previous one,
+        # and any a writer left without a header), go in the transaction of the header.
         drop = [delete_op(self.keys.log, self.keys.log_key(seq + 1)),
-                delete_op(self.keys.chunk, self.keys.chunk_key(seq + 1, 0))]
-        if old:
-            old_seq = int(_json(old[0].value, "snapshot header")["seq"])
-            if old_seq != seq:
-                p = self.keys.snapdata_key(old_seq, 0)[:-6]
-                drop.append(delete_op(p, prefix_end(p)))
+                delete_op(self.keys.chunk, self.keys.chunk_key(seq + 1, 0)),
+                delete_op(self.keys.snapdata, mine),
+                delete_op(prefix_end(mine), prefix_end(self.keys.snapdata))]
         _, _, rev = self._fenced([put_op(self.keys.snap, json.dumps(head).encode()), *drop])
         self._snap_revisions.append(rev)
         if len(self._snap_revisions) >= 2:

@@ -131,8 +131,14 @@ def _prepare(opts: DispatcherOptions, standby: bool, stop: threading.Event) -> N
     lease = Lease(lambda: EtcdClient(target.endpoints))
     if not cache_is_warm():
         _log(COMPILE_NOTE)
-    planner = ProcessPlanner(roadmap, cfg.robots[0].kinematics, widest, progress=lambda s: _log(
-        f"planner still warming up ({s:.0f} s)"), stop=stop)
+    try:
+        planner = ProcessPlanner(roadmap, cfg.robots[0].kinematics, widest,
+                                 progress=lambda s: _log(f"planner still warming up ({s:.0f} s)"),
+                                 stop=stop)
+    except BaseException:
+        lease.close()
+        journal.close()
+        raise
     return Node(opts, standby, roadmap, map_payload, journal, lease, planner,
                 journal.keys, fp, candidate_name(secrets.token_hex(4)))
 
@@ -282,8 +288,8 @@ def _serve(node: Node, service: DispatcherService, snap: Snapshot, fresh: bool, 
     clock = service.core.clock
     _log(f"fleet {cfg.fleet!r}, {len(cfg.robots)} robots, leader {node.name} at epoch "
          f"{epoch}, {len(snap.orders)} orders resumed, journal at batch {node.journal.seq}, "
-         f"serving {1e3 * (time.monotonic() - t0):.0f} ms after the election, epoch "
-         f"{clock.epoch:.3f}, speed x{clock.speed:g}")
+         f"took over in {1e3 * (time.monotonic() - t0):.0f} ms (restore, declare, "
+         f"republish), epoch {clock.epoch:.3f}, speed x{clock.speed:g}")
     return run_term(service, node.lease, stop)
 
 

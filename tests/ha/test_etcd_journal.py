@@ -8,7 +8,14 @@ import pytest
 
 from antfleet.etcd_local import LocalCluster
 from dispatcher import etcd_journal
-from dispatcher.etcd_client import EtcdClient, EtcdError, delete_op, parse_etcd_url, prefix_end
+from dispatcher.etcd_client import (
+    EtcdClient,
+    EtcdError,
+    b64,
+    delete_op,
+    parse_etcd_url,
+    prefix_end,
+)
 from dispatcher.etcd_journal import Deposed, EtcdJournal
 from dispatcher.journal import SaveMeta, SavePlan
 from schemas.robot import Plan, Waypoint
@@ -115,3 +122,26 @@ def test_a_dead_member_is_skipped(etcd_cluster: LocalCluster) -> None:
     j.write([SaveMeta("a", "b")])
     assert c.failovers >= 1 and j.seq == 1
     j.close()
+
+
+def test_parts_a_dead_writer_left_do_not_spoil_the_next_entry(
+        etcd_cluster: LocalCluster, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A leader wrote parts of entry 2 and of a snapshot and died before their headers;
+    the next leader's entry 2 reads back whole, and its snapshot clears the strays."""
+    monkeypatch.setattr(etcd_journal, "CHUNK_BYTES", 16)
+    root = fresh_root()
+    w = writer(etcd_cluster, root, snapshot_every=3)
+    w.write([SaveMeta("a", "1")])
+    for i in range(50, 53):  # past the parts entry 2 will have
+        w.client.post("kv/put", {"key": b64(w.keys.chunk_key(2, i)), "value": b64(b"junk")})
+        w.client.post("kv/put", {"key": b64(w.keys.snapdata_key(9, i)), "value": b64(b"x")})
+    w.write([SaveMeta("b", "2")])
+    assert w.stats.chunked == 2
+    r = EtcdJournal(client_of(etcd_cluster), root)
+    assert r.state.meta == {"a": "1", "b": "2"}
+    w.write([SaveMeta("c", "3")])  # the third batch: a snapshot
+    kvs, _, _ = w.client.range(w.keys.snapdata, prefix_end(w.keys.snapdata))
+    assert kvs and all(kv.key.startswith(w.keys.snapdata_key(3, 0)[:-6]) for kv in kvs)
+    assert EtcdJournal(client_of(etcd_cluster), root).state.meta == w.state.meta
+    w.close()
+    r.close()
