@@ -219,11 +219,17 @@ class FleetProcesses:
         out: list[Child] = []
         url = p.etcd
         if url is None:
-            from antfleet.etcd_local import etcd_exe, journal_url, member_argv, plan_members
+            from antfleet.etcd_local import (
+                EtcdMissing,
+                etcd_exe,
+                journal_url,
+                member_argv,
+                plan_members,
+            )
 
             try:
                 exe = etcd_exe()
-            except Exception as exc:  # noqa: BLE001 - EtcdMissing: say it as a launch error
+            except EtcdMissing as exc:
                 raise LaunchError(f"up --ha: {exc}") from None
             self.etcd_members = plan_members(logs / "etcd", ETCD_MEMBERS)
             token = f"antfleet-{os.getpid()}-{int(time.time())}"

@@ -23,7 +23,7 @@ from dispatcher.bus import Bus, LivelinessHandler, QueryHandler, SampleHandler
 from dispatcher.core import Event
 from dispatcher.etcd_client import EtcdError
 from dispatcher.etcd_journal import Deposed, EtcdJournal
-from dispatcher.journal import JournalError, JournalOp, Snapshot
+from dispatcher.journal import JournalError, JournalOp
 from dispatcher.leader import Lease
 from dispatcher.scheduler import PlanningRequest
 from dispatcher.service import DispatcherService, PlannerRunner
@@ -80,9 +80,6 @@ class TermJournal:
 
     def write(self, ops: list[JournalOp] | tuple[JournalOp, ...]) -> int:
         return self._j.write(ops)
-
-    def load(self) -> Snapshot:
-        return self._j.load()
 
     def lookup(self, order_id: str) -> Any:
         return self._j.lookup(order_id)

@@ -148,10 +148,6 @@ def campaign(client: EtcdClient, key: str, lease: Lease, name: str) -> int | Non
     return rev if ok else None
 
 
-def current_holder(kv_value: bytes | None, create_revision: int) -> Holder | None:
-    return None if kv_value is None else holder_of(kv_value, create_revision)
-
-
 def read_holder(client: EtcdClient, key: str) -> Holder | None:
     kvs, _, _ = client.range(key)
     return holder_of(kvs[0].value, kvs[0].create_revision) if kvs else None
@@ -174,4 +170,4 @@ def renewal_summary(lease: Lease) -> str:
 
 
 __all__ = ["Holder", "KEEPALIVE_S", "LEASE_TTL_S", "Lease", "campaign", "candidate_name",
-           "current_holder", "holder_of", "read_holder", "renewal_summary", "resign"]
+           "holder_of", "read_holder", "renewal_summary", "resign"]

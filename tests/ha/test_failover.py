@@ -53,6 +53,8 @@ def _new_epoch_plan_seen(f: HaFleet, after: float, epoch: int, timeout: float) -
 
 
 def _exactly_once(f: HaFleet) -> None:
+    """Every accepted order's task done once: in the journal read back from etcd, and in
+    the agents' own logs (re-reports of a finished task are not services)."""
     counts = f.done_counts()
     tasks = {(o, f"{o}-0") for o in f.accepted}
     assert tasks <= set(counts) and all(counts[k] == 1 for k in tasks), counts
