@@ -12,6 +12,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from antfleet.orphan import child_env
+
 REPO = Path(__file__).resolve().parents[1]
 
 # A fleet's processes are up (its dispatcher sees every robot alive) within this many
@@ -33,8 +35,10 @@ def endpoint(port: int) -> str:
 def spawn(
     args: Sequence[str], log: Path, env: dict[str, str] | None = None
 ) -> subprocess.Popen[bytes]:
-    """Start `python -m antfleet ARGS` with output to `log`."""
-    full_env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
+    """Start `python -m antfleet ARGS` with output to `log`. The child stops when this
+    test process dies (`antfleet.orphan`), so a killed or timed-out run leaves no fleet
+    behind on the machine."""
+    full_env = child_env({**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})})
     fh = open(log, "wb")  # noqa: SIM115 - closed when the process is stopped
     return subprocess.Popen([sys.executable, "-m", "antfleet", *args], stdout=fh,
                             stderr=subprocess.STDOUT, cwd=REPO, env=full_env)
