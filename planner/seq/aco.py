@@ -192,8 +192,23 @@ class AcoSearch:
         if shuffle:
             self.gen.shuffle(uns)
         left = K.local_search(*self.arrays, R, lens, uns, uns.shape[0], 10_000, self.stop_flag)
+        if left and self.stop_flag[0]:
+            left = self._insert_rest(R, lens)
         obj, _ = K.solution_cost(*self.arrays, R, lens)
         return _Found(R, lens, self.n_tasks - int(left), float(obj))
+
+    def _insert_rest(self, R: np.ndarray, lens: np.ndarray) -> int:
+        """Cheapest insertion of every task `R` lacks; the number left unserved.
+
+        A hurried local search stops where it is, possibly before it placed the tasks
+        it was given: a warm start of a fleet with no plans yet is empty, so a run
+        hurried that early came back with nothing planned (seen on a loaded machine).
+        The insertion pass does not read the flag; it is the quick path's cost."""
+        present = np.zeros(self.p.T.shape[0], dtype=bool)
+        for v in range(self.inst.n_vehicles):
+            present[R[v, 1 : lens[v] + 1]] = True
+        uns = np.array([t for t in self.p.tasks if not present[t]], dtype=np.int64)
+        return int(K.insert_unserved(*self.arrays, R, lens, uns, uns.shape[0]))
 
     def _colony(self, tau: np.ndarray, q0s: np.ndarray, tau0: float, rands: np.ndarray,
                 lookahead: bool) -> tuple[np.ndarray, np.ndarray]:

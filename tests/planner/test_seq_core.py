@@ -314,10 +314,11 @@ def test_a_run_stopped_before_it_starts_answers_with_the_warm_start_searched() -
 
 
 def test_a_stop_flag_set_stops_the_local_search_too() -> None:
-    """Hurried with a `StopFlag` already set, a run answers with its warm start as given
-    (each route cut where it stops being feasible): the compiled local search sees the
-    flag and makes no move. A stop the kernels cannot see (`StopWhen`) lets that search
-    run: its answer is the warm start improved. A flag never set changes nothing."""
+    """Hurried with a `StopFlag` already set, a run answers what the quick path would:
+    its warm start as given (each route cut where it stops being feasible) and the rest
+    placed by cheapest insertion. The compiled local search sees the flag and makes no
+    move. A stop the kernels cannot see (`StopWhen`) lets that search run: its answer is
+    the warm start improved. A flag never set changes nothing."""
     searched = 0
     for seed in range(12):
         inst = random_instance(seed, n_tasks=12, m=3, mw=0.2, open_routes=True, tight=60.0)
@@ -327,11 +328,26 @@ def test_a_stop_flag_set_stops_the_local_search_too() -> None:
         flag.set()
         stopped = solve(inst, FirstOf(MaxIterations(50), flag), 1, warm_start=warm).best
         assert stopped.feasible
-        assert [list(r) for r in stopped.routes] == [w[:len(r)] for w, r in
-                                                     zip(warm, stopped.routes, strict=True)]
+        quick = solve(inst, MaxIterations(1), 1, warm_start=warm, insert_only=True).best
+        assert stopped.routes == quick.routes
         after_search = solve(inst, FirstOf(MaxIterations(50), StopWhen(lambda: True)), 1,
                              warm_start=warm).best
         searched += after_search.routes != stopped.routes
         quiet = solve(inst, FirstOf(MaxIterations(20), StopFlag()), 3, warm_start=warm).best
         assert quiet == solve(inst, MaxIterations(20), 3, warm_start=warm).best
     assert searched  # the local search would have moved tasks
+
+
+def test_a_run_hurried_before_its_first_solution_still_places_every_task() -> None:
+    """A fleet with no plans yet has an empty warm start: a run hurried at once (the
+    dispatcher's worker on a loaded machine, hurried before its first search) used to
+    come back with nothing planned. Now it answers the cheapest insertions."""
+    for seed in range(6):
+        inst = random_instance(seed, n_tasks=12, m=3, mw=0.2, open_routes=True, tight=60.0)
+        flag = StopFlag()
+        flag.set()
+        empty: list[list[int]] = [[], [], []]
+        hurried = solve(inst, FirstOf(MaxIterations(50), flag), 1, warm_start=empty).best
+        quick = solve(inst, MaxIterations(1), 1, warm_start=empty, insert_only=True).best
+        assert hurried.routes == quick.routes
+        assert sum(len(r) for r in hurried.routes) > 0
