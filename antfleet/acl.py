@@ -16,6 +16,11 @@ The policy (Zenoh 1.x ACL, `default_permission: "deny"`):
   only its own `orders/submit/<id>` / `orders/cancel/<id>` (the default client also the
   bare keys), so the dispatcher can take the order's owner from the key; it reads
   order and fleet status;
+- the VDA 5050 bridge (identity `vda5050-bridge`) speaks for the fleet's robots on MQTT:
+  it publishes each robot's `robots/<id>/state` and `robots/<id>/events`, holds its
+  `robots/<id>/alive` token and reads its plan (cached: zenoh-ext history) and the
+  fleet status; it may not publish plans nor serve orders. With the dispatcher's
+  credentials instead, the router would refuse every state, event and token it sends;
 - the recorder reads everything (samples and liveliness) and publishes nothing;
 - other routers (identity `router`, the router certificate) pass everything of the fleet.
 
@@ -47,6 +52,7 @@ Flow = Literal["ingress", "egress"]
 
 DISPATCHER = "dispatcher"
 RECORDER = "recorder"
+VDA5050_BRIDGE = "vda5050-bridge"
 CLIENT = "client"
 ROUTER = "router"
 ROBOT_PREFIX = "robot-"
@@ -163,6 +169,13 @@ def fleet_roles(fleet: str, robot_ids: Sequence[str],
         )
         for cid in client_ids
     ]
+    bridge = Role(
+        identity=VDA5050_BRIDGE,
+        publish=tuple(key for rid in robot_ids
+                      for key in (k.robot_state(rid), k.robot_events(rid))),
+        subscribe=(*(k.robot_plan(rid) for rid in robot_ids), k.fleet_status()),
+        tokens=tuple(k.robot_alive(rid) for rid in robot_ids),
+    )
     router = Role(identity=ROUTER, everything=(everything,))
     robots = [
         Role(
@@ -176,7 +189,7 @@ def fleet_roles(fleet: str, robot_ids: Sequence[str],
         for rid in robot_ids
     ]
     return [dataclasses.replace(r, discover=(everything,))
-            for r in (dispatcher, recorder, *clients, router, *robots)]
+            for r in (dispatcher, recorder, bridge, *clients, router, *robots)]
 
 
 def access_control(fleet: str, robot_ids: Sequence[str], auth: Auth = "tls",
@@ -296,12 +309,13 @@ def _transport(*, tls: dict[str, object] | None = None,
 def identities(robot_ids: Sequence[str],
                client_ids: Sequence[str] = (DEFAULT_CLIENT,)) -> list[str]:
     """Every identity that needs credentials, in a stable order."""
-    return [DISPATCHER, RECORDER, *(client_identity(c) for c in client_ids),
+    return [DISPATCHER, RECORDER, VDA5050_BRIDGE, *(client_identity(c) for c in client_ids),
             *(robot_identity(r) for r in robot_ids)]
 
 
 __all__ = [
-    "CLIENT", "CLIENT_PREFIX", "DISPATCHER", "RECORDER", "ROBOT_PREFIX", "ROUTER", "Auth",
+    "CLIENT", "CLIENT_PREFIX", "DISPATCHER", "RECORDER", "ROBOT_PREFIX", "ROUTER",
+    "VDA5050_BRIDGE", "Auth",
     "Role", "Step", "access_control", "client_identity", "fleet_roles", "identities",
     "identity_config", "robot_identity",
     "router_config", "tls_block",

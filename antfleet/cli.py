@@ -31,6 +31,7 @@ COMMAND_MODULES = [
     "antfleet.cmd_plan",
     "antfleet.cmd_agent",
     "antfleet.cmd_vda5050_bridge",
+    "antfleet.cmd_mqtt_broker",
     "antfleet.cmd_bench",
     "antfleet.cmd_warmup",
 ]

@@ -15,7 +15,7 @@ from pathlib import Path
 from antfleet.acl import client_identity
 from antfleet.cmd_client import format_fleet_status
 from antfleet.fleetconf import effective_config, write_config
-from antfleet.launcher import FleetProcesses, LaunchError, LaunchPlan
+from antfleet.launcher import BROKERS, FleetProcesses, LaunchError, LaunchPlan
 from antfleet.readiness import last_lines, wait_fleet_ready
 from antfleet.signals import stop_event
 from dispatcher.client import CONNECT_TIMEOUT_S, FleetClient
@@ -65,8 +65,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--vda5050", nargs="?", const=START_BROKER, default=None,
                    metavar="mqtt://HOST:PORT",
                    help="run the robots as VDA 5050 agents behind `antfleet vda5050-bridge` "
-                        "on this MQTT broker; without a value, start Debian's mosquitto on a "
-                        "free loopback port")
+                        "on this MQTT broker; without a value, start one on a free loopback "
+                        "port (see --vda5050-broker)")
+    p.add_argument("--vda5050-broker", choices=["auto", *BROKERS], default="auto",
+                   help="the broker `--vda5050` starts: Debian's mosquitto, or pip's amqtt "
+                        "(`antfleet mqtt-broker`); auto: mosquitto when installed")
     p.set_defaults(func=_run)
 
 
@@ -114,6 +117,9 @@ def _run(args: argparse.Namespace) -> int:
         check_fleet_absent(plan, fleet.zenoh_config_for(watcher_identity(cfg)))
     print(f"antfleet up: {len(cfg.robots)} robots, speed x{cfg.speed:g}, bus {plan.endpoint}, "
           f"logs in {run_dir}", flush=True)
+    if vda_url is not None:
+        print(f"antfleet up: VDA 5050 agents on {vda_url}"
+              + (f" ({vda_start}, started here)" if vda_start else ""), flush=True)
     fleet.start()
     died: list[str] = []
     try:
@@ -131,18 +137,19 @@ def _run(args: argparse.Namespace) -> int:
     return EXIT_CHILD_DIED if died or bad else 0
 
 
-def _vda(args: argparse.Namespace) -> tuple[str | None, bool]:
-    """(broker URL, whether up starts it) from `--vda5050 [URL]`."""
+def _vda(args: argparse.Namespace) -> tuple[str | None, str | None]:
+    """(broker URL, the broker up starts on it or None) from `--vda5050 [URL]`."""
     if args.vda5050 is None:
-        return None, False
+        return None, None
     if args.vda5050 == START_BROKER:
-        from antfleet.launcher import free_tcp_endpoint
+        from antfleet.launcher import free_tcp_endpoint, pick_broker
 
+        kind = pick_broker(args.vda5050_broker)
         port = free_tcp_endpoint().rpartition(":")[2]
-        return f"mqtt://127.0.0.1:{port}", True
+        return f"mqtt://127.0.0.1:{port}", kind
     from vda5050_bridge.mqtt import parse_broker
 
-    return str(parse_broker(args.vda5050)), False
+    return str(parse_broker(args.vda5050)), None
 
 
 def check_fleet_absent(plan: LaunchPlan, zenoh_config: str | None) -> None:

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
+from antfleet.acl import VDA5050_BRIDGE
 from antfleet.orphan import child_env
 from schemas.config import FleetConfig
 
@@ -61,22 +62,52 @@ class LaunchPlan:
     # connects with the recorder's identity; like an agent, its death does not stop the fleet.
     live: str | None = None
     # `up --vda5050`: the robots are VDA 5050 agents behind `antfleet vda5050-bridge` on
-    # this broker (mqtt://HOST:PORT); `vda5050_broker` also starts Debian's mosquitto on it.
+    # this broker (mqtt://HOST:PORT); `vda5050_broker` also starts one on it: "mosquitto"
+    # (Debian's) or "amqtt" (pip's, through `antfleet mqtt-broker`); None: it runs already.
     vda5050: str | None = None
-    vda5050_broker: bool = False
+    vda5050_broker: str | None = None
 
 
-def mosquitto_argv(conf: Path, port: int) -> list[str]:
-    """Debian's broker on loopback `port` (no persistence), or LaunchError naming the way out."""
+BROKERS = ("mosquitto", "amqtt")
+
+
+def mosquitto_exe() -> str | None:
     import shutil
 
-    exe = shutil.which("mosquitto") or next(
+    return shutil.which("mosquitto") or next(
         (p for p in ("/usr/sbin/mosquitto",) if Path(p).exists()), None)
+
+
+def pick_broker(kind: str) -> str:
+    """The broker `up --vda5050` starts for `kind` ("auto": mosquitto when installed, else
+    amqtt), or LaunchError naming the way out."""
+    from vda5050_bridge.broker import amqtt_available
+
+    if kind not in ("auto", *BROKERS):
+        raise LaunchError(f"--vda5050-broker {kind!r} is not auto, mosquitto or amqtt")
+    if kind in ("auto", "mosquitto") and mosquitto_exe() is not None:
+        return "mosquitto"
+    if kind in ("auto", "amqtt") and amqtt_available():
+        return "amqtt"
+    if kind == "mosquitto":
+        raise LaunchError("up --vda5050: mosquitto is not installed (apt-get install "
+                          "mosquitto, or `make broker`)")
+    raise LaunchError("up --vda5050: no MQTT broker to start: neither mosquitto (apt-get "
+                      "install mosquitto) nor amqtt (pip install amqtt) is installed; or "
+                      "pass --vda5050 mqtt://HOST:PORT of a running broker")
+
+
+def broker_child(kind: str, run_dir: Path, port: int) -> Child:
+    """The broker on loopback `port`, nothing persisted (a restart has no retained state)."""
+    log = run_dir / "broker.log"
+    if kind == "amqtt":  # our own command: it guards its parent and stops in order
+        return Child("broker", ["mqtt-broker", "--listen", f"127.0.0.1:{port}"], log)
+    exe = mosquitto_exe()
     if exe is None:
-        raise LaunchError("up --vda5050: no mosquitto to start (apt-get install mosquitto, "
-                          "or `make broker`); or pass --vda5050 mqtt://HOST:PORT of a broker")
+        raise LaunchError("up --vda5050: mosquitto is not installed")
+    conf = run_dir / "mosquitto.conf"
     conf.write_text(f"listener {port} 127.0.0.1\nallow_anonymous true\npersistence false\n")
-    return [exe, "-c", str(conf)]
+    return Child("broker", [], log, program=[exe, "-c", str(conf)])
 
 
 def free_tcp_endpoint() -> str:
@@ -180,13 +211,12 @@ class FleetProcesses:
                                         str(logs / "journal.db"), *self._bus("dispatcher"),
                                         *self._clock()], logs / "dispatcher.log"))
         if p.vda5050 is not None:
-            if p.vda5050_broker:
+            if p.vda5050_broker is not None:
                 where = port_of(p.vda5050.replace("mqtt://", "tcp/"))
                 assert where is not None
-                out.append(Child("broker", [], logs / "broker.log",
-                                 program=mosquitto_argv(logs / "mosquitto.conf", where[1])))
+                out.append(broker_child(p.vda5050_broker, logs, where[1]))
             out.append(Child("vda5050-bridge", ["vda5050-bridge", "--broker", p.vda5050,
-                                                "--config", cfg, *self._bus("dispatcher"),
+                                                "--config", cfg, *self._bus(VDA5050_BRIDGE),
                                                 *self._clock()], logs / "bridge.log"))
         for r in p.config.robots:
             if p.vda5050 is not None:
@@ -233,11 +263,13 @@ class FleetProcesses:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if not broker.running:
-                raise LaunchError(f"mosquitto exited at start; log {broker.log_path}")
+                raise LaunchError(f"the MQTT broker ({self.plan.vda5050_broker}) exited at "
+                                  f"start; log {broker.log_path}")
             if listening(endpoint):
                 return
             time.sleep(0.05)
-        raise LaunchError(f"mosquitto did not listen on {endpoint} within {timeout:g} s")
+        raise LaunchError(f"the MQTT broker ({self.plan.vda5050_broker}) did not listen on "
+                          f"{endpoint} within {timeout:g} s")
 
     def _spawn(self, child: Child, env: dict[str, str], mode: str) -> None:
         child.log = open(child.log_path, mode)  # noqa: SIM115 - closed in stop()
@@ -323,5 +355,5 @@ class FleetProcesses:
         return codes
 
 
-__all__ = ["Child", "FleetProcesses", "LaunchError", "LaunchPlan", "check_port_free",
-           "free_tcp_endpoint", "listening"]
+__all__ = ["BROKERS", "Child", "FleetProcesses", "LaunchError", "LaunchPlan", "broker_child",
+           "check_port_free", "free_tcp_endpoint", "listening", "pick_broker"]

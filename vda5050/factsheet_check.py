@@ -13,7 +13,7 @@ import math
 from collections.abc import Collection
 from dataclasses import dataclass
 
-from schemas.config import Footprint, RobotConfig
+from schemas.config import Footprint, Kinematics, RobotConfig
 from vda5050.instant_map import CANCEL_ORDER, START_PAUSE, STOP_PAUSE
 from vda5050.messages.factsheet import ActionScope, AgvKinematic, Factsheet, PolygonPoint
 from vda5050.order_map import DROP, OPTIONAL_FIELDS, PICK
@@ -25,12 +25,16 @@ REQUIRED_ACTIONS = ((PICK, ActionScope.NODE), (DROP, ActionScope.NODE),
 
 @dataclass(frozen=True)
 class Mismatch:
+    """`field` of the factsheet; `ours` what the fleet plans with, `theirs` the AGV's
+    value; `text` the whole reason in one phrase, for a log line."""
+
     field: str
     ours: str
     theirs: str
+    text: str = ""
 
     def __str__(self) -> str:
-        return f"{self.field}: ours {self.ours}, the AGV's {self.theirs}"
+        return self.text or f"{self.field} {self.theirs}, the fleet's {self.ours}"
 
 
 def _outline(fp: Footprint) -> str:
@@ -46,18 +50,13 @@ def _outside(fp: Footprint, points: list[PolygonPoint], tol: float) -> bool:
                for p in points)
 
 
-def check_factsheet(sheet: Factsheet, robot: RobotConfig, tolerance: float = 0.01,
-                    envelope_sets: Collection[str] | None = None) -> list[Mismatch]:
-    """Every mismatch between `sheet` and `robot`; empty when the AGV fits the config.
-
-    `tolerance` is relative. `envelope_sets`: the envelopes2d sets that must fit the
-    footprint (the mechanical outlines); None: every set.
-    """
+def _motion(sheet: Factsheet, kin: Kinematics, tolerance: float) -> list[Mismatch]:
     out: list[Mismatch] = []
-    kin, fp = robot.kinematics, robot.footprint
     if sheet.typeSpecification.agvKinematic is AgvKinematic.THREEWHEEL:
-        out.append(Mismatch("typeSpecification.agvKinematic", "turns in place (DIFF or OMNI)",
-                            AgvKinematic.THREEWHEEL.value))
+        ours_k, theirs_k = "turns in place (DIFF or OMNI)", AgvKinematic.THREEWHEEL.value
+        out.append(Mismatch("typeSpecification.agvKinematic", ours_k, theirs_k,
+                            f"typeSpecification.agvKinematic {theirs_k} cannot turn in place "
+                            "as the fleet plans (DIFF or OMNI)"))
     phys = sheet.physicalParameters
     limits = [("physicalParameters.speedMax", kin.max_speed, phys.speedMax, "m/s"),
               ("physicalParameters.accelerationMax", kin.max_accel, phys.accelerationMax,
@@ -69,12 +68,22 @@ def check_factsheet(sheet: Factsheet, robot: RobotConfig, tolerance: float = 0.0
                        phys.angularSpeedMax, "rad/s"))
     for name, ours, theirs, unit in limits:
         if ours > theirs * (1 + tolerance):
-            out.append(Mismatch(name, f"{ours:g} {unit}", f"{theirs:g} {unit}"))
+            out.append(Mismatch(name, f"{ours:g} {unit}", f"{theirs:g} {unit}",
+                                f"{name} {theirs:g} {unit} below the fleet's {ours:g} {unit}"))
+    return out
+
+
+def _outlines(sheet: Factsheet, fp: Footprint, tolerance: float,
+              envelope_sets: Collection[str] | None) -> list[Mismatch]:
+    out: list[Mismatch] = []
+    phys = sheet.physicalParameters
     size = [PolygonPoint(x=sx * phys.length / 2, y=sy * phys.width / 2)
             for sx in (-1, 1) for sy in (-1, 1)]
     if _outside(fp, size, tolerance):
-        out.append(Mismatch("physicalParameters.length/width", _outline(fp),
-                            f"{phys.length:g} x {phys.width:g} m"))
+        theirs = f"{phys.length:g} x {phys.width:g} m"
+        out.append(Mismatch("physicalParameters.length/width", _outline(fp), theirs,
+                            f"physicalParameters.length/width {theirs} outside the fleet's "
+                            f"footprint {_outline(fp)}"))
     geometry = sheet.agvGeometry
     for env in (geometry.envelopes2d or []) if geometry else []:
         if envelope_sets is not None and env.set not in envelope_sets:
@@ -82,24 +91,45 @@ def check_factsheet(sheet: Factsheet, robot: RobotConfig, tolerance: float = 0.0
         if _outside(fp, env.polygonPoints, tolerance):
             xs = [abs(p.x) for p in env.polygonPoints] or [0.0]
             ys = [abs(p.y) for p in env.polygonPoints] or [0.0]
-            out.append(Mismatch(f"agvGeometry.envelopes2d[{env.set}]", _outline(fp),
-                                f"reaches |x| {max(xs):g} m, |y| {max(ys):g} m"))
+            name = f"agvGeometry.envelopes2d[{env.set}]"
+            reach = f"reaches |x| {max(xs):g} m, |y| {max(ys):g} m"
+            out.append(Mismatch(name, _outline(fp), reach,
+                                f"{name} {reach}, outside the fleet's footprint "
+                                f"{_outline(fp)}"))
+    return out
+
+
+def _features(sheet: Factsheet) -> list[Mismatch]:
     features = sheet.protocolFeatures
     if features is None:
-        out.append(Mismatch("protocolFeatures", "needed: actions and optional fields",
-                            "absent"))
-        return out
+        return [Mismatch("protocolFeatures", "needed: actions and optional fields", "absent",
+                         "protocolFeatures absent: the fleet needs its agvActions and "
+                         "optionalParameters")]
+    out: list[Mismatch] = []
     scopes = {a.actionType: set(a.actionScopes) for a in features.agvActions}
     for action, scope in REQUIRED_ACTIONS:
         if scope not in scopes.get(action, set()):
             out.append(Mismatch("protocolFeatures.agvActions", f"{action} ({scope.value})",
-                                "not listed"))
+                                "not listed", f"protocolFeatures.agvActions lacks {action} "
+                                f"({scope.value}), which the fleet sends"))
     listed = {p.parameter for p in features.optionalParameters}
     for param in OPTIONAL_FIELDS:
         if param not in listed:
             out.append(Mismatch("protocolFeatures.optionalParameters", f"{param} sent",
-                                "not listed"))
+                                "not listed", f"protocolFeatures.optionalParameters lacks "
+                                f"{param}, which the fleet sends"))
     return out
+
+
+def check_factsheet(sheet: Factsheet, robot: RobotConfig, tolerance: float = 0.01,
+                    envelope_sets: Collection[str] | None = None) -> list[Mismatch]:
+    """Every mismatch between `sheet` and `robot`; empty when the AGV fits the config.
+
+    `tolerance` is relative. `envelope_sets`: the envelopes2d sets that must fit the
+    footprint (the mechanical outlines); None: every set.
+    """
+    return (_motion(sheet, robot.kinematics, tolerance)
+            + _outlines(sheet, robot.footprint, tolerance, envelope_sets) + _features(sheet))
 
 
 __all__ = ["REQUIRED_ACTIONS", "Mismatch", "check_factsheet"]

@@ -22,6 +22,12 @@ point as first node, unchanged. A new plan revision is stitched too when it driv
 the remaining base unchanged; otherwise (another route, different actions on a
 released node, a stop before the decision point) `base_change` says why, and
 `replace_order` gives the cancelOrder and the new order the spec asks for (6.6.3).
+
+A moving robot's new plan starts at a lead point a little ahead of it, between two
+nodes; when that point lies on a released edge the robot is driving, the plan is
+aligned from the edge's start node, so a replan while driving is stitched, not a
+cancel and a stop. `removed_work` names the task actions of the order that a new
+plan drops: the bridge cancels for those too (see its docstring for why).
 """
 
 from __future__ import annotations
@@ -285,46 +291,79 @@ def new_order(plan: Plan, base_end: int, header: HeaderFields, settings: OrderSe
 @dataclass(frozen=True)
 class _Alignment:
     stops: tuple[Stop, ...]
-    anchor: int  # index in track.nodes of stops[0]
+    anchor: int  # index in track.nodes of stops[0] (or of the node behind its lead point)
+
+
+ON_EDGE_M = 0.01  # a lead point this near a released edge lies on it (ids are in mm)
+
+
+def _reached(track: OrderTrack, i: int, last_node_sequence_id: int | None) -> bool:
+    return last_node_sequence_id is None or track.nodes[i].sequenceId <= last_node_sequence_id
+
+
+def _on_edge(p: Stop, a: Stop, b: Stop) -> bool:
+    dx, dy = b.x - a.x, b.y - a.y
+    seg2 = dx * dx + dy * dy
+    if seg2 <= 0.0:
+        return False
+    f = ((p.x - a.x) * dx + (p.y - a.y) * dy) / seg2
+    return -1e-9 <= f <= 1.0 + 1e-9 and math.hypot(
+        a.x + f * dx - p.x, a.y + f * dy - p.y) <= ON_EDGE_M
+
+
+def _lead_anchors(track: OrderTrack, stops: tuple[Stop, ...],
+                  last_node_sequence_id: int | None) -> list[int]:
+    """Released edges nodes[i] -> nodes[i+1] that the plan's first stop lies on, with
+    nodes[i] reached and nodes[i+1] the plan's second stop: a moving robot's plan starts
+    at a lead point ahead of it (dispatcher `scheduler.LEAD_M`), between two nodes."""
+    if len(stops) < 2 or stops[0].tasks:
+        return []
+    return [i for i in range(track.decision)
+            if track.nodes[i + 1].nodeId == stops[1].node_id
+            and _reached(track, i, last_node_sequence_id)
+            and _on_edge(stops[0], track.stops[i], track.stops[i + 1])]
 
 
 def _align(track: OrderTrack, plan: Plan, base_end: int,
            last_node_sequence_id: int | None) -> _Alignment | str:
     if plan.plan_id == track.plan_id and plan.revision == track.revision:
-        stops, anchors = track.stops, [0]
+        stops, anchors, leads = track.stops, [0], []
     else:
         stops = route(plan)
         if not stops:
             return "the new plan has no waypoints"
+        # A plan starts at the robot's last node or behind it (the dispatcher's view
+        # lags the AGV's), never ahead; with a loop in the base a node occurs twice,
+        # and the occurrence nearest behind the robot is meant.
         anchors = [i for i in range(track.decision + 1)
-                   if track.nodes[i].nodeId == stops[0].node_id]
+                   if track.nodes[i].nodeId == stops[0].node_id
+                   and _reached(track, i, last_node_sequence_id)]
+        leads = _lead_anchors(track, stops, last_node_sequence_id)
         if last_node_sequence_id is not None:
-            # A plan starts at the robot's last node or behind it (the dispatcher's view
-            # lags the AGV's), never ahead; with a loop in the base a node occurs twice,
-            # and the occurrence nearest behind the robot is meant.
-            anchors = sorted((i for i in anchors
-                              if track.nodes[i].sequenceId <= last_node_sequence_id),
-                             reverse=True)
-        if not anchors:
+            anchors.reverse()
+            leads.reverse()
+        if not anchors and not leads:
             return (f"the new plan starts at {stops[0].node_id}, not on the released base "
                     f"({track.nodes[0].nodeId} .. {track.decision_node.nodeId})")
     b = _base_stop(plan, stops, base_end)
     reason = ""
-    for anchor in anchors:
-        reason = _mismatch(track, stops, anchor, b, last_node_sequence_id)
+    for anchor, lead in [(i, False) for i in anchors] + [(i, True) for i in leads]:
+        reason = _mismatch(track, stops, anchor, b, last_node_sequence_id, lead)
         if not reason:
             return _Alignment(stops, anchor)
     return reason
 
 
 def _mismatch(track: OrderTrack, stops: tuple[Stop, ...], anchor: int, b: int,
-              last_node_sequence_id: int | None) -> str:
+              last_node_sequence_id: int | None, lead: bool = False) -> str:
     dec = track.decision_node
     for j in range(track.decision - anchor + 1):
         sent = track.nodes[anchor + j]
         if j >= len(stops):
             return (f"the new plan ends at {stops[-1].node_id} before the released decision "
                     f"point {dec.nodeId} (sequenceId {dec.sequenceId})")
+        if j == 0 and lead:
+            continue  # the lead point stands for the reached node behind it
         if stops[j].node_id != sent.nodeId:
             return (f"the new plan leaves the released base at {sent.nodeId} (sequenceId "
                     f"{sent.sequenceId}) for {stops[j].node_id}")
@@ -340,6 +379,21 @@ def _mismatch(track: OrderTrack, stops: tuple[Stop, ...], anchor: int, b: int,
         return (f"the new plan stops at {s.node_id} (waypoint {s.last}) before the released "
                 f"decision point {dec.nodeId} (sequenceId {dec.sequenceId})")
     return ""
+
+
+def removed_work(track: OrderTrack, plan: Plan, ended: Collection[str] = ()) -> list[str]:
+    """The task actions of `track`'s order that `plan` no longer holds and that have not
+    ended (`ended`: the actionIds the AGV reported FINISHED or FAILED in this order).
+
+    Base or horizon alike: the spec takes nothing back from the base but by cancelOrder
+    (6.6.2, 6.6.3), and an update that leaves out a horizon action does not end it: the
+    AGV holds the horizon's action states too (6.6.2, Figure 8 steps 3 and 9: states
+    are appended on an update) and may report it WAITING for good, which reads as an
+    order still running. Only cancelOrder ends such an action, FAILED (6.6.3)."""
+    keep = {action_id(t.order_id, t.task_id) for t in plan.tasks}
+    return sorted({a.actionId for n in track.nodes for a in n.actions
+                   if task_of_action(a.actionId) is not None
+                   and a.actionId not in keep and a.actionId not in ended})
 
 
 def base_change(track: OrderTrack, plan: Plan, base_end: int,
@@ -403,5 +457,5 @@ __all__ = [
     "ACTION_ID_SEPARATOR", "DROP", "OPTIONAL_FIELDS", "PICK", "OrderSettings", "OrderTrack",
     "Stop", "action_id",
     "base_change", "edge_id", "granted_base_end", "new_order", "node_id", "order_id_for",
-    "replace_order", "route", "stitch", "stop_of", "task_of_action",
+    "removed_work", "replace_order", "route", "stitch", "stop_of", "task_of_action",
 ]

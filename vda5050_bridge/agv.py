@@ -116,6 +116,14 @@ class _Run:
                 self.theta1, -v if self.reverse else v)
 
 
+def _duration(action: Action) -> float:
+    """The `duration` parameter in fleet s; 0 when absent or not a finite number >= 0."""
+    dur = next((p.value for p in action.actionParameters or () if p.key == SERVICE_KEY), 0.0)
+    if isinstance(dur, int | float) and math.isfinite(dur) and dur >= 0:
+        return float(dur)
+    return 0.0
+
+
 @dataclass
 class _Service:
     action_id: str
@@ -266,57 +274,63 @@ class SimAgv:
             if self.service is not None:
                 if t < self.service.end:
                     break
-                self._set(self.service.action_id, ActionStatus.FINISHED)
-                self.finished_ids[self.service.action_id] = None
-                while len(self.finished_ids) > FINISHED_KEEP:
-                    self.finished_ids.pop(next(iter(self.finished_ids)))
-                self._ready = self.service.end
-                self.service = None
-                changed = True
-                continue
-            if self.run is not None:
-                run = self.run
-                if run.passes:
-                    covered = run.profile.at(t - run.t0 - run.turn_s)[0] if (
-                        t >= run.t0 + run.turn_s) else 0.0
-                    while run.passes and covered >= run.passes[0]:
-                        run.passes = run.passes[1:]
-                        run.nodes -= 1
-                        self._arrive()  # driven through: no actions on it
-                        changed = True
-                if t < run.end:
+                self._end_service(self.service)
+            elif self.run is not None:
+                changed |= self._pass_nodes(self.run, t)
+                if t < self.run.end:
                     break
-                self.x, self.y, self.theta = self.run.x1, self.run.y1, self.run.theta1
-                self._ready = self.run.end
-                self.run = None
-                self._arrive()
-                changed = True
-                continue
-            start = max(self._ready, self.t)
-            if self.paused:
+                self._end_run(self.run)
+            elif self.paused or not self._start_next(max(self._ready, self.t)):
                 break
-            if self.pending:
-                a = self.pending.pop(0)
-                if a.actionType in (PICK, DROP):
-                    dur = next((p.value for p in a.actionParameters or ()
-                                if p.key == SERVICE_KEY), 0.0)
-                    dur = float(dur) if isinstance(dur, int | float) and math.isfinite(
-                        dur) and dur >= 0 else 0.0
-                    self._set(a.actionId, ActionStatus.RUNNING)
-                    self.service = _Service(a.actionId, start + dur)
-                else:
-                    self._set(a.actionId, ActionStatus.FAILED, f"{a.actionType} not supported")
-                changed = True
-                continue
-            if self.nodes and self.nodes[0].released:
-                self.run = self._run_to(self.nodes[0], start)
-                changed = True
-                continue
-            break
+            changed = True
         self.t = t
         if self.run is None and self.service is None:
             self._ready = t  # idle: whatever comes next starts now, not in the past
         return changed
+
+    def _end_service(self, service: _Service) -> None:
+        self._set(service.action_id, ActionStatus.FINISHED)
+        self.finished_ids[service.action_id] = None
+        while len(self.finished_ids) > FINISHED_KEEP:
+            self.finished_ids.pop(next(iter(self.finished_ids)))
+        self._ready = service.end
+        self.service = None
+
+    def _pass_nodes(self, run: _Run, t: float) -> bool:
+        """Arrive at the nodes the run has driven through by `t` (no actions on them)."""
+        if not run.passes:
+            return False
+        covered = run.profile.at(t - run.t0 - run.turn_s)[0] if (
+            t >= run.t0 + run.turn_s) else 0.0
+        passed = False
+        while run.passes and covered >= run.passes[0]:
+            run.passes = run.passes[1:]
+            run.nodes -= 1
+            self._arrive()
+            passed = True
+        return passed
+
+    def _end_run(self, run: _Run) -> None:
+        self.x, self.y, self.theta = run.x1, run.y1, run.theta1
+        self._ready = run.end
+        self.run = None
+        self._arrive()
+
+    def _start_next(self, start: float) -> bool:
+        """Start the node's next action, else the run to the next released node; False
+        when there is neither."""
+        if self.pending:
+            a = self.pending.pop(0)
+            if a.actionType in (PICK, DROP):
+                self._set(a.actionId, ActionStatus.RUNNING)
+                self.service = _Service(a.actionId, start + _duration(a))
+            else:
+                self._set(a.actionId, ActionStatus.FAILED, f"{a.actionType} not supported")
+            return True
+        if self.nodes and self.nodes[0].released:
+            self.run = self._run_to(self.nodes[0], start)
+            return True
+        return False
 
     def _reverse(self, node: Node) -> bool:
         edge = next((e for e in self.edges if e.endNodeId == node.nodeId and e.released), None)

@@ -1,7 +1,7 @@
 """`antfleet agent --vda5050 mqtt://...`: one simulated AGV that speaks only MQTT.
 
 It registers `connection` CONNECTIONBROKEN (retained) as its last will, publishes
-ONLINE (retained) on every connect and its `factsheet` once, takes `order` and
+its `factsheet` and then ONLINE (both retained) on every connect, takes `order` and
 `instantActions` from its own topics, and sends `state` every second (wall) and at
 once when something changed (a node reached, an action's status). A stop signal
 publishes OFFLINE (retained) and disconnects in order.
@@ -72,21 +72,22 @@ def run_vda_agent(opts: VdaAgentOptions, stop: threading.Event) -> int:
     agv = SimAgv(robot, opts.config.fleet, opts.start.x, opts.start.y, opts.start.theta,
                  clock.now(), manufacturer, serial)
     state_topic = topic(manufacturer, serial, Topic.STATE)
+    factsheet_topic = topic(manufacturer, serial, Topic.FACTSHEET)
     mqtt.start(opts.connect_timeout_s)
     _log(f"antfleet agent {rid}: VDA 5050 AGV {manufacturer}/{serial} on {opts.broker} at "
          f"({opts.start.x:g}, {opts.start.y:g}), speed x{clock.speed:g}")
-    sent_factsheet = False
     reported: dict[str, ActionStatus] = {}
     try:
         last_state = 0.0
         while not stop.is_set():
             if online.is_set():
                 online.clear()
+                # The factsheet before ONLINE, so a master control knows the AGV when it
+                # appears; on every connect, since a broker restarted without persistence
+                # lost the retained one. Retained, as 6.15 asks.
+                mqtt.publish(factsheet_topic, agv.factsheet(datetime.now(UTC)).to_bytes(),
+                             retain=True)
                 mqtt.publish(conn_topic, conn(ConnectionState.ONLINE), retain=True)
-                if not sent_factsheet:
-                    mqtt.publish(topic(manufacturer, serial, Topic.FACTSHEET),
-                                 agv.factsheet(datetime.now(UTC)).to_bytes())
-                    sent_factsheet = True
                 last_state = 0.0
             now = clock.now()
             changed = agv.tick(now)
@@ -99,8 +100,8 @@ def run_vda_agent(opts: VdaAgentOptions, stop: threading.Event) -> int:
             changed |= agv.tick(now)
             if agv.want_factsheet:
                 agv.want_factsheet = False
-                mqtt.publish(topic(manufacturer, serial, Topic.FACTSHEET),
-                             agv.factsheet(datetime.now(UTC)).to_bytes())
+                mqtt.publish(factsheet_topic, agv.factsheet(datetime.now(UTC)).to_bytes(),
+                             retain=True)
             for aid, st in agv.actions.items():
                 if reported.get(aid) is not st.actionStatus:
                     reported[aid] = st.actionStatus

@@ -3,8 +3,9 @@
 A Zenoh client of the fleet and an MQTT client of the broker. Zenoh and paho
 callbacks only enqueue; one loop drains both, calls the links and does the I/O:
 plans (advanced subscriber with history, as the agents') become `order` and
-`instantActions`; `state` becomes `robots/<id>/state` (and task events), `connection`
-the robot's liveliness token. Identity always comes from the topic or key. While the
+`instantActions`; `state` becomes `robots/<id>/state` (and task events); `connection`
+and `factsheet` decide the robot's liveliness token (ONLINE and a factsheet that fits
+the config). Identity always comes from the topic or key. While the
 broker is away every token is dropped (nothing is known of the AGVs then); the
 retained `connection` messages re-declare them once it is back.
 """
@@ -15,7 +16,7 @@ import queue
 import sys
 import threading
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from typing import Any
 
@@ -25,14 +26,11 @@ from schemas.errors import SchemaError
 from schemas.fleet import FleetClock, FleetStatus
 from schemas.keys import FleetKeys, parse_key
 from schemas.transport import SessionSettings
-from vda5050.errors import TopicError, VdaDecodeError
-from vda5050.factsheet_check import check_factsheet
-from vda5050.messages.factsheet import Factsheet
+from vda5050.errors import TopicError
 from vda5050.order_map import OrderSettings
-from vda5050.parse import parse
 from vda5050.topics import Topic, parse_topic, topic
 from vda5050_bridge.errors import RouterUnreachable
-from vda5050_bridge.link import Outgoing, RobotLink
+from vda5050_bridge.link import Outgoing, Reading, RobotLink
 from vda5050_bridge.mqtt import BrokerUrl, MqttLink
 
 LOOP_S = 0.02  # wall s between inbox drains
@@ -61,169 +59,207 @@ def order_settings(config: FleetConfig) -> OrderSettings:
                          start_deviation_xy=config.agent.plan_start_tolerance_m)
 
 
-def run_bridge(opts: BridgeOptions, stop: threading.Event) -> int:
-    """Bridge every robot of the config until `stop` is set; raises `BridgeError` at start."""
-    import zenoh
-    import zenoh.ext
+@dataclass
+class _Shell:
+    """The bridge's I/O around its links: MQTT out, Zenoh state/events/tokens out."""
 
-    cfg = opts.config
-    keys = FleetKeys(cfg.fleet)
-    links: dict[tuple[str, str], RobotLink] = {}
-    for r in cfg.robots:
-        m, s = r.vda_identity()
-        links[(m, s)] = RobotLink(r.robot_id, m, s, order_settings(cfg), opts.lookahead_s)
-    by_robot = {ln.robot_id: ln for ln in links.values()}
-    zin: queue.SimpleQueue[tuple[str, str, bytes]] = queue.SimpleQueue()
+    mqtt: MqttLink
+    session: Any
+    keys: FleetKeys
+    links: dict[tuple[str, str], RobotLink]
+    state_pubs: dict[str, Any] = field(default_factory=dict)
+    event_pubs: dict[str, Any] = field(default_factory=dict)
+    tokens: dict[str, Any] = field(default_factory=dict)
 
+    def send(self, link: RobotLink, out: list[Outgoing]) -> None:
+        for o in out:
+            self.mqtt.publish(topic(link.manufacturer, link.serial_number, o.topic),
+                              o.message.to_bytes())
+            what = getattr(o.message, "orderId", None)
+            upd = getattr(o.message, "orderUpdateId", None)
+            acts = getattr(o.message, "actions", None) if o.topic is Topic.INSTANT_ACTIONS else None
+            _log(f"bridge {link.robot_id}: sent {o.topic.value}"
+                 + (f" {what}/{upd}" if what is not None else "")
+                 + (" " + ", ".join(a.actionType for a in acts) if acts else ""))
+
+    def sync_token(self, link: RobotLink, why: str) -> bool:
+        """The robot's liveliness token present exactly while the link is live; True (and
+        a log line) when it changed."""
+        rid = link.robot_id
+        if link.live and rid not in self.tokens:
+            self.tokens[rid] = self.session.liveliness().declare_token(self.keys.robot_alive(rid))
+            _log(f"bridge {rid}: {why}: token declared")
+            return True
+        if not link.live and rid in self.tokens:
+            self.tokens.pop(rid).undeclare()
+            _log(f"bridge {rid}: {why}: token dropped")
+            return True
+        return False
+
+    def broker_lost(self) -> None:
+        if self.tokens:
+            _log("antfleet vda5050-bridge: broker lost; every robot's token dropped")
+        for link in self.links.values():
+            link.alive = False
+            self.sync_token(link, "broker lost")
+
+    def on_mqtt(self, name: str, payload: bytes, now: float, wall: datetime) -> None:
+        try:
+            t = parse_topic(name)
+        except TopicError as exc:
+            _log(f"antfleet vda5050-bridge: {exc}")
+            return
+        link = self.links.get((t.manufacturer, t.serial_number))
+        if link is None:
+            return
+        if t.topic is Topic.STATE:
+            self._state(link, link.on_state(payload, now, wall))
+            return
+        if t.topic is Topic.CONNECTION:
+            out, line = link.on_connection(payload, wall)
+        elif t.topic is Topic.FACTSHEET:
+            out, line = link.on_factsheet(payload, wall)
+        else:
+            return
+        if not self.sync_token(link, line):
+            _log(f"bridge {link.robot_id}: {line}")
+        self.send(link, out)
+
+    def _state(self, link: RobotLink, reading: Reading) -> None:
+        self.send(link, reading.send)
+        for line in reading.log:
+            _log(f"bridge {link.robot_id}: {line}")
+        for ev in reading.events:
+            self.event_pubs[link.robot_id].put(ev.to_bytes())
+            _log(f"bridge {link.robot_id}: {ev.kind.value} task={ev.task_id}"
+                 + (f" reason={ev.reason}" if ev.reason else ""))
+        if reading.state is not None:
+            self.state_pubs[link.robot_id].put(reading.state.to_bytes())
+
+    def on_plan(self, link: RobotLink, payload: bytes, now: float, wall: datetime) -> None:
+        out, events, lines = link.on_plan(payload, now, wall)
+        for ev in events:
+            self.event_pubs[link.robot_id].put(ev.to_bytes())
+        for line in lines:
+            _log(f"bridge {link.robot_id}: {line}")
+        self.send(link, out)
+
+    def close(self) -> None:
+        for tok in self.tokens.values():
+            tok.undeclare()
+        self.tokens.clear()
+
+
+def _open_session(opts: BridgeOptions) -> Any:
     settings = replace(opts.settings, connect_timeout_s=opts.connect_timeout_s)
     try:
-        session = open_session(settings)
+        return open_session(settings)
     except Exception as exc:  # noqa: BLE001 - zenoh.ZError is not importable without zenoh
         where = ", ".join(settings.connect) or f"the endpoints of {settings.config_file}"
         raise RouterUnreachable(f"no Zenoh router at {where} (gave up after "
                                 f"{opts.connect_timeout_s:g} s): {str(exc)[:200]}") from None
+
+
+def run_bridge(opts: BridgeOptions, stop: threading.Event) -> int:
+    """Bridge every robot of the config until `stop` is set; raises `BridgeError` at start."""
+    cfg = opts.config
+    links = {r.vda_identity(): RobotLink(r, order_settings(cfg), opts.lookahead_s)
+             for r in cfg.robots}
+    session = _open_session(opts)
     subs = [topic(m, s, t) for (m, s) in links for t in
             (Topic.STATE, Topic.CONNECTION, Topic.FACTSHEET)]
-    mqtt = MqttLink(opts.broker, f"antfleet-bridge-{cfg.fleet}", subs)
+    shell = _Shell(MqttLink(opts.broker, f"antfleet-bridge-{cfg.fleet}", subs), session,
+                   FleetKeys(cfg.fleet), links)
     entities: list[Any] = []
-    tokens: dict[str, Any] = {}
     try:
-        mqtt.start(opts.connect_timeout_s)
-
-        def on_plan(sample: zenoh.Sample) -> None:
-            parsed = parse_key(str(sample.key_expr))
-            if parsed is not None and parsed.entity in by_robot:
-                zin.put(("plan", parsed.entity, sample.payload.to_bytes()))
-
-        def on_status(sample: zenoh.Sample) -> None:
-            zin.put(("status", "", sample.payload.to_bytes()))
-
-        for rid in by_robot:
-            entities.append(zenoh.ext.declare_advanced_subscriber(
-                session, keys.robot_plan(rid), on_plan,
-                history=zenoh.ext.HistoryConfig(detect_late_publishers=True),
-                recovery=zenoh.ext.RecoveryConfig(periodic_queries=None, heartbeat=True)))
-        if opts.epoch is None:
-            entities.append(session.declare_subscriber(keys.fleet_status(), on_status))
-        state_pubs = {rid: session.declare_publisher(keys.robot_state(rid)) for rid in by_robot}
-        event_pubs = {rid: session.declare_publisher(
-            keys.robot_events(rid), congestion_control=zenoh.CongestionControl.BLOCK)
-            for rid in by_robot}
-        entities += [*state_pubs.values(), *event_pubs.values()]
-
+        shell.mqtt.start(opts.connect_timeout_s)
+        zin = _declare(shell, opts, entities)
         clock = _clock(opts, zin, stop)
         if clock is None:
             return 0
         _log(f"antfleet vda5050-bridge: fleet {cfg.fleet!r}, {len(links)} robots, broker "
              f"{opts.broker}, speed x{clock.speed:g}")
-
-        def send(link: RobotLink, out: list[Outgoing]) -> None:
-            for o in out:
-                mqtt.publish(topic(link.manufacturer, link.serial_number, o.topic),
-                             o.message.to_bytes())
-                what = getattr(o.message, "orderId", None)
-                upd = getattr(o.message, "orderUpdateId", None)
-                _log(f"bridge {link.robot_id}: sent {o.topic.value}"
-                     + (f" {what}/{upd}" if what is not None else ""))
-
-        def set_alive(link: RobotLink, alive: bool) -> None:
-            if alive and link.robot_id not in tokens:
-                tokens[link.robot_id] = session.liveliness().declare_token(
-                    keys.robot_alive(link.robot_id))
-            elif not alive and link.robot_id in tokens:
-                tokens.pop(link.robot_id).undeclare()
-
-        next_tick = time.monotonic()
-        while not stop.is_set():
-            now = clock.now()
-            wall = datetime.now(UTC)
-            if not mqtt.connected and tokens:
-                _log("antfleet vda5050-bridge: broker lost; every robot's token dropped")
-                for link in links.values():
-                    link.alive = False
-                    set_alive(link, False)
-            # The AGVs' states first: a plan made before a task finished must meet the
-            # completion already counted, so the order for it leaves the task out.
-            while True:
-                try:
-                    name, payload = mqtt.inbox.get_nowait()
-                except queue.Empty:
-                    break
-                try:
-                    t = parse_topic(name)
-                except TopicError as exc:
-                    _log(f"antfleet vda5050-bridge: {exc}")
-                    continue
-                found = links.get((t.manufacturer, t.serial_number))
-                if found is None:
-                    continue
-                link = found
-                if t.topic is Topic.STATE:
-                    reading = link.on_state(payload, now, wall)
-                    send(link, reading.send)
-                    for line in reading.log:
-                        _log(f"bridge {link.robot_id}: {line}")
-                    for ev in reading.events:
-                        event_pubs[link.robot_id].put(ev.to_bytes())
-                        _log(f"bridge {link.robot_id}: {ev.kind.value} task={ev.task_id}"
-                             + (f" reason={ev.reason}" if ev.reason else ""))
-                    if reading.state is not None:
-                        state_pubs[link.robot_id].put(reading.state.to_bytes())
-                elif t.topic is Topic.CONNECTION:
-                    alive, line = link.on_connection(payload)
-                    if alive is not None:
-                        _log(f"bridge {link.robot_id}: {line}: token "
-                             f"{'declared' if alive else 'dropped'}")
-                        set_alive(link, alive)
-                elif t.topic is Topic.FACTSHEET:
-                    _check_factsheet(cfg, link, payload)
-            while True:
-                try:
-                    kind, rid, payload = zin.get_nowait()
-                except queue.Empty:
-                    break
-                if kind == "plan":
-                    link = by_robot[rid]
-                    out, events, lines = link.on_plan(payload, now, wall)
-                    for ev in events:
-                        event_pubs[rid].put(ev.to_bytes())
-                    for line in lines:
-                        _log(f"bridge {rid}: {line}")
-                    send(link, out)
-            if time.monotonic() >= next_tick:
-                next_tick = time.monotonic() + TICK_S
-                for link in links.values():
-                    send(link, link.tick(now, wall))
-            stop.wait(LOOP_S)
+        _loop(shell, zin, clock, stop)
     finally:
-        for tok in tokens.values():
-            tok.undeclare()
+        shell.close()
         for ent in reversed(entities):
             undeclare = getattr(ent, "undeclare", None)
             if undeclare is not None:
                 undeclare()
-        mqtt.stop()
+        shell.mqtt.stop()
         session.close()
-    _log(f"antfleet vda5050-bridge: stopped ({mqtt.dropped} MQTT messages dropped: over "
-         "1 MiB or the inbox full)")
+    _log(f"antfleet vda5050-bridge: stopped ({shell.mqtt.dropped} MQTT messages dropped: "
+         "over 1 MiB or the inbox full)")
     return 0
 
 
-def _check_factsheet(cfg: FleetConfig, link: RobotLink, payload: bytes) -> None:
-    try:
-        sheet = parse(Factsheet, payload)
-    except VdaDecodeError as exc:
-        _log(f"bridge {link.robot_id}: bad factsheet ignored: {str(exc)[:300]}")
-        return
-    problems = check_factsheet(sheet, cfg.robot(link.robot_id))
-    if problems:
-        _log(f"bridge {link.robot_id}: factsheet does not fit the config: "
-             + "; ".join(str(p) for p in problems)[:900])
-    else:
-        _log(f"bridge {link.robot_id}: factsheet fits the config")
+Inbox = queue.SimpleQueue[tuple[str, str, bytes]]
 
 
-def _clock(opts: BridgeOptions, inbox: queue.SimpleQueue[tuple[str, str, bytes]],
+def _declare(shell: _Shell, opts: BridgeOptions, entities: list[Any]) -> Inbox:
+    """Plan subscribers (and fleet/status without --epoch) feeding one inbox; the robots'
+    state and event publishers."""
+    import zenoh
+    import zenoh.ext
+
+    keys, session = shell.keys, shell.session
+    by_robot = {ln.robot_id for ln in shell.links.values()}
+    zin: Inbox = queue.SimpleQueue()
+
+    def on_plan(sample: zenoh.Sample) -> None:
+        parsed = parse_key(str(sample.key_expr))
+        if parsed is not None and parsed.entity in by_robot:
+            zin.put(("plan", parsed.entity, sample.payload.to_bytes()))
+
+    def on_status(sample: zenoh.Sample) -> None:
+        zin.put(("status", "", sample.payload.to_bytes()))
+
+    for rid in sorted(by_robot):
+        entities.append(zenoh.ext.declare_advanced_subscriber(
+            session, keys.robot_plan(rid), on_plan,
+            history=zenoh.ext.HistoryConfig(detect_late_publishers=True),
+            recovery=zenoh.ext.RecoveryConfig(periodic_queries=None, heartbeat=True)))
+    if opts.epoch is None:
+        entities.append(session.declare_subscriber(keys.fleet_status(), on_status))
+    for rid in sorted(by_robot):
+        shell.state_pubs[rid] = session.declare_publisher(keys.robot_state(rid))
+        shell.event_pubs[rid] = session.declare_publisher(
+            keys.robot_events(rid), congestion_control=zenoh.CongestionControl.BLOCK)
+    entities += [*shell.state_pubs.values(), *shell.event_pubs.values()]
+    return zin
+
+
+def _loop(shell: _Shell, zin: Inbox, clock: FleetClock, stop: threading.Event) -> None:
+    by_robot = {ln.robot_id: ln for ln in shell.links.values()}
+    next_tick = time.monotonic()
+    while not stop.is_set():
+        now = clock.now()
+        wall = datetime.now(UTC)
+        if not shell.mqtt.connected and any(ln.alive for ln in shell.links.values()):
+            shell.broker_lost()
+        # The AGVs' states first: a plan made before a task finished must meet the
+        # completion already counted, so the order for it leaves the task out.
+        while True:
+            try:
+                name, payload = shell.mqtt.inbox.get_nowait()
+            except queue.Empty:
+                break
+            shell.on_mqtt(name, payload, now, wall)
+        while True:
+            try:
+                kind, rid, payload = zin.get_nowait()
+            except queue.Empty:
+                break
+            if kind == "plan":
+                shell.on_plan(by_robot[rid], payload, now, wall)
+        if time.monotonic() >= next_tick:
+            next_tick = time.monotonic() + TICK_S
+            for link in shell.links.values():
+                shell.send(link, link.tick(now, wall))
+        stop.wait(LOOP_S)
+
+
+def _clock(opts: BridgeOptions, inbox: Inbox,
            stop: threading.Event) -> FleetClock | None:
     """--epoch/--speed, else the first fleet/status; plans seen meanwhile are kept."""
     if opts.epoch is not None:

@@ -8,6 +8,7 @@ r"""Write the secure Zenoh configs of a fleet: a router with mTLS + access contr
 
 OUT_DIR gets `router.json5` (per-robot and per-client rules built by `antfleet.acl`)
 and one client-mode config per identity: `dispatcher.json5`, `recorder.json5`,
+`vda5050-bridge.json5` (the VDA 5050 bridge: it publishes for every robot),
 `client.json5` (or `client-<id>.json5` per listed `[[clients]]`), `robot-<id>.json5`;
 pass each to its process with `--zenoh-config`.
 Certificates come from `gen_certs.sh` (same identities); paths are written

@@ -9,6 +9,7 @@
 #                                   (plus $ROUTER_SANS, e.g. ROUTER_SANS="DNS:site-a,IP:10.0.0.5")
 #   dispatcher.pem / .key           CN = dispatcher
 #   recorder.pem / .key             CN = recorder
+#   vda5050-bridge.pem / .key       CN = vda5050-bridge (antfleet vda5050-bridge)
 #   client.pem / .key               CN = client   (the default client 'local': antfleet
 #                                   submit/status/cancel, FleetClient) when the fleet config
 #                                   lists no [[clients]]; else one per listed client:
@@ -81,7 +82,7 @@ subjectAltName=$sans"
 
 client_ext="$leaf_ext
 extendedKeyUsage=clientAuth"
-for who in dispatcher recorder $clients; do
+for who in dispatcher recorder vda5050-bridge $clients; do
   sign "$who" "$who" "$client_ext"
 done
 for rid in $robots; do

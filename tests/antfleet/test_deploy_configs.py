@@ -185,6 +185,20 @@ def test_only_the_dispatcher_publishes_plans_and_status() -> None:
     assert puts["router"] == {k.all(), f"{k.all()}/@adv/**"}
 
 
+def test_the_vda_bridge_publishes_for_every_robot_and_nothing_else() -> None:
+    """vda5050-bridge: each robot's state and events and its alive token, never a plan."""
+    k = FleetKeys("f")
+    own = {key for rid in ("r1", "r2") for key in (k.robot_state(rid), k.robot_events(rid))}
+    puts = _allowed("f", ["r1", "r2"], "put", "ingress")
+    assert puts["vda5050-bridge"] == own | {f"{key}/@adv/**" for key in own}
+    tokens = _allowed("f", ["r1", "r2"], "liveliness_token", "ingress")["vda5050-bridge"]
+    assert {k.robot_alive("r1"), k.robot_alive("r2")} <= tokens
+    assert not {key for key in tokens if "alive" in key and "/@adv/" not in key} - {
+        k.robot_alive("r1"), k.robot_alive("r2")}
+    serve = _allowed("f", ["r1"], "declare_queryable", "ingress")
+    assert not {key for key in serve.get("vda5050-bridge", set()) if "/@adv/" not in key}
+
+
 def test_only_the_dispatcher_serves_orders() -> None:
     """declare_queryable on orders/submit and orders/cancel: the dispatcher only; clients query."""
     k = FleetKeys("f")

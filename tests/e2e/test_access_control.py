@@ -207,6 +207,41 @@ def test_cached_plan_and_tokens_pass_the_acl(secure_fleet: SecureFleet) -> None:
         assert alive.count(KEYS.robot_alive("r2")) == 0
 
 
+def test_the_vda_bridge_speaks_for_every_robot_but_plans_nothing(
+        secure_fleet: SecureFleet) -> None:
+    """vda5050-bridge publishes r1's and r2's states and events and holds their tokens
+    (the dispatcher's credentials may do none of it, as `up --vda5050` once used); its
+    forged plans and fleet status never arrive."""
+    with ExitStack() as stack:
+        dispatcher = stack.enter_context(secure_fleet.session("dispatcher"))
+        recorder = stack.enter_context(secure_fleet.session("recorder"))
+        bridge = stack.enter_context(secure_fleet.session("vda5050-bridge"))
+        watchers = [_subscribe(stack, dispatcher, f"{KEYS.prefix}/**"),
+                    _subscribe(stack, recorder, KEYS.all())]
+        alive = Inbox()
+        watch = dispatcher.liveliness().declare_subscriber(KEYS.robot_alive(), alive,
+                                                           history=True)
+        stack.callback(watch.undeclare)
+        for rid in ("r1", "r2"):
+            stack.callback(bridge.liveliness().declare_token(KEYS.robot_alive(rid)).undeclare)
+            _until_received(bridge.put, watchers, KEYS.robot_state(rid), b"bridged",
+                            f"{rid}'s state from the bridge")
+            _until_received(bridge.put, watchers, KEYS.robot_events(rid), b"bridged",
+                            f"{rid}'s events from the bridge")
+        for _ in range(NEGATIVE_ROUNDS):
+            bridge.put(KEYS.robot_plan("r1"), b"forged")
+            bridge.put(KEYS.fleet_status(), b"forged")
+            dispatcher.put(KEYS.robot_state("r2"), b"as-dispatcher")  # its own sub hears it
+            time.sleep(ROUND_S)
+        _until_received(bridge.put, watchers, KEYS.robot_state("r1"), b"bridged-after",
+                        "r1's state from the bridge after the forgeries")
+        wait_for(lambda: alive.count(KEYS.robot_alive("r1")) > 0
+                 and alive.count(KEYS.robot_alive("r2")) > 0, 10.0, "the bridge's tokens")
+        time.sleep(0.2)
+        assert [w.count(payload=b"forged") for w in watchers] == [0, 0]
+        assert watchers[1].count(payload=b"as-dispatcher") == 0
+
+
 def test_real_agent_runs_under_its_robot_credentials(secure_fleet: SecureFleet,
                                                      tmp_path: Path) -> None:
     """`antfleet agent` with robot-r1's config: its state and alive token reach the dispatcher."""

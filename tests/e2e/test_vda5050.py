@@ -1,8 +1,11 @@
-"""VDA 5050 end to end: router, dispatcher, mosquitto, the bridge and two VDA-mode agents.
+"""VDA 5050 end to end: router, dispatcher, an MQTT broker, the bridge and two VDA agents.
 
 Orders go in through FleetClient and come out as MQTT orders; the agents speak only
-MQTT. Every MQTT message of the run (a test client on `uagv/#`) is checked against
-the official schemas when `../shared/vda5050/2.1.0/` is there.
+MQTT. The broker is mosquitto, or amqtt when mosquitto is absent (the `broker`
+fixture). The config has a third robot, r3, whose AGV is the test itself: its
+factsheet does not fit, and the bridge must refuse it. Every MQTT message of the run
+(a test client on `uagv/#`) is checked against the official schemas when
+`../shared/vda5050/2.1.0/` is there.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ import time
 from collections import Counter
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -35,11 +39,17 @@ from tests.procs import (
 )
 from tests.reliability.harness import FLEET, KEYS, Watch, order
 from tests.vda5050.conftest import SCHEMA_DIR, TOPICS
-from tests.vda5050_bridge.conftest import Broker, broker  # noqa: F401 - fixture
+from tests.vda5050_bridge.conftest import (  # noqa: F401 - fixture
+    AMQTT,
+    MOSQUITTO,
+    Broker,
+    broker,
+    slower,
+)
 
 pytestmark = pytest.mark.e2e
 SPEED = 10.0
-ROBOTS = ("r1", "r2")
+ROBOTS = ("r1", "r2")  # with a VDA agent each; the config's r3 is played by the test
 
 
 @dataclass
@@ -52,6 +62,10 @@ class Sniffer:
     def on_message(self, client: Any, userdata: Any, msg: Any) -> None:
         with self.lock:
             self.seen.append((time.monotonic(), msg.topic, bytes(msg.payload)))
+
+    def counts(self) -> Counter[str]:
+        with self.lock:
+            return Counter(name.split("/")[-1] for _, name, _ in self.seen)
 
     def of(self, serial: str, which: str) -> list[tuple[float, dict[str, Any]]]:
         with self.lock:
@@ -71,6 +85,7 @@ class VdaFleet:
     agents: dict[str, subprocess.Popen[bytes]]
     session: Any
     broker: Broker
+    mqtt: Any  # the sniffer's paho client: the test publishes as r3's AGV with it
 
     def logs(self) -> str:
         return "\n".join(f"--- {p.name}\n" + p.read_text(errors="replace")[-3000:]
@@ -83,7 +98,7 @@ def vda_fleet(tmp_path: Path, broker: Broker) -> Iterator[VdaFleet]:  # noqa: F8
 
     port = free_port()
     ep = endpoint(port)
-    cfg = write_fast_fleet(tmp_path, FLEET, len(ROBOTS), SPEED)
+    cfg = write_fast_fleet(tmp_path, FLEET, len(ROBOTS) + 1, SPEED)
     epoch = time.time()
     clock = ["--epoch", repr(epoch), "--speed", repr(SPEED)]
     procs: list[subprocess.Popen[bytes]] = []
@@ -103,7 +118,7 @@ def vda_fleet(tmp_path: Path, broker: Broker) -> Iterator[VdaFleet]:  # noqa: F8
             subs = watch.attach(session)
             client = FleetClient(SessionSettings(connect=(ep,)), fleet=FLEET, timeout=20.0)
             f = VdaFleet(tmp_path, ep, epoch, client, watch, sniffer, agents, session,
-                         broker)
+                         broker, sniff)
             try:
                 procs.append(spawn(["dispatcher", "--config", str(cfg), "--connect", ep,
                                     "--journal", str(tmp_path / "journal.db"), *clock],
@@ -165,11 +180,14 @@ def _validate_all(sniffer: Sniffer) -> int:
 
 
 def test_orders_complete_through_the_bridge_once_each(vda_fleet: VdaFleet) -> None:
-    """An order of 3 tasks completes over MQTT; a cancel arrives as cancelOrder; after a
-    broker restart (tokens dropped, robots back) another order completes, every task
-    FINISHED exactly once; a VDA agent killed with SIGKILL goes CONNECTIONBROKEN (its
-    last will) and its token drops; every MQTT message of the run is schema-valid."""
+    """An AGV whose factsheet is slower than the config is refused (one log line naming
+    the field, never a token); an order of 3 tasks completes over MQTT; a cancel arrives
+    as cancelOrder, then a new order; after a broker restart (tokens dropped, robots back)
+    another order completes, every task FINISHED exactly once; a VDA agent killed with
+    SIGKILL goes CONNECTIONBROKEN (its last will) and its token drops; every MQTT message
+    of the run is schema-valid."""
     f = vda_fleet
+    _refused_r3(f)
     t0 = time.monotonic()
     stations = sorted(s.name for s in f.client.fleet_map().stations)
     picked = [stations[0], stations[len(stations) // 2], stations[-1]]
@@ -189,31 +207,9 @@ def test_orders_complete_through_the_bridge_once_each(vda_fleet: VdaFleet) -> No
         for aid in seen_by_agent:
             assert log.count(f"action {aid} (pick) FINISHED") == 1, aid
     assert finished == Counter({f"vda-1:vda-1-{k}": 1 for k in range(3)}), finished
+    cancels_before = len(_cancel_orders(f, after=0.0))
 
-    # A cancel reaches the AGV: as cancelOrder when the task's node is on the released
-    # base (6.6.3), else as an update whose horizon no longer holds its pick (6.6.2).
-    f.client.submit(order("vda-2", stations[1], service=300.0))
-    wait_for(lambda: (st := f.watch.last("vda-2")) is not None
-             and st.tasks[0].robot_id is not None, 30.0, "vda-2 to be assigned")
-    robot = str(f.watch.last("vda-2").tasks[0].robot_id)  # type: ignore[union-attr]
-    t_cancel = time.monotonic()
-    f.client.cancel("vda-2")
-
-    def pending(st: dict[str, Any]) -> bool:
-        return any(a["actionId"] == "vda-2:vda-2-0" and a["actionStatus"] in (
-            "WAITING", "INITIALIZING", "RUNNING") for a in st["actionStates"])
-
-    def cancel_reached() -> bool:
-        if any(t >= t_cancel and any(a["actionType"] == "cancelOrder" for a in m["actions"])
-               for t, m in f.sniffer.of(robot, "instantActions")):
-            return True
-        states = f.sniffer.of(robot, "state")
-        return any(pending(m) for _, m in states) and bool(states) and not pending(
-            states[-1][1]) and states[-1][0] >= t_cancel
-
-    wait_for(cancel_reached, 30.0, f"the cancel to reach {robot}")
-    wait_for(lambda: (st := f.watch.last("vda-2")) is not None and st.state == "cancelled",
-             30.0, "vda-2 cancelled")
+    _cancel_reaches_the_agv(f, stations[1])
 
     # The broker restarts: the bridge drops every token while it is away (the dispatcher
     # sees the robots lost), the agents come back ONLINE, and an order after it is served
@@ -257,27 +253,108 @@ def test_orders_complete_through_the_bridge_once_each(vda_fleet: VdaFleet) -> No
              period=0.5)
     assert "r2" not in f.watch.live() and "r1" in f.watch.live()
 
-    if SCHEMA_DIR.is_dir():
-        n = _validate_all(f.sniffer)
-        assert n > 10
-    print(f"vda5050 e2e: order served in {served:.1f} s wall, "
-          f"{len(f.sniffer.seen)} MQTT messages, kill to token drop "
+    assert not [a for a in f.watch.alive if a[1] == "r3"]  # refused all along
+    assert not [line for line in (f.tmp / "bridge.log").read_text().splitlines()
+                if line.startswith("bridge r3:") and "token declared" in line]
+    n = _validate_all(f.sniffer) if SCHEMA_DIR.is_dir() else 0
+    assert n > 10 or not SCHEMA_DIR.is_dir()
+    print(f"vda5050 e2e ({f.broker.kind}): vda-1 served in {served:.1f} s wall; "
+          f"{n} MQTT messages validated, 0 failures ({dict(f.sniffer.counts())}); "
+          f"cancelOrder while serving vda-1: {cancels_before}; kill to token drop "
           f"{(f.watch.drop_time('r2', after=t_kill) or 0) - t_kill:.1f} s")
 
 
-def test_up_vda5050_runs_the_fleet_through_a_broker_it_starts(tmp_path: Path) -> None:
-    """`up --vda5050` starts mosquitto, the bridge and VDA agents; an order completes and
-    Ctrl-C stops everything cleanly."""
-    from schemas.orders import Order, TaskSpec, TimeWindow
-    from tests.vda5050_bridge.conftest import MOSQUITTO
+def _refused_r3(f: VdaFleet) -> None:
+    """The test as r3's AGV: a retained factsheet slower than the config, then ONLINE.
+    The bridge refuses it in one line naming the field (the token is checked at the end)."""
+    from schemas.config import RobotConfig
+    from vda5050.connection_map import connection
+    from vda5050.messages.connection import ConnectionState
+    from vda5050.topics import HeaderStamper, Topic, topic
+    from vda5050_bridge.agv import factsheet
 
-    if MOSQUITTO is None:
+    stamper = HeaderStamper("antfleet", "r3")
+    now = datetime.now(UTC)
+    sheet = slower(factsheet(RobotConfig(robot_id="r3", start="dock3"), "antfleet", "r3",
+                             stamper.stamp(Topic.FACTSHEET, now).fields()), 0.5)
+    f.mqtt.publish(topic("antfleet", "r3", Topic.FACTSHEET), sheet.to_bytes(), qos=1,
+                   retain=True)
+    f.mqtt.publish(topic("antfleet", "r3", Topic.CONNECTION), connection(
+        stamper.stamp(Topic.CONNECTION, now), ConnectionState.ONLINE).to_bytes(), qos=1,
+        retain=True)
+    line = ("bridge r3: refused: factsheet physicalParameters.speedMax 0.5 m/s below the "
+            "fleet's 1 m/s")
+    wait_for(lambda: line in (f.tmp / "bridge.log").read_text(), 20.0,
+             "the bridge to refuse r3's factsheet")
+
+
+def _cancel_orders(f: VdaFleet, after: float, robots: tuple[str, ...] = ROBOTS
+                   ) -> list[tuple[float, str, str]]:
+    """(arrival, robot, actionId) of every cancelOrder sent after `after` (monotonic)."""
+    return [(t, rid, a["actionId"]) for rid in robots
+            for t, m in f.sniffer.of(rid, "instantActions") if t >= after
+            for a in m["actions"] if a["actionType"] == "cancelOrder"]
+
+
+def _cancel_reaches_the_agv(f: VdaFleet, station: str) -> None:
+    """vda-2's pick is in an AGV's order (its state lists it); the client cancels vda-2:
+    the AGV gets cancelOrder (6.6.3), reports it FINISHED and the pick FAILED, and then
+    a new order, without the pick."""
+    pick = "vda-2:vda-2-0"
+    f.client.submit(order("vda-2", station, service=300.0))
+
+    def holder() -> str | None:
+        for rid in ROBOTS:
+            states = f.sniffer.of(rid, "state")
+            if states and any(a["actionId"] == pick and a["actionStatus"] in (
+                    "WAITING", "INITIALIZING", "RUNNING") for a in states[-1][1]["actionStates"]):
+                return rid
+        return None
+
+    wait_for(lambda: holder() is not None, 30.0, "vda-2's pick in an AGV's order")
+    robot = str(holder())
+    t_cancel = time.monotonic()
+    f.client.cancel("vda-2")
+    wait_for(lambda: bool(_cancel_orders(f, t_cancel, (robot,))), 30.0,
+             f"cancelOrder to reach {robot}")
+    t_sent, _, cancel_id = _cancel_orders(f, t_cancel, (robot,))[0]
+
+    def ended() -> bool:
+        for _, st in f.sniffer.of(robot, "state"):
+            status = {a["actionId"]: a["actionStatus"] for a in st["actionStates"]}
+            if status.get(cancel_id) == "FINISHED" and status.get(pick) == "FAILED":
+                return True
+        return False
+
+    wait_for(ended, 30.0, f"{robot} to report cancelOrder FINISHED and {pick} FAILED")
+    wait_for(lambda: any(t >= t_sent for t, _ in f.sniffer.of(robot, "order")), 30.0,
+             f"a new order for {robot} after the cancel")
+    later = [m for t, m in f.sniffer.of(robot, "order") if t >= t_sent]
+    assert later[0]["orderUpdateId"] == 0, later[0]  # a new order, not an update
+    assert not any(a["actionId"] == pick for m in later for n in m["nodes"]
+                   for a in n["actions"])
+    wait_for(lambda: (st := f.watch.last("vda-2")) is not None and st.state == "cancelled",
+             30.0, "vda-2 cancelled")
+
+
+@pytest.mark.parametrize("kind", ["mosquitto", "amqtt"])
+def test_up_vda5050_runs_the_fleet_through_a_broker_it_starts(tmp_path: Path,
+                                                              kind: str) -> None:
+    """`up --vda5050 --vda5050-broker KIND` starts that broker (mosquitto, or amqtt as
+    `antfleet mqtt-broker`), the bridge and VDA agents; an order completes and Ctrl-C
+    stops everything cleanly, the broker too."""
+    from schemas.orders import Order, TaskSpec, TimeWindow
+
+    if kind == "mosquitto" and MOSQUITTO is None:
         pytest.skip("no mosquitto (Debian's MQTT broker): `make broker` installs it as root")
+    if kind == "amqtt" and not AMQTT:
+        pytest.skip("no amqtt (pip install amqtt)")
     port = free_port()
     ep = endpoint(port)
     run = tmp_path / "run"
     up = spawn(["up", "--robots", "2", "--speed", "20", "--listen", ep, "--vda5050",
-                "--run-dir", str(run), "--quiet"], tmp_path / "up.log")
+                "--vda5050-broker", kind, "--run-dir", str(run), "--quiet"],
+               tmp_path / "up.log")
     try:
         wait_port(port, 60.0)
         with FleetClient(SessionSettings(connect=(ep,)), timeout=10.0) as client:
@@ -292,5 +369,10 @@ def test_up_vda5050_runs_the_fleet_through_a_broker_it_starts(tmp_path: Path) ->
     finally:
         if up.poll() is None:
             stop(up)
+    assert f"({kind}, started here)" in (tmp_path / "up.log").read_text()
     assert "FINISHED" in (run / "agent-r1.log").read_text() + (run / "agent-r2.log").read_text()
     assert "OFFLINE: token dropped" in (run / "bridge.log").read_text()
+    if kind == "amqtt":
+        log = (run / "broker.log").read_text()
+        assert "antfleet mqtt-broker: amqtt" in log and log.rstrip().endswith(
+            "antfleet mqtt-broker: stopped"), log

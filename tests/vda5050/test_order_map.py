@@ -328,3 +328,44 @@ def test_random_plans_give_valid_orders(steps: list[tuple[tuple[float, float], f
     held = {n.sequenceId: [a.actionId for a in n.actions] for o in orders for n in o.nodes}
     assert sorted(a for ids in held.values() for a in ids) == sorted(f"o1:t{w}"
                                                                      for w in task_wps)
+
+
+def test_a_plan_from_a_lead_point_on_a_released_edge_is_stitched(
+        stamper: HeaderStamper, schema_valid: Check) -> None:
+    """A moving robot's replan starts at a lead point ahead of it, between two released
+    nodes: aligned from the edge's start, it is an update, not a cancel; twice in a row
+    too (the robot still on that edge). Off the edge, or onto another node, it is not."""
+    plan = make_plan(line(8))
+    order, track = new_order(plan, 5, stamper.stamp(Topic.ORDER, NOW), SETTINGS)
+    # The AGV passed x = 1.0 (node 2, sequenceId 4) and drives to 1.5.
+    lead = make_plan([(1.2, 0.0, 0.0), *line(8)[3:]], revision=4)
+    assert base_change(track, lead, 4, last_node_sequence_id=4) is None
+    upd, t2 = stitch(track, lead, 5, stamper.stamp(Topic.ORDER, NOW), SETTINGS,
+                     last_node_sequence_id=4)
+    schema_valid("order", upd)
+    _check_stitched(order, track, upd)
+    assert (upd.orderId, upd.orderUpdateId) == (order.orderId, 1)
+    assert [(n.nodeId, n.sequenceId) for n in upd.nodes] == [
+        (node_id(2.5, 0), 10), (node_id(3.0, 0), 12), (node_id(3.5, 0), 14)]
+    assert (t2.nodes[0].nodeId, t2.stops[0].x) == (node_id(1.0, 0), 1.2)
+    again = make_plan([(1.4, 0.0, 0.0), *line(8)[3:]], revision=5)
+    assert base_change(t2, again, 5, last_node_sequence_id=4) is None
+    off = make_plan([(1.2, 0.2, 0.0), *line(8)[3:]], revision=6)
+    assert "not on the released base" in str(base_change(t2, off, 4, last_node_sequence_id=4))
+    skip = make_plan([(1.2, 0.0, 0.0), *line(8)[4:]], revision=7)
+    assert base_change(t2, skip, 4, last_node_sequence_id=4) is not None
+    ahead = make_plan([(2.2, 0.0, 0.0), *line(8)[5:]], revision=8)  # not reached yet
+    assert base_change(t2, ahead, 4, last_node_sequence_id=4) is not None
+
+
+def test_removed_work_names_the_unended_task_actions_a_plan_drops(
+        stamper: HeaderStamper) -> None:
+    """Base or horizon alike; an action the AGV ended is no removed work."""
+    from vda5050.order_map import removed_work
+
+    plan = make_plan(line(6), tasks=[("o1", "a", 1), ("o1", "b", 4), ("o2", "c", 5)])
+    _, track = new_order(plan, 2, stamper.stamp(Topic.ORDER, NOW), SETTINGS)
+    keep_c = plan.model_copy(update={"revision": 1, "tasks": plan.tasks[2:]})
+    assert removed_work(track, keep_c) == ["o1:a", "o1:b"]
+    assert removed_work(track, keep_c, ended={"o1:a"}) == ["o1:b"]
+    assert removed_work(track, plan) == []

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 from typing import Any
 
+import pytest
+
 from schemas.config import RobotConfig
 from schemas.robot import DoneAck, RobotMode
 from tests.vda5050.conftest import Check
 from tests.vda5050.samples import NOW, line, make_plan
+from tests.vda5050_bridge.conftest import slower
 from vda5050.messages.instant_actions import InstantActions
 from vda5050.messages.order import Order
 from vda5050.messages.state import ActionStatus, State
@@ -19,9 +22,16 @@ from vda5050_bridge.link import Outgoing, RobotLink
 SETTINGS = OrderSettings(map_id="warehouse", service_time_key="duration")
 
 
-def _pair() -> tuple[RobotLink, SimAgv]:
-    link = RobotLink("r1", "antfleet", "r1", SETTINGS, lookahead_s=2.0, incarnation="inc")
-    agv = SimAgv(RobotConfig(robot_id="r1", start="dock1"), "warehouse", 0.0, 0.0, 0.0, 0.0)
+ROBOT = RobotConfig(robot_id="r1", start="dock1")
+
+
+def _pair(admit: bool = True) -> tuple[RobotLink, SimAgv]:
+    """A link and its AGV; `admit`: the AGV's factsheet already read (it fits)."""
+    link = RobotLink(ROBOT, SETTINGS, lookahead_s=2.0, incarnation="inc")
+    agv = SimAgv(ROBOT, "warehouse", 0.0, 0.0, 0.0, 0.0)
+    if admit:
+        assert link.on_factsheet(agv.factsheet(NOW).to_bytes(), NOW) == (
+            [], "factsheet fits the fleet")
     return link, agv
 
 
@@ -45,7 +55,9 @@ def _run(link: RobotLink, agv: SimAgv, until: float, sent: list[Any],
         sent += out
         _deliver(agv, out, t)
         agv.tick(t)
-        reading = link.on_state(agv.state(t, NOW).to_bytes(), t)
+        reading = link.on_state(agv.state(t, NOW).to_bytes(), t, NOW)
+        sent += reading.send
+        _deliver(agv, reading.send, t)
         readings.append(reading)
         t += step
     return readings
@@ -87,16 +99,18 @@ def test_a_changed_route_cancels_and_replaces(schema_valid: Check) -> None:
     link.on_state(agv.state(0.3, NOW).to_bytes(), 0.3)
     other = make_plan([(0.0, 0.0, 0.0), (0.0, 0.5, 0.0)], revision=1)
     out, _, _ = link.on_plan(other.to_bytes(), 0.3, NOW)
-    assert [o.topic for o in out] == [Topic.INSTANT_ACTIONS, Topic.ORDER]
-    for o in out:
-        schema_valid(o.topic.value, o.message)
-    _deliver(agv, out[:1], 0.3)
+    assert [o.topic for o in out] == [Topic.INSTANT_ACTIONS]
+    assert link.on_state(agv.state(0.3, NOW).to_bytes(), 0.3, NOW).send == []  # not yet
+    _deliver(agv, out, 0.3)
     st = agv.state(0.3, NOW)
     pick = next(a for a in st.actionStates if a.actionType == "pick")
     assert pick.actionStatus is ActionStatus.FAILED  # cancelled with its order
-    reading = link.on_state(st.to_bytes(), 0.3)
+    reading = link.on_state(st.to_bytes(), 0.3, NOW)
     assert reading.events == []  # a cancelled order's FAILED actions are no fault
-    _deliver(agv, out[1:], 0.3)
+    assert [o.topic for o in reading.send] == [Topic.ORDER]  # the cancel ended: the order
+    for o in out + reading.send:
+        schema_valid(o.topic.value, o.message)
+    _deliver(agv, reading.send, 0.3)
     assert agv.order_id == "r1.inc7.1"
 
 
@@ -107,7 +121,7 @@ def test_junk_and_foreign_states_never_raise() -> None:
     other = agv.state(0.0, NOW).model_copy(update={"serialNumber": "r2"})
     r = link.on_state(State.model_validate(other.model_dump()).to_bytes(), 0.0)
     assert r.state is None and "ignored" in r.log[0]
-    assert link.on_connection(b"[]")[0] is None
+    assert link.on_connection(b"[]", NOW)[0] == [] and not link.alive
 
 
 def test_config_gives_each_robot_a_unique_vda_identity() -> None:
@@ -140,14 +154,16 @@ def test_an_agv_back_without_its_order_gets_it_again() -> None:
 
     link, agv = _pair()
     hdr = agv.stamper.stamp(Topic.CONNECTION, NOW)
-    assert link.on_connection(connection(hdr, ConnectionState.ONLINE).to_bytes())[0] is True
+    link.on_connection(connection(hdr, ConnectionState.ONLINE).to_bytes(), NOW)
+    assert link.live
     link.on_plan(make_plan(line(4), tasks=[("o1", "t1", 3)]).to_bytes(), 0.0, NOW)  # lost
     hdr = agv.stamper.stamp(Topic.CONNECTION, NOW)
-    assert link.on_connection(connection(hdr, ConnectionState.CONNECTIONBROKEN).to_bytes())[0] \
-        is False
+    link.on_connection(connection(hdr, ConnectionState.CONNECTIONBROKEN).to_bytes(), NOW)
+    assert not link.live
     fresh = _pair()[1]
     hdr = fresh.stamper.stamp(Topic.CONNECTION, NOW)
-    assert link.on_connection(connection(hdr, ConnectionState.ONLINE).to_bytes())[0] is True
+    assert link.on_connection(connection(hdr, ConnectionState.ONLINE).to_bytes(), NOW)[0] == []
+    assert link.live
     reading = link.on_state(fresh.state(1.0, NOW).to_bytes(), 1.0, NOW)
     assert [o.topic for o in reading.send] == [Topic.ORDER], reading.log
     _deliver(fresh, reading.send, 1.0)
@@ -169,6 +185,133 @@ def test_a_stitch_after_a_finished_order_keeps_the_next_replacement_a_cancel() -
     _deliver(agv, out, 5.0)
     other = make_plan([(0.5, 0.0, 0.0), (0.5, 0.5, 0.0)], revision=2)
     out, _, _ = link.on_plan(other.to_bytes(), 5.0, NOW)
-    assert [o.topic for o in out] == [Topic.INSTANT_ACTIONS, Topic.ORDER]
+    assert [o.topic for o in out] == [Topic.INSTANT_ACTIONS]
+    _deliver(agv, out, 5.0)
+    out = link.on_state(agv.state(5.0, NOW).to_bytes(), 5.0, NOW).send
+    assert [o.topic for o in out] == [Topic.ORDER]
     _deliver(agv, out, 5.0)
     assert agv.order_id == "r1.inc7.2"
+
+
+def _until(link: RobotLink, agv: SimAgv, t: float, done: Any, sent: list[Any],
+           step: float = 0.1, limit: float = 30.0) -> float:
+    """Drive the pair from fleet time `t` until `done(agv)`; returns the time reached."""
+    while not done(agv):
+        assert t < limit, "the AGV never got there"
+        t += step
+        _run_from(link, agv, t, sent)
+    return t
+
+
+def _run_from(link: RobotLink, agv: SimAgv, t: float, sent: list[Any]) -> None:
+    agv.tick(t)
+    out = link.tick(t, NOW)
+    sent += out
+    _deliver(agv, out, t)
+    agv.tick(t)
+    reading = link.on_state(agv.state(t, NOW).to_bytes(), t, NOW)
+    sent += reading.send
+    _deliver(agv, reading.send, t)
+
+
+def _status(agv: SimAgv, action: str) -> ActionStatus | None:
+    st = agv.actions.get(action)
+    return st.actionStatus if st is not None else None
+
+
+@pytest.mark.parametrize("where", ["horizon", "serving"])
+def test_a_dropped_task_reaches_the_agv_as_cancel_order(where: str,
+                                                        schema_valid: Check) -> None:
+    """A revision that only drops a task, on the horizon or being served (the base is
+    unchanged, so stitching would fit): cancelOrder first (6.6.3), the pick FAILED (no
+    fault on the bus), then the new order, which the AGV takes."""
+    from vda5050.order_map import base_change, granted_base_end
+
+    link, agv = _pair()
+    # Waypoints: 0 1 2 2' 3 4 5 6 7 (a hold at point 2); the base ends at the hold.
+    at = 8 if where == "horizon" else 3
+    plan = make_plan(line(8, hold_at=[2]), tasks=[("o1", "t1", at)])
+    out, _, _ = link.on_plan(plan.to_bytes(), 0.0, NOW)
+    sent = list(out)
+    _deliver(agv, out, 0.0)
+    want = ActionStatus.WAITING if where == "horizon" else ActionStatus.RUNNING
+    t = _until(link, agv, 0.0, lambda a: _status(a, "o1:t1") is want and not a.run, sent)
+    dropped = plan.model_copy(update={"revision": 1, "tasks": []})
+    assert link.track is not None
+    assert base_change(link.track, dropped, granted_base_end(dropped, t, 2.0),
+                       link.last_seq) is None  # the base alone would let it be stitched
+    out, events, log = link.on_plan(dropped.to_bytes(), t, NOW)
+    assert [o.topic for o in out] == [Topic.INSTANT_ACTIONS], log
+    assert isinstance(out[0].message, InstantActions)
+    assert [a.actionType for a in out[0].message.actions] == ["cancelOrder"]
+    assert "drops o1:t1" in log[0]
+    _deliver(agv, out, t)
+    assert _status(agv, "o1:t1") is ActionStatus.FAILED
+    cancel_id = out[0].message.actions[0].actionId
+    assert _status(agv, cancel_id) is ActionStatus.FINISHED
+    reading = link.on_state(agv.state(t, NOW).to_bytes(), t, NOW)
+    assert reading.events == [] and [o.topic for o in reading.send] == [Topic.ORDER]
+    for o in out + reading.send:
+        schema_valid(o.topic.value, o.message)
+    _deliver(agv, reading.send, t)
+    assert agv.order_id == "r1.inc7.1" and not events
+
+
+def test_a_factsheet_admits_or_refuses_the_agv() -> None:
+    """ONLINE without a factsheet: factsheetRequest, no token, plans held, states give
+    nothing. A factsheet below the config refuses it, naming the field; one that fits
+    admits it and its next state gets the held plan. A factsheet that stops fitting
+    cancels its order."""
+    from vda5050.connection_map import connection
+    from vda5050.messages.connection import ConnectionState
+
+    link, agv = _pair(admit=False)
+    hdr = agv.stamper.stamp(Topic.CONNECTION, NOW)
+    out, line_ = link.on_connection(connection(hdr, ConnectionState.ONLINE).to_bytes(), NOW)
+    assert "factsheetRequest sent" in line_ and not link.live
+    _deliver(agv, out, 0.0)
+    assert agv.want_factsheet
+    out, _, log = link.on_plan(make_plan(line(4), tasks=[("o1", "t1", 3)]).to_bytes(), 0.0,
+                               NOW)
+    assert out == [] and "held" in log[0]
+    assert link.on_state(agv.state(0.1, NOW).to_bytes(), 0.1, NOW).state is None
+    slow = slower(agv.factsheet(NOW), 0.5)
+    out, line_ = link.on_factsheet(slow.to_bytes(), NOW)
+    assert line_ == ("refused: factsheet physicalParameters.speedMax 0.5 m/s below the "
+                     "fleet's 1 m/s") and out == [] and not link.live
+    out, line_ = link.on_factsheet(agv.factsheet(NOW).to_bytes(), NOW)
+    assert line_ == "factsheet fits the fleet" and link.live
+    reading = link.on_state(agv.state(0.2, NOW).to_bytes(), 0.2, NOW)
+    assert [o.topic for o in reading.send] == [Topic.ORDER] and reading.state is not None
+    _deliver(agv, reading.send, 0.2)
+    out, line_ = link.on_factsheet(slow.to_bytes(), NOW)
+    assert [o.topic for o in out] == [Topic.INSTANT_ACTIONS] and not link.live
+    _deliver(agv, out, 0.3)
+    assert _status(agv, "o1:t1") is ActionStatus.FAILED
+
+
+def test_a_lost_cancel_is_sent_again() -> None:
+    """A cancelOrder the AGV never lists (lost while it was away) goes again after
+    CANCEL_RETRY_S wall; the new order waits for it to end."""
+    from datetime import timedelta
+
+    from vda5050_bridge.link import CANCEL_RETRY_S
+
+    link, agv = _pair()
+    out, _, _ = link.on_plan(make_plan(line(4), tasks=[("o1", "t1", 3)]).to_bytes(), 0.0, NOW)
+    _deliver(agv, out, 0.0)
+    agv.tick(0.3)
+    link.on_state(agv.state(0.3, NOW).to_bytes(), 0.3, NOW)
+    out, _, _ = link.on_plan(make_plan([(0.0, 0.0, 0.0), (0.0, 0.5, 0.0)], revision=1)
+                             .to_bytes(), 0.3, NOW)
+    assert [o.topic for o in out] == [Topic.INSTANT_ACTIONS]  # lost: not delivered
+    soon = NOW + timedelta(seconds=CANCEL_RETRY_S / 2)
+    assert link.on_state(agv.state(0.4, soon).to_bytes(), 0.4, soon).send == []
+    later = NOW + timedelta(seconds=CANCEL_RETRY_S + 0.5)
+    again = link.on_state(agv.state(0.5, later).to_bytes(), 0.5, later).send
+    assert [o.topic for o in again] == [Topic.INSTANT_ACTIONS]
+    _deliver(agv, again, 0.5)
+    out = link.on_state(agv.state(0.6, later).to_bytes(), 0.6, later).send
+    assert [o.topic for o in out] == [Topic.ORDER]
+    _deliver(agv, out, 0.6)
+    assert agv.order_id == "r1.inc7.1"
