@@ -295,10 +295,34 @@ class _Alignment:
 
 
 ON_EDGE_M = 0.01  # a lead point this near a released edge lies on it (ids are in mm)
+# How far ahead of the AGV's last node a new plan may start and still continue the base:
+# the dispatcher starts a moving robot's plan LEAD_M (0.4 m) plus up to 0.3 m past its
+# last report, which itself may be an edge (0.5 m) past its last node. Further ahead, a
+# loop in the base could be taken for the plan's start.
+AHEAD_M = 1.5
 
 
-def _reached(track: OrderTrack, i: int, last_node_sequence_id: int | None) -> bool:
-    return last_node_sequence_id is None or track.nodes[i].sequenceId <= last_node_sequence_id
+def _last_index(track: OrderTrack, last_node_sequence_id: int | None) -> int:
+    """Index in track.nodes of the AGV's last node (0 before any state of this order)."""
+    if last_node_sequence_id is None:
+        return 0
+    return max((last_node_sequence_id - track.nodes[0].sequenceId) // 2, 0)
+
+
+def _near(track: OrderTrack, candidates: list[int], last_node_sequence_id: int | None
+          ) -> list[int]:
+    """`candidates` (node indices) the plan may start from, nearest the AGV first: its
+    last node or behind it (the dispatcher's view lags), then ahead of it along the base
+    by at most AHEAD_M (the dispatcher leads a moving robot)."""
+    k = _last_index(track, last_node_sequence_id)
+    behind = sorted((i for i in candidates if i <= k), reverse=True)
+    ahead = []
+    for i in sorted(i for i in candidates if i > k):
+        run = sum(math.hypot(track.stops[j + 1].x - track.stops[j].x,
+                             track.stops[j + 1].y - track.stops[j].y) for j in range(k, i))
+        if run <= AHEAD_M:
+            ahead.append(i)
+    return behind + ahead
 
 
 def _on_edge(p: Stop, a: Stop, b: Stop) -> bool:
@@ -311,16 +335,14 @@ def _on_edge(p: Stop, a: Stop, b: Stop) -> bool:
         a.x + f * dx - p.x, a.y + f * dy - p.y) <= ON_EDGE_M
 
 
-def _lead_anchors(track: OrderTrack, stops: tuple[Stop, ...],
-                  last_node_sequence_id: int | None) -> list[int]:
+def _lead_edges(track: OrderTrack, stops: tuple[Stop, ...]) -> list[int]:
     """Released edges nodes[i] -> nodes[i+1] that the plan's first stop lies on, with
-    nodes[i] reached and nodes[i+1] the plan's second stop: a moving robot's plan starts
-    at a lead point ahead of it (dispatcher `scheduler.LEAD_M`), between two nodes."""
+    nodes[i+1] the plan's second stop: a moving robot's plan starts at a lead point
+    ahead of it (dispatcher `scheduler.LEAD_M`), between two nodes."""
     if len(stops) < 2 or stops[0].tasks:
         return []
     return [i for i in range(track.decision)
             if track.nodes[i + 1].nodeId == stops[1].node_id
-            and _reached(track, i, last_node_sequence_id)
             and _on_edge(stops[0], track.stops[i], track.stops[i + 1])]
 
 
@@ -332,19 +354,15 @@ def _align(track: OrderTrack, plan: Plan, base_end: int,
         stops = route(plan)
         if not stops:
             return "the new plan has no waypoints"
-        # A plan starts at the robot's last node or behind it (the dispatcher's view
-        # lags the AGV's), never ahead; with a loop in the base a node occurs twice,
-        # and the occurrence nearest behind the robot is meant.
-        anchors = [i for i in range(track.decision + 1)
-                   if track.nodes[i].nodeId == stops[0].node_id
-                   and _reached(track, i, last_node_sequence_id)]
-        leads = _lead_anchors(track, stops, last_node_sequence_id)
-        if last_node_sequence_id is not None:
-            anchors.reverse()
-            leads.reverse()
+        # With a loop in the base a node occurs twice: the occurrence nearest the AGV
+        # is meant.
+        anchors = _near(track, [i for i in range(track.decision + 1)
+                                if track.nodes[i].nodeId == stops[0].node_id],
+                        last_node_sequence_id)
+        leads = _near(track, _lead_edges(track, stops), last_node_sequence_id)
         if not anchors and not leads:
             return (f"the new plan starts at {stops[0].node_id}, not on the released base "
-                    f"({track.nodes[0].nodeId} .. {track.decision_node.nodeId})")
+                    f"({track.nodes[0].nodeId} .. {track.decision_node.nodeId}) near the AGV")
     b = _base_stop(plan, stops, base_end)
     reason = ""
     for anchor, lead in [(i, False) for i in anchors] + [(i, True) for i in leads]:
@@ -368,7 +386,7 @@ def _mismatch(track: OrderTrack, stops: tuple[Stop, ...], anchor: int, b: int,
             return (f"the new plan leaves the released base at {sent.nodeId} (sequenceId "
                     f"{sent.sequenceId}) for {stops[j].node_id}")
         ahead = last_node_sequence_id is None or sent.sequenceId > last_node_sequence_id
-        if j > 0 and ahead:
+        if (j > 0 or last_node_sequence_id is not None) and ahead:
             have = sorted(a.actionId for a in sent.actions)
             want = sorted(action_id(t.order_id, t.task_id) for t in stops[j].tasks)
             if have != want:

@@ -334,7 +334,8 @@ def test_a_plan_from_a_lead_point_on_a_released_edge_is_stitched(
         stamper: HeaderStamper, schema_valid: Check) -> None:
     """A moving robot's replan starts at a lead point ahead of it, between two released
     nodes: aligned from the edge's start, it is an update, not a cancel; twice in a row
-    too (the robot still on that edge). Off the edge, or onto another node, it is not."""
+    too (the robot still on that edge), and from an edge a little ahead of the AGV's last
+    node. Off the edge, onto another node, or too far ahead, it is not."""
     plan = make_plan(line(8))
     order, track = new_order(plan, 5, stamper.stamp(Topic.ORDER, NOW), SETTINGS)
     # The AGV passed x = 1.0 (node 2, sequenceId 4) and drives to 1.5.
@@ -354,8 +355,11 @@ def test_a_plan_from_a_lead_point_on_a_released_edge_is_stitched(
     assert "not on the released base" in str(base_change(t2, off, 4, last_node_sequence_id=4))
     skip = make_plan([(1.2, 0.0, 0.0), *line(8)[4:]], revision=7)
     assert base_change(t2, skip, 4, last_node_sequence_id=4) is not None
-    ahead = make_plan([(2.2, 0.0, 0.0), *line(8)[5:]], revision=8)  # not reached yet
-    assert base_change(t2, ahead, 4, last_node_sequence_id=4) is not None
+    # Ahead of the AGV (the dispatcher extrapolates): within AHEAD_M along the base, yes.
+    ahead = make_plan([(2.2, 0.0, 0.0), *line(8)[5:]], revision=8)
+    assert base_change(t2, ahead, 3, last_node_sequence_id=4) is None
+    far = make_plan([(3.2, 0.0, 0.0), *line(8)[7:]], revision=9)
+    assert base_change(t2, far, 1, last_node_sequence_id=4) is not None
 
 
 def test_removed_work_names_the_unended_task_actions_a_plan_drops(
