@@ -36,16 +36,16 @@ browser:
 	  fi; }
 
 # The VDA 5050 tests run a real MQTT broker: Debian's mosquitto, installed the same way.
-# Without it those tests skip, saying why.
+# Without it they run on pip's amqtt (a dependency), slower to start.
 broker:
 	@command -v mosquitto >/dev/null 2>&1 || test -x /usr/sbin/mosquitto || { \
 	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
 	    echo "make: installing Debian's mosquitto for the VDA 5050 tests"; \
 	    { apt-get update -qq && DEBIAN_FRONTEND=noninteractive \
 	      apt-get install -y -qq mosquitto >/dev/null; } || \
-	      echo "make: could not install mosquitto: the VDA 5050 broker tests will skip"; \
+	      echo "make: could not install mosquitto: the VDA 5050 broker tests use amqtt"; \
 	  else \
-	    echo "make: no mosquitto and no root apt-get to install it: the VDA 5050 broker tests will skip"; \
+	    echo "make: no mosquitto and no root apt-get to install it: the VDA 5050 broker tests use amqtt"; \
 	  fi; }
 
 test: warm browser broker

@@ -36,7 +36,7 @@ import math
 import re
 from bisect import bisect_right
 from collections.abc import Collection
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Annotated
 
 from pydantic import Field
@@ -291,7 +291,7 @@ def new_order(plan: Plan, base_end: int, header: HeaderFields, settings: OrderSe
 @dataclass(frozen=True)
 class _Alignment:
     stops: tuple[Stop, ...]
-    anchor: int  # index in track.nodes of stops[0] (or of the node behind its lead point)
+    anchor: int  # index in track.nodes of stops[0]
 
 
 ON_EDGE_M = 0.01  # a lead point this near a released edge lies on it (ids are in mm)
@@ -365,23 +365,29 @@ def _align(track: OrderTrack, plan: Plan, base_end: int,
                     f"({track.nodes[0].nodeId} .. {track.decision_node.nodeId}) near the AGV")
     b = _base_stop(plan, stops, base_end)
     reason = ""
-    for anchor, lead in [(i, False) for i in anchors] + [(i, True) for i in leads]:
-        reason = _mismatch(track, stops, anchor, b, last_node_sequence_id, lead)
+    tries = [(stops, i) for i in anchors] + [(_as_node(stops, track, i), i) for i in leads]
+    for cand, anchor in tries:
+        reason = _mismatch(track, cand, anchor, b, last_node_sequence_id)
         if not reason:
-            return _Alignment(stops, anchor)
+            return _Alignment(cand, anchor)
     return reason
 
 
+def _as_node(stops: tuple[Stop, ...], track: OrderTrack, i: int) -> tuple[Stop, ...]:
+    """`stops` with the lead point standing for node i, the start of the edge it lies on:
+    the order keeps that node (and the track its position), the plan its waypoints."""
+    node = track.stops[i]
+    return (replace(stops[0], node_id=node.node_id, x=node.x, y=node.y), *stops[1:])
+
+
 def _mismatch(track: OrderTrack, stops: tuple[Stop, ...], anchor: int, b: int,
-              last_node_sequence_id: int | None, lead: bool = False) -> str:
+              last_node_sequence_id: int | None) -> str:
     dec = track.decision_node
     for j in range(track.decision - anchor + 1):
         sent = track.nodes[anchor + j]
         if j >= len(stops):
             return (f"the new plan ends at {stops[-1].node_id} before the released decision "
                     f"point {dec.nodeId} (sequenceId {dec.sequenceId})")
-        if j == 0 and lead:
-            continue  # the lead point stands for the reached node behind it
         if stops[j].node_id != sent.nodeId:
             return (f"the new plan leaves the released base at {sent.nodeId} (sequenceId "
                     f"{sent.sequenceId}) for {stops[j].node_id}")

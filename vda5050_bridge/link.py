@@ -36,7 +36,7 @@ from schemas.config import RobotConfig
 from schemas.errors import SchemaError
 from schemas.robot import MAX_DONE_LISTED, DoneTask, EventKind, Plan, RobotEvent, RobotState
 from vda5050.connection_map import link_of
-from vda5050.errors import PlanNotMappable, PositionUnknown, VdaDecodeError
+from vda5050.errors import PlanNotMappable, PositionUnknown, VdaDecodeError, VdaError
 from vda5050.factsheet_check import check_factsheet
 from vda5050.instant_map import cancel_order, factsheet_request
 from vda5050.messages.common import Decodable
@@ -158,7 +158,8 @@ class RobotLink:
         log: list[str] = []
         try:
             return self._send(plan, now, wall, log), events, log
-        except PlanNotMappable as exc:
+        except VdaError as exc:  # PlanNotMappable, or BaseChanged had stitch and base_change
+            # disagreed: the plan is kept, the order left as it is
             return [], events, [*log, f"plan {plan.plan_id} rev {plan.revision} not sent: {exc}"]
 
     def _ack(self, plan: Plan) -> None:
@@ -283,7 +284,7 @@ class RobotLink:
         try:
             order, self.track = stitch(track, plan, end, self.stamper.stamp(Topic.ORDER, wall),
                                        self.settings, last_node_sequence_id=self.last_seq)
-        except PlanNotMappable:
+        except VdaError:  # the plan followed cannot grow (a base change waits for a plan)
             return []
         return [Outgoing(Topic.ORDER, order)]
 

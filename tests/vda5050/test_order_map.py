@@ -348,7 +348,11 @@ def test_a_plan_from_a_lead_point_on_a_released_edge_is_stitched(
     assert (upd.orderId, upd.orderUpdateId) == (order.orderId, 1)
     assert [(n.nodeId, n.sequenceId) for n in upd.nodes] == [
         (node_id(2.5, 0), 10), (node_id(3.0, 0), 12), (node_id(3.5, 0), 14)]
-    assert (t2.nodes[0].nodeId, t2.stops[0].x) == (node_id(1.0, 0), 1.2)
+    # The track keeps the edge's start node for the lead point (at its position), so the
+    # same plan stitches on as its holds pass.
+    assert (t2.nodes[0].nodeId, t2.stops[0].node_id, t2.stops[0].x, t2.stops[0].first) == (
+        node_id(1.0, 0), node_id(1.0, 0), 1.0, 0)
+    assert base_change(t2, lead, 5, last_node_sequence_id=4) is None
     again = make_plan([(1.4, 0.0, 0.0), *line(8)[3:]], revision=5)
     assert base_change(t2, again, 5, last_node_sequence_id=4) is None
     off = make_plan([(1.2, 0.2, 0.0), *line(8)[3:]], revision=6)

@@ -33,3 +33,16 @@ def test_vda_agent_without_a_broker_exits_3_in_one_line() -> None:
 def test_a_bad_broker_url_is_an_input_error() -> None:
     r = _run("agent", "--vda5050", "tcp://x:1", "--id", "r1")
     assert r.returncode == 1 and "is not mqtt://HOST:PORT" in r.stderr, r.stderr
+
+
+def test_mqtt_broker_on_a_taken_port_is_one_line() -> None:
+    """`antfleet mqtt-broker` where something listens already: one line, exit 1."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        r = _run("mqtt-broker", "--listen", f"127.0.0.1:{s.getsockname()[1]}")
+    assert r.returncode == 1, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "cannot listen on 127.0.0.1:" in lines[0], r.stderr

@@ -315,3 +315,28 @@ def test_a_lost_cancel_is_sent_again() -> None:
     assert [o.topic for o in out] == [Topic.ORDER]
     _deliver(agv, out, 0.6)
     assert agv.order_id == "r1.inc7.1"
+
+
+def test_a_replan_from_a_lead_point_while_driving_is_an_update() -> None:
+    """The dispatcher's replan of a moving robot starts 0.4 m ahead of it, between two
+    nodes: the bridge stitches it (same orderId, no cancelOrder, the AGV keeps driving),
+    keeps growing the base as the holds pass, and the task is done once."""
+    link, agv = _pair()
+    pts = line(10, hold_at=[7])
+    out, _, _ = link.on_plan(make_plan(pts, tasks=[("o1", "t1", 9)]).to_bytes(), 0.0, NOW)
+    sent = list(out)
+    _deliver(agv, out, 0.0)
+    t = _until(link, agv, 0.0, lambda a: a.run is not None and a.pose(a.t)[0] > 0.8, sent)
+    x = agv.pose(t)[0] + 0.4
+    ahead = [p for p in pts if p[0] > x + 0.01]
+    lead = make_plan([(x, 0.0, 0.0), *ahead], revision=1, t0=t,
+                     tasks=[("o1", "t1", len(ahead) + 1)])
+    out, _, log = link.on_plan(lead.to_bytes(), t, NOW)
+    assert [o.topic for o in out] == [Topic.ORDER], log
+    assert isinstance(out[0].message, Order) and out[0].message.orderId == "r1.inc7.0"
+    _deliver(agv, out, t)
+    _until(link, agv, t, lambda a: a.actions.get("o1:t1") is not None
+           and a.actions["o1:t1"].actionStatus is ActionStatus.FINISHED, sent)
+    assert not [o for o in sent if o.topic is Topic.INSTANT_ACTIONS]
+    assert {o.message.orderId for o in sent if isinstance(o.message, Order)} == {"r1.inc7.0"}
+    assert list(link.completions.finished) == [("o1", "t1")]
