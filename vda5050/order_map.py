@@ -20,7 +20,7 @@ later stops are the horizon, at most `max_horizon_nodes` of them. `stitch` exten
 the base of the order sent: same orderId, orderUpdateId + 1, the previous decision
 point as first node, unchanged. A new plan revision is stitched too when it drives
 the remaining base unchanged; otherwise (another route, different actions on a
-released node, a stop before the decision point) `base_change` says why, and
+released node, a wait before the decision point) `base_change` says why, and
 `replace_order` gives the cancelOrder and the new order the spec asks for (6.6.3).
 
 A moving robot's new plan starts at a lead point a little ahead of it, between two
@@ -294,6 +294,7 @@ class _Alignment:
     anchor: int  # index in track.nodes of stops[0]
 
 
+HOLD_S = 1e-3  # fleet s: a stop left later than reached by more than this is a wait
 ON_EDGE_M = 0.01  # a lead point this near a released edge lies on it (ids are in mm)
 # How far ahead of the AGV's last node a new plan may start and still continue the base:
 # the dispatcher starts a moving robot's plan LEAD_M (0.4 m) plus up to 0.3 m past its
@@ -398,10 +399,15 @@ def _mismatch(track: OrderTrack, stops: tuple[Stop, ...], anchor: int, b: int,
             if have != want:
                 return (f"the actions on released node {sent.nodeId} (sequenceId "
                         f"{sent.sequenceId}) change from {have} to {want}")
-    if b < track.decision - anchor:
-        s = stops[b]
-        return (f"the new plan stops at {s.node_id} (waypoint {s.last}) before the released "
-                f"decision point {dec.nodeId} (sequenceId {dec.sequenceId})")
+    # The base reaches past what the new plan grants (`b`): harmless where the plan only
+    # drives through, since the AGV arrives no sooner than driving there; a wait it
+    # would drive past (a reservation hold) is a change. A stop with tasks waits for
+    # its actions, which the loop above compared.
+    for s in stops[max(b, 0):track.decision - anchor]:
+        if s.leave_t - s.arrive_t > HOLD_S and not s.tasks:
+            return (f"the new plan holds at {s.node_id} (waypoint {s.first}, until t "
+                    f"{s.leave_t:.1f}) before the released decision point {dec.nodeId} "
+                    f"(sequenceId {dec.sequenceId})")
     return ""
 
 
@@ -451,7 +457,7 @@ def stitch(track: OrderTrack, plan: Plan, base_end: int, header: HeaderFields,
     stops, anchor = found.stops, found.anchor
     seq0 = track.nodes[anchor].sequenceId
     k_dec = track.decision - anchor
-    b = min(stop_of(stops, base_end), k_dec + settings.max_release_nodes)
+    b = max(k_dec, min(stop_of(stops, base_end), k_dec + settings.max_release_nodes))
     end = min(len(stops), b + 1 + settings.max_horizon_nodes)
     new = tuple(_node(stops[k], seq0 + 2 * k, k <= b, settings, drops, False)
                 for k in range(k_dec + 1, end))

@@ -233,13 +233,13 @@ def test_a_revision_that_keeps_the_base_is_stitched(stamper: HeaderStamper,
 
 @pytest.mark.parametrize("tail, base_end, tasks, why", [
     ([(1.0, 0.5, 0.0)], 2, (), "leaves the released base"),
-    ([(1.5, 0.0, 0.0), (2.0, 0.0, 0.0), (2.5, 0.0, 0.0)], 1, (), "stops at"),
+    ([(1.5, 0.0, 3.0), (2.0, 0.0, 0.0), (2.5, 0.0, 0.0)], 1, (), "holds at"),
     ([(1.5, 0.0, 0.0), (2.0, 0.0, 0.0)], 3, [("o9", "t9", 1)], "actions on released node"),
 ])
 def test_a_changed_base_needs_cancel_and_a_new_order(
         stamper: HeaderStamper, schema_valid: Check, tail: list[Point], base_end: int,
         tasks: list[tuple[str, str, int]], why: str) -> None:
-    """Another route, a stop before the decision point or new actions on released nodes:
+    """Another route, a wait before the decision point or new actions on released nodes:
     stitching refuses, and the replacement is a cancelOrder plus a fresh order."""
     plan = make_plan(line(6))
     order, track = new_order(plan, 4, stamper.stamp(Topic.ORDER, NOW), SETTINGS)
@@ -256,6 +256,21 @@ def test_a_changed_base_needs_cancel_and_a_new_order(
     assert [a.actionType for a in cancel.actions] == ["cancelOrder"]
     assert fresh.orderId == "r1.inc7.3" != order.orderId
     assert (fresh.orderUpdateId, fresh.nodes[0].sequenceId, t2.order_update_id) == (0, 0, 0)
+
+
+def test_a_plan_granting_less_but_driving_through_the_base_is_stitched(
+        stamper: HeaderStamper) -> None:
+    """A revision granted only to a node before the released decision point, driving
+    through the rest: the base cannot shrink, the AGV arrives no sooner than driving, so
+    the update keeps the decision point (and the horizon follows it)."""
+    plan = make_plan(line(8))
+    _, track = new_order(plan, 4, stamper.stamp(Topic.ORDER, NOW), SETTINGS)
+    new = _revision(make_plan(line(3)), 1, line(8)[3:], revision=3)
+    assert base_change(track, new, 1, last_node_sequence_id=2) is None
+    upd, t2 = stitch(track, new, 1, stamper.stamp(Topic.ORDER, NOW), SETTINGS,
+                     last_node_sequence_id=2)
+    assert upd.nodes[0].nodeId == node_id(2.0, 0) and not any(n.released for n in upd.nodes[1:])
+    assert t2.decision_node.nodeId == node_id(2.0, 0)
 
 
 def test_a_plan_starting_off_the_base_is_a_change(stamper: HeaderStamper) -> None:
