@@ -173,7 +173,7 @@ def test_generated_configs_set_max_message_size(tmp_path: Path, auth: str) -> No
     assert _load_gen_acl().main([str(FLEET), "--auth", auth, "--certs", str(tmp_path / "c"),
                                  "--out", str(tmp_path / "o")]) == 0
     paths = sorted((tmp_path / "o").glob("*.json5"))
-    assert len(paths) == 8
+    assert len(paths) == 9  # router, dispatcher, recorder, vda5050-bridge, client, 4 robots
     for path in paths:
         assert _get(path, router.MAX_MESSAGE_SIZE_PATH) == router.MAX_MESSAGE_SIZE, path.name
 
@@ -300,7 +300,8 @@ def test_gen_certs_keys_are_private(tmp_path: Path) -> None:
     for d in (out, out / "sub"):
         assert _mode(d) == 0o700
         keys = sorted(d.glob("*.key"))
-        assert len(keys) == 9  # ca, router, dispatcher, recorder, client, 4 robots
+        assert len(keys) == 10  # ca, router, dispatcher, recorder, vda5050-bridge, client,
+        # 4 robots
         assert {p.name: _mode(p) for p in d.iterdir() if p.is_file()} == {
             p.name: 0o600 for p in d.iterdir() if p.is_file()}
     assert "BEGIN PRIVATE KEY" in stale.read_text()
