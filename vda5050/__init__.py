@@ -25,6 +25,7 @@ from vda5050.order_map import (
     base_change,
     granted_base_end,
     new_order,
+    removed_work,
     replace_order,
     stitch,
 )
@@ -38,6 +39,7 @@ __all__ = [
     "StateReading", "TaskOutcome", "TaskSignal", "Topic", "TopicError", "VdaDecodeError",
     "VdaError", "base_change", "cancel_order", "check_factsheet", "connection",
     "granted_base_end", "link_of", "new_order", "parse", "parse_message", "parse_topic",
-    "read_state", "replace_order", "start_pause", "stitch", "stop_pause", "task_signals",
+    "read_state", "removed_work", "replace_order", "start_pause", "stitch", "stop_pause",
+    "task_signals",
     "topic",
 ]

@@ -183,9 +183,10 @@ class RobotLink:
     def _send(self, plan: Plan, now: float, wall: datetime, log: list[str]) -> list[Outgoing]:
         track = self.track
         if not plan.waypoints:
-            if track is not None and not self.order_finished and self._removed(track, plan):
+            dropped = [] if track is None or self.order_finished else self._removed(track, plan)
+            if track is not None and dropped:
                 log.append(f"cancelOrder {track.order_id}: the new plan has no waypoints "
-                           f"and drops {', '.join(self._removed(track, plan)[:5])}")
+                           f"and drops {', '.join(dropped[:5])}")
                 return self._cancel(wall)
             log.append(f"plan {plan.plan_id} rev {plan.revision} has no waypoints")
             return []
