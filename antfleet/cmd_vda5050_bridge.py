@@ -14,8 +14,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         description="A Zenoh client of the fleet and an MQTT client of the broker: each "
                     "robot of the config is the AGV uagv/v2/<manufacturer>/<serialNumber> "
                     "(robots.vda5050 in the config; default antfleet/<robot id>). Plans "
-                    "become orders (base released as the reservations grant), state "
-                    "becomes robots/<id>/state, connection the robot's liveliness token. "
+                    "become orders (base released as the reservations grant; a dropped "
+                    "task or a changed base is a cancelOrder first), state becomes "
+                    "robots/<id>/state; a robot is live while its AGV is ONLINE and its "
+                    "factsheet fits the config (a misfit is refused, logged by field). "
                     "SIGINT/SIGTERM stop it cleanly (exit 0); no broker or router within "
                     "--connect-timeout exits 3.")
     p.add_argument("--broker", required=True, metavar="mqtt://HOST:PORT",

@@ -431,9 +431,10 @@ def base_change(track: OrderTrack, plan: Plan, base_end: int,
     """Why `plan` (released to `base_end`) cannot continue `track`'s order; None if it can.
 
     The base cannot be taken back (6.6.2): a plan continues the order when it drives
-    the released nodes from where it starts (the robot's last node, or one behind it)
+    the released nodes from where it starts (a released node, or a lead point on a
+    released edge: at or behind the robot's last node, or up to `AHEAD_M` ahead of it)
     to the decision point unchanged, with the same actions on the nodes ahead of the
-    robot (`last_node_sequence_id`, from its state), and stops nowhere before it.
+    robot (`last_node_sequence_id`, from its state), and waits nowhere before it.
     """
     found = _align(track, plan, base_end, last_node_sequence_id)
     return found if isinstance(found, str) else None

@@ -85,3 +85,30 @@ def test_tcp_and_tls_endpoints_have_a_port_to_probe_and_the_others_none() -> Non
     for other in ("udp/127.0.0.1:7447", "quic/127.0.0.1:7447", "unixsock-stream//tmp/z",
                   "tcp/nohost"):
         assert port_of(other) is None, other
+
+
+def test_vda5050_children_and_the_bridge_identity(tmp_path: Path) -> None:
+    """up --vda5050: the broker (amqtt as our own command), the bridge with the
+    vda5050-bridge config of a --zenoh-config-dir, then VDA agents without Zenoh."""
+    import pytest
+
+    from antfleet.launcher import LaunchError, pick_broker
+
+    confs = tmp_path / "conf"
+    confs.mkdir()
+    for who in ("router", "dispatcher", "vda5050-bridge"):
+        (confs / f"{who}.json5").write_text("{}")
+    cfg = effective_config(None, 2, 10.0)
+    plan = LaunchPlan(config=cfg, config_path=tmp_path / "f.json", run_dir=tmp_path,
+                      endpoint="tcp/127.0.0.1:1", embedded_router=True, epoch=1.0,
+                      zenoh_config_dir=confs, vda5050="mqtt://127.0.0.1:1884",
+                      vda5050_broker="amqtt")
+    specs = {c.name: c for c in FleetProcesses(plan).specs()}
+    assert list(specs) == ["router", "dispatcher", "broker", "vda5050-bridge", "r1", "r2"]
+    assert specs["broker"].args == ["mqtt-broker", "--listen", "127.0.0.1:1884"]
+    bridge = specs["vda5050-bridge"].args
+    assert bridge[bridge.index("--zenoh-config") + 1] == str(confs / "vda5050-bridge.json5")
+    assert "--zenoh-config" not in specs["r1"].args and "--vda5050" in specs["r1"].args
+    with pytest.raises(LaunchError, match="not auto, mosquitto or amqtt"):
+        pick_broker("hivemq")
+    assert pick_broker("amqtt") == "amqtt"  # a dependency: always there
