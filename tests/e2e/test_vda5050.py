@@ -312,21 +312,23 @@ def _cancel_reaches_the_agv(f: VdaFleet, station: str) -> None:
         return None
 
     wait_for(lambda: holder() is not None, 30.0, "vda-2's pick in an AGV's order")
-    robot = str(holder())
-    t_cancel = time.monotonic()
+    t_held = time.monotonic()
     f.client.cancel("vda-2")
-    wait_for(lambda: bool(_cancel_orders(f, t_cancel, (robot,))), 30.0,
-             f"cancelOrder to reach {robot}")
-    t_sent, _, cancel_id = _cancel_orders(f, t_cancel, (robot,))[0]
 
-    def ended() -> bool:
-        for _, st in f.sniffer.of(robot, "state"):
-            status = {a["actionId"]: a["actionStatus"] for a in st["actionStates"]}
-            if status.get(cancel_id) == "FINISHED" and status.get(pick) == "FAILED":
-                return True
-        return False
+    def ended() -> tuple[str, str, float] | None:
+        """(robot, cancel actionId, its arrival) of a cancelOrder after the pick was seen
+        held whose AGV then reported it FINISHED and the pick FAILED (the robot holding
+        it: the dispatcher may move a task between the look and the cancel)."""
+        for t, rid, cid in _cancel_orders(f, t_held):
+            for _, st in f.sniffer.of(rid, "state"):
+                status = {a["actionId"]: a["actionStatus"] for a in st["actionStates"]}
+                if status.get(cid) == "FINISHED" and status.get(pick) == "FAILED":
+                    return rid, cid, t
+        return None
 
-    wait_for(ended, 30.0, f"{robot} to report cancelOrder FINISHED and {pick} FAILED")
+    wait_for(lambda: ended() is not None, 30.0,
+             f"cancelOrder to reach the AGV holding {pick}, FINISHED there and the pick FAILED")
+    robot, _, t_sent = ended() or ("", "", 0.0)
     wait_for(lambda: any(t >= t_sent for t, _ in f.sniffer.of(robot, "order")), 30.0,
              f"a new order for {robot} after the cancel")
     later = [m for t, m in f.sniffer.of(robot, "order") if t >= t_sent]
