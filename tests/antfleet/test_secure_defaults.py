@@ -29,7 +29,8 @@ from tests.procs import REPO, endpoint, free_port, spawn, stop, wait_port
 
 DEPLOY = REPO / "deploy"
 JSON5 = sorted(DEPLOY.rglob("*.json5"))
-UNITS = sorted((DEPLOY / "systemd").glob("*.service"))
+ALL_UNITS = sorted((DEPLOY / "systemd").glob("*.service"))
+UNITS = [p for p in ALL_UNITS if "etcd" not in p.name]  # on Zenoh: etcd's own unit is not
 FLEET = DEPLOY / "fleet.toml"
 SHIPPED_ROUTER = DEPLOY / "zenoh" / "router.json5"
 MIB = 1024 * 1024
@@ -117,7 +118,7 @@ def test_shipped_router_configs_listen_on_loopback(tmp_path: Path) -> None:
     env = _unit(DEPLOY / "systemd" / "antfleet-router.service")["Service"]["Environment"]
     assert "ANTFLEET_LISTEN=tls/127.0.0.1:7447" in env
     assert "endpoint = \"tcp/127.0.0.1:7447\"" in FLEET.read_text()
-    for path in [*JSON5, *UNITS, DEPLOY / "fleet.toml"]:
+    for path in [*JSON5, *ALL_UNITS, DEPLOY / "fleet.toml"]:
         # 0.0.0.0 only ever appears in comments that explain how to ask for it.
         code = [line for line in path.read_text().splitlines()
                 if not line.lstrip().startswith(("//", "#"))]
