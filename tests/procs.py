@@ -18,8 +18,9 @@ REPO = Path(__file__).resolve().parents[1]
 
 # A fleet's processes are up (its dispatcher sees every robot alive) within this many
 # wall seconds. A failure timeout only: start-up took 10-30 s with the load average at
-# 10-16 on 2 cores (imports and the numba cache loading in every process), over 40 s once.
-START_WALL_S = 120.0
+# 10-16 on 2 cores (imports and the numba cache loading in every process), over 40 s once,
+# and more than 120 s for eight robots with the load average at 20-27.
+START_WALL_S = 240.0
 
 
 def free_port() -> int:
