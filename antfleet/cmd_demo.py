@@ -34,9 +34,31 @@ def _until_stopped() -> None:
     stop_event(grace_s=None).wait()  # the launcher bounds each child's stop itself
 
 
-def _run(args: argparse.Namespace) -> int:
-    from antfleet.cli import main
+def _analyse(mcap: Path, out: Path) -> bool:
+    """Print the run's analysis, write its plots and CSV; False if footprints overlapped
+    (issue 20: the demo keeps every pair of robots apart, checked from the MCAP)."""
+    from antfleet.cli import CliError
+    from fleetlog.analyze import analyze, format_analysis, load_run, write_csv
+    from fleetlog.errors import FleetLogError
+    from fleetlog.plots import write_plots
 
+    try:
+        run = load_run(mcap)
+        result = analyze(run)
+        print(format_analysis(result))
+        written = write_csv(result, out / "csv") + write_plots(run, result, out / "plots")
+    except FleetLogError as exc:
+        raise CliError(str(exc)) from None
+    print("wrote " + ", ".join(written))
+    c = result.clearance
+    if c is not None and c.overlap:
+        print(f"demo: FAILED: the footprints of {c.robots[0]} and {c.robots[1]} overlapped "
+              f"at t={c.t:.2f} s")
+        return False
+    return True
+
+
+def _run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     res = run_demo(out, robots=args.robots, speed=args.speed, n_orders=args.orders,
                    seed=args.seed, web=args.web, web_allow_submit=args.web_allow_submit,
@@ -45,9 +67,8 @@ def _run(args: argparse.Namespace) -> int:
     print(f"demo: {res.accepted} orders accepted, {res.rejected} rejected, finished in "
           f"{res.wall_seconds:.1f} s wall: " + ", ".join(f"{k}={v}" for k, v in
                                                          sorted(counts.items())))
-    plots = out / "plots"
-    rc = main(["analyze", str(res.mcap), "--plot", str(plots), "--csv", str(out / "csv")])
-    print(f"demo: log {res.mcap}, plots in {plots}, tables in {out / 'csv'}, "
+    apart = _analyse(res.mcap, out)
+    print(f"demo: log {res.mcap}, plots in {out / 'plots'}, tables in {out / 'csv'}, "
           f"process logs in {res.run_dir}")
     unfinished = counts.get("unfinished", 0)
-    return 1 if rc or unfinished else 0
+    return 0 if apart and not unfinished else 1
