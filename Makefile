@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test check bench clean warm browser broker etcd
+.PHONY: demo test check bench clean warm sysdeps browser broker etcd
 
 $(STAMP): pyproject.toml
 	@echo "make: installing antfleet and its dependencies into $(VENV) (a few minutes the first time)"
@@ -21,47 +21,33 @@ warm: $(STAMP)
 demo: warm
 	$(BIN)/antfleet demo --out demo-out
 
-# The dashboard's browser test drives Debian's chromium through Playwright, whose own
-# browser download cannot work here (no internet beyond the package registries).
-# Installed when missing and we are root; otherwise the test fails saying so.
-browser:
-	@command -v chromium >/dev/null 2>&1 || { \
+# Programs the tests run that pip cannot provide, from Debian, installed when missing and
+# we are root (one apt-get update for all that are missing):
+#   chromium     the dashboard's browser test (Playwright's own download cannot work here;
+#                without it that test fails, saying why)
+#   mosquitto    the VDA 5050 tests' MQTT broker (without it they run on pip's amqtt)
+#   etcd-server  the hot-standby tests' 3-member cluster (without it they skip, saying why)
+# `make browser`, `make broker` and `make etcd` install one of them.
+DEPS_sysdeps := chromium=chromium mosquitto=mosquitto etcd=etcd-server
+DEPS_browser := chromium=chromium
+DEPS_broker := mosquitto=mosquitto
+DEPS_etcd := etcd=etcd-server
+sysdeps browser broker etcd:
+	@missing=""; for dep in $(DEPS_$@); do prog=$${dep%%=*}; \
+	  command -v $$prog >/dev/null 2>&1 || test -x /usr/sbin/$$prog || missing="$$missing $${dep#*=}"; \
+	done; \
+	if [ -n "$$missing" ]; then \
 	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
-	    echo "make: installing Debian's chromium for tests/e2e/test_web.py"; \
+	    echo "make: installing Debian's$$missing for the tests"; \
 	    { apt-get update -qq && DEBIAN_FRONTEND=noninteractive \
-	      apt-get install -y -qq chromium >/dev/null; } || \
-	      echo "make: could not install chromium: tests/e2e/test_web.py will fail"; \
+	      apt-get install -y -qq $$missing >/dev/null; } || \
+	      echo "make: could not install$$missing: the tests that need them say so"; \
 	  else \
-	    echo "make: no chromium and no root apt-get to install it: tests/e2e/test_web.py will fail"; \
-	  fi; }
+	    echo "make: no$$missing and no root apt-get to install it: the tests that need them say so"; \
+	  fi; \
+	fi
 
-# The VDA 5050 tests run a real MQTT broker: Debian's mosquitto, installed the same way.
-# Without it they run on pip's amqtt (a dependency), slower to start.
-broker:
-	@command -v mosquitto >/dev/null 2>&1 || test -x /usr/sbin/mosquitto || { \
-	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
-	    echo "make: installing Debian's mosquitto for the VDA 5050 tests"; \
-	    { apt-get update -qq && DEBIAN_FRONTEND=noninteractive \
-	      apt-get install -y -qq mosquitto >/dev/null; } || \
-	      echo "make: could not install mosquitto: the VDA 5050 broker tests use amqtt"; \
-	  else \
-	    echo "make: no mosquitto and no root apt-get to install it: the VDA 5050 broker tests use amqtt"; \
-	  fi; }
-
-# The hot-standby tests (tests/ha) run a real 3-member etcd cluster on loopback: Debian's
-# etcd-server, installed the same way. Without it those tests skip, saying why.
-etcd:
-	@command -v etcd >/dev/null 2>&1 || test -x /usr/bin/etcd || { \
-	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
-	    echo "make: installing Debian's etcd-server for the hot-standby tests"; \
-	    { apt-get update -qq && DEBIAN_FRONTEND=noninteractive \
-	      apt-get install -y -qq etcd-server >/dev/null; } || \
-	      echo "make: could not install etcd-server: the hot-standby tests will skip"; \
-	  else \
-	    echo "make: no etcd and no root apt-get to install it: the hot-standby tests will skip"; \
-	  fi; }
-
-test: warm browser broker etcd
+test: warm sysdeps
 	$(BIN)/python -m pytest -q
 
 check: $(STAMP)
