@@ -21,6 +21,10 @@ The policy (Zenoh 1.x ACL, `default_permission: "deny"`):
   `robots/<id>/alive` token and reads its plan (cached: zenoh-ext history) and the
   fleet status; it may not publish plans nor serve orders. With the dispatcher's
   credentials instead, the router would refuse every state, event and token it sends;
+- an operator pauses and resumes robots: only the dispatcher and the clients that are
+  operators (`operator_ids`: the fleet's `[[clients]]` with `operator = true`, or the
+  default client on a fleet that lists none) may query `robots/<id>/pause`, which the
+  robot itself serves (its agent, or the bridge for its AGV);
 - the recorder reads everything (samples and liveliness) and publishes nothing;
 - other routers (identity `router`, the router certificate) pass everything of the fleet.
 
@@ -144,9 +148,14 @@ def _adv(keys: Iterable[str]) -> tuple[str, ...]:
 
 
 def fleet_roles(fleet: str, robot_ids: Sequence[str],
-                client_ids: Sequence[str] = (DEFAULT_CLIENT,)) -> list[Role]:
-    """The roles of a fleet: dispatcher, recorder, other routers, one per client and robot."""
+                client_ids: Sequence[str] = (DEFAULT_CLIENT,),
+                operator_ids: Sequence[str] | None = None) -> list[Role]:
+    """The roles of a fleet: dispatcher, recorder, other routers, one per client and robot.
+
+    `operator_ids` (default: the default client if it is a client) may pause robots."""
     k = FleetKeys(fleet)
+    operators = set(operator_ids if operator_ids is not None else
+                    [c for c in client_ids if c == DEFAULT_CLIENT])
     everything = k.all()
     dispatcher = Role(
         identity=DISPATCHER,
@@ -156,6 +165,7 @@ def fleet_roles(fleet: str, robot_ids: Sequence[str],
         watch=(everything,),
         serve=(k.orders_submit(), k.orders_cancel(), k.orders_submit("*"),
                k.orders_cancel("*"), k.order_status(), k.map()),
+        ask=(k.robot_pause(),),
     )
     recorder = Role(identity=RECORDER, subscribe=(everything,), watch=(everything,),
                     ask=(k.map(),))
@@ -165,7 +175,8 @@ def fleet_roles(fleet: str, robot_ids: Sequence[str],
             subscribe=(k.order_status(), k.fleet_status(), k.robot_state()),
             watch=(k.dispatcher_alive(), k.robot_alive()),
             ask=(*((k.orders_submit(), k.orders_cancel()) if cid == DEFAULT_CLIENT else ()),
-                 k.orders_submit(cid), k.orders_cancel(cid), k.order_status(), k.map()),
+                 k.orders_submit(cid), k.orders_cancel(cid), k.order_status(), k.map(),
+                 *((k.robot_pause(),) if cid in operators else ())),
         )
         for cid in client_ids
     ]
@@ -175,6 +186,7 @@ def fleet_roles(fleet: str, robot_ids: Sequence[str],
                       for key in (k.robot_state(rid), k.robot_events(rid))),
         subscribe=(*(k.robot_plan(rid) for rid in robot_ids), k.fleet_status()),
         tokens=tuple(k.robot_alive(rid) for rid in robot_ids),
+        serve=tuple(k.robot_pause(rid) for rid in robot_ids),
     )
     router = Role(identity=ROUTER, everything=(everything,))
     robots = [
@@ -183,6 +195,7 @@ def fleet_roles(fleet: str, robot_ids: Sequence[str],
             publish=(k.robot_state(rid), k.robot_events(rid)),
             subscribe=(k.robot_plan(), k.robot_state(), k.fleet_status(), k.map()),
             tokens=(k.robot_alive(rid),),
+            serve=(k.robot_pause(rid),),
             watch=(k.robot_alive(), k.dispatcher_alive()),
             ask=(k.map(),),
         )
@@ -193,7 +206,8 @@ def fleet_roles(fleet: str, robot_ids: Sequence[str],
 
 
 def access_control(fleet: str, robot_ids: Sequence[str], auth: Auth = "tls",
-                   client_ids: Sequence[str] = (DEFAULT_CLIENT,)) -> dict[str, object]:
+                   client_ids: Sequence[str] = (DEFAULT_CLIENT,),
+                   operator_ids: Sequence[str] | None = None) -> dict[str, object]:
     """The router's `access_control` block: default deny, one subject and policy per identity.
 
     With `auth="tls"` identities are certificate common names (`cert_common_names`,
@@ -207,7 +221,7 @@ def access_control(fleet: str, robot_ids: Sequence[str], auth: Auth = "tls",
     rules: list[dict[str, object]] = []
     subjects: list[dict[str, object]] = []
     policies: list[dict[str, object]] = []
-    for role in fleet_roles(fleet, robot_ids, client_ids):
+    for role in fleet_roles(fleet, robot_ids, client_ids, operator_ids):
         rule_ids: list[str] = []
         for verb, steps, keys in role.grants():
             for flow in ("ingress", "egress"):
@@ -252,7 +266,8 @@ def tls_block(root_ca: str, certificate: str, private_key: str, *,
 def router_config(fleet: str, robot_ids: Sequence[str], listen: Sequence[str], *,
                   peers: Sequence[str] = (), auth: Auth = "tls", cert_dir: str = "certs",
                   credentials_file: str = "credentials.txt",
-                  client_ids: Sequence[str] = (DEFAULT_CLIENT,)) -> dict[str, object]:
+                  client_ids: Sequence[str] = (DEFAULT_CLIENT,),
+                  operator_ids: Sequence[str] | None = None) -> dict[str, object]:
     """A whole router config: router mode, explicit endpoints, TLS or user/password, ACL.
 
     `peers` are other sites' routers to link with; they authenticate with the router
@@ -264,7 +279,7 @@ def router_config(fleet: str, robot_ids: Sequence[str], listen: Sequence[str], *
         "connect": {"endpoints": list(peers)},
         "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
         "timestamping": {"enabled": True},
-        "access_control": access_control(fleet, robot_ids, auth, client_ids),
+        "access_control": access_control(fleet, robot_ids, auth, client_ids, operator_ids),
     }
     if auth == "tls":
         conf["transport"] = _transport(tls=tls_block(

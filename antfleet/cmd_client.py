@@ -10,7 +10,13 @@ from pathlib import Path
 
 from antfleet.cli import EXIT_REFUSED, CliError
 from antfleet.common_args import add_bus_args, session_settings
-from dispatcher.client import CONNECT_TIMEOUT_S, FleetClient, OrderWatch, Refused
+from dispatcher.client import (
+    CONNECT_TIMEOUT_S,
+    FleetClient,
+    OrderWatch,
+    Refused,
+    RobotRefused,
+)
 from schemas.fleet import FleetStatus
 from schemas.keys import DEFAULT_CLIENT, check_id
 from schemas.orders import Order, OrderFile, OrderState, OrderStatus, TaskSpec, TimeWindow
@@ -59,6 +65,15 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     add_client_arg(c)
     add_bus_args(c)
     c.set_defaults(func=_cancel)
+
+    for name, paused, text in (
+            ("pause", True, "stop a robot where it is and hold it there until resumed"),
+            ("resume", False, "let a paused robot go on with its plan")):
+        p = sub.add_parser(name, help=text)
+        p.add_argument("robot_id", metavar="ROBOT")
+        add_timeout_arg(p)
+        add_bus_args(p)
+        p.set_defaults(func=_pause, paused=paused)
 
 
 def orders_from_args(args: argparse.Namespace) -> list[Order]:
@@ -190,4 +205,18 @@ def _cancel(args: argparse.Namespace) -> int:
             print(f"not cancelled {args.order_id}: {exc.rejection.code}: {exc.rejection.message}")
             return EXIT_REFUSED
     print(f"cancelled {ok.order_id} (state {ok.state})")
+    return 0
+
+
+def _pause(args: argparse.Namespace) -> int:
+    """Ask the robot itself (agent or bridge) to pause or resume; it answers its state."""
+    rid = check_id(args.robot_id, "ROBOT")
+    with _client(args) as client:
+        try:
+            reply = client.pause(rid, args.paused)
+        except RobotRefused as exc:
+            print(f"not {'paused' if args.paused else 'resumed'}: {exc}")
+            return EXIT_REFUSED
+    note = f" ({reply.note})" if reply.note else ""
+    print(f"{rid}: {'paused' if reply.paused else 'running'}{note}")
     return 0

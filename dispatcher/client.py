@@ -16,6 +16,7 @@ from typing import Any
 
 from dispatcher.errors import DispatcherError
 from fleetbus import open_session
+from schemas.common import MAX_TEXT
 from schemas.errors import SchemaError
 from schemas.fleet import FleetStatus, MapMessage
 from schemas.keys import DEFAULT_CLIENT, FleetKeys, check_id
@@ -27,6 +28,7 @@ from schemas.orders import (
     OrderRejected,
     OrderStatus,
 )
+from schemas.robot import PauseReply, PauseRequest
 from schemas.transport import SessionSettings
 
 CONNECT_TIMEOUT_S = 5.0  # how long a client looks for a router before it says there is none
@@ -52,6 +54,14 @@ class NoDispatcher(Unreachable):
 
 class WaitTimeout(Unreachable):
     """An order did not reach a final state within the time the caller allowed."""
+
+
+class NoRobot(Unreachable):
+    """No robot (agent or VDA 5050 bridge) answered on its pause key in time."""
+
+
+class RobotRefused(ClientError):
+    """The robot answered a pause or resume with an error."""
 
 
 class Refused(ClientError):
@@ -115,6 +125,27 @@ class FleetClient:
         if ok:
             return CancelAccepted.from_bytes(data)
         raise Refused(_rejection(data))
+
+    def pause(self, robot_id: str, paused: bool = True) -> PauseReply:
+        """Pause (or resume, `paused=False`) one robot: asks the robot itself, on
+        `robots/<id>/pause`. Raises NoRobot when nothing answers within the timeout."""
+        key = self.keys.robot_pause(check_id(robot_id, "robot_id"))
+        payload = PauseRequest(paused=paused).to_bytes()
+        deadline = time.monotonic() + self.timeout
+        while True:  # the router may not yet know the robot's queryable right after start
+            for reply in self._session.get(key, payload=payload, timeout=self.timeout):
+                if reply.ok is None:
+                    text = reply.err.payload.to_bytes()[:MAX_TEXT].decode(errors="replace")
+                    raise RobotRefused(f"robot {robot_id!r} refused: {text}")
+                try:
+                    return PauseReply.from_bytes(reply.ok.payload.to_bytes())
+                except SchemaError as exc:
+                    raise RobotRefused(f"robot {robot_id!r}: bad reply: {exc}") from None
+            if time.monotonic() >= deadline:
+                raise NoRobot(f"robot {robot_id!r} did not answer on {key} within "
+                              f"{self.timeout:g} s: no such robot, it is not running, or "
+                              "this client may not pause robots")
+            time.sleep(0.1)
 
     def fleet_map(self) -> MapMessage:
         """The map and roadmap the fleet uses, from the dispatcher's `map` queryable."""

@@ -123,6 +123,7 @@ class AgentCore:
         self._last_replan: float | None = None
         self._in_conflict: set[str] = set()
         self._stall: Stall | None = None
+        self.paused = False  # an operator's pause (`set_paused`): brake and hold
         self._mode = RobotMode.IDLE
         self._stale_after = max(STALE_PEER_S, STALE_PERIODS * state_period)
         # (order_id, task_id, kind) already reported: a new plan that keeps a task at the
@@ -234,6 +235,17 @@ class AgentCore:
             peer.plans.pop(next(iter(peer.plans)))
         peer._motion = None
 
+    def set_paused(self, paused: bool) -> bool:
+        """An operator's pause or resume; True when it changed anything.
+
+        Paused, the robot brakes to a halt on its path (as when it yields) and holds
+        there, reporting mode `waiting` and `paused`; its plan's clock runs on, so on
+        resume it is behind and the dispatcher replans it as any robot that fell behind.
+        A service under way still ends (a pick is not left half done)."""
+        changed = paused != self.paused
+        self.paused = paused
+        return changed
+
     # -- the tick -------------------------------------------------------------------------
 
     def tick(self, t: float) -> TickOutput:
@@ -268,6 +280,8 @@ class AgentCore:
         gate: Gate = "go"
         if stall is not None:
             gate = "freeze"
+        elif self.paused:
+            gate = "brake"
         elif yielding:
             gate, blocked = "brake", True
             self._clear_since = None
@@ -304,6 +318,8 @@ class AgentCore:
 
         if stall is not None:
             self._mode = RobotMode.FAULT
+        elif self.paused and cand.speed == 0.0 and cand.mode() != RobotMode.SERVING:
+            self._mode = RobotMode.WAITING
         elif blocked:
             self._mode = RobotMode.BLOCKED
         else:
@@ -335,7 +351,7 @@ class AgentCore:
             task_id=task.task_id if task else None, incarnation=c.incarnation,
             done_seq=c.seq, done=c.unacknowledged(),
             rejected_plan_id=rejected[0] if rejected else None,
-            rejected_revision=rejected[1] if rejected else None)
+            rejected_revision=rejected[1] if rejected else None, paused=self.paused)
 
     @property
     def mode(self) -> RobotMode:

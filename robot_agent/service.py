@@ -23,16 +23,18 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from fleetbus import open_session
 from robot_agent.core import AgentCore
 from robot_agent.errors import AgentError, StartPoseError
 from robot_agent.faults import Faults
+from schemas.common import MAX_TEXT
 from schemas.config import FleetConfig
 from schemas.errors import SchemaError
 from schemas.fleet import FleetClock, FleetStatus
 from schemas.keys import FleetKeys, parse_key
-from schemas.robot import Pose2D, RobotEvent
+from schemas.robot import PauseReply, PauseRequest, Pose2D, RobotEvent
 from schemas.transport import FUTURE_STAMP_WALL_S, LEASE_MS, SessionSettings
 
 MAX_WALL_HZ = 50.0  # per agent, whatever the fleet size
@@ -108,6 +110,7 @@ def run_agent(opts: AgentOptions, stop: threading.Event) -> int:
     rid = opts.robot_id
     keys = FleetKeys(opts.config.fleet)
     inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
+    pauses: queue.SimpleQueue[Any] = queue.SimpleQueue()  # zenoh.Query, answered by the loop
 
     def handler(kind: str, skip_own: bool = False):  # type: ignore[no-untyped-def]
         def on_sample(sample: zenoh.Sample) -> None:
@@ -146,6 +149,9 @@ def run_agent(opts: AgentOptions, stop: threading.Event) -> int:
 
             entities.append(session.liveliness().declare_subscriber(
                 keys.robot_alive("*"), on_alive))
+            # Its own key only: who may ask is the router ACL's business (operators and
+            # the dispatcher); the query is answered from the loop, after the core has it.
+            entities.append(session.declare_queryable(keys.robot_pause(rid), pauses.put))
             state_pub = session.declare_publisher(keys.robot_state(rid))
             event_pub = session.declare_publisher(
                 keys.robot_events(rid), congestion_control=zenoh.CongestionControl.BLOCK)
@@ -191,6 +197,11 @@ def run_agent(opts: AgentOptions, stop: threading.Event) -> int:
                         core.on_peer_plan(payload, sender or None)
                     elif kind == "peer_lost":
                         core.on_peer_lost(payload.decode())
+                while True:
+                    try:
+                        answer_pause(core, pauses.get_nowait(), clock.now())
+                    except queue.Empty:
+                        break
                 out = core.tick(clock.now())
                 publish(out.events)
                 if out.crash:
@@ -210,6 +221,26 @@ def run_agent(opts: AgentOptions, stop: threading.Event) -> int:
                     undeclare()
     _log(f"antfleet agent {rid}: stopped")
     return 0
+
+
+def answer_pause(core: AgentCore, query: Any, now: float) -> None:
+    """Apply one `robots/<id>/pause` query to the core and answer it; a bad payload gets
+    an error reply naming the problem, and the agent goes on."""
+    rid = core.robot_id
+    raw = query.payload
+    try:
+        try:
+            req = PauseRequest.from_bytes(raw.to_bytes() if raw is not None else b"")
+        except SchemaError as exc:
+            query.reply_err(f"robot {rid!r}: bad pause request: {exc}"[:MAX_TEXT].encode())
+            return
+        if core.set_paused(req.paused):
+            _log(f"agent {rid}: t={now:.2f} {'paused' if req.paused else 'resumed'} "
+                 "by an operator")
+        reply = PauseReply(robot_id=rid, stamp=max(now, 0.0), paused=core.paused)
+        query.reply(query.key_expr, reply.to_bytes())
+    finally:
+        query.drop()
 
 
 def _clock(opts: AgentOptions, inbox: queue.SimpleQueue[tuple[str, bytes]],
@@ -241,6 +272,7 @@ def _clock(opts: AgentOptions, inbox: queue.SimpleQueue[tuple[str, bytes]],
     return clock
 
 
-__all__ = ["AgentError", "AgentOptions", "FLEET_WALL_HZ", "MAX_WALL_HZ", "resolve_start",
+__all__ = ["AgentError", "AgentOptions", "FLEET_WALL_HZ", "MAX_WALL_HZ", "answer_pause",
+           "resolve_start",
            "run_agent",
            "wall_period"]

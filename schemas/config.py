@@ -206,6 +206,13 @@ class FleetConfig(StrictModel):
         """The configured clients, or the default one when none are."""
         return [c.client_id for c in self.clients] or [DEFAULT_CLIENT]
 
+    def operator_ids(self) -> list[str]:
+        """The clients that are operators (cancel any order, pause robots); on a fleet
+        that lists no clients, the default one (a single machine's only user)."""
+        if not self.clients:
+            return [DEFAULT_CLIENT]
+        return [c.client_id for c in self.clients if c.operator]
+
     def robot(self, robot_id: str) -> RobotConfig:
         for r in self.robots:
             if r.robot_id == robot_id:

@@ -63,6 +63,10 @@ class FleetKeys:
     def robot_events(self, robot_id: str = "*") -> str:
         return f"{self.prefix}/robots/{_chunk(robot_id, 'robot_id')}/events"
 
+    def robot_pause(self, robot_id: str = "*") -> str:
+        """`robots/<id>/pause`: the robot's own queryable for an operator's pause/resume."""
+        return f"{self.prefix}/robots/{_chunk(robot_id, 'robot_id')}/pause"
+
     def robot_alive(self, robot_id: str = "*") -> str:
         return f"{self.prefix}/robots/{_chunk(robot_id, 'robot_id')}/alive"
 
@@ -103,6 +107,7 @@ _PATTERNS: list[tuple[re.Pattern[str], str]] = [
     (re.compile(rf"^{ROOT}/([^/]+)/robots/([^/]+)/plan$"), "robot_plan"),
     (re.compile(rf"^{ROOT}/([^/]+)/robots/([^/]+)/state$"), "robot_state"),
     (re.compile(rf"^{ROOT}/([^/]+)/robots/([^/]+)/events$"), "robot_events"),
+    (re.compile(rf"^{ROOT}/([^/]+)/robots/([^/]+)/pause$"), "robot_pause"),
     (re.compile(rf"^{ROOT}/([^/]+)/robots/([^/]+)/alive$"), "robot_alive"),
     (re.compile(rf"^{ROOT}/([^/]+)/dispatcher/alive$"), "dispatcher_alive"),
     (re.compile(rf"^{ROOT}/([^/]+)/fleet/status$"), "fleet_status"),

@@ -8,7 +8,7 @@ from schemas.common import Message
 from schemas.fleet import FleetStatus, MapMessage
 from schemas.keys import parse_key
 from schemas.orders import CancelRequest, Order, OrderStatus
-from schemas.robot import Plan, RobotEvent, RobotState
+from schemas.robot import PauseReply, PauseRequest, Plan, RobotEvent, RobotState
 
 MODEL_BY_KIND: dict[str, type[Message]] = {
     "orders_submit": Order,
@@ -17,6 +17,7 @@ MODEL_BY_KIND: dict[str, type[Message]] = {
     "robot_plan": Plan,
     "robot_state": RobotState,
     "robot_events": RobotEvent,
+    "robot_pause": PauseRequest,
     "fleet_status": FleetStatus,
     "map": MapMessage,
 }
@@ -44,7 +45,7 @@ def all_models() -> dict[str, type[BaseModel]]:
 
     models: list[type[BaseModel]] = [
         *MODEL_BY_KIND.values(), OrderAccepted, OrderRejected, CancelAccepted, OrderFile,
-        FleetConfig, MapFile,
+        PauseReply, FleetConfig, MapFile,
     ]
     return {m.__name__: m for m in models}
 

@@ -135,6 +135,25 @@ class RobotState(Message):
     done: Annotated[list[DoneTask], Field(max_length=MAX_DONE_LISTED)] = []
     rejected_plan_id: Id | None = None
     rejected_revision: Annotated[int, Field(ge=0, le=MAX_REVISION)] | None = None
+    # An operator paused the robot (`robots/<id>/pause`): it stands where it stopped,
+    # mode `waiting`, until resumed; for a VDA 5050 AGV, its state's `paused`.
+    paused: bool = False
+
+
+class PauseRequest(Message):
+    """Query payload on `robots/<id>/pause`: `paused` true stops the robot where it is
+    and holds it, false lets it go on with its plan. Idempotent."""
+
+    paused: bool
+
+
+class PauseReply(Message):
+    """The robot's answer: whether it is paused now (for a VDA 5050 AGV: the instant
+    action was sent; its state's `paused` confirms it)."""
+
+    robot_id: Id
+    paused: bool
+    note: Text | None = None
 
 
 class EventKind(StrEnum):
@@ -172,6 +191,6 @@ class RobotEvent(Message):
 
 __all__ = [
     "MAX_DONE_LISTED", "MAX_REVISION", "Conflict", "DoneAck", "DoneTask", "EventKind",
-    "FleetSeconds", "Plan", "PlanTask", "Pose2D", "RobotEvent",
+    "FleetSeconds", "PauseReply", "PauseRequest", "Plan", "PlanTask", "Pose2D", "RobotEvent",
     "RobotMode", "RobotState", "Waypoint",
 ]

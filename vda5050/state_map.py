@@ -115,7 +115,7 @@ def read_state(msg: State, robot_id: str, stamp: float, track: OrderTrack | None
                         theta=math.atan2(math.sin(pos.theta), math.cos(pos.theta))),
             speed=speed, plan_id=plan_id, revision=revision, waypoint_index=waypoint,
             mode=_mode(msg), task_id=_current_task(msg.actionStates), incarnation=incarnation,
-            done_seq=done_seq, done=list(done))
+            done_seq=done_seq, done=list(done), paused=bool(msg.paused))
     except ValidationError as exc:  # e.g. a speed that overflows: the AGV's numbers are untrusted
         raise VdaDecodeError("State", format_errors(exc)) from None
     return StateReading(state, msg.batteryState, tuple(msg.errors), msg.lastNodeId,

@@ -38,7 +38,7 @@ from schemas.robot import MAX_DONE_LISTED, DoneTask, EventKind, Plan, RobotEvent
 from vda5050.connection_map import link_of
 from vda5050.errors import PlanNotMappable, PositionUnknown, VdaDecodeError, VdaError
 from vda5050.factsheet_check import check_factsheet
-from vda5050.instant_map import cancel_order, factsheet_request
+from vda5050.instant_map import cancel_order, factsheet_request, start_pause, stop_pause
 from vda5050.messages.common import Decodable
 from vda5050.messages.connection import Connection
 from vda5050.messages.factsheet import Factsheet
@@ -133,6 +133,19 @@ class RobotLink:
     def live(self) -> bool:
         """ONLINE with a factsheet that fits: the robot's liveliness token is due."""
         return self.alive and self.fit is True
+
+    # -- operator pause -> instantActions -------------------------------------------------
+
+    def pause(self, paused: bool, wall: datetime) -> tuple[list[Outgoing], str | None]:
+        """An operator's pause (`startPause`) or resume (`stopPause`) for this AGV, or why
+        it cannot be sent (the AGV is not admitted: nothing reaches it then). Sent every
+        time it is asked: both are idempotent, and the AGV's `paused` is the truth."""
+        if not self.live:
+            return [], (f"robot {self.robot_id!r}: its AGV {self.manufacturer}/"
+                        f"{self.serial_number} is not online with a fitting factsheet")
+        make = start_pause if paused else stop_pause
+        return [Outgoing(Topic.INSTANT_ACTIONS,
+                         make(self.stamper.stamp(Topic.INSTANT_ACTIONS, wall)))], None
 
     # -- plans -> order / instantActions ------------------------------------------------
 

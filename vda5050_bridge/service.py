@@ -21,12 +21,15 @@ from datetime import UTC, datetime
 from typing import Any
 
 from fleetbus import open_session
+from schemas.common import MAX_TEXT
 from schemas.config import FleetConfig
 from schemas.errors import SchemaError
 from schemas.fleet import FleetClock, FleetStatus
 from schemas.keys import FleetKeys, parse_key
+from schemas.robot import PauseReply, PauseRequest
 from schemas.transport import SessionSettings
 from vda5050.errors import TopicError
+from vda5050.instant_map import START_PAUSE, STOP_PAUSE
 from vda5050.order_map import OrderSettings
 from vda5050.topics import Topic, parse_topic, topic
 from vda5050_bridge.errors import RouterUnreachable
@@ -144,6 +147,29 @@ class _Shell:
             _log(f"bridge {link.robot_id}: {line}")
         self.send(link, out)
 
+    def on_pause(self, link: RobotLink, query: Any, now: float, wall: datetime) -> None:
+        """An operator's `robots/<id>/pause` query: startPause/stopPause to the AGV, then
+        the reply (an error naming the problem for a bad payload or an AGV away)."""
+        raw = query.payload
+        try:
+            try:
+                req = PauseRequest.from_bytes(raw.to_bytes() if raw is not None else b"")
+            except SchemaError as exc:
+                query.reply_err(f"robot {link.robot_id!r}: bad pause request: "
+                                f"{exc}"[:MAX_TEXT].encode())
+                return
+            out, why = link.pause(req.paused, wall)
+            if why is not None:
+                query.reply_err(why[:MAX_TEXT].encode())
+                return
+            self.send(link, out)
+            reply = PauseReply(robot_id=link.robot_id, stamp=max(now, 0.0), paused=req.paused,
+                               note=f"{START_PAUSE if req.paused else STOP_PAUSE} sent; "
+                               "the AGV's state reports paused")
+            query.reply(query.key_expr, reply.to_bytes())
+        finally:
+            query.drop()
+
     def close(self) -> None:
         for tok in self.tokens.values():
             tok.undeclare()
@@ -193,7 +219,7 @@ def run_bridge(opts: BridgeOptions, stop: threading.Event) -> int:
     return 0
 
 
-Inbox = queue.SimpleQueue[tuple[str, str, bytes]]
+Inbox = queue.SimpleQueue[tuple[str, str, Any]]  # (kind, robot id, payload or zenoh.Query)
 
 
 def _declare(shell: _Shell, opts: BridgeOptions, entities: list[Any]) -> Inbox:
@@ -221,6 +247,10 @@ def _declare(shell: _Shell, opts: BridgeOptions, entities: list[Any]) -> Inbox:
             recovery=zenoh.ext.RecoveryConfig(periodic_queries=None, heartbeat=True)))
     if opts.epoch is None:
         entities.append(session.declare_subscriber(keys.fleet_status(), on_status))
+    for rid in sorted(by_robot):
+        # Answered from the loop (the query object is kept): the link decides, then replies.
+        entities.append(session.declare_queryable(
+            keys.robot_pause(rid), lambda q, rid=rid: zin.put(("pause", rid, q))))
     for rid in sorted(by_robot):
         shell.state_pubs[rid] = session.declare_publisher(keys.robot_state(rid))
         shell.event_pubs[rid] = session.declare_publisher(
@@ -252,6 +282,8 @@ def _loop(shell: _Shell, zin: Inbox, clock: FleetClock, stop: threading.Event) -
                 break
             if kind == "plan":
                 shell.on_plan(by_robot[rid], payload, now, wall)
+            elif kind == "pause":
+                shell.on_pause(by_robot[rid], payload, now, wall)
         if time.monotonic() >= next_tick:
             next_tick = time.monotonic() + TICK_S
             for link in shell.links.values():
@@ -265,7 +297,7 @@ def _clock(opts: BridgeOptions, inbox: Inbox,
     if opts.epoch is not None:
         return FleetClock(epoch=opts.epoch, speed=opts.speed or opts.config.speed)
     _log("antfleet vda5050-bridge: no --epoch, waiting for fleet/status")
-    held: list[tuple[str, str, bytes]] = []
+    held: list[tuple[str, str, Any]] = []
     clock: FleetClock | None = None
     while clock is None and not stop.is_set():
         try:

@@ -130,7 +130,8 @@ def main(argv: list[str] | None = None) -> int:
            acl.router_config(cfg.fleet, robot_ids, listen, peers=args.peer_router,
                              auth=args.auth, cert_dir=certs,
                              credentials_file=str(credentials.resolve()),
-                             client_ids=client_ids), header)
+                             client_ids=client_ids, operator_ids=cfg.operator_ids()),
+           header)
     for who in who_all:
         _write(out / f"{who}.json5",
                acl.identity_config(who, connect, auth=args.auth, cert_dir=certs,

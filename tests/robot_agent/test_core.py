@@ -352,3 +352,40 @@ def test_plans_of_a_deposed_dispatchers_epoch_are_dropped() -> None:
     assert core.on_own_plan(new.to_bytes()) == [] and core.follower.old_epoch == 2
     newer = new.model_copy(update={"epoch": 8})
     assert _kinds(core.on_own_plan(newer.to_bytes())) == [EventKind.PLAN_ACCEPTED]
+
+
+def test_a_paused_robot_brakes_holds_and_finishes_its_task_once_resumed() -> None:
+    """An operator's pause mid-run: the robot decelerates within its kinematics, stands
+    still in mode waiting with `paused` for as long as the pause lasts, and on resume
+    drives on and serves its task (late by about the pause: the plan's clock ran on)."""
+    cfg = _fleet(("r1", 0))
+    kin = cfg.robot("r1").kinematics
+    core = AgentCore(cfg, "r1", Pose2D(x=0.0, y=0.0), 0.0)
+    plan = timed_plan("r1", [(0.0, 0.0), (10.0, 0.0)], 0.0, 0.0, kin, tasks=[(1, 0.0, 1.0)])
+    core.on_own_plan(plan.to_bytes())
+    t, states, events = 0.0, [], []
+
+    def run(until: float) -> None:
+        nonlocal t
+        while t < until - 1e-9:
+            t += 0.1
+            out = core.tick(t)
+            events.extend(out.events)
+            assert out.state is not None
+            states.append(out.state)
+
+    run(3.0)
+    assert core.motion.speed > 0.3
+    assert core.set_paused(True) and not core.set_paused(True)  # idempotent
+    stop_by = 3.0 + core.motion.speed / kin.max_decel + 0.2  # braking time, 2 ticks margin
+    run(10.0)
+    held = [s for s in states if s.stamp >= stop_by]
+    assert held and {(s.pose.x, s.speed, s.mode, s.paused) for s in held} == {
+        (held[0].pose.x, 0.0, RobotMode.WAITING, True)}
+    assert held[0].pose.x < 10.0 - 1.0  # stopped on its way, not at the station
+    assert not any(e.kind == EventKind.TASK_ARRIVED for e in events)
+    assert core.set_paused(False)
+    run(25.0)
+    done = [e for e in events if e.kind == EventKind.TASK_DONE]
+    assert len(done) == 1 and done[0].stamp > plan.waypoints[-1].t + 5.0
+    assert not states[-1].paused and core.motion.x == pytest.approx(10.0)

@@ -351,3 +351,46 @@ def test_a_replan_from_a_lead_point_while_driving_is_an_update() -> None:
     assert not [o for o in sent if o.topic is Topic.INSTANT_ACTIONS]
     assert {o.message.orderId for o in sent if isinstance(o.message, Order)} == {"r1.inc7.0"}
     assert list(link.completions.finished) == [("o1", "t1")]
+
+
+def test_an_operator_pause_is_start_pause_and_the_agv_reports_it(schema_valid: Check) -> None:
+    """pause -> startPause (HARD), resume -> stopPause (NONE), both schema-valid; the AGV
+    stops at its next node and holds, its `paused` maps to the bus state (mode waiting,
+    `paused`), and after stopPause its task is done once. An AGV away gets nothing."""
+    from vda5050.connection_map import connection
+    from vda5050.messages.connection import ConnectionState
+
+    link, agv = _pair()
+    out, why = link.pause(True, NOW)
+    assert out == [] and why is not None and "'r1'" in why and "not online" in why
+    hdr = agv.stamper.stamp(Topic.CONNECTION, NOW)
+    link.on_connection(connection(hdr, ConnectionState.ONLINE).to_bytes(), NOW)
+    out, _, _ = link.on_plan(make_plan(line(8), tasks=[("o1", "t1", 7)]).to_bytes(), 0.0, NOW)
+    sent: list[Any] = list(out)
+    _deliver(agv, out, 0.0)
+    t = _until(link, agv, 0.0, lambda a: a.x > 0.6, sent)
+    pause, why = link.pause(True, NOW)
+    assert why is None and [o.topic for o in pause] == [Topic.INSTANT_ACTIONS]
+    assert isinstance(msg := pause[0].message, InstantActions)
+    assert [(a.actionType, a.blockingType.value) for a in msg.actions] == [("startPause", "HARD")]
+    _deliver(agv, pause, t)
+    t = _until(link, agv, t, lambda a: a.run is None, sent)
+    held_x, states = agv.x, []
+    for _ in range(50):  # 5 fleet s paused
+        t += 0.1
+        _run_from(link, agv, t, sent)
+        states.append(link.on_state(agv.state(t, NOW).to_bytes(), t, NOW).state)
+    assert agv.x == held_x < 3.0 and all(
+        s is not None and s.paused and s.mode is RobotMode.WAITING and s.speed == 0.0
+        for s in states)
+    resume, why = link.pause(False, NOW)
+    assert why is None and isinstance(msg := resume[0].message, InstantActions)
+    assert [(a.actionType, a.blockingType.value) for a in msg.actions] == [("stopPause", "NONE")]
+    _deliver(agv, resume, t)
+    t = _until(link, agv, t, lambda a: link.completions.seq >= 1, sent, limit=40.0)
+    t = _until(link, agv, t, lambda a: a.run is None and a.service is None, sent, limit=45.0)
+    assert [(d.order_id, d.task_id) for d in link.completions.listed] == [("o1", "t1")]
+    for o in [*sent, *pause, *resume]:
+        schema_valid(o.topic.value, o.message)
+    last = link.on_state(agv.state(t, NOW).to_bytes(), t, NOW).state
+    assert last is not None and not last.paused and last.pose.x == pytest.approx(3.5)
