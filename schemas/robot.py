@@ -5,7 +5,7 @@ from __future__ import annotations
 from enum import StrEnum
 from typing import Annotated, Self
 
-from pydantic import Field, model_validator
+from pydantic import Field, StrictBool, model_validator
 
 from schemas.common import Finite, FleetSeconds, Id, Message, NonNegative, StrictModel, Text
 from schemas.orders import MAX_SERVICE_SECONDS, TimeWindow
@@ -144,7 +144,7 @@ class PauseRequest(Message):
     """Query payload on `robots/<id>/pause`: `paused` true stops the robot where it is
     and holds it, false lets it go on with its plan. Idempotent."""
 
-    paused: bool
+    paused: StrictBool  # "yes" or 1 must not pause a robot
 
 
 class PauseReply(Message):

@@ -168,9 +168,10 @@ def test_gen_acl_lists_robots(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def _allowed(fleet: str, robots: list[str], message: str, flow: str,
-             clients: tuple[str, ...] = ("local",)) -> dict[str, set[str]]:
+             clients: tuple[str, ...] = ("local",),
+             operators: tuple[str, ...] | None = None) -> dict[str, set[str]]:
     """identity -> key expressions it is allowed `message` on in `flow`."""
-    ac = acl.access_control(fleet, robots, client_ids=clients)
+    ac = acl.access_control(fleet, robots, client_ids=clients, operator_ids=operators)
     rules = {r["id"]: r for r in ac["rules"]}  # type: ignore[attr-defined, index]
     out: dict[str, set[str]] = {}
     for policy in ac["policies"]:  # type: ignore[attr-defined]
@@ -205,8 +206,27 @@ def test_the_vda_bridge_publishes_for_every_robot_and_nothing_else() -> None:
     assert {k.robot_alive("r1"), k.robot_alive("r2")} <= tokens
     assert not {key for key in tokens if "alive" in key and "/@adv/" not in key} - {
         k.robot_alive("r1"), k.robot_alive("r2")}
-    serve = _allowed("f", ["r1"], "declare_queryable", "ingress")
-    assert not {key for key in serve.get("vda5050-bridge", set()) if "/@adv/" not in key}
+    serve = _allowed("f", ["r1", "r2"], "declare_queryable", "ingress")
+    assert {key for key in serve["vda5050-bridge"] if "/@adv/" not in key} == {
+        k.robot_pause("r1"), k.robot_pause("r2")}  # the operator's pause, for its AGVs
+
+
+def test_only_operators_and_the_dispatcher_may_pause_a_robot() -> None:
+    """robots/<id>/pause: each robot serves only its own; the dispatcher and the operator
+    clients may query it (the default client when the fleet lists none), no other client,
+    robot, bridge or recorder."""
+    k = FleetKeys("f")
+    serve = _allowed("f", ["r1", "r2"], "declare_queryable", "ingress")
+    for rid in ("r1", "r2"):
+        assert {key for key in serve[f"robot-{rid}"] if "pause" in key} == {k.robot_pause(rid)}
+    for clients, operators, expect in (
+            (("local",), None, {"dispatcher", "client"}),
+            (("wms", "ops"), ("ops",), {"dispatcher", "client-ops"}),
+            (("wms",), (), {"dispatcher"})):
+        ask = _allowed("f", ["r1"], "query", "ingress", clients=clients, operators=operators)
+        assert {who for who, keys in ask.items() if k.robot_pause() in keys} == expect
+        assert not any(k.robot_pause("r1") in keys or k.robot_pause() in keys
+                       for who, keys in ask.items() if who not in expect | {"router"})
 
 
 def test_only_the_dispatcher_serves_orders() -> None:

@@ -232,6 +232,10 @@ def test_orders_complete_through_the_bridge_once_each(vda_fleet: VdaFleet) -> No
     assert ends == Counter({**{f"vda-1:vda-1-{k}": 1 for k in range(3)},
                             **{f"vda-3:vda-3-{k}": 1 for k in range(2)}}), ends
 
+    t_step = time.monotonic()
+    paused_for = _pause_holds_the_agv(f, stations[0])
+    pause_wall = time.monotonic() - t_step
+
     # SIGKILL: no OFFLINE, the broker publishes the last will; the bridge drops the token.
     t_kill = time.monotonic()
     f.agents["r2"].send_signal(signal.SIGKILL)
@@ -260,7 +264,8 @@ def test_orders_complete_through_the_bridge_once_each(vda_fleet: VdaFleet) -> No
     assert n > 10 or not SCHEMA_DIR.is_dir()
     print(f"vda5050 e2e ({f.broker.kind}): vda-1 served in {served:.1f} s wall; "
           f"{n} MQTT messages validated, 0 failures ({dict(f.sniffer.counts())}); "
-          f"cancelOrder while serving vda-1: {cancels_before}; kill to token drop "
+          f"cancelOrder while serving vda-1: {cancels_before}; paused {paused_for:.1f} "
+          f"fleet s (the step {pause_wall:.1f} s wall); kill to token drop "
           f"{(f.watch.drop_time('r2', after=t_kill) or 0) - t_kill:.1f} s")
 
 
@@ -296,22 +301,83 @@ def _cancel_orders(f: VdaFleet, after: float, robots: tuple[str, ...] = ROBOTS
             for a in m["actions"] if a["actionType"] == "cancelOrder"]
 
 
+def _holder(f: VdaFleet, pick: str) -> str | None:
+    """The robot whose AGV's last state lists `pick` not yet ended."""
+    for rid in ROBOTS:
+        states = f.sniffer.of(rid, "state")
+        if states and any(a["actionId"] == pick and a["actionStatus"] in (
+                "WAITING", "INITIALIZING", "RUNNING") for a in states[-1][1]["actionStates"]):
+            return rid
+    return None
+
+
+def _fleet_s(st: dict[str, Any]) -> float:
+    """A VDA state's timestamp in fleet seconds since the epoch's wall second (speed x)."""
+    return datetime.fromisoformat(st["timestamp"].replace("Z", "+00:00")).timestamp() * SPEED
+
+
+PAUSE_HOLD_S = 3.0  # fleet s the paused AGV must be seen standing
+
+
+def _pause_holds_the_agv(f: VdaFleet, station: str) -> float:
+    """vda-4's pick is in an AGV's order; the operator pauses that robot: a schema-valid
+    startPause reaches the AGV, which reports `paused` (and the bridge `paused` on the
+    bus) and stands still for PAUSE_HOLD_S fleet s; after resume (stopPause) vda-4
+    completes, its pick FINISHED once. Returns the fleet s it was seen standing."""
+    pick = "vda-4:vda-4-0"
+    f.client.submit(order("vda-4", station, service=1.0))
+    wait_for(lambda: _holder(f, pick) is not None, 30.0, "vda-4's pick in an AGV's order")
+    rid = _holder(f, pick) or ""
+    t_pause = time.monotonic()
+    reply = f.client.pause(rid)
+    assert reply.robot_id == rid and reply.paused, reply
+
+    def starts() -> list[dict[str, Any]]:
+        return [m for t, m in f.sniffer.of(rid, "instantActions") if t >= t_pause
+                and [a["actionType"] for a in m["actions"]] == ["startPause"]]
+
+    wait_for(lambda: bool(starts()), 10.0, f"startPause on {rid}'s instantActions")
+    if SCHEMA_DIR.is_dir():
+        jsonschema = pytest.importorskip("jsonschema")
+        jsonschema.validate(starts()[0], json.loads(
+            (SCHEMA_DIR / "instantActions.schema").read_text()))
+
+    def standing() -> list[dict[str, Any]]:
+        """Its states since the pause that are paused and not driving, if they all stand
+        at one pose."""
+        held = [m for t, m in f.sniffer.of(rid, "state") if t >= t_pause
+                and m.get("paused") and not m["driving"]]
+        poses = {(round(m["agvPosition"]["x"], 6), round(m["agvPosition"]["y"], 6))
+                 for m in held}
+        return held if len(poses) == 1 else []
+
+    wait_for(lambda: len(held := standing()) > 1 and
+             _fleet_s(held[-1]) - _fleet_s(held[0]) >= PAUSE_HOLD_S, 30.0,
+             f"{rid}'s AGV paused and standing for {PAUSE_HOLD_S:g} fleet s")
+    held = standing()
+    assert held, f"{rid}'s AGV moved while paused"
+    wait_for(lambda: f.watch.states[rid][1].paused, 10.0, f"{rid}'s bus state paused")
+    t_resume = time.monotonic()
+    assert not f.client.pause(rid, paused=False).paused
+    wait_for(lambda: any(a["actionType"] == "stopPause"
+                         for t, m in f.sniffer.of(rid, "instantActions") if t >= t_resume
+                         for a in m["actions"]), 10.0, f"stopPause on {rid}'s instantActions")
+    wait_for(lambda: (st := f.watch.last("vda-4")) is not None and st.state.final, 60.0,
+             "vda-4 to end after the resume")
+    assert (st := f.watch.last("vda-4")) is not None and st.state == "completed", st
+    ends = sum((f.tmp / f"agent-{r}.log").read_text().count(f"action {pick} (pick) FINISHED")
+               for r in ROBOTS)
+    assert ends == 1, ends
+    return _fleet_s(held[-1]) - _fleet_s(held[0])
+
+
 def _cancel_reaches_the_agv(f: VdaFleet, station: str) -> None:
     """vda-2's pick is in an AGV's order (its state lists it); the client cancels vda-2:
     the AGV gets cancelOrder (6.6.3), reports it FINISHED and the pick FAILED, and then
     a new order, without the pick."""
     pick = "vda-2:vda-2-0"
     f.client.submit(order("vda-2", station, service=300.0))
-
-    def holder() -> str | None:
-        for rid in ROBOTS:
-            states = f.sniffer.of(rid, "state")
-            if states and any(a["actionId"] == pick and a["actionStatus"] in (
-                    "WAITING", "INITIALIZING", "RUNNING") for a in states[-1][1]["actionStates"]):
-                return rid
-        return None
-
-    wait_for(lambda: holder() is not None, 30.0, "vda-2's pick in an AGV's order")
+    wait_for(lambda: _holder(f, pick) is not None, 30.0, "vda-2's pick in an AGV's order")
     t_held = time.monotonic()
     f.client.cancel("vda-2")
 

@@ -7,7 +7,7 @@ import pytest
 from schemas import FleetKeys, model_for_key, parse_key
 from schemas.errors import SchemaError
 from schemas.keys import DEFAULT_CLIENT, client_of
-from schemas.robot import RobotState
+from schemas.robot import PauseReply, PauseRequest, RobotState
 
 
 def test_keys_follow_the_contract() -> None:
@@ -42,6 +42,20 @@ def test_parse_and_registry() -> None:
     assert model_for_key(k.robot_state("r1")) is RobotState
     assert model_for_key(k.robot_alive("r1")) is None
     assert parse_key("elsewhere/x") is None
+    p = parse_key(k.robot_pause("r1"))
+    assert k.robot_pause("r1") == "antfleet/default/robots/r1/pause"
+    assert p is not None and p.kind == "robot_pause" and p.entity == "r1"
+    assert model_for_key(k.robot_pause("r1")) is PauseRequest
+
+
+@pytest.mark.parametrize("bad", [b"", b"{}", b'{"paused": "yes"}', b'{"paused": true, "x": 1}',
+                                 b"\xff", b"[" * 5000])
+def test_a_bad_pause_request_is_refused_naming_the_problem(bad: bytes) -> None:
+    """A pause request is strict: `paused` must be a JSON boolean, nothing else is taken."""
+    with pytest.raises(SchemaError):
+        PauseRequest.from_bytes(bad)
+    assert PauseRequest.from_bytes(b'{"paused": false}').paused is False
+    assert PauseReply(robot_id="r1", paused=True).paused
 
 
 @pytest.mark.parametrize("bad", ["a/b", "r*", "", "x y", "$r", "#1", "q?"])
