@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import signal
 import subprocess
+import sys
 import threading
 import time
 from collections import Counter
@@ -27,7 +28,7 @@ from schemas.keys import FleetKeys
 from schemas.orders import Order, OrderState, OrderStatus, RejectCode, TaskSpec, TimeWindow
 from schemas.robot import EventKind, Plan, RobotEvent
 from schemas.transport import SessionSettings
-from tests.procs import START_WALL_S, spawn, stop, wait_for, write_fast_fleet
+from tests.procs import REPO, START_WALL_S, spawn, stop, wait_for, write_fast_fleet
 
 pytestmark = pytest.mark.e2e
 
@@ -183,6 +184,78 @@ def test_orders_are_completed_inside_their_windows(tmp_path: Path, router: str) 
                 assert t.arrived_at <= t.window.latest + 0.25, t
                 assert t.done_at >= t.window.earliest, t
         assert max(f.watch.done_counts().values()) == 1
+
+
+PAUSE_HOLD_S = 8.0  # fleet s the paused robot must stand (twice behind_threshold_s)
+
+
+def test_a_paused_robot_stands_still_is_replanned_and_completes_once_resumed(
+        tmp_path: Path, router: str) -> None:
+    """One robot, so the order is its own (one agent: a short start-up)."""
+    with fleet(tmp_path, router, 1) as f:
+        _pause_stands_then_completes(f, router)
+
+
+def _pause_stands_then_completes(f: Fleet, router: str) -> None:
+    """An operator pauses the robot driving to order p's first station: the agent brakes
+    and stands (mode waiting, `paused`) for PAUSE_HOLD_S fleet s, and the dispatcher,
+    seeing it fall behind, sends it a new revision while it stands; `resume`, and p
+    completes, each task done once. A robot that does not exist is named in the error."""
+    from dispatcher.client import NoRobot
+    from schemas.robot import RobotMode, RobotState
+
+    states: dict[str, list[RobotState]] = {}
+    lock = threading.Lock()
+
+    def on_state(sample: Any) -> None:
+        st = RobotState.from_bytes(sample.payload.to_bytes())
+        with lock:
+            states.setdefault(st.robot_id, []).append(st)
+
+    def driver() -> str | None:
+        with f.watch.lock:
+            return next((p.robot_id for p in reversed(f.watch.plans)
+                         if any(t.order_id == "p" for t in p.tasks)), None)
+
+    with open_session(SessionSettings(connect=(router,))) as s:
+        sub = s.declare_subscriber(KEYS.robot_state("*"), on_state)
+        f.submit(_order("p", ("s16", 0, 600), ("s01", 0, 600), service=1.0))
+        wait_for(lambda: driver() is not None, 30, "order p planned")
+        rid = driver() or ""
+        wait_for(lambda: bool(states.get(rid)) and states[rid][-1].speed > 0.3, 30,
+                 f"{rid} driving to p")
+        rev = f.watch.revisions(rid)[-1]
+        reply = f.client.pause(rid)
+        assert reply.robot_id == rid and reply.paused, reply
+
+        def standing() -> list[RobotState]:
+            with lock:
+                held = [st for st in states[rid] if st.paused and st.speed == 0.0]
+            return held if len({(st.pose.x, st.pose.y) for st in held}) == 1 else []
+
+        wait_for(lambda: len(held := standing()) > 1 and
+                 held[-1].stamp - held[0].stamp >= PAUSE_HOLD_S, 30,
+                 f"{rid} paused and standing")
+        wait_for(lambda: f.watch.revisions(rid)[-1] > rev, 30, f"a new plan for paused {rid}")
+        held = standing()
+        assert held and {st.mode for st in held} == {RobotMode.WAITING}
+        assert (p := f.watch.last("p")) is not None and not p.state.final, p  # paused mid-way
+        assert not any(k[0] == "p" for k in f.watch.done_counts())
+        with pytest.raises(NoRobot, match="'r9'"):
+            with FleetClient(SessionSettings(connect=(router,)), fleet=FLEET,
+                             timeout=1.0) as short:
+                short.pause("r9")
+        cli = subprocess.run(
+            [sys.executable, "-m", "antfleet", "resume", rid, "--connect", router, "--fleet",
+             FLEET, "--timeout", "10"], capture_output=True, text=True, timeout=60, cwd=REPO)
+        assert cli.returncode == 0 and cli.stdout.strip() == f"{rid}: running", cli
+        (st,) = f.wait_final(["p"], timeout=60)
+        sub.undeclare()
+    assert st.state == OrderState.COMPLETED, st
+    counts = f.watch.done_counts()
+    assert counts[("p", "t0")] == counts[("p", "t1")] == 1, counts
+    with lock:
+        assert not states[rid][-1].paused
 
 
 def test_replan_request_and_a_stalled_robot_get_new_revisions(tmp_path: Path,
