@@ -8,7 +8,8 @@ bounds reassembled messages (`antfleet.router.MAX_MESSAGE_SIZE`).
 The policy (Zenoh 1.x ACL, `default_permission: "deny"`):
 
 - a robot (identity `robot-<id>`) publishes only its own `robots/<id>/state` and
-  `robots/<id>/events` and holds only its own `robots/<id>/alive` token; it reads
+  `robots/<id>/events`, holds only its own `robots/<id>/alive` token and serves only
+  its own `robots/<id>/pause`; it reads
   plans, robots' states, fleet status and the map and watches the alive tokens;
 - the dispatcher alone publishes plans, fleet status, order status and the map,
   and alone serves `orders/submit`, `orders/cancel` and `map`; it reads everything;

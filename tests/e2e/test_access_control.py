@@ -175,6 +175,29 @@ def test_only_the_dispatcher_serves_orders(secure_fleet: SecureFleet) -> None:
         assert ask(r1) == []  # robots may not submit orders
 
 
+def test_only_operators_and_the_dispatcher_reach_a_robots_pause(
+        secure_fleet: SecureFleet) -> None:
+    """robots/r1/pause: r1 serves it, the recorder may not (its queryable never answers);
+    the operator (`client`: the fleet lists no clients) and the dispatcher reach r1's,
+    another robot and the bridge reach nothing. (A session's own queryable answers its
+    own queries without the router, so the askers hold none.)"""
+    with ExitStack() as stack:
+        sessions = {who: stack.enter_context(secure_fleet.session(who)) for who in (
+            "dispatcher", "client", "robot-r1", "robot-r2", "vda5050-bridge", "recorder")}
+        for who, answer in (("robot-r1", b"r1"), ("recorder", b"hijacked")):
+            q = sessions[who].declare_queryable(
+                KEYS.robot_pause("r1"), lambda query, a=answer: query.reply(query.key_expr, a))
+            stack.callback(q.undeclare)
+
+        def ask(who: str) -> list[bytes]:
+            return [r.ok.payload.to_bytes() for r in sessions[who].get(
+                KEYS.robot_pause("r1"), payload=b'{"paused": true}', timeout=1.0) if r.ok]
+
+        wait_for(lambda: ask("client") == [b"r1"], 10.0, "r1's answer to the operator")
+        assert ask("dispatcher") == [b"r1"] and ask("client") == [b"r1"]
+        assert ask("robot-r2") == [] and ask("vda5050-bridge") == []
+
+
 def test_cached_plan_and_tokens_pass_the_acl(secure_fleet: SecureFleet) -> None:
     """A late robot gets its cached plan (zenoh-ext history); it holds only its own alive token."""
     import zenoh.ext
