@@ -239,6 +239,8 @@ def answer_pause(core: AgentCore, query: Any, now: float) -> None:
                  "by an operator")
         reply = PauseReply(robot_id=rid, stamp=max(now, 0.0), paused=core.paused)
         query.reply(query.key_expr, reply.to_bytes())
+    except Exception as exc:  # noqa: BLE001 - zenoh.ZError (the querier gone): not fatal
+        _log(f"agent {rid}: could not answer a pause query: {str(exc)[:200]}")
     finally:
         query.drop()
 
@@ -273,6 +275,4 @@ def _clock(opts: AgentOptions, inbox: queue.SimpleQueue[tuple[str, bytes]],
 
 
 __all__ = ["AgentError", "AgentOptions", "FLEET_WALL_HZ", "MAX_WALL_HZ", "answer_pause",
-           "resolve_start",
-           "run_agent",
-           "wall_period"]
+           "resolve_start", "run_agent", "wall_period"]

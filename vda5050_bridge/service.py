@@ -167,6 +167,8 @@ class _Shell:
                                note=f"{START_PAUSE if req.paused else STOP_PAUSE} sent; "
                                "the AGV's state reports paused")
             query.reply(query.key_expr, reply.to_bytes())
+        except Exception as exc:  # noqa: BLE001 - zenoh.ZError (the querier gone): not fatal
+            _log(f"bridge {link.robot_id}: could not answer a pause query: {str(exc)[:200]}")
         finally:
             query.drop()
 

@@ -189,18 +189,12 @@ def test_orders_are_completed_inside_their_windows(tmp_path: Path, router: str) 
 PAUSE_HOLD_S = 8.0  # fleet s the paused robot must stand (twice behind_threshold_s)
 
 
-def test_a_paused_robot_stands_still_is_replanned_and_completes_once_resumed(
-        tmp_path: Path, router: str) -> None:
-    """One robot, so the order is its own (one agent: a short start-up)."""
-    with fleet(tmp_path, router, 1) as f:
-        _pause_stands_then_completes(f, router)
-
-
 def _pause_stands_then_completes(f: Fleet, router: str) -> None:
     """An operator pauses the robot driving to order p's first station: the agent brakes
     and stands (mode waiting, `paused`) for PAUSE_HOLD_S fleet s, and the dispatcher,
-    seeing it fall behind, sends it a new revision while it stands; `resume`, and p
-    completes, each task done once. A robot that does not exist is named in the error."""
+    seeing it fall behind, sends it a new revision while it stands; junk on its pause key
+    gets an error naming the field; `antfleet resume ROBOT` (the CLI), and p completes,
+    its task done once. A robot that does not exist is named in the error."""
     from dispatcher.client import NoRobot
     from schemas.robot import RobotMode, RobotState
 
@@ -219,7 +213,7 @@ def _pause_stands_then_completes(f: Fleet, router: str) -> None:
 
     with open_session(SessionSettings(connect=(router,))) as s:
         sub = s.declare_subscriber(KEYS.robot_state("*"), on_state)
-        f.submit(_order("p", ("s16", 0, 600), ("s01", 0, 600), service=1.0))
+        f.submit(_order("p", ("s02", 0, 600), service=1.0))  # ~7 m from dock1
         wait_for(lambda: driver() is not None, 30, "order p planned")
         rid = driver() or ""
         wait_for(lambda: bool(states.get(rid)) and states[rid][-1].speed > 0.3, 30,
@@ -241,9 +235,15 @@ def _pause_stands_then_completes(f: Fleet, router: str) -> None:
         assert held and {st.mode for st in held} == {RobotMode.WAITING}
         assert (p := f.watch.last("p")) is not None and not p.state.final, p  # paused mid-way
         assert not any(k[0] == "p" for k in f.watch.done_counts())
+        # Junk on the pause key: an error reply naming the field; the robot stays paused.
+        errs = [r.err.payload.to_bytes().decode() for r in s.get(
+            KEYS.robot_pause(rid), payload=b'{"paused": "yes"}', timeout=10.0) if r.err]
+        assert len(errs) == 1 and f"robot {rid!r}: bad pause request" in errs[0] \
+            and "paused" in errs[0].split("request", 1)[1], errs
+        assert f.client.pause(rid).paused
         with pytest.raises(NoRobot, match="'r9'"):
             with FleetClient(SessionSettings(connect=(router,)), fleet=FLEET,
-                             timeout=1.0) as short:
+                             timeout=0.5) as short:
                 short.pause("r9")
         cli = subprocess.run(
             [sys.executable, "-m", "antfleet", "resume", rid, "--connect", router, "--fleet",
@@ -252,8 +252,7 @@ def _pause_stands_then_completes(f: Fleet, router: str) -> None:
         (st,) = f.wait_final(["p"], timeout=60)
         sub.undeclare()
     assert st.state == OrderState.COMPLETED, st
-    counts = f.watch.done_counts()
-    assert counts[("p", "t0")] == counts[("p", "t1")] == 1, counts
+    assert f.watch.done_counts()[("p", "t0")] == 1, f.watch.done_counts()
     with lock:
         assert not states[rid][-1].paused
 
@@ -299,14 +298,18 @@ def test_killed_agent_has_its_tasks_finished_by_another(tmp_path: Path, router: 
     """SIGKILL an agent between two of its tasks: another robot serves the rest.
 
     r1 runs alone, so it holds every task; when it has done its first, it is killed
-    and r2 comes up. (A kill during a service is the next test.)
+    and r2 comes up. (A kill during a service is the next test.) Before, while r1 is
+    alone, it is paused and resumed on an order of its own (`_pause_stands_then_completes`:
+    this fleet's start-up serves both).
     """
     with fleet(tmp_path, router, 2, late=("r2",)) as f:
+        _pause_stands_then_completes(f, router)
         f.submit(_order("a", ("s01", 0, 600), ("s05", 0, 600), ("s09", 0, 600)))
 
         def first_done() -> RobotEvent | None:
             with f.watch.lock:
-                return next((e for e in f.watch.events if e.kind == EventKind.TASK_DONE), None)
+                return next((e for e in f.watch.events if e.kind == EventKind.TASK_DONE
+                             and e.order_id == "a"), None)
         wait_for(lambda: first_done() is not None, 30, "r1 to finish its first task")
         ev = first_done()
         assert ev is not None and ev.robot_id == "r1"
