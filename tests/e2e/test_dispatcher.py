@@ -1,8 +1,8 @@
 """The dispatcher as a real process with real agents over a real router.
 
-Windows met, replanning on request and on a stalled robot, an agent killed
-mid-task, a dispatcher SIGKILLed and restarted on its journal, and garbage
-intake. The fleet runs at SPEED x real time so each scenario takes seconds.
+Windows met, replanning on request and on a stalled robot, an operator's pause and
+resume, an agent killed mid-task, a dispatcher SIGKILLed and restarted on its journal,
+and garbage intake. The fleet runs at SPEED x real time so each scenario takes seconds.
 """
 
 from __future__ import annotations
@@ -190,7 +190,7 @@ PAUSE_HOLD_S = 8.0  # fleet s the paused robot must stand (twice behind_threshol
 
 
 def _pause_stands_then_completes(f: Fleet, router: str) -> None:
-    """An operator pauses the robot driving to order p's first station: the agent brakes
+    """An operator pauses the robot driving to order p's station: the agent brakes
     and stands (mode waiting, `paused`) for PAUSE_HOLD_S fleet s, and the dispatcher,
     seeing it fall behind, sends it a new revision while it stands; junk on its pause key
     gets an error naming the field; `antfleet resume ROBOT` (the CLI), and p completes,
