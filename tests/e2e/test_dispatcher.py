@@ -1,8 +1,8 @@
 """The dispatcher as a real process with real agents over a real router.
 
-Windows met, replanning on request and on a stalled robot, an agent killed
-mid-task, a dispatcher SIGKILLed and restarted on its journal, and garbage
-intake. The fleet runs at SPEED x real time so each scenario takes seconds.
+Windows met, replanning on request and on a stalled robot, an operator's pause and
+resume, an agent killed mid-task, a dispatcher SIGKILLed and restarted on its journal,
+and garbage intake. The fleet runs at SPEED x real time so each scenario takes seconds.
 """
 
 from __future__ import annotations
@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import signal
 import subprocess
+import sys
 import threading
 import time
 from collections import Counter
@@ -27,7 +28,7 @@ from schemas.keys import FleetKeys
 from schemas.orders import Order, OrderState, OrderStatus, RejectCode, TaskSpec, TimeWindow
 from schemas.robot import EventKind, Plan, RobotEvent
 from schemas.transport import SessionSettings
-from tests.procs import START_WALL_S, spawn, stop, wait_for, write_fast_fleet
+from tests.procs import REPO, START_WALL_S, spawn, stop, wait_for, write_fast_fleet
 
 pytestmark = pytest.mark.e2e
 
@@ -185,6 +186,77 @@ def test_orders_are_completed_inside_their_windows(tmp_path: Path, router: str) 
         assert max(f.watch.done_counts().values()) == 1
 
 
+PAUSE_HOLD_S = 8.0  # fleet s the paused robot must stand (twice behind_threshold_s)
+
+
+def _pause_stands_then_completes(f: Fleet, router: str) -> None:
+    """An operator pauses the robot driving to order p's station: the agent brakes
+    and stands (mode waiting, `paused`) for PAUSE_HOLD_S fleet s, and the dispatcher,
+    seeing it fall behind, sends it a new revision while it stands; junk on its pause key
+    gets an error naming the field; `antfleet resume ROBOT` (the CLI), and p completes,
+    its task done once. A robot that does not exist is named in the error."""
+    from dispatcher.client import NoRobot
+    from schemas.robot import RobotMode, RobotState
+
+    states: dict[str, list[RobotState]] = {}
+    lock = threading.Lock()
+
+    def on_state(sample: Any) -> None:
+        st = RobotState.from_bytes(sample.payload.to_bytes())
+        with lock:
+            states.setdefault(st.robot_id, []).append(st)
+
+    def driver() -> str | None:
+        with f.watch.lock:
+            return next((p.robot_id for p in reversed(f.watch.plans)
+                         if any(t.order_id == "p" for t in p.tasks)), None)
+
+    with open_session(SessionSettings(connect=(router,))) as s:
+        sub = s.declare_subscriber(KEYS.robot_state("*"), on_state)
+        f.submit(_order("p", ("s02", 0, 600), service=1.0))  # ~7 m from dock1
+        wait_for(lambda: driver() is not None, 30, "order p planned")
+        rid = driver() or ""
+        wait_for(lambda: bool(states.get(rid)) and states[rid][-1].speed > 0.3, 30,
+                 f"{rid} driving to p")
+        rev = f.watch.revisions(rid)[-1]
+        reply = f.client.pause(rid)
+        assert reply.robot_id == rid and reply.paused, reply
+
+        def standing() -> list[RobotState]:
+            with lock:
+                held = [st for st in states[rid] if st.paused and st.speed == 0.0]
+            return held if len({(st.pose.x, st.pose.y) for st in held}) == 1 else []
+
+        wait_for(lambda: len(held := standing()) > 1 and
+                 held[-1].stamp - held[0].stamp >= PAUSE_HOLD_S, 30,
+                 f"{rid} paused and standing")
+        wait_for(lambda: f.watch.revisions(rid)[-1] > rev, 30, f"a new plan for paused {rid}")
+        held = standing()
+        assert held and {st.mode for st in held} == {RobotMode.WAITING}
+        assert (p := f.watch.last("p")) is not None and not p.state.final, p  # paused mid-way
+        assert not any(k[0] == "p" for k in f.watch.done_counts())
+        # Junk on the pause key: an error reply naming the field; the robot stays paused.
+        errs = [r.err.payload.to_bytes().decode() for r in s.get(
+            KEYS.robot_pause(rid), payload=b'{"paused": "yes"}', timeout=10.0) if r.err]
+        assert len(errs) == 1 and f"robot {rid!r}: bad pause request" in errs[0] \
+            and "paused" in errs[0].split("request", 1)[1], errs
+        assert f.client.pause(rid).paused
+        with pytest.raises(NoRobot, match="'r9'"):
+            with FleetClient(SessionSettings(connect=(router,)), fleet=FLEET,
+                             timeout=0.5) as short:
+                short.pause("r9")
+        cli = subprocess.run(
+            [sys.executable, "-m", "antfleet", "resume", rid, "--connect", router, "--fleet",
+             FLEET, "--timeout", "10"], capture_output=True, text=True, timeout=60, cwd=REPO)
+        assert cli.returncode == 0 and cli.stdout.strip() == f"{rid}: running", cli
+        (st,) = f.wait_final(["p"], timeout=60)
+        sub.undeclare()
+    assert st.state == OrderState.COMPLETED, st
+    assert f.watch.done_counts()[("p", "t0")] == 1, f.watch.done_counts()
+    with lock:
+        assert not states[rid][-1].paused
+
+
 def test_replan_request_and_a_stalled_robot_get_new_revisions(tmp_path: Path,
                                                                router: str) -> None:
     """A replan request, and a robot stalled behind its plan, each lead to a new revision."""
@@ -226,14 +298,18 @@ def test_killed_agent_has_its_tasks_finished_by_another(tmp_path: Path, router: 
     """SIGKILL an agent between two of its tasks: another robot serves the rest.
 
     r1 runs alone, so it holds every task; when it has done its first, it is killed
-    and r2 comes up. (A kill during a service is the next test.)
+    and r2 comes up. (A kill during a service is the next test.) Before, while r1 is
+    alone, it is paused and resumed on an order of its own (`_pause_stands_then_completes`:
+    this fleet's start-up serves both).
     """
     with fleet(tmp_path, router, 2, late=("r2",)) as f:
+        _pause_stands_then_completes(f, router)
         f.submit(_order("a", ("s01", 0, 600), ("s05", 0, 600), ("s09", 0, 600)))
 
         def first_done() -> RobotEvent | None:
             with f.watch.lock:
-                return next((e for e in f.watch.events if e.kind == EventKind.TASK_DONE), None)
+                return next((e for e in f.watch.events if e.kind == EventKind.TASK_DONE
+                             and e.order_id == "a"), None)
         wait_for(lambda: first_done() is not None, 30, "r1 to finish its first task")
         ev = first_done()
         assert ev is not None and ev.robot_id == "r1"
