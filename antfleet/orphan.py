@@ -8,6 +8,10 @@ that is missing, watches its parent's pid. The signal is SIGUSR2, which
 `antfleet.signals` takes as an orderly stop (the MCAP is finalised and the
 journal flushed) but never as the "second signal" that forces an exit: the kernel
 sends the parent-death signal once per thread of the parent as they die.
+
+A foreign child (etcd, a broker: no Python of ours inside) cannot call `guard_parent`;
+`die_with_parent()` is a `preexec_fn` that asks the kernel for its signal (SIGTERM, the
+stop such programs know) between fork and exec: PR_SET_PDEATHSIG survives exec.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable
 
 PARENT_ENV = "ANTFLEET_PARENT_PID"
 PARENT_GONE = signal.SIGUSR2
@@ -56,10 +61,34 @@ def _pdeathsig() -> bool:
         return False
 
 
+def die_with_parent(sig: int = signal.SIGTERM) -> Callable[[], None] | None:
+    """A `preexec_fn` for `subprocess.Popen`: the child gets `sig` when this process dies.
+
+    Linux only (None elsewhere: nothing guards the child). Caveat: the kernel sends the
+    signal when the *thread* that forked the child ends, not the process; so start such
+    children from a thread that lives as long as the process (the main thread). libc is
+    looked up here, before the fork: the child only makes the one call, then checks that
+    its parent did not die before it asked (it would then never be told)."""
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        prctl = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+    parent = os.getpid()
+
+    def preexec() -> None:
+        prctl(_PR_SET_PDEATHSIG, int(sig), 0, 0, 0)
+        if os.getppid() != parent:
+            os.kill(os.getpid(), sig)
+
+    return preexec
+
+
 def _watch(parent: int) -> None:
     while os.getppid() == parent:
         time.sleep(0.5)
     os.kill(os.getpid(), PARENT_GONE)
 
 
-__all__ = ["PARENT_ENV", "PARENT_GONE", "child_env", "guard_parent"]
+__all__ = ["PARENT_ENV", "PARENT_GONE", "child_env", "die_with_parent", "guard_parent"]
