@@ -15,6 +15,16 @@
 #   client-<id>.pem / .key          CN = client-<id> (pass --client <id> to the CLI)
 #   robot-<id>.pem / .key           CN = robot-<id>, one per robot of FLEET_CONFIG
 #                                   (default deploy/fleet.toml)
+# and, for the hot standby's etcd cluster, under a CA of its own (etcd-ca.pem / .key), so
+# that no Zenoh identity (a robot's certificate above all) can open etcd:
+#   etcd.pem / etcd.key             the members' certificate, server and peer: SAN = 127.0.0.1,
+#                                   ::1, localhost (plus $ETCD_SANS, e.g.
+#                                   ETCD_SANS="DNS:etcd-1.example,IP:10.0.0.11")
+#   etcd-client.pem / .key          the dispatchers' client certificate (antfleet dispatcher
+#                                   --etcd-cert/--etcd-key). No common name: etcd's gRPC
+#                                   gateway, which the dispatchers use, refuses a client
+#                                   certificate with one once etcd's user auth is on
+#                                   (SAN DNS:antfleet-dispatcher names it instead).
 #
 # OUT_DIR is created 0700 and every file in it 0600 (umask 077 before anything is
 # written: a key is never readable by others, not even between creation and a chmod).
@@ -53,22 +63,27 @@ days=30
 # rm first: openssl would keep the mode of an existing file; a new one gets the umask's 0600.
 newkey() { rm -f "$1.key"; openssl genpkey -algorithm EC -pkeyopt ec_paramgen_curve:P-256 -out "$1.key" 2>/dev/null; }
 
-# sign NAME CN EXTFILE_CONTENT: a leaf certificate signed by the test CA.
+# sign NAME CN EXTFILE_CONTENT [CA]: a leaf certificate signed by the test CA (or CA);
+# an empty CN gives a subject without a common name.
 sign() {
-  local name="$1" cn="$2" ext="$3"
+  local name="$1" cn="$2" ext="$3" ca="${4:-ca}"
   newkey "$name"
-  openssl req -new -key "$name.key" -subj "/O=antfleet test/CN=$cn" -out "$name.csr" 2>/dev/null
+  openssl req -new -key "$name.key" -subj "/O=antfleet test${cn:+/CN=$cn}" -out "$name.csr" 2>/dev/null
   printf '%s\n' "$ext" > "$name.ext"
-  openssl x509 -req -in "$name.csr" -CA ca.pem -CAkey ca.key -CAcreateserial \
+  openssl x509 -req -in "$name.csr" -CA "$ca.pem" -CAkey "$ca.key" -CAcreateserial \
     -days "$days" -sha256 -extfile "$name.ext" -out "$name.pem" 2>/dev/null
   rm -f "$name.csr" "$name.ext"
 }
 
-# The CA: basicConstraints CA:TRUE and keyCertSign, which rustls (zenoh's TLS) insists on.
-newkey ca
-openssl req -x509 -new -key ca.key -sha256 -days "$days" -subj "/O=antfleet test/CN=antfleet test CA" \
-  -addext "basicConstraints=critical,CA:TRUE" -addext "keyUsage=critical,keyCertSign,cRLSign" \
-  -out ca.pem 2>/dev/null
+# newca NAME CN: a CA with basicConstraints CA:TRUE and keyCertSign, which rustls (zenoh's
+# TLS) insists on.
+newca() {
+  newkey "$1"
+  openssl req -x509 -new -key "$1.key" -sha256 -days "$days" -subj "/O=antfleet test/CN=$2" \
+    -addext "basicConstraints=critical,CA:TRUE" -addext "keyUsage=critical,keyCertSign,cRLSign" \
+    -out "$1.pem" 2>/dev/null
+}
+newca ca "antfleet test CA"
 
 leaf_ext="basicConstraints=critical,CA:FALSE
 keyUsage=critical,digitalSignature"
@@ -87,6 +102,16 @@ done
 for rid in $robots; do
   sign "robot-$rid" "robot-$rid" "$client_ext"
 done
-rm -f ca.srl
 
-echo "certificates for router, dispatcher, recorder, clients: $(echo $clients) and robots: $(echo $robots) in $out"
+# etcd: members present etcd.pem to clients (serverAuth) and to each other (peer TLS,
+# clientAuth too); the dispatchers present etcd-client.pem.
+newca etcd-ca "antfleet test etcd CA"
+etcd_sans="DNS:localhost,IP:127.0.0.1,IP:::1${ETCD_SANS:+,$ETCD_SANS}"
+sign etcd etcd "$leaf_ext
+extendedKeyUsage=serverAuth,clientAuth
+subjectAltName=$etcd_sans" etcd-ca
+sign etcd-client "" "$client_ext
+subjectAltName=DNS:antfleet-dispatcher" etcd-ca
+rm -f ca.srl etcd-ca.srl
+
+echo "certificates for router, etcd (members, client), dispatcher, recorder, clients: $(echo $clients) and robots: $(echo $robots) in $out"

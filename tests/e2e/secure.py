@@ -13,14 +13,21 @@ from pathlib import Path
 from tests.procs import REPO, free_port, spawn, stop, wait_port
 
 
+def gen_certs(out: Path, config: Path = REPO / "deploy/fleet.toml") -> Path:
+    """deploy/secure/gen_certs.sh into `out` (returned) for the fleet `config`: the Zenoh
+    identities, and the etcd CA, member and client certificates."""
+    env = {**os.environ, "PYTHON": sys.executable}
+    subprocess.run(["bash", str(REPO / "deploy/secure/gen_certs.sh"), str(out), str(config)],
+                   check=True, cwd=REPO, env=env, capture_output=True, timeout=60)
+    return out
+
+
 def secure_files(tmp: Path, fleet_toml: str, endpoint: str) -> Path:
     """Write the fleet config (tmp/fleet.toml), certificates (tmp/certs) and per-identity
     configs for `endpoint` (tmp/conf, returned)."""
     config = tmp / "fleet.toml"
     config.write_text(fleet_toml)
-    env = {**os.environ, "PYTHON": sys.executable}
-    subprocess.run(["bash", str(REPO / "deploy/secure/gen_certs.sh"), str(tmp / "certs"),
-                    str(config)], check=True, cwd=REPO, env=env, capture_output=True, timeout=60)
+    gen_certs(tmp / "certs", config)
     subprocess.run([sys.executable, str(REPO / "deploy/secure/gen_acl.py"), str(config),
                     "--certs", str(tmp / "certs"), "--out", str(tmp / "conf"),
                     "--listen", endpoint, "--connect", endpoint],
