@@ -14,6 +14,7 @@ from pathlib import Path
 
 from antfleet.acl import client_identity
 from antfleet.cmd_client import format_fleet_status
+from antfleet.etcd_args import add_etcd_security_args, etcd_security, given, security_argv
 from antfleet.fleetconf import effective_config, write_config
 from antfleet.launcher import FleetProcesses, LaunchError, LaunchPlan
 from antfleet.readiness import last_lines, wait_fleet_ready
@@ -71,8 +72,14 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="run N dispatchers on an etcd journal: one leads, the others stand "
                         "by and take over when it dies (starts a 3-member etcd cluster on "
                         "loopback unless --etcd names one)")
-    p.add_argument("--etcd", default=None, metavar="etcd://HOST:PORT[,...]/PREFIX",
-                   help="with --ha: the etcd journal to use instead of a local cluster")
+    p.add_argument("--etcd", default=None, metavar="etcd[s]://HOST:PORT[,...]/PREFIX",
+                   help="with --ha: the etcd journal to use instead of a local cluster "
+                        "(etcds://: TLS, with the --etcd-ca ... options below)")
+    p.add_argument("--etcd-tls", default=None, metavar="DIR",
+                   help="with --ha and no --etcd: the local cluster serves TLS and wants "
+                        "client certificates, from deploy/secure/gen_certs.sh's DIR "
+                        "(etcd-ca.pem, etcd.pem; the dispatchers present etcd-client.pem)")
+    add_etcd_security_args(p)
     p.set_defaults(func=_run)
 
 
@@ -115,7 +122,8 @@ def _run(args: argparse.Namespace) -> int:
         record=Path(args.record) if args.record else None, zenoh_config=args.zenoh_config,
         zenoh_config_dir=Path(args.zenoh_config_dir) if args.zenoh_config_dir else None,
         live=args.live, vda5050=vda_url, vda5050_broker=vda_start, ha=args.ha,
-        etcd=args.etcd)
+        etcd=args.etcd, etcd_args=security_argv(args),
+        etcd_tls=Path(args.etcd_tls) if args.etcd_tls else None)
     stop = stop_event(grace_s=None)  # fleet.stop() bounds each child's shutdown itself
     fleet = fleet_processes(plan, args)
     if not plan.embedded_router:
@@ -140,17 +148,39 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _check_ha(args: argparse.Namespace) -> None:
+    """--ha and its etcd options, refused before anything starts."""
     if args.ha < 0:
         raise SchemaError(f"--ha must be >= 1 dispatchers (got {args.ha})")
-    if args.etcd is not None:
-        from dispatcher.etcd_client import EtcdError, parse_etcd_url
+    etcd_opts = (["--etcd"] if args.etcd else []) + (["--etcd-tls"] if args.etcd_tls else [])
+    if not args.ha and (etcd_opts or given(args)):
+        raise SchemaError(f"{', '.join(etcd_opts + given(args))}: options of --ha N; give "
+                          "--ha too")
+    if args.etcd is None:
+        if given(args):
+            raise SchemaError(f"{', '.join(given(args))}: for the cluster --etcd names (up's "
+                              "own cluster takes its certificates from --etcd-tls DIR)")
+        if args.etcd_tls is not None:
+            _check_certs_dir(Path(args.etcd_tls))
+        return
+    from dispatcher.etcd_client import EtcdError, parse_etcd_url
 
-        if not args.ha:
-            raise SchemaError("--etcd is the journal of --ha N: give --ha too")
-        try:
-            parse_etcd_url(args.etcd)
-        except EtcdError as exc:
-            raise SchemaError(str(exc).replace("--journal", "--etcd")) from None
+    if args.etcd_tls is not None:
+        raise SchemaError("--etcd-tls makes up's own cluster serve TLS; for the cluster --etcd "
+                          "names give --etcd-ca, --etcd-cert and --etcd-key")
+    try:
+        etcd_security(args, parse_etcd_url(args.etcd).tls)
+    except EtcdError as exc:
+        raise SchemaError(str(exc).replace("--journal", "--etcd")) from None
+
+
+ETCD_TLS_FILES = ("etcd-ca.pem", "etcd.pem", "etcd.key", "etcd-client.pem", "etcd-client.key")
+
+
+def _check_certs_dir(certs: Path) -> None:
+    missing = [n for n in ETCD_TLS_FILES if not (certs / n).is_file()]
+    if missing:
+        raise SchemaError(f"--etcd-tls {certs}: no {', '.join(missing)} (make them with "
+                          f"deploy/secure/gen_certs.sh {certs})")
 
 
 def _vda(args: argparse.Namespace) -> tuple[str | None, bool]:

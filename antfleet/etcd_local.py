@@ -4,7 +4,13 @@ Debian's `etcd-server` (3.4 here; `make etcd` installs it). Each member gets a c
 and a peer port on 127.0.0.1 and its own data directory; the cluster token is random,
 so a member of an earlier cluster that still runs can never join this one. Members are
 stopped one at a time: stopped together, each waits about 7 s for the others' votes
-(measured), one at a time the three stop in 0.3 s.
+(measured), one at a time the three stop in 0.3 s. A member gets SIGTERM when the process
+that started it dies (`antfleet.orphan.die_with_parent`), so a SIGKILLed `up` or pytest
+leaves no etcd behind.
+
+With `MemberTls` (certificates as `deploy/secure/gen_certs.sh` makes them) the members
+serve clients and each other over TLS and want a client certificate signed by their CA
+(`--client-cert-auth`, `--peer-client-cert-auth`): the journal URL is then etcds://.
 """
 
 from __future__ import annotations
@@ -13,13 +19,16 @@ import secrets
 import shutil
 import signal
 import socket
+import ssl
 import subprocess
 import time
 import urllib.request
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO
+
+from antfleet.orphan import die_with_parent
 
 ETCD_PATHS = ("/usr/bin/etcd", "/usr/local/bin/etcd")
 HEALTH_TIMEOUT_S = 0.5  # one /health probe; loopback answers in milliseconds
@@ -49,33 +58,68 @@ def _free_port() -> int:
 
 
 @dataclass(frozen=True)
+class MemberTls:
+    """The members' TLS: their certificate (server and peer) and the CA they trust."""
+
+    ca: Path
+    cert: Path
+    key: Path
+
+    @classmethod
+    def from_certs(cls, certs: Path) -> MemberTls:
+        """gen_certs.sh's files in `certs`: etcd-ca.pem, etcd.pem, etcd.key."""
+        d = certs.absolute()
+        return cls(d / "etcd-ca.pem", d / "etcd.pem", d / "etcd.key")
+
+    def argv(self) -> list[str]:
+        files = ["--cert-file", str(self.cert), "--key-file", str(self.key),
+                 "--trusted-ca-file", str(self.ca)]
+        peer = ["--peer-cert-file", str(self.cert), "--peer-key-file", str(self.key),
+                "--peer-trusted-ca-file", str(self.ca)]
+        return [*files, "--client-cert-auth", *peer, "--peer-client-cert-auth"]
+
+    def probe_context(self) -> ssl.SSLContext:
+        """For /health: the member's own certificate is a client one too (peers use it)."""
+        ctx = ssl.create_default_context(cafile=str(self.ca))
+        ctx.load_cert_chain(str(self.cert), str(self.key))
+        return ctx
+
+
+@dataclass(frozen=True)
 class Member:
     name: str
     client_port: int
     peer_port: int
     data_dir: Path
+    tls: MemberTls | None = None
+
+    @property
+    def scheme(self) -> str:
+        return "https" if self.tls else "http"
 
     @property
     def client_url(self) -> str:
-        return f"http://127.0.0.1:{self.client_port}"
+        return f"{self.scheme}://127.0.0.1:{self.client_port}"
 
     @property
     def peer_url(self) -> str:
-        return f"http://127.0.0.1:{self.peer_port}"
+        return f"{self.scheme}://127.0.0.1:{self.peer_port}"
 
     @property
     def endpoint(self) -> str:
         return f"127.0.0.1:{self.client_port}"
 
 
-def plan_members(base: Path, n: int = 3) -> list[Member]:
+def plan_members(base: Path, n: int = 3, tls: MemberTls | None = None) -> list[Member]:
     """`n` members with free loopback ports and data directories under `base`."""
-    return [Member(f"etcd-{i + 1}", _free_port(), _free_port(), base / f"etcd-{i + 1}")
+    return [Member(f"etcd-{i + 1}", _free_port(), _free_port(), base / f"etcd-{i + 1}", tls)
             for i in range(n)]
 
 
-def member_argv(exe: str, member: Member, cluster: list[Member], token: str) -> list[str]:
-    """The command line of one member of `cluster` (a new cluster, `token` its own)."""
+def member_argv(exe: str, member: Member, cluster: list[Member], token: str,
+                extra: Sequence[str] = ()) -> list[str]:
+    """The command line of one member of `cluster` (a new cluster, `token` its own);
+    `extra`: more etcd flags."""
     initial = ",".join(f"{m.name}={m.peer_url}" for m in cluster)
     return [exe, "--name", member.name, "--data-dir", str(member.data_dir),
             "--listen-client-urls", member.client_url,
@@ -83,19 +127,22 @@ def member_argv(exe: str, member: Member, cluster: list[Member], token: str) -> 
             "--listen-peer-urls", member.peer_url,
             "--initial-advertise-peer-urls", member.peer_url,
             "--initial-cluster", initial, "--initial-cluster-state", "new",
-            "--initial-cluster-token", token, "--logger", "zap", "--log-level", "error"]
+            "--initial-cluster-token", token, "--logger", "zap", "--log-level", "error",
+            *(member.tls.argv() if member.tls else ()), *extra]
 
 
 def journal_url(members: list[Member], prefix: str = "antfleet") -> str:
-    """The dispatcher's `--journal` for this cluster."""
-    return "etcd://" + ",".join(m.endpoint for m in members) + "/" + prefix
+    """The dispatcher's `--journal` for this cluster (etcds:// when it serves TLS)."""
+    scheme = "etcds://" if members and members[0].tls else "etcd://"
+    return scheme + ",".join(m.endpoint for m in members) + "/" + prefix
 
 
 def healthy(member: Member) -> bool:
     """The member answers /health with a leader elected (etcd's own definition)."""
+    ctx = member.tls.probe_context() if member.tls else None
     try:
-        with urllib.request.urlopen(member.client_url + "/health",
-                                    timeout=HEALTH_TIMEOUT_S) as r:
+        with urllib.request.urlopen(member.client_url + "/health", timeout=HEALTH_TIMEOUT_S,
+                                    context=ctx) as r:
             return b'"health":"true"' in r.read(256)
     except OSError:
         return False
@@ -120,11 +167,14 @@ def wait_healthy(members: list[Member], timeout: float,
 
 
 class LocalCluster:
-    """An etcd cluster of `n` members as child processes (tests and benchmarks)."""
+    """An etcd cluster of `n` members as child processes (tests and benchmarks); `tls`:
+    over TLS, client certificates required; `extra`: more flags for every member."""
 
-    def __init__(self, base: Path, n: int = 3) -> None:
+    def __init__(self, base: Path, n: int = 3, tls: MemberTls | None = None,
+                 extra: Sequence[str] = ()) -> None:
         self.base = base
-        self.members = plan_members(base, n)
+        self.extra = tuple(extra)
+        self.members = plan_members(base, n, tls)
         self.token = secrets.token_hex(6)
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
         self._logs: dict[str, IO[bytes]] = {}
@@ -154,8 +204,10 @@ class LocalCluster:
 
     def _spawn(self, exe: str, m: Member) -> None:
         log = self._logs[m.name] = open(self.log_path(m), "ab")  # noqa: SIM115 - closed in stop
-        self.procs[m.name] = subprocess.Popen(member_argv(exe, m, self.members, self.token),
-                                              stdout=log, stderr=subprocess.STDOUT)
+        argv = member_argv(exe, m, self.members, self.token, self.extra)
+        # die_with_parent: see the module docstring (spawn from the main thread).
+        self.procs[m.name] = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT,
+                                              preexec_fn=die_with_parent())
 
     def running(self, m: Member) -> bool:
         p = self.procs.get(m.name)
@@ -188,5 +240,6 @@ class LocalCluster:
             log.close()
 
 
-__all__ = ["EtcdMissing", "EtcdStartError", "LocalCluster", "Member", "etcd_exe", "healthy",
+__all__ = ["EtcdMissing", "EtcdStartError", "LocalCluster", "Member", "MemberTls", "etcd_exe",
+           "healthy",
            "journal_url", "member_argv", "plan_members", "wait_healthy"]

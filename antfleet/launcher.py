@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
-from antfleet.orphan import child_env
+from antfleet.orphan import child_env, die_with_parent
 from schemas.config import FleetConfig
 
 
@@ -34,6 +34,9 @@ class Child:
     log: IO[bytes] | None = None
     expected_exit: bool = False
     program: list[str] | None = None  # None: `python -m antfleet ARGS`; else this argv
+    # A `program` child gets SIGTERM when this process dies (antfleet.orphan.die_with_parent);
+    # a `python -m antfleet` child guards itself (antfleet.orphan.guard_parent).
+    dies_with_parent: bool = False
 
     @property
     def running(self) -> bool:
@@ -69,6 +72,11 @@ class LaunchPlan:
     # cluster of ETCD_MEMBERS on free loopback ports (`antfleet.etcd_local`).
     ha: int = 0
     etcd: str | None = None
+    # The dispatchers' etcd TLS options for `etcd` (--etcd-ca ... as `antfleet dispatcher`
+    # takes them); or `etcd_tls`, gen_certs.sh's directory: the local cluster then serves
+    # TLS with its etcd.pem and the dispatchers present its etcd-client.pem.
+    etcd_args: list[str] = field(default_factory=list)
+    etcd_tls: Path | None = None
 
 
 ETCD_MEMBERS = 3
@@ -217,31 +225,45 @@ class FleetProcesses:
             return [Child("dispatcher", [*args, "--journal", str(logs / "journal.db")],
                           logs / "dispatcher.log")]
         out: list[Child] = []
-        url = p.etcd
+        url, security = p.etcd, p.etcd_args
         if url is None:
-            from antfleet.etcd_local import (
-                EtcdMissing,
-                etcd_exe,
-                journal_url,
-                member_argv,
-                plan_members,
-            )
+            out += self._etcd_members()
+            url = self.journal_url
+            if p.etcd_tls is not None:
+                from antfleet.etcd_args import certs_dir_argv
 
-            try:
-                exe = etcd_exe()
-            except EtcdMissing as exc:
-                raise LaunchError(f"up --ha: {exc}") from None
-            self.etcd_members = plan_members(logs / "etcd", ETCD_MEMBERS)
-            token = f"antfleet-{os.getpid()}-{int(time.time())}"
-            out += [Child(m.name, [], logs / f"{m.name}.log",
-                          program=member_argv(exe, m, self.etcd_members, token))
-                    for m in self.etcd_members]
-            url = journal_url(self.etcd_members)
+                security = certs_dir_argv(p.etcd_tls)
         self.journal_url = url
+        assert url is not None
         for i in range(p.ha):
             name = "dispatcher" if i == 0 else f"dispatcher-{i + 1}"
-            out.append(Child(name, [*args, "--journal", url, "--standby"], logs / f"{name}.log"))
+            out.append(Child(name, [*args, "--journal", url, "--standby", *security],
+                             logs / f"{name}.log"))
         return out
+
+    def _etcd_members(self) -> list[Child]:
+        """ETCD_MEMBERS members of a new local cluster (over TLS with `etcd_tls`)."""
+        from antfleet.etcd_local import (
+            EtcdMissing,
+            MemberTls,
+            etcd_exe,
+            journal_url,
+            member_argv,
+            plan_members,
+        )
+
+        p, logs = self.plan, self.plan.run_dir
+        try:
+            exe = etcd_exe()
+        except EtcdMissing as exc:
+            raise LaunchError(f"up --ha: {exc}") from None
+        tls = MemberTls.from_certs(p.etcd_tls) if p.etcd_tls is not None else None
+        self.etcd_members = plan_members(logs / "etcd", ETCD_MEMBERS, tls)
+        self.journal_url = journal_url(self.etcd_members)
+        token = f"antfleet-{os.getpid()}-{int(time.time())}"
+        return [Child(m.name, [], logs / f"{m.name}.log", dies_with_parent=True,
+                      program=member_argv(exe, m, self.etcd_members, token))
+                for m in self.etcd_members]
 
     def start(self) -> None:
         self.plan.run_dir.mkdir(parents=True, exist_ok=True)
@@ -296,12 +318,15 @@ class FleetProcesses:
         argv = child.program or [sys.executable, "-m", "antfleet", *child.args]
         child.proc = subprocess.Popen(argv,
                                       stdout=child.log, stderr=subprocess.STDOUT, env=env,
-                                      start_new_session=True)
+                                      start_new_session=True,
+                                      preexec_fn=die_with_parent() if child.dies_with_parent
+                                      else None)
         child.expected_exit = False
 
     def restart(self, name: str) -> None:
         """Start child `name` again with the same arguments, its log appended (fault tests:
-        the caller killed it). Waits for a restarted router to listen."""
+        the caller killed it). Waits for a restarted router to listen, and for a restarted
+        etcd member to be healthy."""
         child = self.child(name)
         if child.proc is not None and child.proc.poll() is None:
             raise LaunchError(f"{name} is still running (pid {child.proc.pid})")
@@ -310,6 +335,8 @@ class FleetProcesses:
         self._spawn(child, child_env({**os.environ, "PYTHONUNBUFFERED": "1"}), "ab")
         if name == "router":
             self._wait_router()
+        elif name in {m.name for m in self.etcd_members}:
+            self._wait_etcd()
 
     def kill(self, name: str, sig: int = signal.SIGKILL) -> None:
         """Send `sig` to child `name` as a fault (a SIGKILLed child is not 'died' in died())."""

@@ -30,6 +30,7 @@ from dispatcher.core import DispatcherCore
 from dispatcher.errors import DispatcherError
 from dispatcher.etcd_client import EtcdClient, EtcdError, EtcdUnavailable, Kv, parse_etcd_url
 from dispatcher.etcd_journal import Deposed, EtcdJournal, Fence, JournalKeys, fleet_root
+from dispatcher.etcd_security import PLAIN, EtcdConfigError, EtcdSecurity
 from dispatcher.ha_term import KeepPlanner, LeaderBus, TermEnd, TermJournal, run_term
 from dispatcher.journal import JournalError, SaveMeta, Snapshot
 from dispatcher.leader import Lease, campaign, candidate_name, holder_of, renewal_summary
@@ -81,11 +82,13 @@ def _log(msg: str) -> None:
     print(f"antfleet dispatcher: {msg}", flush=True)
 
 
-def run_ha_dispatcher(opts: DispatcherOptions, standby: bool, stop: threading.Event) -> int:
-    """Lead or stand by for the fleet until `stop`; 0, or LostLeadership/LeaderConflict."""
+def run_ha_dispatcher(opts: DispatcherOptions, standby: bool, stop: threading.Event,
+                      security: EtcdSecurity = PLAIN) -> int:
+    """Lead or stand by for the fleet until `stop`; 0, or LostLeadership/LeaderConflict.
+    `security`: TLS and an etcd user (`dispatcher.etcd_security`), for an etcds:// journal."""
     from fleetbus import open_session
 
-    node = _prepare(opts, standby, stop)
+    node = _prepare(opts, standby, stop, security)
     try:
         with open_session(opts.settings) as session:
             while not stop.is_set():
@@ -107,7 +110,8 @@ def run_ha_dispatcher(opts: DispatcherOptions, standby: bool, stop: threading.Ev
     return 0
 
 
-def _prepare(opts: DispatcherOptions, standby: bool, stop: threading.Event) -> Node:
+def _prepare(opts: DispatcherOptions, standby: bool, stop: threading.Event,
+             security: EtcdSecurity) -> Node:
     """Map, roadmap, the journal (its fleet checked), a lease and a warm planner."""
     from dispatcher.fingerprint import differences, fingerprint, from_meta
     from planner.jit import COMPILE_NOTE, cache_is_warm
@@ -117,18 +121,22 @@ def _prepare(opts: DispatcherOptions, standby: bool, stop: threading.Event) -> N
 
     cfg = opts.config
     target = parse_etcd_url(str(opts.journal))
+    if target.tls != security.tls:
+        raise EtcdConfigError(f"{target.url()}: the TLS settings given do not match the "
+                              "journal's scheme (etcds:// is TLS, etcd:// plain HTTP)")
     grid = load_map(cfg.map, opts.base_dir)
     widest = max((r.footprint for r in cfg.robots), key=lambda f: f.bounding_radius)
     roadmap = build_roadmap(grid, widest, cfg.roadmap)
     map_payload = to_map_message(grid, roadmap, stamp=0.0).to_bytes()
-    journal = EtcdJournal(EtcdClient(target.endpoints), fleet_root(target.prefix, cfg.fleet))
+    journal = EtcdJournal(EtcdClient(target.endpoints, security=security),
+                          fleet_root(target.prefix, cfg.fleet))
     fp = fingerprint(cfg, map_payload)
     diff = differences(from_meta(journal.state.meta), fp)
     if diff:
         journal.close()
         raise JournalError(f"{target.url()} was written for another fleet: its "
                            f"{', '.join(diff)} differ from this config's")
-    lease = Lease(lambda: EtcdClient(target.endpoints))
+    lease = Lease(lambda: EtcdClient(target.endpoints, security=security))
     if not cache_is_warm():
         _log(COMPILE_NOTE)
     try:
