@@ -9,9 +9,13 @@ once). The killed dispatcher is restarted as the standby for the next round. At 
 end every accepted order must be completed (lost: accepted and not completed) and no
 task done twice (in the journal read back from etcd, and in the agents' own logs).
 
-    python -m benchmarks.failover [--takeovers 10] [--seed 1]
+    python -m benchmarks.failover [--takeovers 10] [--seed 1] [--tls]
 
-Writes bench-out/failover.json; the processes' logs stay in bench-out/failover-run/.
+`--tls` runs the cluster over TLS with client certificates (`up --ha --etcd-tls`, the
+certificates from deploy/secure/gen_certs.sh), as the multi-host recipe does.
+
+Writes bench-out/failover.json (failover-tls.json with --tls); the processes' logs stay in
+bench-out/failover-run/.
 """
 
 from __future__ import annotations
@@ -60,9 +64,14 @@ def _takeover(f: HaFleet, rnd: random.Random, k: int) -> dict[str, Any]:
             "new_leader": new.name, "new_epoch": new_epoch, "takeover_s": took}
 
 
-def run(n: int, seed: int, tmp: Path) -> dict[str, Any]:
+def run(n: int, seed: int, tmp: Path, tls: bool = False) -> dict[str, Any]:
     rnd = random.Random(seed)
-    with ha_fleet(tmp, None) as f:
+    certs = None
+    if tls:
+        from tests.e2e.secure import gen_certs
+
+        certs = gen_certs(tmp / "certs")
+    with ha_fleet(tmp, None, etcd_tls=certs) as f:
         rows = [_takeover(f, rnd, k) for k in range(n)]
         wait_for(lambda: f.watch.final(f.accepted), WAIT_S * 2, "every order final")
         states = {o: s.state for o in f.accepted if (s := f.watch.last(o)) is not None}
@@ -72,7 +81,7 @@ def run(n: int, seed: int, tmp: Path) -> dict[str, Any]:
     twice = sorted({f"{o}/{t}" for (o, t), c in counts.items() if c > 1}
                    | {t for t, c in served.items() if c > 1})
     xs = sorted(r["takeover_s"] for r in rows)
-    return {"ttl_s": LEASE_TTL_S, "target_s": TARGET_S, "takeovers": rows,
+    return {"ttl_s": LEASE_TTL_S, "target_s": TARGET_S, "tls": tls, "takeovers": rows,
             "takeover_p50_s": statistics.median(xs), "takeover_max_s": xs[-1],
             "orders_accepted": len(f.accepted), "orders_lost": lost, "done_twice": twice}
 
@@ -83,13 +92,15 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--takeovers", type=int, default=10)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--tls", action="store_true",
+                    help="the etcd cluster over TLS with client certificates")
     args = ap.parse_args(argv)
     from benchmarks.common import OUT_DIR
 
     run_dir = OUT_DIR / "failover-run"  # the processes' logs, kept for a look afterwards
     shutil.rmtree(run_dir, ignore_errors=True)
     run_dir.mkdir(parents=True)
-    res = run(args.takeovers, args.seed, run_dir)
+    res = run(args.takeovers, args.seed, run_dir, args.tls)
     print_table(res["takeovers"], ["takeover", "killed", "old_epoch", "new_leader",
                                    "new_epoch", "takeover_s"])
     res["targets"] = {
@@ -104,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
           f"done twice {len(res['done_twice'])}")
     for name, verdict in res["targets"].items():
         print(f"{verdict}  {name}")
-    write_json("failover", res)
+    write_json("failover-tls" if args.tls else "failover", res)
     return 0 if all(v == "PASS" for v in res["targets"].values()) else 1
 
 

@@ -22,6 +22,7 @@ from antfleet.launcher import Child, FleetProcesses, LaunchPlan, free_tcp_endpoi
 from dispatcher.client import ClientError, FleetClient, NoDispatcher
 from dispatcher.etcd_client import EtcdClient, parse_etcd_url, prefix_end
 from dispatcher.etcd_journal import EtcdJournal, JournalKeys, fleet_root
+from dispatcher.etcd_security import PLAIN, EtcdSecurity, load_security
 from dispatcher.leader import Holder, read_holder
 from fleetbus import open_session
 from schemas.config import FleetConfig
@@ -41,6 +42,7 @@ class HaFleet:
     url: str
     root: str
     speed: float
+    security: EtcdSecurity = PLAIN
     accepted: list[str] = field(default_factory=list)
     _n: int = 0
 
@@ -49,7 +51,8 @@ class HaFleet:
         return self.fleet.plan.run_dir
 
     def etcd(self) -> EtcdClient:
-        return EtcdClient(parse_etcd_url(self.url).endpoints, retry_s=10.0)
+        return EtcdClient(parse_etcd_url(self.url).endpoints, retry_s=10.0,
+                          security=self.security)
 
     def leader(self) -> Holder | None:
         c = self.etcd()
@@ -140,17 +143,24 @@ def both_dispatchers_up(f: HaFleet) -> bool:
     return len(serving) == len(names) and all(c.running for c in names)
 
 
+def tls_security(certs: Path) -> EtcdSecurity:
+    """The dispatchers' TLS for a cluster with gen_certs.sh's certificates in `certs`."""
+    return load_security(True, str(certs / "etcd-ca.pem"), str(certs / "etcd-client.pem"),
+                         str(certs / "etcd-client.key"))
+
+
 @contextmanager
 def ha_fleet(tmp: Path, cluster_url: str | None, robots: int = 2, speed: float = 10.0,
-             dispatchers: int = 2) -> Iterator[HaFleet]:
+             dispatchers: int = 2, etcd_tls: Path | None = None) -> Iterator[HaFleet]:
     """Router, `dispatchers` on etcd, agents; all up; then stopped. On `cluster_url`'s
-    cluster under a prefix of their own, or (None) on a cluster the launcher starts."""
+    cluster under a prefix of their own, or (None) on a cluster the launcher starts,
+    over TLS with `etcd_tls` (gen_certs.sh's directory) as `up --ha --etcd-tls` does."""
     url = None if cluster_url is None else \
         cluster_url.rsplit("/", 1)[0] + "/" + f"ha{secrets.token_hex(3)}"
     cfg_path = write_fast_fleet(tmp, FLEET, robots, speed)
     cfg = FleetConfig.model_validate_json(cfg_path.read_text())
     plan = LaunchPlan(config=cfg, config_path=cfg_path, run_dir=tmp, endpoint=free_tcp_endpoint(),
-                      embedded_router=True, ha=dispatchers, etcd=url)
+                      embedded_router=True, ha=dispatchers, etcd=url, etcd_tls=etcd_tls)
     fleet = FleetProcesses(plan)
     fleet.start()
     url = fleet.journal_url
@@ -163,7 +173,8 @@ def ha_fleet(tmp: Path, cluster_url: str | None, robots: int = 2, speed: float =
             subs = watch.attach(session)
             client = FleetClient(SessionSettings(connect=(plan.endpoint,)), fleet=FLEET,
                                  timeout=10.0)
-            f = HaFleet(fleet, watch, client, url, fleet_root(prefix, FLEET), speed)
+            f = HaFleet(fleet, watch, client, url, fleet_root(prefix, FLEET), speed,
+                        tls_security(etcd_tls) if etcd_tls else PLAIN)
             try:
                 ids = {r.robot_id for r in cfg.robots}
                 wait_for(lambda: ids <= watch.live(), START_WALL_S, "agents alive")
@@ -188,4 +199,4 @@ def ha_fleet(tmp: Path, cluster_url: str | None, robots: int = 2, speed: float =
     assert not unclean, f"dispatchers exited uncleanly: {unclean}"
 
 
-__all__ = ["HaFleet", "both_dispatchers_up", "ha_fleet"]
+__all__ = ["HaFleet", "both_dispatchers_up", "ha_fleet", "tls_security"]

@@ -1,7 +1,10 @@
 """Hot standby end to end: a real 3-member etcd cluster, a real router, real agents.
 
-One fleet for the module (three dispatchers on etcd, two agents at x10); each test
-leaves at least two dispatchers running. Takeover times are wall seconds from the fault to
+One fleet for the module, as `up --ha 3 --etcd-tls DIR` starts it: its own 3-member
+etcd cluster over TLS with client certificates required (gen_certs.sh's), three
+dispatchers presenting etcd-client.pem, two agents at x10. So the production recipe's
+TLS is what every takeover here goes through. Each test leaves at least two
+dispatchers running. Takeover times are wall seconds from the fault to
 the watcher's first plan of the new epoch (the new leader republishes every robot's
 plan at once). The product target is LEASE_TTL_S + 1 s; benchmarks/failover.py
 reports it PASS/MISS over 10 takeovers. Here the bound has LOAD_MARGIN_S on top: a
@@ -13,10 +16,10 @@ from __future__ import annotations
 import signal
 import time
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 
-from antfleet.etcd_local import LocalCluster
 from benchmarks.chaos import services_in_logs
 from dispatcher.leader import LEASE_TTL_S
 from schemas.robot import EventKind
@@ -33,10 +36,10 @@ PAUSE_S = LEASE_TTL_S + 2.0  # the paused leader sleeps past its lease
 
 
 @pytest.fixture(scope="module")
-def ha(etcd_cluster: LocalCluster, tmp_path_factory: pytest.TempPathFactory
-       ) -> Iterator[HaFleet]:
+def ha(etcd_certs: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[HaFleet]:
     # Three dispatchers: after the SIGKILL two are left, so no test waits for a restart.
-    with ha_fleet(tmp_path_factory.mktemp("ha-fleet"), etcd_cluster.url, dispatchers=3) as f:
+    with ha_fleet(tmp_path_factory.mktemp("ha-fleet"), None, dispatchers=3,
+                  etcd_tls=etcd_certs) as f:
         yield f
 
 
@@ -147,12 +150,11 @@ def _drives_epoch(f: HaFleet, rid: str, epoch: int) -> bool:
     return st is not None and ids.get((st[1].plan_id or "", st[1].revision or -1)) == {epoch}
 
 
-def test_an_etcd_member_killed_the_fleet_goes_on(ha: HaFleet, etcd_cluster: LocalCluster
-                                                  ) -> None:
+def test_an_etcd_member_killed_the_fleet_goes_on(ha: HaFleet) -> None:
     """The member every dispatcher talks to first is SIGKILLed: they fail over to the other
-    two (a majority) and orders go on completing, each task once."""
-    member = etcd_cluster.members[0]
-    etcd_cluster.kill(member)
+    two (a majority, over TLS) and orders go on completing, each task once."""
+    member = ha.fleet.etcd_members[0].name
+    ha.fleet.kill(member, signal.SIGKILL)
     try:
         for s in ("s02", "s11"):
             ha.submit(s)
@@ -161,7 +163,7 @@ def test_an_etcd_member_killed_the_fleet_goes_on(ha: HaFleet, etcd_cluster: Loca
         holder = ha.leader()
         print(f"leader after the member loss: {holder}")
     finally:
-        etcd_cluster.restart(member)
+        ha.fleet.restart(member)
 
 
 def test_the_journal_stays_in_etcd_with_every_order(ha: HaFleet) -> None:
