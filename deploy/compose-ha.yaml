@@ -4,13 +4,18 @@
 # processes runs in tests/ha/test_failover.py and benchmarks/failover.py (`up --ha 2`).
 #
 # Make the Zenoh keys and configs first, exactly as for compose.yaml (see its header):
-# gen_certs.sh and gen_acl.py for site-a and site-b into $ANTFLEET_SECURE. Then
+# gen_certs.sh and gen_acl.py for site-a and site-b into $ANTFLEET_SECURE. gen_certs.sh
+# also makes the etcd CA and certificates (etcd-ca.pem, etcd.pem, etcd-client.pem); the
+# members' certificate must name them:
+#   ETCD_SANS="DNS:etcd-1,DNS:etcd-2,DNS:etcd-3" deploy/secure/gen_certs.sh $ANTFLEET_SECURE/certs
+# Then
 #   docker compose -f deploy/compose-ha.yaml up
 #
-# The etcd members talk plain HTTP on a network of their own that only the dispatchers
-# join: the dispatchers' etcd client speaks no TLS yet (deploy/README.md). On real hosts,
-# one member per host (three hosts), peer TLS on (deploy/etcd/member.env.example), and
-# the client port firewalled to the dispatcher hosts.
+# The etcd members serve clients and each other over TLS and want a certificate signed
+# by the etcd CA (mutual TLS): only the dispatchers, which present etcd-client.pem, get
+# in. They also sit on a network of their own that only the dispatchers join. On real
+# hosts, one member per host (three hosts, deploy/etcd/member.env.example), and the
+# client port firewalled to the dispatcher hosts.
 
 x-antfleet: &antfleet
   image: ${ANTFLEET_IMAGE:-antfleet:latest}
@@ -24,12 +29,20 @@ x-etcd: &etcd
   networks: [etcd]
   restart: on-failure
   environment: &etcd-env
-    ETCD_INITIAL_CLUSTER: etcd-1=http://etcd-1:2380,etcd-2=http://etcd-2:2380,etcd-3=http://etcd-3:2380
+    ETCD_INITIAL_CLUSTER: etcd-1=https://etcd-1:2380,etcd-2=https://etcd-2:2380,etcd-3=https://etcd-3:2380
     ETCD_INITIAL_CLUSTER_STATE: new
     ETCD_INITIAL_CLUSTER_TOKEN: antfleet
-    ETCD_LISTEN_PEER_URLS: http://0.0.0.0:2380
-    ETCD_LISTEN_CLIENT_URLS: http://0.0.0.0:2379
+    ETCD_LISTEN_PEER_URLS: https://0.0.0.0:2380
+    ETCD_LISTEN_CLIENT_URLS: https://0.0.0.0:2379
     ETCD_DATA_DIR: /var/lib/etcd
+    ETCD_CERT_FILE: /etc/antfleet/certs/etcd.pem
+    ETCD_KEY_FILE: /etc/antfleet/certs/etcd.key
+    ETCD_TRUSTED_CA_FILE: /etc/antfleet/certs/etcd-ca.pem
+    ETCD_CLIENT_CERT_AUTH: "true"
+    ETCD_PEER_CERT_FILE: /etc/antfleet/certs/etcd.pem
+    ETCD_PEER_KEY_FILE: /etc/antfleet/certs/etcd.key
+    ETCD_PEER_TRUSTED_CA_FILE: /etc/antfleet/certs/etcd-ca.pem
+    ETCD_PEER_CLIENT_CERT_AUTH: "true"
 
 x-dispatcher: &dispatcher
   <<: *antfleet
@@ -37,7 +50,10 @@ x-dispatcher: &dispatcher
   networks: [zenoh, etcd]
   depends_on: [router-a, etcd-1, etcd-2, etcd-3]
   command: ["dispatcher", "--config", "/etc/antfleet/fleet.toml",
-            "--journal", "etcd://etcd-1:2379,etcd-2:2379,etcd-3:2379/antfleet", "--standby",
+            "--journal", "etcds://etcd-1:2379,etcd-2:2379,etcd-3:2379/antfleet", "--standby",
+            "--etcd-ca", "/etc/antfleet/certs/etcd-ca.pem",
+            "--etcd-cert", "/etc/antfleet/certs/etcd-client.pem",
+            "--etcd-key", "/etc/antfleet/certs/etcd-client.key",
             "--connect", "tls/router-a:7447",
             "--zenoh-config", "/etc/antfleet/secure/dispatcher.json5"]
 
@@ -47,25 +63,29 @@ services:
     environment:
       <<: *etcd-env
       ETCD_NAME: etcd-1
-      ETCD_ADVERTISE_CLIENT_URLS: http://etcd-1:2379
-      ETCD_INITIAL_ADVERTISE_PEER_URLS: http://etcd-1:2380
-    volumes: [etcd-1:/var/lib/etcd]
+      ETCD_ADVERTISE_CLIENT_URLS: https://etcd-1:2379
+      ETCD_INITIAL_ADVERTISE_PEER_URLS: https://etcd-1:2380
+    volumes:  # only the etcd files: a member never sees the Zenoh CA or anyone's key
+      - etcd-1:/var/lib/etcd
+      - &etcd-ca ${ANTFLEET_SECURE:?make the keys and configs first, see compose.yaml}/certs/etcd-ca.pem:/etc/antfleet/certs/etcd-ca.pem:ro
+      - &etcd-pem ${ANTFLEET_SECURE:?see compose.yaml}/certs/etcd.pem:/etc/antfleet/certs/etcd.pem:ro
+      - &etcd-key ${ANTFLEET_SECURE:?see compose.yaml}/certs/etcd.key:/etc/antfleet/certs/etcd.key:ro
   etcd-2:
     <<: *etcd
     environment:
       <<: *etcd-env
       ETCD_NAME: etcd-2
-      ETCD_ADVERTISE_CLIENT_URLS: http://etcd-2:2379
-      ETCD_INITIAL_ADVERTISE_PEER_URLS: http://etcd-2:2380
-    volumes: [etcd-2:/var/lib/etcd]
+      ETCD_ADVERTISE_CLIENT_URLS: https://etcd-2:2379
+      ETCD_INITIAL_ADVERTISE_PEER_URLS: https://etcd-2:2380
+    volumes: [etcd-2:/var/lib/etcd, *etcd-ca, *etcd-pem, *etcd-key]
   etcd-3:
     <<: *etcd
     environment:
       <<: *etcd-env
       ETCD_NAME: etcd-3
-      ETCD_ADVERTISE_CLIENT_URLS: http://etcd-3:2379
-      ETCD_INITIAL_ADVERTISE_PEER_URLS: http://etcd-3:2380
-    volumes: [etcd-3:/var/lib/etcd]
+      ETCD_ADVERTISE_CLIENT_URLS: https://etcd-3:2379
+      ETCD_INITIAL_ADVERTISE_PEER_URLS: https://etcd-3:2380
+    volumes: [etcd-3:/var/lib/etcd, *etcd-ca, *etcd-pem, *etcd-key]
 
   router-a:
     image: eclipse/zenoh:${ZENOH_VERSION:-1.10.2}

@@ -94,14 +94,27 @@ def test_unit_has_restart_and_clean_stop(path: Path) -> None:
     assert unit["Install"]["WantedBy"] == ["multi-user.target"]
 
 
+def _environment(unit: dict[str, dict[str, list[str]]]) -> dict[str, str]:
+    """The unit's own Environment= values (VAR=value, the whole assignment maybe quoted)."""
+    out = {}
+    for line in unit["Service"].get("Environment", []):
+        name, _, value = line.strip('"').partition("=")
+        out[name] = value
+    return out
+
+
 @pytest.mark.parametrize("path", UNITS, ids=lambda p: p.name)
 def test_unit_command_line_parses(path: Path) -> None:
-    """The antfleet arguments in ExecStart parse with the real CLI (if that command exists)."""
-    exec_start = _unit(path)["Service"]["ExecStart"][0]
+    """The antfleet arguments in ExecStart parse with the real CLI (if that command exists).
+    A bare `$VAR` word is systemd's split form: the unit's default value, as words."""
+    unit = _unit(path)
+    exec_start = unit["Service"]["ExecStart"][0]
     if path.name == "antfleet-etcd.service":
         assert exec_start == "/usr/bin/etcd"  # every flag from ETCD_* in its EnvironmentFile
         return
     tail = exec_start.split("bin/antfleet ", 1)[1].rstrip("'")
+    env = _environment(unit)
+    tail = re.sub(r"(?<=\s)\$(\w+)(?=\s|$)", lambda m: env.get(m.group(1), ""), tail)
     tail = re.sub(r"\$\([^)]*\)", "TIME", tail)  # the recorder's $(date ...) in its file name
     tail = re.sub(r"\$\{?(\w+)\}?", r"\1", tail).replace("%i", "r1").replace('"', "")
     argv = shlex.split(tail)
@@ -252,3 +265,86 @@ def test_bad_robot_lists_are_rejected() -> None:
         acl.access_control("f", ["r1", "r1"])
     with pytest.raises(Exception, match="r/1"):
         acl.access_control("f", ["r/1"])
+
+
+# --- the hot standby's etcd: client TLS everywhere ------------------------------------------
+
+ETCD_TLS_FILES = {"ETCD_CERT_FILE": "etcd.pem", "ETCD_KEY_FILE": "etcd.key",
+                  "ETCD_TRUSTED_CA_FILE": "etcd-ca.pem", "ETCD_PEER_CERT_FILE": "etcd.pem",
+                  "ETCD_PEER_KEY_FILE": "etcd.key", "ETCD_PEER_TRUSTED_CA_FILE": "etcd-ca.pem"}
+
+
+def _etcd_env_is_mutual_tls(env: dict[str, str], where: str) -> None:
+    """Clients and peers on https only, certificates required, gen_certs.sh's files."""
+    for key in ("ETCD_LISTEN_CLIENT_URLS", "ETCD_LISTEN_PEER_URLS", "ETCD_INITIAL_CLUSTER"):
+        urls = [u.split("=")[-1] for u in env[key].split(",")]
+        assert all(u.startswith("https://") for u in urls), f"{where}: {key}={env[key]}"
+    assert env["ETCD_CLIENT_CERT_AUTH"] == env["ETCD_PEER_CLIENT_CERT_AUTH"] == "true", where
+    for key, name in ETCD_TLS_FILES.items():
+        assert env[key].rsplit("/", 1)[1] == name, f"{where}: {key}={env[key]}"
+    script = (DEPLOY / "secure" / "gen_certs.sh").read_text()
+    assert "sign etcd etcd" in script and "newca etcd-ca" in script
+
+
+def _known_etcd_flags(env: dict[str, str]) -> None:
+    """Every ETCD_<FLAG> is a flag of the installed etcd (when there is one)."""
+    from antfleet.etcd_local import EtcdMissing, etcd_exe
+
+    try:
+        exe = etcd_exe()
+    except EtcdMissing:
+        return
+    import subprocess
+
+    text = subprocess.run([exe, "--help"], capture_output=True, text=True, timeout=30)
+    flags = set(re.findall(r"--([a-z0-9-]+)", text.stdout + text.stderr))
+    unknown = [k for k in env if k[5:].lower().replace("_", "-") not in flags]
+    assert not unknown, unknown
+
+
+def test_the_etcd_member_template_serves_clients_over_mutual_tls() -> None:
+    """member.env.example: https client and peer URLs, client certificates required, the
+    etcd CA and member certificate gen_certs.sh makes; every variable a real etcd flag."""
+    lines = (DEPLOY / "etcd" / "member.env.example").read_text().splitlines()
+    env = dict(line.split("=", 1) for line in lines if line and not line.startswith("#"))
+    _etcd_env_is_mutual_tls(env, "member.env.example")
+    assert env["ETCD_ADVERTISE_CLIENT_URLS"].startswith("https://")
+    _known_etcd_flags(env)
+
+
+def test_the_ha_dispatcher_unit_presents_the_etcd_client_certificate() -> None:
+    """antfleet-dispatcher-ha: by default --etcd-ca, --etcd-cert and --etcd-key name
+    gen_certs.sh's etcd files; the example journal is etcds://."""
+    path = DEPLOY / "systemd" / "antfleet-dispatcher-ha.service"
+    env = _environment(_unit(path))
+    argv = shlex.split(env["ANTFLEET_ETCD_TLS"])
+    opts = dict(zip(argv[::2], argv[1::2], strict=True))
+    assert {k: v.rsplit("/", 1)[1] for k, v in opts.items()} == {
+        "--etcd-ca": "etcd-ca.pem", "--etcd-cert": "etcd-client.pem",
+        "--etcd-key": "etcd-client.key"}
+    assert "#   ANTFLEET_ETCD=etcds://" in path.read_text()
+    assert env["ANTFLEET_ETCD_AUTH"] == ""  # etcd users: optional, set in antfleet.env
+
+
+def test_compose_ha_runs_etcd_and_the_dispatchers_over_mutual_tls() -> None:
+    """compose-ha.yaml: every member on mutual TLS; the dispatchers on etcds:// with the
+    etcd CA and client certificate; members mount only the etcd files."""
+    import yaml
+
+    doc = yaml.safe_load((DEPLOY / "compose-ha.yaml").read_text())
+    services = doc["services"]
+    members = [s for s in services if s.startswith("etcd-")]
+    assert len(members) == 3
+    for name in members:
+        env = services[name]["environment"]
+        _etcd_env_is_mutual_tls(env, name)
+        assert env["ETCD_ADVERTISE_CLIENT_URLS"] == f"https://{name}:2379"
+        mounts = [v.split(":")[-2] for v in services[name]["volumes"][1:]]
+        assert sorted(mounts) == sorted(f"/etc/antfleet/certs/{n}"
+                                        for n in ("etcd-ca.pem", "etcd.pem", "etcd.key"))
+    for name in ("dispatcher-1", "dispatcher-2"):
+        args = build_parser().parse_args(services[name]["command"])
+        assert args.journal.startswith("etcds://") and args.standby
+        assert (args.etcd_ca, args.etcd_cert, args.etcd_key) == tuple(
+            f"/etc/antfleet/certs/{n}" for n in ("etcd-ca.pem", "etcd-client.pem",
+                                                 "etcd-client.key"))
