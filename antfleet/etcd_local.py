@@ -4,9 +4,14 @@ Debian's `etcd-server` (3.4 here; `make etcd` installs it). Each member gets a c
 and a peer port on 127.0.0.1 and its own data directory; the cluster token is random,
 so a member of an earlier cluster that still runs can never join this one. Members are
 stopped one at a time: stopped together, each waits about 7 s for the others' votes
-(measured), one at a time the three stop in 0.3 s. A member gets SIGTERM when the process
-that started it dies (`antfleet.orphan.die_with_parent`), so a SIGKILLed `up` or pytest
-leaves no etcd behind.
+(measured), one at a time the three stop in 0.3 s.
+
+A member is SIGKILLed by the kernel when the process that started it dies
+(`antfleet.orphan.die_with_parent`), so a SIGKILLed `up` or pytest leaves no etcd behind.
+SIGKILL, not SIGTERM: etcd's leader answers SIGTERM by handing its leadership over and
+waits up to its request timeout (5 s + 2 election timeouts, 7 s measured) for followers
+that are stopping too; and etcd is built to survive a kill (every commit is in its
+fsynced WAL before it is acknowledged), which tests/ha already do to it on purpose.
 
 With `MemberTls` (certificates as `deploy/secure/gen_certs.sh` makes them) the members
 serve clients and each other over TLS and want a client certificate signed by their CA
@@ -32,6 +37,7 @@ from antfleet.orphan import die_with_parent
 
 ETCD_PATHS = ("/usr/bin/etcd", "/usr/local/bin/etcd")
 HEALTH_TIMEOUT_S = 0.5  # one /health probe; loopback answers in milliseconds
+PARENT_GONE = signal.SIGKILL  # what a member gets when its parent dies (module docstring)
 MEMBER_STOP_S = 10.0  # SIGTERM, then this long before SIGKILL
 
 
@@ -207,7 +213,7 @@ class LocalCluster:
         argv = member_argv(exe, m, self.members, self.token, self.extra)
         # die_with_parent: see the module docstring (spawn from the main thread).
         self.procs[m.name] = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT,
-                                              preexec_fn=die_with_parent())
+                                              preexec_fn=die_with_parent(PARENT_GONE))
 
     def running(self, m: Member) -> bool:
         p = self.procs.get(m.name)
@@ -240,6 +246,7 @@ class LocalCluster:
             log.close()
 
 
-__all__ = ["EtcdMissing", "EtcdStartError", "LocalCluster", "Member", "MemberTls", "etcd_exe",
+__all__ = ["PARENT_GONE", "EtcdMissing", "EtcdStartError", "LocalCluster", "Member", "MemberTls",
+           "etcd_exe",
            "healthy",
            "journal_url", "member_argv", "plan_members", "wait_healthy"]

@@ -34,9 +34,10 @@ class Child:
     log: IO[bytes] | None = None
     expected_exit: bool = False
     program: list[str] | None = None  # None: `python -m antfleet ARGS`; else this argv
-    # A `program` child gets SIGTERM when this process dies (antfleet.orphan.die_with_parent);
-    # a `python -m antfleet` child guards itself (antfleet.orphan.guard_parent).
-    dies_with_parent: bool = False
+    # The signal a `program` child gets from the kernel when this process dies (None: it
+    # is not asked for; antfleet.orphan.die_with_parent). A `python -m antfleet` child
+    # guards itself (antfleet.orphan.guard_parent).
+    death_signal: int | None = None
 
     @property
     def running(self) -> bool:
@@ -244,6 +245,7 @@ class FleetProcesses:
     def _etcd_members(self) -> list[Child]:
         """ETCD_MEMBERS members of a new local cluster (over TLS with `etcd_tls`)."""
         from antfleet.etcd_local import (
+            PARENT_GONE,
             EtcdMissing,
             MemberTls,
             etcd_exe,
@@ -261,7 +263,7 @@ class FleetProcesses:
         self.etcd_members = plan_members(logs / "etcd", ETCD_MEMBERS, tls)
         self.journal_url = journal_url(self.etcd_members)
         token = f"antfleet-{os.getpid()}-{int(time.time())}"
-        return [Child(m.name, [], logs / f"{m.name}.log", dies_with_parent=True,
+        return [Child(m.name, [], logs / f"{m.name}.log", death_signal=PARENT_GONE,
                       program=member_argv(exe, m, self.etcd_members, token))
                 for m in self.etcd_members]
 
@@ -319,8 +321,8 @@ class FleetProcesses:
         child.proc = subprocess.Popen(argv,
                                       stdout=child.log, stderr=subprocess.STDOUT, env=env,
                                       start_new_session=True,
-                                      preexec_fn=die_with_parent() if child.dies_with_parent
-                                      else None)
+                                      preexec_fn=None if child.death_signal is None
+                                      else die_with_parent(child.death_signal))
         child.expected_exit = False
 
     def restart(self, name: str) -> None:

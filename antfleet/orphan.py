@@ -10,8 +10,9 @@ journal flushed) but never as the "second signal" that forces an exit: the kerne
 sends the parent-death signal once per thread of the parent as they die.
 
 A foreign child (etcd, a broker: no Python of ours inside) cannot call `guard_parent`;
-`die_with_parent()` is a `preexec_fn` that asks the kernel for its signal (SIGTERM, the
-stop such programs know) between fork and exec: PR_SET_PDEATHSIG survives exec.
+`die_with_parent(sig)` is a `preexec_fn` that asks the kernel for `sig` (SIGTERM by
+default, the stop such programs know; etcd members take SIGKILL, `antfleet.etcd_local`
+says why) between fork and exec: PR_SET_PDEATHSIG survives exec.
 """
 
 from __future__ import annotations

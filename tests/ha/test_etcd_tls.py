@@ -9,6 +9,7 @@ only the dispatcher's user with its password gets in, and only under its prefix.
 
 from __future__ import annotations
 
+import signal
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -252,14 +253,14 @@ def test_up_ha_etcd_tls_plans_tls_members_and_dispatchers_with_the_client_certif
     fleet = FleetProcesses(plan)
     specs = {c.name: c for c in fleet.specs()}
     member = specs["etcd-1"]
-    assert member.dies_with_parent and member.program is not None
+    assert member.death_signal == signal.SIGKILL and member.program is not None
     assert "--client-cert-auth" in member.program and "--peer-client-cert-auth" in member.program
     assert member.program[member.program.index("--listen-client-urls") + 1].startswith("https://")
     assert fleet.journal_url is not None and fleet.journal_url.startswith("etcds://")
     args = specs["dispatcher-2"].args
     assert args[args.index("--journal") + 1] == fleet.journal_url
     assert args[args.index("--etcd-cert") + 1] == str(certs.absolute() / "etcd-client.pem")
-    assert not specs["dispatcher"].dies_with_parent  # a Python child guards itself
+    assert specs["dispatcher"].death_signal is None  # a Python child guards itself
     parsed = build_parser().parse_args(["up", "--ha", "2", "--etcd", "etcds://h:1/p",
                                         "--etcd-ca", "rel/ca.pem", "--etcd-user", "u",
                                         "--etcd-password-file", "pw"])

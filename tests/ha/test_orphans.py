@@ -16,7 +16,7 @@ from antfleet.etcd_local import EtcdMissing, etcd_exe
 from tests.procs import REPO
 
 START_S = 60.0  # failure timeouts only: the members start in about a second idle
-GONE_S = 20.0  # etcd stops on SIGTERM in well under a second (three together: a few s)
+GONE_S = 20.0  # failure timeout: a SIGKILLed member is gone at once
 
 # The parent: one LocalCluster member (as the tests and the benchmark start them) and the
 # three members `up --ha` plans, spawned by the launcher's own code (the rest of the fleet
@@ -62,7 +62,7 @@ def _cmdline(pid: int) -> str:
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
 def test_etcd_members_die_with_a_sigkilled_parent(tmp_path: Path) -> None:
     """SIGKILL the process that started a LocalCluster member and up's three members:
-    every etcd process is gone soon after, none is left running."""
+    every etcd process is gone at once (the kernel kills them: antfleet.etcd_local)."""
     try:
         etcd_exe()
     except EtcdMissing as exc:
