@@ -5,9 +5,8 @@ and the key prefix under which this deployment's fleets live; `etcds://` is the 
 TLS, with a CA, a client certificate and an etcd user as `dispatcher.etcd_security` says.
 A call goes to the member that answered last; a member that refuses the connection,
 times out or answers 5xx (no leader, leader changed) is left for the next one, round
-after round, until
-`retry_s` has passed: a killed member costs one refused connection, an etcd leader
-election about a second. A 4xx answer (a request too large, a compacted revision, a
+after round, until `retry_s` has passed: a killed member costs one refused connection,
+an etcd leader election about a second. A 4xx answer (a request too large, a compacted revision, a
 lease not found) is the cluster's verdict and is not retried, and neither is a TLS
 handshake that fails on a certificate with every member (waiting does not cure that).
 
@@ -314,9 +313,10 @@ def reason(exc: Any) -> str:
     try:
         doc = json.loads(text)
     except ValueError:
-        return text[:300]
-    return str(doc.get("message") or doc.get("error") or text)[:300] if isinstance(doc, dict) \
-        else text[:300]
+        doc = None
+    if isinstance(doc, dict):
+        text = str(doc.get("message") or doc.get("error") or text)
+    return text[:300]
 
 
 # etcd's refusals that a configuration causes, and what to change.
@@ -325,7 +325,6 @@ _HINTS = (
     ("permission denied", "the etcd user needs a read-write role on the journal's prefix"),
     ("CommonName of client", "etcd's auth is on and its gateway refuses a client "
      "certificate with a common name: use one without (gen_certs.sh's etcd-client.pem)"),
-    ("HTTP request to an HTTPS server", "the member serves TLS: etcds://"),
 )
 
 
