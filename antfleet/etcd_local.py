@@ -247,6 +247,4 @@ class LocalCluster:
 
 
 __all__ = ["PARENT_GONE", "EtcdMissing", "EtcdStartError", "LocalCluster", "Member", "MemberTls",
-           "etcd_exe",
-           "healthy",
-           "journal_url", "member_argv", "plan_members", "wait_healthy"]
+           "etcd_exe", "healthy", "journal_url", "member_argv", "plan_members", "wait_healthy"]
