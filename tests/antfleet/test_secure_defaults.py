@@ -301,8 +301,8 @@ def test_gen_certs_keys_are_private(tmp_path: Path) -> None:
     for d in (out, out / "sub"):
         assert _mode(d) == 0o700
         keys = sorted(d.glob("*.key"))
-        assert len(keys) == 10  # ca, router, dispatcher, recorder, vda5050-bridge, client,
-        # 4 robots
+        assert len(keys) == 13  # ca, router, dispatcher, recorder, vda5050-bridge, client,
+        # 4 robots; etcd-ca, etcd, etcd-client
         assert {p.name: _mode(p) for p in d.iterdir() if p.is_file()} == {
             p.name: 0o600 for p in d.iterdir() if p.is_file()}
     assert "BEGIN PRIVATE KEY" in stale.read_text()
