@@ -72,9 +72,12 @@ class Watch:
         return all((s := self.last(o)) is not None and s.state.final for o in order_ids)
 
     def done_counts(self) -> Counter[tuple[str, str]]:
+        """Services heard, by (order, task). An agent passing a task it finished before
+        (a plan crossed its task_done) reports it done again with reason "already done"
+        and does not serve it: not a second service (as `benchmarks.chaos` counts)."""
         with self.lock:
             return Counter((e.order_id or "", e.task_id or "") for e in self.events
-                           if e.kind == EventKind.TASK_DONE)
+                           if e.kind == EventKind.TASK_DONE and e.reason != "already done")
 
     def revisions(self, robot_id: str) -> list[int]:
         with self.lock:
