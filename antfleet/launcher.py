@@ -124,7 +124,10 @@ def broker_child(kind: str, run_dir: Path, port: int) -> Child:
         raise LaunchError("up --vda5050: mosquitto is not installed")
     conf = run_dir / "mosquitto.conf"
     conf.write_text(f"listener {port} 127.0.0.1\nallow_anonymous true\npersistence false\n")
-    return Child("broker", [], log, program=[exe, "-c", str(conf)])
+    # Not a Python child, so no antfleet.orphan guard of its own: the kernel stops it
+    # (SIGTERM, its orderly stop) if up dies without stopping it.
+    return Child("broker", [], log, program=[exe, "-c", str(conf)],
+                 death_signal=signal.SIGTERM)
 
 
 def free_tcp_endpoint() -> str:

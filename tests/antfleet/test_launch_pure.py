@@ -112,3 +112,19 @@ def test_vda5050_children_and_the_bridge_identity(tmp_path: Path) -> None:
     with pytest.raises(LaunchError, match="not auto, mosquitto or amqtt"):
         pick_broker("hivemq")
     assert pick_broker("amqtt") == "amqtt"  # a dependency: always there
+
+
+def test_a_mosquitto_broker_dies_with_up(tmp_path: Path) -> None:
+    """mosquitto has no parent guard of its own: up asks the kernel to SIGTERM it when up
+    dies (amqtt is our own command and guards itself)."""
+    import signal
+
+    import pytest
+
+    from antfleet.launcher import broker_child, mosquitto_exe
+
+    if mosquitto_exe() is None:
+        pytest.skip("mosquitto is not installed (make broker)")
+    child = broker_child("mosquitto", tmp_path, 1884)
+    assert child.death_signal == signal.SIGTERM
+    assert broker_child("amqtt", tmp_path, 1884).death_signal is None
