@@ -18,6 +18,7 @@ from schemas.orders import (
 from schemas.robot import (
     Conflict,
     EventKind,
+    PauseRequest,
     Plan,
     PlanTask,
     Pose2D,
@@ -67,4 +68,5 @@ def every_message() -> list[tuple[str, Message]]:
         (KEYS.robot_events("r1"), event),
         (KEYS.fleet_status(), fleet),
         (KEYS.map(), small_map()),
+        (KEYS.robot_pause("r1"), PauseRequest(stamp=3.2, paused=True)),
     ]

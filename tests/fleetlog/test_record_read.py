@@ -76,7 +76,8 @@ def test_topic_glob_and_time_range(tmp_path: Path) -> None:
     write_run(run, every_message())
     with RunReader(run) as r:
         robots = [e.topic for e in r.entries("robots/*/*")]
-        assert robots == [KEYS.robot_plan("r1"), KEYS.robot_state("r1"), KEYS.robot_events("r1")]
+        assert robots == [KEYS.robot_plan("r1"), KEYS.robot_state("r1"), KEYS.robot_events("r1"),
+                          KEYS.robot_pause("r1")]
         window = [e.topic for e in r.entries("antfleet/**", start_ns=T0 + 3_000_000,
                                               end_ns=T0 + 5_000_000)]
         assert window == [KEYS.robot_plan("r1"), KEYS.robot_state("r1")]
