@@ -11,7 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 
-from schemas.config import FleetConfig
+from schemas.config import FleetConfig, Kinematics, RobotConfig
 
 META_PREFIX = "fingerprint."
 
@@ -21,8 +21,7 @@ def fingerprint(config: FleetConfig, map_payload: bytes) -> dict[str, str]:
 
     The map part hashes the map message (grid, roadmap and stations as the fleet
     sees them), so a changed image behind an unchanged map spec is caught too."""
-    robots = [r.model_dump(mode="json", include={"robot_id", "footprint", "kinematics"})
-              for r in config.robots]
+    robots = [_robot(r) for r in config.robots]
     parts: dict[str, object] = {
         "fleet": config.fleet,
         "robots": robots,
@@ -30,6 +29,20 @@ def fingerprint(config: FleetConfig, map_payload: bytes) -> dict[str, str]:
     }
     return {k: hashlib.sha256(json.dumps(v, sort_keys=True).encode()).hexdigest()[:16]
             for k, v in parts.items()}
+
+
+# Kinematics fields added after journals had fingerprints (issue 20's curves): left out at
+# their defaults, so a journal written before them still resumes under the same fleet.
+_LATER_KINEMATICS = ("max_curvature", "max_lateral_accel")
+
+
+def _robot(robot: RobotConfig) -> dict[str, object]:
+    out = robot.model_dump(mode="json", include={"robot_id", "footprint", "kinematics"})
+    kin = out["kinematics"]
+    for name in _LATER_KINEMATICS:
+        if kin[name] == Kinematics.model_fields[name].default:
+            del kin[name]
+    return out
 
 
 def _without_stamp(map_payload: bytes) -> bytes:

@@ -308,7 +308,8 @@ def _assemble(problem: PlanningProblem, tab: _Tables, routes_idx: list[list[int]
         arr, done = reached.get(t.task_id, (None, None))
         outcomes.append(TaskOutcome(t.task_id, t.earliest, t.latest, arr, done))
     fm = fleet_metrics([rt.xy for rt in routes.values()], outcomes, problem.turn_threshold,
-                       start=problem.start_time)
+                       start=problem.start_time,
+                       curvatures=[rt.curvature for rt in routes.values()])
     return PlanResult(
         routes=routes,
         unserved=dict(sorted(unserved.items())),

@@ -38,11 +38,16 @@ _ENTRY_POINTS = (
     ("planner.legs", "_leg_terms"),
     ("planner.legs", "_pose_row"),
     ("planner.smoothing", "shortcut_polyline"),
+    ("planner.legs", "_curve_time"),
+    ("planner.legs", "_corner_terms"),
+    ("planner.blending", "blend_polyline"),
 )
 # Sources of the kernels, relative to the repository root: planner/seq's compile
 # into one another; legs.py's kernels read planner.motion's constants and call
-# planner.smoothing's.
-STAMPED = ("planner/seq", "planner/legs.py", "planner/motion.py", "planner/smoothing.py")
+# planner.smoothing's and planner.blending's, which inline planner.motion's and
+# planner.metrics' jitable functions (planner.jitable).
+STAMPED = ("planner/seq", "planner/legs.py", "planner/motion.py", "planner/smoothing.py",
+           "planner/blending.py", "planner/metrics.py", "planner/jitable.py")
 _ROOT = Path(__file__).resolve().parent.parent
 _STAMP_NAME = "planner-kernels.stamp"
 
@@ -171,10 +176,18 @@ def _run_tiny_plans() -> None:
                          stations={"a": (0.5, 0.5), "b": (3.5, 3.5), "c": (0.5, 3.5)})
     start = RobotStart("warm-up", 0.5, 0.5, 0.0, 0.0, robot.kinematics, robot.footprint)
     tasks = tuple(TaskRequest(f"w{i}", "warm-up", s, 0.0, 1e6) for i, s in enumerate("bc"))
-    for smoothing in ("none", "shortcut"):  # the shortcut's kernels are called from Python too
+    # The shortcut's and the blend's kernels are called from Python too.
+    for smoothing in ("none", "shortcut", "blend"):
         spec = cfg.roadmap.model_copy(update={"smoothing": smoothing})
         roadmap = build_roadmap(grid, robot.footprint, spec)
         plan(PlanningProblem(roadmap, (start,), tasks), MaxIterations(2), seed=0)
+    # A free map blends no corner: the curve kernels Python calls, on a path with an arc.
+    from planner.legs import _corner_terms, curve_time
+
+    xy = np.array([[0.0, 0.0], [1.0, 0.0], [1.5, 0.5]])
+    kappa = np.array([0.0, 0.0, 1.0])
+    curve_time(xy, kappa, 0.0, robot.kinematics)
+    _corner_terms(xy, kappa, 0.4, 1e-3)
 
 
 __all__ = ["COMPILE_ESTIMATE", "COMPILE_NOTE", "STAMPED", "cache_is_warm", "drop_stale_kernels",

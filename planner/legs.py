@@ -47,14 +47,17 @@ from functools import cached_property
 import numba as nb
 import numpy as np
 
+import planner.jitable  # noqa: F401  (planner.motion's curve model, compiled into the kernels)
+from planner.blending import blend, blend_polyline, radii
 from planner.errors import RoadmapError
 from planner.legcache import LegCache
-from planner.metrics import MIN_STEP, PathMetrics, path_metrics
+from planner.metrics import MIN_STEP, PathMetrics, corner_terms, path_metrics
 from planner.motion import (
     HEADING_EPS,
     REPEAT_ATOL,
     REPEAT_RTOL,
     SAME_POINT,
+    curve_schedule,
     heading_change,
     stop_penalty,
     trapezoid,
@@ -77,18 +80,23 @@ _trapezoid = nb.njit(cache=True)(trapezoid)
 
 class _Lattice:
     """The roadmap as directed-edge arrays (the states of the augmented graph), and the
-    inflated map its legs are shortcut on (None: legs drive the lattice path)."""
+    inflated map its legs are shortcut on (None: legs drive the lattice path); `blend`:
+    the shortcut's corners are then rounded into arcs (planner.blending)."""
 
     def __init__(self, roadmap: RoadmapLike) -> None:
-        # Only a planner.roadmap.Roadmap built with smoothing = "shortcut" has what a
-        # shortcut needs (its grid and disc); any other RoadmapLike drives the lattice.
+        # Only a planner.roadmap.Roadmap built with smoothing = "shortcut" or "blend" has
+        # what a shortcut needs (its grid and disc); any other RoadmapLike drives the lattice.
         grid = getattr(roadmap, "grid", None)
+        mode = getattr(roadmap, "smoothing", "none")
         self.shortcut: ShortcutGrid | None = None
-        if getattr(roadmap, "smoothing", "none") == "shortcut" and grid is not None:
+        if mode in ("shortcut", "blend") and grid is not None:
             self.shortcut = shortcut_grid(grid, float(getattr(roadmap, "radius", 0.0)))
+        self.blend = self.shortcut is not None and mode == "blend"
         # Shortcut polylines of legs that start on a node, by their nodes: a station's
-        # legs for different headings mostly share their lattice path.
+        # legs for different headings mostly share their lattice path. Blended ones too,
+        # by nodes and kinematics (the radii depend on the robot).
         self.smoothed: dict[tuple[int, ...], list[tuple[float, float]]] = {}
+        self.blended: dict[tuple[object, ...], tuple[np.ndarray, np.ndarray]] = {}
         g = roadmap.graph
         self.pos: dict[int, tuple[float, float]] = {}
         for n, data in g.nodes(data=True):
@@ -291,6 +299,17 @@ def shortcut_path(roadmap: RoadmapLike, xy: np.ndarray) -> np.ndarray:
     return xy if sg is None else shortcut(sg, xy)
 
 
+def smooth_path(roadmap: RoadmapLike, xy: np.ndarray,
+                kin: Kinematics) -> tuple[np.ndarray, np.ndarray | None]:
+    """`xy` as the roadmap's legs drive a lattice path (`[roadmap] smoothing`): (points,
+    curvature of the move into each, or None for a polyline driven stop-turn-go)."""
+    lat = _lattice(_cache_for(roadmap))
+    if lat.shortcut is None:
+        return xy, None
+    cut = shortcut(lat.shortcut, xy)
+    return blend(lat.shortcut, cut, kin) if lat.blend else (cut, None)
+
+
 def clear_cache(roadmap: RoadmapLike) -> None:
     """Forget the roadmap's cached searches (to time a cold build; or after it was mutated)."""
     roadmap.leg_cache.clear()
@@ -316,7 +335,8 @@ class Leg:
 
     The geometric terms (planner.metrics.path_metrics of the polyline) are computed
     on first use: the table builds many heading-specific legs whose time is all the
-    schedule needs.
+    schedule needs. A blended leg (`curvature` set) has arcs: its points are the path
+    driven, and its terms are its corners' (`planner.metrics.corner_terms`).
     """
 
     nodes: tuple[int, ...]  # roadmap nodes, first to last
@@ -326,17 +346,22 @@ class Leg:
     depart_heading: float | None  # heading of the first segment (None: zero length)
     arrive_heading: float | None  # heading of the last segment (None: zero length)
     turn_threshold: float  # rad, for f3
+    curvature: np.ndarray | None = None  # (k,) of the move into each point; None: a polyline
 
     @cached_property
     def metrics(self) -> PathMetrics:
-        return path_metrics(self.xy, self.turn_threshold)
+        return path_metrics(self.xy, self.turn_threshold, curvature=self.curvature)
 
     @cached_property
     def _terms(self) -> tuple[float, int, float, float]:
         # Compiled: a 200-robot table has ~45,000 pose legs, and planner.metrics'
         # numpy on each took 1-2 ms of overhead (40 s a planning run).
-        length, turns, turned, f4 = _leg_terms(np.ascontiguousarray(self.xy, dtype=np.float64),
-                                               self.turn_threshold, MIN_STEP)
+        xy = np.ascontiguousarray(self.xy, dtype=np.float64)
+        if self.curvature is not None:
+            length, turns, turned, f4 = _corner_terms(xy, self.curvature, self.turn_threshold,
+                                                      HEADING_EPS)
+        else:
+            length, turns, turned, f4 = _leg_terms(xy, self.turn_threshold, MIN_STEP)
         return float(length), int(turns), float(turned), float(f4)
 
     @property
@@ -533,6 +558,33 @@ def _polyline_time(xy: np.ndarray, theta0: float, v: float, a: float, d: float,
     return t
 
 
+_corner_terms = nb.njit(cache=True)(corner_terms)
+
+
+@nb.njit(cache=True)
+def _curve_time(xy: np.ndarray, kappa: np.ndarray, theta0: float, v: float, a: float, d: float,
+                rate: float, lateral: float, eps: float) -> float:  # pragma: no cover
+    """Duration of `planner.motion.time_path` on a path with arcs (`curve_schedule`)."""
+    n = xy.shape[0]
+    if n < 2:
+        return 0.0
+    ts, hs = np.empty(n), np.empty(n)
+    curve_schedule(xy, kappa, theta0, v, a, d, rate, lateral, eps, ts, hs)
+    return ts[n - 1]
+
+
+def curve_time(xy: np.ndarray, kappa: np.ndarray | None, theta0: float,
+               kin: Kinematics) -> float:
+    """`polyline_time`, or with arcs (`kappa` not all 0) the curve model's duration: what
+    `planner.motion.time_path(xy, theta0, 0, kin, curvature=kappa)` gives."""
+    pts = np.ascontiguousarray(xy, dtype=np.float64).reshape(-1, 2)
+    if kappa is None or not np.any(kappa != 0.0):
+        return polyline_time(pts, theta0, kin)
+    return float(_curve_time(pts, np.ascontiguousarray(kappa, dtype=np.float64), float(theta0),
+                             kin.max_speed, kin.max_accel, kin.max_decel, kin.rotation_rate,
+                             kin.max_lateral_accel, HEADING_EPS))
+
+
 def polyline_time(xy: np.ndarray, theta0: float, kin: Kinematics) -> float:
     """Duration of `planner.motion.time_path(xy, theta0, 0, kin)`, without the points.
 
@@ -571,7 +623,28 @@ def _make_leg(lat: _Lattice, src: Endpoint, nodes: list[int], kin: Kinematics,
     else:
         theta0 = dep if dep is not None else 0.0
     xy = np.asarray(pts, dtype=float).reshape(-1, 2)
+    if lat.blend:
+        # The arcs keep the ends and the end tangents: dep and arr are the shortcut's.
+        xy, kappa = _blended(lat, tuple(nodes), xy, kin, lead)
+        return Leg(tuple(nodes), xy, curve_time(xy, kappa, theta0, kin), theta0, dep, arr,
+                   threshold, kappa)
     return Leg(tuple(nodes), xy, polyline_time(xy, theta0, kin), theta0, dep, arr, threshold)
+
+
+def _blended(lat: _Lattice, nodes: tuple[int, ...], xy: np.ndarray, kin: Kinematics,
+             lead: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The shortcut `xy` of a leg over `nodes` blended for `kin` (kept unless it starts at a
+    robot's pose, as the shortcuts are)."""
+    key = (kin, nodes)
+    got = None if lead else lat.blended.get(key)
+    if got is None:
+        assert lat.shortcut is not None
+        got = blend(lat.shortcut, xy, kin)
+        if not lead:
+            if len(lat.blended) >= 64 * _MAX_SEARCHES:
+                lat.blended.pop(next(iter(lat.blended)))
+            lat.blended[key] = got
+    return got
 
 
 @nb.njit(cache=True)
@@ -580,10 +653,11 @@ def _pose_row(dist: np.ndarray, pred: np.ndarray, inn_ptr: np.ndarray, inn_idx: 
               sx: float, sy: float, theta0: float, snap: float, v: float, a: float,
               d: float, rate: float, heading_eps: float, threshold: float, min_step: float,
               smooth: bool, blocked: np.ndarray, gx0: float, gy0: float, gres: float,
-              gstep: float) -> np.ndarray:  # pragma: no cover
+              gstep: float, arcs: bool, r_min: float, r_fast: float,
+              lateral: float) -> np.ndarray:  # pragma: no cover
     """Per target: (time, f1, f3, turned, f4, arrive heading or nan, reachable) of the leg
     from a robot's pose, as `_Search.node_path` + `_make_leg` would build it (`smooth`:
-    shortcut on `blocked`, planner.smoothing)."""
+    shortcut on `blocked`, planner.smoothing; `arcs`: then blended, planner.blending)."""
     out = np.full((targets.shape[0], 7), np.nan)
     nodes = np.empty(tail.shape[0] + 1, dtype=np.int64)
     for k in range(targets.shape[0]):
@@ -621,8 +695,20 @@ def _pose_row(dist: np.ndarray, pred: np.ndarray, inn_ptr: np.ndarray, inn_idx: 
             if math.hypot(dx, dy) > snap:
                 out[k, 5] = math.atan2(dy, dx)
                 break
-        out[k, 0] = _polyline_time(pts, theta0, v, a, d, rate, heading_eps)
-        out[k, 1], out[k, 2], out[k, 3], out[k, 4] = _leg_terms(pts, threshold, min_step)
+        if arcs:
+            pts, kap = blend_polyline(pts, blocked, gx0, gy0, gres, gstep, r_min, r_fast)
+            curved = False
+            for q in range(kap.shape[0]):
+                curved = curved or kap[q] != 0.0
+            if curved:
+                out[k, 0] = _curve_time(pts, kap, theta0, v, a, d, rate, lateral, heading_eps)
+            else:
+                out[k, 0] = _polyline_time(pts, theta0, v, a, d, rate, heading_eps)
+            out[k, 1], out[k, 2], out[k, 3], out[k, 4] = corner_terms(pts, kap, threshold,
+                                                                      heading_eps)
+        else:
+            out[k, 0] = _polyline_time(pts, theta0, v, a, d, rate, heading_eps)
+            out[k, 1], out[k, 2], out[k, 3], out[k, 4] = _leg_terms(pts, threshold, min_step)
         out[k, 6] = 1.0
     return out
 
@@ -635,8 +721,9 @@ def _pose_rows(cache: LegCache, kin: Kinematics, sources: Sequence[Endpoint],
     lat = _lattice(cache)
     tnodes = np.asarray([t.node for t in targets], dtype=np.int64)
     sg = lat.shortcut
-    grid = (True, sg.blocked, sg.x0, sg.y0, sg.resolution, sg.step) if sg is not None else \
-        (False, NO_GRID, 0.0, 0.0, 1.0, 1.0)
+    blocked, gx0, gy0, gres, gstep = (sg.blocked, sg.x0, sg.y0, sg.resolution, sg.step) \
+        if sg is not None else (NO_GRID, 0.0, 0.0, 1.0, 1.0)
+    r_min, r_fast = radii(kin)
     out = np.empty((len(sources), len(targets), 7))
     for i, src in enumerate(sources):
         srch = _search(cache, kin, src)
@@ -644,7 +731,8 @@ def _pose_rows(cache: LegCache, kin: Kinematics, sources: Sequence[Endpoint],
         out[i] = _pose_row(srch.dist, srch.pred, lat.inn_ptr, lat.inn_idx, lat.tail_a, lat.xy,
                            src.node, tnodes, src.x, src.y, src.theta, SNAP_EPS, kin.max_speed,
                            kin.max_accel, kin.max_decel, kin.rotation_rate, HEADING_EPS,
-                           threshold, MIN_STEP, *grid)
+                           threshold, MIN_STEP, sg is not None, blocked, gx0, gy0, gres, gstep,
+                           lat.blend, r_min, r_fast, kin.max_lateral_accel)
     return out
 
 
@@ -880,6 +968,6 @@ def _distinct_table(roadmap: RoadmapLike, endpoints: Sequence[Endpoint], kin: Ki
 
 __all__ = [
     "Endpoint", "Leg", "LegTable", "build_leg_table", "clear_cache", "compute_legs",
-    "endpoint_for_pose", "endpoint_for_station", "polyline_time", "shortcut_path",
-    "stop_penalty",
+    "curve_time", "endpoint_for_pose", "endpoint_for_station", "polyline_time", "shortcut_path",
+    "smooth_path", "stop_penalty",
 ]

@@ -2,7 +2,8 @@
 
 A robot's path runs from its start pose through the roadmap nodes of each leg to
 every task station in turn, timed by `planner.motion.time_path` from the heading
-it actually has (so the turn at a station is exact here, unlike in the leg table).
+it actually has (so the turn at a station is exact here, unlike in the leg table);
+blended legs keep their arcs (`TimedPoint.curvature`).
 At a task the path holds: the arrival waypoint at the arrival time, then a
 duplicate at max(arrival, earliest) + service_time; the robot leaves from there.
 """
@@ -45,10 +46,20 @@ class RobotRoute:
     waypoints: tuple[TimedPoint, ...]
     tasks: tuple[RouteTask, ...]
     metrics: PathMetrics
+    curved: bool = False
+    """Its legs are blended (planner.blending): the waypoints carry arcs, and the metrics
+    are the corners' (`planner.metrics.path_metrics` with curvature)."""
 
     @property
     def xy(self) -> np.ndarray:
         return np.asarray([(p.x, p.y) for p in self.waypoints], dtype=float).reshape(-1, 2)
+
+    @property
+    def curvature(self) -> np.ndarray | None:
+        """Curvature of the move into each waypoint when `curved`, else None."""
+        if not self.curved:
+            return None
+        return np.asarray([p.curvature for p in self.waypoints], dtype=float)
 
     @property
     def finish(self) -> float:
@@ -69,13 +80,14 @@ def expand_route(robot: RobotStart, tasks: Sequence[TaskRequest], legs: Sequence
     out: list[RouteTask] = []
     for task, leg in zip(tasks, legs, strict=True):
         here = wps[-1]
-        timed = time_path(leg.xy, here.theta, here.t, kin)
+        timed = time_path(leg.xy, here.theta, here.t, kin, curvature=leg.curvature)
         # The leg's first point is where the robot already stands (the hold point, or
         # the start pose); the robot turns there, which time_path accounts for.
         wps.extend(timed[1:])
         last = wps[-1]
         end_xy = leg.xy[-1]
-        arrival_pt = TimedPoint(float(end_xy[0]), float(end_xy[1]), last.theta, last.t)
+        arrival_pt = TimedPoint(float(end_xy[0]), float(end_xy[1]), last.theta, last.t,
+                                curvature=last.curvature if len(timed) > 1 else 0.0)
         if len(timed) <= 1:
             wps.append(arrival_pt)  # zero-length leg: the task still gets its waypoint
         else:
@@ -88,8 +100,10 @@ def expand_route(robot: RobotStart, tasks: Sequence[TaskRequest], legs: Sequence
         out.append(RouteTask(task.task_id, task.order_id, index, arrival, start, end,
                              arrival <= task.latest + ON_TIME_EPS))
     xy = np.asarray([(p.x, p.y) for p in wps], dtype=float)
+    curved = any(leg.curvature is not None for leg in legs)
+    kappa = np.asarray([p.curvature for p in wps], dtype=float) if curved else None
     return RobotRoute(robot.robot_id, tuple(t.task_id for t in tasks), tuple(wps),
-                      tuple(out), path_metrics(xy, turn_threshold))
+                      tuple(out), path_metrics(xy, turn_threshold, curvature=kappa), curved)
 
 
 __all__ = ["RobotRoute", "RouteTask", "expand_route"]

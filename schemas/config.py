@@ -20,12 +20,19 @@ DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 
 
 class Kinematics(StrictModel):
-    """Differential-drive limits; rotation happens in place (so turns cost time)."""
+    """Differential-drive limits. A corner is turned in place (so it costs time), or, on
+    blended legs (`[roadmap] smoothing = "blend"`), driven as an arc no tighter than
+    `max_curvature` (1/m) at a speed whose yaw rate stays within `rotation_rate` and
+    whose lateral acceleration within `max_lateral_accel` (m/s^2)."""
 
     max_speed: Annotated[float, Field(gt=0.0, le=10.0, allow_inf_nan=False)] = 1.0
     max_accel: Annotated[float, Field(gt=0.0, le=50.0, allow_inf_nan=False)] = 1.0
     max_decel: Annotated[float, Field(gt=0.0, le=50.0, allow_inf_nan=False)] = 1.0
     rotation_rate: Annotated[float, Field(gt=0.0, le=20.0, allow_inf_nan=False)] = math.pi / 2
+    # A 0.5 m radius: the Hybrid A* baseline's minimum turning radius, a U-turn in a 2.5 m aisle.
+    max_curvature: Annotated[float, Field(gt=0.0, le=100.0, allow_inf_nan=False)] = 2.0
+    # About 0.1 g: a loaded cart's comfort limit; at 1 m/s it allows a 1 m radius.
+    max_lateral_accel: Annotated[float, Field(gt=0.0, le=50.0, allow_inf_nan=False)] = 1.0
 
 
 class Footprint(StrictModel):

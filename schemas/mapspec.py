@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal, Self
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, model_validator
 
 from schemas.common import Finite, Id, Positive, StrictModel
 
@@ -64,21 +64,16 @@ class RoadmapSpec(StrictModel):
     lattice_m: Annotated[float, Field(gt=0.01, le=10.0, allow_inf_nan=False)] = 0.5
     connectivity: Literal[4, 8] = 8
     clearance_m: Annotated[float, Field(ge=0.0, le=5.0, allow_inf_nan=False)] = 0.0
-    smoothing: Literal["none", "shortcut"] = "none"
-    """How legs are driven (issue 20, stage 1). "none": the lattice path, stop-turn-go
-    at every corner. "shortcut": the lattice path cut to fewer any-angle straight runs
-    (planner/smoothing.py), each proven clear for the robot's bounding disc; the leg
-    tables are timed and scored on it, and plans carry it. The default stays "none"
-    until stage 2 (corner arcs and a speed profile, "blend") is built and the paper
-    tables measure which is best; `benchmarks/smoothing.py` measures this stage."""
-
-    @field_validator("smoothing", mode="before")
-    @classmethod
-    def _not_yet(cls, v: object) -> object:
-        if v == "blend":
-            raise ValueError("'blend' (corner arcs with a speed profile) is not built yet "
-                             "(issue 20, stage 2); use 'none' or 'shortcut'")
-        return v
+    smoothing: Literal["none", "shortcut", "blend"] = "none"
+    """How legs are driven (issue 20). "none": the lattice path, stop-turn-go at every
+    corner. "shortcut": the lattice path cut to fewer any-angle straight runs
+    (planner/smoothing.py), each proven clear for the robot's bounding disc, still
+    stop-turn-go. "blend": the shortcut with its corners rounded into arcs the robot
+    drives without stopping, as tight as `Kinematics.max_curvature` and as fast as its
+    yaw-rate and lateral-acceleration limits allow (planner/blending.py); a corner whose
+    arc does not fit or is not clear is still turned in place. The leg tables are timed
+    and scored on the path driven, and plans carry it. `benchmarks/smoothing.py`
+    measures the three."""
 
 
 class MapFile(StrictModel):

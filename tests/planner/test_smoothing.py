@@ -190,12 +190,13 @@ def test_shortcut_of_a_corner_in_free_space_and_around_a_wall() -> None:
     np.testing.assert_array_equal(shortcut(shortcut_grid(free, 0.6), edge), edge)
 
 
-def test_config_accepts_shortcut_and_refuses_blend() -> None:
-    """`[roadmap] smoothing`: "none" by default, "shortcut" accepted, "blend" (stage 2)
-    refused with a message naming the field."""
+def test_config_accepts_the_three_modes_and_refuses_others() -> None:
+    """`[roadmap] smoothing`: "none" by default, "shortcut" and "blend" accepted, anything
+    else refused with a message naming the field."""
     robots = [{"robot_id": "r1", "start": "dock1"}]
     assert FleetConfig.model_validate({"robots": robots}).roadmap.smoothing == "none"
-    cfg = FleetConfig.model_validate({"robots": robots, "roadmap": {"smoothing": "shortcut"}})
-    assert cfg.roadmap.smoothing == "shortcut"
-    with pytest.raises(ValidationError, match=r"roadmap\.smoothing[\s\S]*stage 2"):
-        FleetConfig.model_validate({"robots": robots, "roadmap": {"smoothing": "blend"}})
+    for mode in ("shortcut", "blend"):
+        cfg = FleetConfig.model_validate({"robots": robots, "roadmap": {"smoothing": mode}})
+        assert cfg.roadmap.smoothing == mode
+    with pytest.raises(ValidationError, match=r"roadmap\.smoothing"):
+        FleetConfig.model_validate({"robots": robots, "roadmap": {"smoothing": "clothoid"}})
