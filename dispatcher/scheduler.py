@@ -24,8 +24,16 @@ import numpy as np
 
 from planner.api import PlanResult, plan
 from planner.errors import PlannerError
-from planner.legs import shortcut_path
-from planner.motion import HEADING_EPS, SAME_PLACE, TimedPoint, time_path, wrap_angle
+from planner.legs import smooth_path
+from planner.motion import (
+    HEADING_EPS,
+    SAME_PLACE,
+    TimedPoint,
+    move_point,
+    move_shape,
+    time_path,
+    wrap_angle,
+)
 from planner.problem import PlanningProblem, RoadmapLike, RobotStart, TaskRequest
 from planner.reservations import PathTask, RobotPath, Unresolved, resolve
 from planner.seq.stop import (
@@ -186,7 +194,7 @@ class _Commit:
 
 
 def _timed(w: Waypoint, lag: float = 0.0) -> TimedPoint:
-    return TimedPoint(w.x, w.y, w.theta, w.t + lag, w.reverse)
+    return TimedPoint(w.x, w.y, w.theta, w.t + lag, w.reverse, w.curvature)
 
 
 def commit(view: RobotView, open_tasks: Mapping[TaskKey, OpenTask], now: float,
@@ -203,6 +211,10 @@ def commit(view: RobotView, open_tasks: Mapping[TaskKey, OpenTask], now: float,
     first = max(view.reached, 0)
     lag = max(view.lag, 0.0)
     k = next((i for i in range(first, len(wps)) if wps[i].t + lag >= horizon), len(wps) - 1)
+    # Never inside a curve: the new route starts at rest with a straight move, which
+    # would stop the robot mid-arc (and its time there assumed it drove on).
+    while k + 1 < len(wps) and wps[k + 1].curvature != 0.0:
+        k += 1
     while k + 1 < len(wps) and _same(wps[k], wps[k + 1]):
         k += 1
     prefix = [_timed(w, lag) for w in wps[first:k + 1]]
@@ -335,7 +347,7 @@ def solve(req: PlanningRequest, roadmap: RoadmapLike,
         _, tasks, changed, _ = staged[rid]
         rp = res.paths[rid]
         waypoints = tuple(Waypoint(x=w.x, y=w.y, theta=w.theta, t=min(max(w.t, 0.0), 1e9),
-                                   reverse=w.reverse)
+                                   reverse=w.reverse, curvature=w.curvature)
                           for w in rp.waypoints)
         planned = tuple(
             PlannedTask(ot.order_id, ot.task_id, i, ot.window, ot.service_time, eta)
@@ -375,8 +387,8 @@ def home_leg(roadmap: RoadmapLike, last: TimedPoint, home: tuple[float, float],
         return []
     if math.hypot(xy[0, 0] - last.x, xy[0, 1] - last.y) <= SAME_PLACE:
         xy = xy[1:]
-    pts = shortcut_path(roadmap, np.vstack([[last.x, last.y], xy]))
-    return time_path(pts, last.theta, last.t, kin)[1:]
+    pts, kappa = smooth_path(roadmap, np.vstack([[last.x, last.y], xy]), kin)
+    return time_path(pts, last.theta, last.t, kin, curvature=kappa)[1:]
 
 
 def _destination(view: RobotView) -> Waypoint | TimedPoint:
@@ -453,8 +465,9 @@ def rebase(out: RobotOutcome, state: RobotState | None, now: float,
         if nxt >= len(wps):
             return None
         a, b = wps[nxt - 1], wps[nxt]
-        seg = math.hypot(b.x - a.x, b.y - a.y)
-        s = ((state.pose.x - a.x) * (b.x - a.x) + (state.pose.y - a.y) * (b.y - a.y)) / seg
+        seg = _move_length(a, b)
+        chord = math.hypot(b.x - a.x, b.y - a.y)
+        s = ((state.pose.x - a.x) * (b.x - a.x) + (state.pose.y - a.y) * (b.y - a.y)) / chord
         # Not clamped at 0: a report from just before `a` still measures the lead from it.
         s = min(s, seg)
         ahead = 0.0
@@ -468,24 +481,50 @@ def rebase(out: RobotOutcome, state: RobotState | None, now: float,
             # Starting at `a` would put the first waypoint out of the agent's reach.
             return _from_lead_in(wps, tasks, cut, state, now, ahead, in_service)
         tasks_at = {t.waypoint_index for t in tasks}
-        # Walk on along the straight run while the lead is past the segment's end.
+        # Walk on along the run (straight, or through curves) while the lead is past the
+        # segment's end.
         while s >= seg - 0.05 and nxt + 1 < len(wps) and nxt not in tasks_at \
-                and not _same(wps[nxt + 1], b) \
-                and abs(wrap_angle(wps[nxt + 1].theta - b.theta)) < HEADING_EPS:
+                and not _same(wps[nxt + 1], b) and _drives_on(a, b, wps[nxt + 1]):
             s -= seg
             nxt += 1
             a, b = wps[nxt - 1], wps[nxt]
-            seg = math.hypot(b.x - a.x, b.y - a.y)
+            seg = _move_length(a, b)
         if s < seg - 0.05:
-            f = max(s, 0.0) / seg
-            first = [Waypoint(x=a.x + f * (b.x - a.x), y=a.y + f * (b.y - a.y),
-                              theta=b.theta, t=min(max(a.t + f * (b.t - a.t), 0.0), 1e9))]
+            first = [_lead_point(a, b, max(s, 0.0) / seg)]
         cut = nxt
     else:
         # Standing at a stop: keep the whole stop (its tasks are served from there).
         while cut > 0 and _same(wps[cut - 1], wps[cut]):
             cut -= 1
     return _rebased(first, wps, cut, tasks, now, in_service)
+
+
+def _move_length(a: Waypoint, b: Waypoint) -> float:
+    """Metres of the move from a to b (an arc's length when b has a curvature)."""
+    if b.curvature == 0.0:
+        return math.hypot(b.x - a.x, b.y - a.y)
+    return move_shape(a.x, a.y, b.x, b.y, b.curvature)[2]
+
+
+def _drives_on(a: Waypoint, b: Waypoint, c: Waypoint) -> bool:
+    """The robot goes on from move a-b into b-c without stopping (same heading, or tangents
+    that meet)."""
+    if b.curvature == 0.0 and c.curvature == 0.0:
+        return abs(wrap_angle(c.theta - b.theta)) < HEADING_EPS
+    end = move_shape(a.x, a.y, b.x, b.y, b.curvature)[1]
+    start = move_shape(b.x, b.y, c.x, c.y, c.curvature)[0]
+    return abs(wrap_angle(start - end)) < HEADING_EPS
+
+
+def _lead_point(a: Waypoint, b: Waypoint, f: float) -> Waypoint:
+    """The point a fraction `f` of the way along the move from a to b (on the arc when b has
+    a curvature, the rest of which then still leads to b), timed in proportion."""
+    t = min(max(a.t + f * (b.t - a.t), 0.0), 1e9)
+    if b.curvature == 0.0:
+        return Waypoint(x=a.x + f * (b.x - a.x), y=a.y + f * (b.y - a.y), theta=b.theta, t=t)
+    h0, _, length = move_shape(a.x, a.y, b.x, b.y, b.curvature)
+    x, y, h = move_point(a.x, a.y, h0, b.curvature, f * length)
+    return Waypoint(x=x, y=y, theta=h, t=t)
 
 
 def _rebased(first: list[Waypoint], wps: list[Waypoint], cut: int, tasks: list[PlannedTask],

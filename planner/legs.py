@@ -59,6 +59,7 @@ from planner.motion import (
     SAME_POINT,
     curve_schedule,
     heading_change,
+    move_shape,
     stop_penalty,
     trapezoid,
     turning_angle,
@@ -624,11 +625,27 @@ def _make_leg(lat: _Lattice, src: Endpoint, nodes: list[int], kin: Kinematics,
         theta0 = dep if dep is not None else 0.0
     xy = np.asarray(pts, dtype=float).reshape(-1, 2)
     if lat.blend:
-        # The arcs keep the ends and the end tangents: dep and arr are the shortcut's.
         xy, kappa = _blended(lat, tuple(nodes), xy, kin, lead)
+        # A corner moved out to take its arc may turn the first or last segment.
+        dep, arr = _end_tangents(xy, kappa)
+        if src.theta is None:
+            theta0 = dep if dep is not None else 0.0
         return Leg(tuple(nodes), xy, curve_time(xy, kappa, theta0, kin), theta0, dep, arr,
                    threshold, kappa)
     return Leg(tuple(nodes), xy, polyline_time(xy, theta0, kin), theta0, dep, arr, threshold)
+
+
+def _end_tangents(xy: np.ndarray, kappa: np.ndarray) -> tuple[float | None, float | None]:
+    """Tangents the path leaves and arrives with (its first and last moves longer than
+    SNAP_EPS; None when it does not move)."""
+    moves = [k for k in range(1, len(xy))
+             if math.hypot(xy[k, 0] - xy[k - 1, 0], xy[k, 1] - xy[k - 1, 1]) > SNAP_EPS]
+    if not moves:
+        return None, None
+    a, b = moves[0], moves[-1]
+    dep = move_shape(xy[a - 1, 0], xy[a - 1, 1], xy[a, 0], xy[a, 1], kappa[a])[0]
+    arr = move_shape(xy[b - 1, 0], xy[b - 1, 1], xy[b, 0], xy[b, 1], kappa[b])[1]
+    return float(dep), float(arr)
 
 
 def _blended(lat: _Lattice, nodes: tuple[int, ...], xy: np.ndarray, kin: Kinematics,
@@ -697,6 +714,11 @@ def _pose_row(dist: np.ndarray, pred: np.ndarray, inn_ptr: np.ndarray, inn_idx: 
                 break
         if arcs:
             pts, kap = blend_polyline(pts, blocked, gx0, gy0, gres, gstep, r_min, r_fast)
+            for i in range(pts.shape[0] - 1, 0, -1):  # `_end_tangents`' arrival
+                if math.hypot(pts[i, 0] - pts[i - 1, 0], pts[i, 1] - pts[i - 1, 1]) > snap:
+                    out[k, 5] = move_shape(pts[i - 1, 0], pts[i - 1, 1], pts[i, 0], pts[i, 1],
+                                           kap[i])[1]
+                    break
             curved = False
             for q in range(kap.shape[0]):
                 curved = curved or kap[q] != 0.0

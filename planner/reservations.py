@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planner.errors import PlannerError
-from planner.motion import SAME_POINT, TimedPoint, rotation_time, time_path
+from planner.motion import SAME_POINT, TimedPoint, move_shape, rotation_time, time_path
 from schemas.config import Kinematics
 
 
@@ -154,13 +154,15 @@ class _Timed:
                 arrive_t, arrive_th = wps[0].t, wps[0].theta
             else:
                 prev = stops[si - 1]
-                xy = np.asarray([(wps[self.groups[k][0]].x, wps[self.groups[k][0]].y)
-                                 for k in range(prev, g + 1)])
-                timed = time_path(xy, theta, depart, kin)
+                firsts = [wps[self.groups[k][0]] for k in range(prev, g + 1)]
+                xy = np.asarray([(p.x, p.y) for p in firsts])
+                timed = time_path(xy, theta, depart, kin,
+                                  curvature=np.asarray([p.curvature for p in firsts]))
                 for k, tp in zip(range(prev + 1, g), timed[1:-1], strict=True):
                     i = self.groups[k][0]
                     new_index[i] = len(out)
-                    out.append(TimedPoint(wps[i].x, wps[i].y, tp.theta, tp.t))
+                    out.append(TimedPoint(wps[i].x, wps[i].y, tp.theta, tp.t,
+                                          curvature=wps[i].curvature))
                     group_of.append(k)
                 arrive_t, arrive_th = timed[-1].t, timed[-1].theta
             t = arrive_t
@@ -173,7 +175,8 @@ class _Timed:
                     else:
                         t = max(t, wps[i].t)  # an absolute hold (a ready time)
                 new_index[i] = len(out)
-                out.append(TimedPoint(wps[i].x, wps[i].y, arrive_th, t))
+                out.append(TimedPoint(wps[i].x, wps[i].y, arrive_th, t,
+                                      curvature=wps[i].curvature if j == 0 and si else 0.0))
                 group_of.append(g)
             hold = self.holds.get(g)
             if hold is not None and hold > t:
@@ -212,9 +215,23 @@ def _check(path: RobotPath) -> None:
                 f"outside 0..{len(path.waypoints) - 1}")
 
 
+def spin_time(p: TimedPoint, q: TimedPoint, kin: Kinematics) -> float:
+    """Seconds the robot turns in place at p before it drives to q: to q's heading for a
+    straight move, to the arc's start tangent for a curved one (0 where they meet)."""
+    if q.curvature == 0.0:
+        return rotation_time(q.theta - p.theta, kin)
+    start = move_shape(p.x, p.y, q.x, q.y, q.curvature)[0]
+    return rotation_time(start - p.theta, kin)
+
+
 def knots(wps: Sequence[TimedPoint], kin: Kinematics) -> tuple[np.ndarray, np.ndarray,
                                                                  np.ndarray]:
-    """(t, x, y) knots for interpolating a path: the robot turns in place before each run."""
+    """(t, x, y) knots for interpolating a path: the robot turns in place before each run.
+
+    A curved move is sampled by its waypoints (planner.blending keeps the chord between
+    two of them within SAGITTA_M of the arc, inside the reservation margin), so the
+    interpolated centres sweep the arc, and the bounding circle about them the
+    footprint at any heading: the swept footprint of the curve."""
     ts: list[float] = []
     xs: list[float] = []
     ys: list[float] = []
@@ -225,7 +242,7 @@ def knots(wps: Sequence[TimedPoint], kin: Kinematics) -> tuple[np.ndarray, np.nd
         if i + 1 < len(wps):
             q = wps[i + 1]
             if math.hypot(q.x - p.x, q.y - p.y) > SAME_POINT:
-                turn = rotation_time(q.theta - p.theta, kin)
+                turn = spin_time(p, q, kin)
                 if turn > 1e-9:
                     ts.append(min(p.t + turn, q.t))
                     xs.append(p.x)
@@ -315,8 +332,7 @@ def _hold_group(wps: Sequence[TimedPoint], group_of: Sequence[int], tc: float,
     if last + 1 == len(wps) or group_of[last + 1] == g:
         standing = True
     else:
-        nxt = wps[last + 1]
-        standing = tc < wps[last].t + rotation_time(nxt.theta - wps[last].theta, kin)
+        standing = tc < wps[last].t + spin_time(wps[last], wps[last + 1], kin)
     if standing:
         return g - 1 if g > 0 else None
     return g
@@ -390,5 +406,5 @@ def _first_conflict(path: RobotPath, wps: list[TimedPoint], reserved: list[_Rese
 
 __all__ = [
     "PathTask", "ReservationError", "ReservationResult", "ResolvedPath", "RobotPath",
-    "Unresolved", "knots", "positions", "resolve",
+    "Unresolved", "knots", "positions", "resolve", "spin_time",
 ]

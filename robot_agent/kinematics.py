@@ -2,11 +2,14 @@
 
 A plan is cut into legs: the robot stands at a stop point, leaves when fleet
 time reaches the `t` of the last waypoint there (and its service is done),
-turns in place, then drives one straight run rest to rest (rear first to a
+turns in place, then drives one run rest to rest (rear first to a
 waypoint marked `reverse`). Runs end at
 corners, at holds (repeated points) and at task waypoints, exactly where
 `planner.motion.time_path` makes the robot stop, so an undisturbed robot is
-at every waypoint at its planned `t`.
+at every waypoint at its planned `t`. A run is straight, or, where waypoints carry
+a curvature (blended plans), a chain of straight and arc moves whose tangents meet:
+the robot then turns while it drives (yaw rate = speed x curvature), at the speeds
+planner.motion's curve model allows (`CurveProfile`), the same the plan was timed by.
 
 Positions are analytic in time (no integration error): `advance(state, t)`
 gives the state at any later time, whatever the tick rate. A gate says whether
@@ -25,6 +28,7 @@ time, and a late service as late).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from enum import StrEnum
 from typing import Literal
@@ -32,13 +36,17 @@ from typing import Literal
 from planner.motion import (
     HEADING_EPS,
     SAME_PLACE,
+    CurveProfile,
     RunProfile,
     braking_distance,
+    curve_speed,
+    move_point,
+    move_shape,
     rotation_time,
     wrap_angle,
 )
 from schemas.config import Kinematics
-from schemas.robot import Plan, PlanTask, RobotMode
+from schemas.robot import Plan, PlanTask, RobotMode, Waypoint
 
 ALIGN_TOL = 0.2  # rad; a moving robot keeps its speed into a lead-in this close to its heading
 
@@ -49,8 +57,13 @@ def scaled(kin: Kinematics, factor: float) -> Kinematics:
     """Kinematics slowed by `factor` (speed and rotation rate; braking stays as good)."""
     if factor == 1.0:
         return kin
-    return Kinematics(max_speed=kin.max_speed * factor, max_accel=kin.max_accel,
-                      max_decel=kin.max_decel, rotation_rate=kin.rotation_rate * factor)
+    return kin.model_copy(update={"max_speed": kin.max_speed * factor,
+                                  "rotation_rate": kin.rotation_rate * factor})
+
+
+Piece = tuple[float, float, float, float, float, float]
+"""A move of a curved run: (distance at its start, x, y, start tangent, curvature, length)."""
+Profile = RunProfile | CurveProfile
 
 
 @dataclass(frozen=True)
@@ -63,6 +76,8 @@ class Leg:
     `end_index` the waypoint reached at the end (None for a braking leg), and
     `marks` the (waypoint index, distance) of every waypoint inside the run.
     `reverse`: driven rear first, the body facing `heading` + pi (`facing`).
+    `pieces`: a curved run's moves (`heading` is then the first one's start tangent);
+    empty for a straight run.
     """
 
     x0: float
@@ -74,14 +89,65 @@ class Leg:
     end_index: int | None
     marks: tuple[tuple[int, float], ...] = ()
     reverse: bool = False
+    pieces: tuple[Piece, ...] = ()
 
     @property
     def facing(self) -> float:
-        """The body's heading on this leg."""
+        """The body's heading at the leg's start."""
         return wrap_angle(self.heading + math.pi) if self.reverse else self.heading
 
     def point(self, s: float) -> tuple[float, float]:
+        if self.pieces:
+            x, y, _ = self.pose(s)
+            return x, y
         return (self.x0 + s * math.cos(self.heading), self.y0 + s * math.sin(self.heading))
+
+    def pose(self, s: float) -> tuple[float, float, float]:
+        """(x, y, body heading) `s` metres into the leg."""
+        if not self.pieces:
+            x, y = self.point(s)
+            return x, y, self.facing
+        s0, x0, y0, h0, k, _ = self.pieces[self._piece(s)]
+        x, y, h = move_point(x0, y0, h0, k, s - s0)
+        return x, y, wrap_angle(h + math.pi) if self.reverse else h
+
+    def _piece(self, s: float) -> int:
+        q = 0
+        while q + 1 < len(self.pieces) and self.pieces[q + 1][0] <= s:
+            q += 1
+        return q
+
+    def profile(self, s_from: float, length: float, v0: float, kin: Kinematics) -> Profile:
+        """The run's speed profile from `s_from` over `length`, starting at speed `v0`."""
+        if not self.pieces:
+            return RunProfile.build(length, v0, kin)
+        lengths, caps = [], []
+        end = s_from + length
+        for s0, _, _, _, k, piece in self.pieces:
+            a, b = max(s0, s_from), min(s0 + piece, end)
+            if b > a:
+                lengths.append(b - a)
+                caps.append(curve_speed(k, kin.max_speed, kin.rotation_rate,
+                                        kin.max_lateral_accel))
+        if not lengths:
+            return RunProfile.build(0.0, 0.0, kin)
+        return CurveProfile.build(lengths, caps, v0, kin)
+
+    def locate(self, x: float, y: float) -> float:
+        """The distance into the leg of the point of it nearest to (x, y)."""
+        if not self.pieces:
+            s = (x - self.x0) * math.cos(self.heading) + (y - self.y0) * math.sin(self.heading)
+            return min(max(s, 0.0), self.length)
+        best, at = math.inf, 0.0
+        for s0, x0, y0, h0, k, piece in self.pieces:
+            n = max(2, math.ceil(piece / 0.02) + 1)
+            for i in range(n):
+                u = piece * i / (n - 1)
+                px, py, _ = move_point(x0, y0, h0, k, u)
+                d = math.hypot(px - x, py - y)
+                if d < best:
+                    best, at = d, s0 + u
+        return at
 
 
 @dataclass(frozen=True)
@@ -158,6 +224,53 @@ class Route:
         return Visit(arrive_t, index, last, tuple(services), depart)
 
 
+def _lead_in(x: float, y: float, theta: float, v: float, w0: Waypoint, kin: Kinematics,
+             curved: bool) -> tuple[list[Leg], bool]:
+    """The legs from the robot's pose (at speed v) to a plan's first waypoint, and whether
+    the robot drives into them at speed (MotionState.adopt)."""
+    prefix: list[Leg] = []
+    start_running = False
+    dist = math.hypot(w0.x - x, w0.y - y)
+    lead_heading = math.atan2(w0.y - y, w0.x - x) if dist > SAME_PLACE else theta
+    if v > 0.0:
+        arc = _lead_arc(x, y, theta, w0, kin) if curved and dist > SAME_PLACE else None
+        if dist > SAME_PLACE and abs(wrap_angle(lead_heading - theta)) <= ALIGN_TOL:
+            lead_heading = theta if abs(wrap_angle(lead_heading - theta)) < HEADING_EPS \
+                else lead_heading
+            start_running = True
+        elif arc is not None:
+            return [arc], True
+        else:
+            brake = braking_distance(v, kin)
+            bx, by = x + brake * math.cos(theta), y + brake * math.sin(theta)
+            dist = math.hypot(w0.x - bx, w0.y - by)
+            # Braking onto the first waypoint itself counts as arriving there.
+            prefix.append(Leg(x, y, theta, brake, -math.inf, None,
+                              0 if dist <= SAME_PLACE else None))
+            lead_heading = math.atan2(w0.y - by, w0.x - bx)
+            x, y = bx, by
+            start_running = True
+    if dist > SAME_PLACE:
+        prefix.append(Leg(x, y, lead_heading, dist, -math.inf, None, 0, ((0, dist),)))
+    return prefix, start_running
+
+
+def _lead_arc(x: float, y: float, theta: float, w0: Waypoint, kin: Kinematics) -> Leg | None:
+    """The arc leaving (x, y) along `theta` through w0, when the robot may drive it (no
+    tighter than max_curvature, turning less than a right angle) and it arrives about
+    as w0 is headed: a robot given a new plan in a curve drives on round it."""
+    chord = math.atan2(w0.y - y, w0.x - x)
+    half = wrap_angle(chord - theta)
+    dist = math.hypot(w0.x - x, w0.y - y)
+    kappa = 2.0 * math.sin(half) / dist
+    if abs(half) >= math.pi / 4 or abs(kappa) > kin.max_curvature or \
+            abs(wrap_angle(theta + 2.0 * half - w0.theta)) > ALIGN_TOL:
+        return None
+    length = dist if half == 0.0 else abs(2.0 * half / kappa)
+    return Leg(x, y, theta, length, -math.inf, None, 0, ((0, length),),
+               pieces=((0.0, x, y, theta, kappa, length),))
+
+
 def _same(x0: float, y0: float, x1: float, y1: float) -> bool:
     return math.hypot(x1 - x0, y1 - y0) <= SAME_PLACE
 
@@ -166,6 +279,7 @@ def _plan_legs(plan: Plan, task_indices: set[int]) -> tuple[Leg, ...]:
     wps = plan.waypoints
     n = len(wps)
     legs: list[Leg] = []
+    curved = any(w.curvature != 0.0 for w in wps)  # a blended plan: runs go through arcs
     i = 0
     while i < n:
         b = i
@@ -173,6 +287,11 @@ def _plan_legs(plan: Plan, task_indices: set[int]) -> tuple[Leg, ...]:
             b += 1
         if b == n - 1:
             break
+        if curved:
+            leg = _curved_leg(wps, b, task_indices)
+            legs.append(leg)
+            i = leg.end_index if leg.end_index is not None else n
+            continue
         h = math.atan2(wps[b + 1].y - wps[b].y, wps[b + 1].x - wps[b].x)
         back = wps[b + 1].reverse
         marks: list[tuple[int, float]] = []
@@ -191,6 +310,30 @@ def _plan_legs(plan: Plan, task_indices: set[int]) -> tuple[Leg, ...]:
         legs.append(Leg(wps[b].x, wps[b].y, h, s, wps[b].t, b, j, tuple(marks), back))
         i = j
     return tuple(legs)
+
+
+def _curved_leg(wps: Sequence[Waypoint], b: int, task_indices: set[int]) -> Leg:
+    """The run leaving stop waypoint `b` of a plan with arcs: on through every waypoint
+    where the tangents meet (as planner.motion.curve_schedule times it)."""
+    n = len(wps)
+    back = wps[b + 1].reverse
+    pieces: list[Piece] = []
+    marks: list[tuple[int, float]] = []
+    s, j, end = 0.0, b, math.nan
+    while j < n - 1 and not _same(wps[j].x, wps[j].y, wps[j + 1].x, wps[j + 1].y) \
+            and wps[j + 1].reverse == back:
+        a, c = wps[j], wps[j + 1]
+        h0, h1, length = move_shape(a.x, a.y, c.x, c.y, c.curvature)
+        if pieces and (j in task_indices or abs(wrap_angle(h0 - end)) >= HEADING_EPS):
+            break
+        pieces.append((s, a.x, a.y, h0, c.curvature, length))
+        s += length
+        end = h1
+        j += 1
+        marks.append((j, s))
+    curved = any(p[4] != 0.0 for p in pieces)
+    return Leg(wps[b].x, wps[b].y, pieces[0][3], s, wps[b].t, b, j, tuple(marks), back,
+               tuple(pieces) if curved else ())
 
 
 class Phase(StrEnum):
@@ -215,7 +358,7 @@ class MotionState:
     t0: float = 0.0  # anchor of the current rotation or run profile
     theta0: float = 0.0
     s0: float = 0.0  # RUN: distance along the leg at t0
-    profile: RunProfile | None = None  # RUN: None while halted mid-run
+    profile: Profile | None = None  # RUN: None while halted mid-run
     braking: bool = False
     waypoint_index: int = 0
     visit: Visit | None = None
@@ -231,40 +374,22 @@ class MotionState:
 
         A robot at rest turns and drives to the first waypoint (the lead-in).
         A moving robot keeps its speed into the lead-in when it points the
-        right way, else it first brakes along its heading.
+        right way (or, on a blended plan, when an arc no tighter than it may drive
+        leads there from its heading: it was on a curve), else it first brakes
+        along its heading.
         """
         x, y, theta, v = current.x, current.y, current.theta, current.speed
         if not plan.waypoints:
             # An empty plan means "stop here": the robot halts (a sim can) and reports it.
             return cls(Route.from_plan(plan), t, x, y, theta)
-        w0 = plan.waypoints[0]
-        prefix: list[Leg] = []
-        start_running = False
-        dist = math.hypot(w0.x - x, w0.y - y)
-        lead_heading = math.atan2(w0.y - y, w0.x - x) if dist > SAME_PLACE else theta
-        if v > 0.0:
-            if dist > SAME_PLACE and abs(wrap_angle(lead_heading - theta)) <= ALIGN_TOL:
-                lead_heading = theta if abs(wrap_angle(lead_heading - theta)) < HEADING_EPS \
-                    else lead_heading
-                start_running = True
-            else:
-                brake = braking_distance(v, kin)
-                bx, by = x + brake * math.cos(theta), y + brake * math.sin(theta)
-                dist = math.hypot(w0.x - bx, w0.y - by)
-                # Braking onto the first waypoint itself counts as arriving there.
-                prefix.append(Leg(x, y, theta, brake, -math.inf, None,
-                                  0 if dist <= SAME_PLACE else None))
-                lead_heading = math.atan2(w0.y - by, w0.x - bx)
-                x, y = bx, by
-                start_running = True
-        if dist > SAME_PLACE:
-            prefix.append(Leg(x, y, lead_heading, dist, -math.inf, None, 0, ((0, dist),)))
+        curved = any(w.curvature != 0.0 for w in plan.waypoints)
+        prefix, start_running = _lead_in(x, y, theta, v, plan.waypoints[0], kin, curved)
         route = Route.from_plan(plan, tuple(prefix))
         base = cls(route, t, current.x, current.y, theta, phase=Phase.HOLD)
         if start_running:
             first = route.legs[0]
             return replace(base, phase=Phase.RUN, speed=v, t0=t, s0=0.0,
-                           profile=RunProfile.build(first.length, v, kin))
+                           profile=first.profile(0.0, first.length, v, kin))
         if not prefix:
             # Already at the first waypoint: that stop's tasks begin now.
             base = replace(base, visit=route.visit(0, t, 0))
@@ -301,14 +426,13 @@ class MotionState:
         if k is None:
             return static
         leg = route.legs[k]
-        s = (x - leg.x0) * math.cos(leg.heading) + (y - leg.y0) * math.sin(leg.heading)
-        s = min(max(s, 0.0), leg.length)
+        s = leg.locate(x, y)
         base = replace(static, route=route, leg=k, waypoint_index=waypoint_index,
                        tasks_done=sum(1 for task in route.tasks
                                       if task.waypoint_index < waypoint_index))
         if s > SAME_PLACE:
             return replace(base, phase=Phase.RUN, speed=speed, t0=t, s0=s,
-                           profile=RunProfile.build(leg.length - s, speed, kin))
+                           profile=leg.profile(s, leg.length - s, speed, kin))
         if mode == RobotMode.MOVING:
             return replace(base, phase=Phase.ROTATE, t0=t, theta0=theta)
         return replace(base, phase=Phase.HOLD)
@@ -375,7 +499,7 @@ def advance(state: MotionState, t: float, kin: Kinematics,
                 theta = st.theta0 + math.copysign(kin.rotation_rate * (t - st.t0), dtheta)
                 return replace(st, t=t, theta=theta, speed=0.0), events
             st = replace(st, t=t_end, theta=leg.facing, phase=Phase.RUN, t0=t_end, s0=0.0,
-                         profile=RunProfile.build(leg.length, 0.0, kin), braking=False)
+                         profile=leg.profile(0.0, leg.length, 0.0, kin), braking=False)
             continue
         # RUN
         s_now, v_now = _run_position(st)
@@ -384,25 +508,26 @@ def advance(state: MotionState, t: float, kin: Kinematics,
                            braking=False), events
         if gate == "brake" and not st.braking and st.profile is not None:
             st = replace(st, t0=st.t, s0=s_now, braking=True,
-                         profile=RunProfile.build(min(leg.length - s_now,
-                                                      braking_distance(v_now, kin)), v_now, kin))
+                         profile=leg.profile(s_now, min(leg.length - s_now,
+                                                        braking_distance(v_now, kin)), v_now, kin))
         elif gate == "brake" and st.profile is None:
             return replace(st, t=t, t0=t, speed=0.0), events
         elif gate == "go" and (st.braking or st.profile is None):
             st = replace(st, t0=st.t, s0=s_now, braking=False,
-                         profile=RunProfile.build(leg.length - s_now, v_now, kin))
+                         profile=leg.profile(s_now, leg.length - s_now, v_now, kin))
         assert st.profile is not None
         t_end = st.t0 + st.profile.duration
         if t < t_end:
             s, v = st.profile.at(t - st.t0)
             s += st.s0
-            x, y = leg.point(s)
-            return replace(st, t=t, x=x, y=y, theta=leg.facing, speed=v,
+            x, y, theta = leg.pose(s)
+            return replace(st, t=t, x=x, y=y, theta=theta, speed=v,
                            waypoint_index=_passed(leg, s, st.waypoint_index)), events
         s_end = st.s0 + st.profile.length
         if st.braking and s_end < leg.length - SAME_PLACE:
-            x, y = leg.point(s_end)
-            return replace(st, t=t, x=x, y=y, speed=0.0, t0=t, s0=s_end, profile=None,
+            x, y, theta = leg.pose(s_end)
+            return replace(st, t=t, x=x, y=y, theta=theta, speed=0.0, t0=t, s0=s_end,
+                           profile=None,
                            waypoint_index=_passed(leg, s_end, st.waypoint_index)), events
         st = _arrive(st, leg, t_end, events)
     raise AssertionError("advance did not converge")  # pragma: no cover
@@ -438,8 +563,8 @@ def _passed(leg: Leg, s: float, current: int) -> int:
 
 
 def _arrive(st: MotionState, leg: Leg, t_arr: float, events: list[MotionEvent]) -> MotionState:
-    x, y = leg.point(leg.length)
-    st = replace(st, t=t_arr, x=x, y=y, theta=leg.facing, speed=0.0, phase=Phase.HOLD,
+    x, y, theta = leg.pose(leg.length)
+    st = replace(st, t=t_arr, x=x, y=y, theta=theta, speed=0.0, phase=Phase.HOLD,
                  leg=st.leg + 1, profile=None, braking=False, s0=0.0)
     if leg.end_index is None or st.plan is None:
         return st
@@ -497,8 +622,7 @@ def predict(state: MotionState, times: list[float],
         if t >= st.t and st.phase == Phase.RUN and st.profile is not None and not st.braking \
                 and t < st.t0 + st.profile.duration:
             leg = legs[st.leg]
-            x, y = leg.point(st.s0 + st.profile.at(t - st.t0)[0])
-            out.append((x, y, leg.facing))
+            out.append(leg.pose(st.s0 + st.profile.at(t - st.t0)[0]))
             continue
         if t >= st.t and st.phase == Phase.ROTATE:
             dtheta = wrap_angle(legs[st.leg].facing - st.theta0)

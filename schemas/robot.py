@@ -22,17 +22,28 @@ class Pose2D(StrictModel):
     theta: Finite = 0.0
 
 
+MAX_CURVATURE = 100.0  # 1/m: Kinematics.max_curvature's bound
+
+
 class Waypoint(StrictModel):
     """A pose the robot must reach no earlier than fleet time `t`.
 
     `reverse`: the robot drives to this point rear first (its body faces away
-    from the direction of travel), as a robot backing out of a jam must."""
+    from the direction of travel), as a robot backing out of a jam must.
+
+    `curvature` (1/m, left turns positive): the move from the previous waypoint to
+    this one is the arc of that curvature through both (turning less than pi), not a
+    straight line; consecutive moves whose tangents meet are driven without stopping
+    (blended plans, `[roadmap] smoothing = "blend"`). Left out of the JSON when 0, so
+    straight plans read as they always did."""
 
     x: Finite
     y: Finite
     theta: Finite
     t: FleetSeconds
     reverse: bool = False
+    curvature: Annotated[float, Field(ge=-MAX_CURVATURE, le=MAX_CURVATURE, allow_inf_nan=False,
+                                      exclude_if=lambda v: v == 0.0)] = 0.0
 
 
 class PlanTask(StrictModel):
@@ -165,7 +176,8 @@ class RobotEvent(Message):
 
 
 __all__ = [
-    "MAX_DONE_LISTED", "MAX_REVISION", "Conflict", "DoneAck", "DoneTask", "EventKind",
+    "MAX_CURVATURE", "MAX_DONE_LISTED", "MAX_REVISION", "Conflict", "DoneAck", "DoneTask",
+    "EventKind",
     "FleetSeconds", "Plan", "PlanTask", "Pose2D", "RobotEvent",
     "RobotMode", "RobotState", "Waypoint",
 ]

@@ -31,7 +31,7 @@ from planner.baselines import (
     solve_pso,
 )
 from planner.baselines.ga import OrderResult
-from planner.baselines.hybrid_astar import drive_time
+from planner.baselines.hybrid_astar import drive_time, move_curvature
 from planner.legs import clear_cache
 from planner.metrics import TaskOutcome, fleet_metrics
 from planner.motion import run_time, time_path
@@ -186,10 +186,12 @@ class _Robot:
     theta: float
     now: float
     kept: list[tuple[TaskRequest, np.ndarray]] = field(default_factory=list)
+    bends: list[np.ndarray] = field(default_factory=list)  # Hybrid A*: each kept leg's curvature
 
 
 def run_path_planner(
-    method: str, sc: Scenario, ctx: Context, seed: int, norm: Normalisers
+    method: str, sc: Scenario, ctx: Context, seed: int, norm: Normalisers,
+    lateral: bool = False,
 ) -> list[MethodRun]:
     """A*, Hybrid A* or RRT* (the last also yields RRT*+shortcut) over the EDF order.
 
@@ -198,8 +200,10 @@ def run_path_planner(
     whose planned path arrives earliest inside the window; with no such robot it is
     skipped. Paths are timed with the shared motion model (rest-to-rest runs, turns
     in place); Hybrid A* drives its curvature-continuous path without stopping, at
-    the speed its yaw-rate limit allows on each arc (`drive_time`). The shortcut
-    variant smooths the legs RRT* kept and times them on its own clock.
+    the speed its yaw-rate limit allows on each arc (`drive_time`; `lateral`: and the
+    lateral-acceleration limit, as blended roadmap legs). The shortcut
+    variant smooths the legs RRT* kept and times them on its own clock. Hybrid A*'s
+    run keeps its paths' curvature (`MethodRun.curvatures`).
     """
     rng = np.random.default_rng([seed, 3])
     t0 = time.perf_counter()
@@ -216,7 +220,7 @@ def run_path_planner(
             (rb.now + run_time(math.hypot(goal[0] - rb.x, goal[1] - rb.y), kins[i]), i)
             for i, rb in enumerate(fleet)
         )
-        best: tuple[float, int, np.ndarray, float] | None = None
+        best: tuple[float, int, np.ndarray, float, np.ndarray] | None = None
         for lb, i in bounds:
             if lb > task.latest + 1e-6 or (best is not None and lb >= best[0]):
                 break
@@ -235,21 +239,24 @@ def run_path_planner(
             except NoPathError as exc:
                 failures.append(f"{task.task_id}/{sc.problem.robots[i].robot_id}: {exc}")
                 continue
+            bend = np.zeros(len(res.xy))
             if method == "Hybrid A*":
-                arrive = rb.now + drive_time(res.xy, res.theta, kin)
+                arrive = rb.now + drive_time(res.xy, res.theta, kin, lateral)
                 end_theta = res.end_heading if res.end_heading is not None else rb.theta
+                bend = move_curvature(res.xy, res.theta)
             else:
                 tp = time_path(res.xy, rb.theta, rb.now, kin)
                 arrive, end_theta = tp[-1].t, tp[-1].theta
             if arrive <= task.latest + 1e-6 and (best is None or arrive < best[0]):
-                best = (arrive, i, res.xy, end_theta)
+                best = (arrive, i, res.xy, end_theta, bend)
         if best is None:
             continue
-        arrive, i, xy, end_theta = best
+        arrive, i, xy, end_theta, bend = best
         rb = fleet[i]
         done = max(arrive, task.earliest) + task.service_time
         outcomes[task.task_id] = TaskOutcome(task.task_id, task.earliest, task.latest, arrive, done)
         rb.kept.append((task, xy))
+        rb.bends.append(bend)
         rb.now, rb.theta, rb.x, rb.y = done, end_theta, float(xy[-1, 0]), float(xy[-1, 1])
     secs = time.perf_counter() - t0
     robots = sc.problem.robots
@@ -260,6 +267,9 @@ def run_path_planner(
     runs = [
         _run(method, sc, paths, _outcomes(sc, outcomes), secs, norm, failure="; ".join(failures))
     ]
+    if method == "Hybrid A*":
+        runs[0].curvatures = [np.concatenate([[0.0]] + [b[1:] for b in rb.bends])
+                              for rb in fleet]
     if method == "RRT*":
         ts = time.perf_counter()
         smooth = [[(task, shortcut(ctx.frame, xy)) for task, xy in rb.kept] for rb in fleet]

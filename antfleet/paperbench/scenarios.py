@@ -74,6 +74,9 @@ class MethodRun:
     failure: str = ""
     paths: list[np.ndarray] = field(default_factory=list)  # one polyline per robot
     outcomes: tuple[TaskOutcome, ...] = ()
+    curvatures: list[np.ndarray] = field(default_factory=list)
+    """Per robot, the curvature of the move into each point of its path (Hybrid A*'s arcs);
+    empty for polylines."""
 
 
 @dataclass

@@ -29,7 +29,7 @@ import numpy as np
 from planner.baselines.dubins import DubinsPath, dubins_paths
 from planner.baselines.gridutil import dilate
 from planner.baselines.result import NoPathError, PathResult, StartBlockedError, polyline_length
-from planner.motion import turning_angle
+from planner.motion import curve_speed, turning_angle
 from schemas.config import Footprint, Kinematics
 
 TWO_PI = 2.0 * math.pi
@@ -280,13 +280,29 @@ def _assemble(i: int, shot: DubinsPath, parent: list[int], segs: list[np.ndarray
                       np.arctan2(np.sin(poses[:, 2]), np.cos(poses[:, 2])))
 
 
-def drive_time(xy: np.ndarray, theta: np.ndarray, kin: Kinematics) -> float:
+def move_curvature(xy: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Curvature of the move into each sample of a Hybrid A* path (its primitives are
+    arcs: the heading change over the step), as plans carry it (`Waypoint.curvature`)."""
+    pts = np.asarray(xy, dtype=float)
+    out = np.zeros(len(pts))
+    if len(pts) < 2:
+        return out
+    ds = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    dth = turning_angle(np.diff(np.asarray(theta, dtype=float)))
+    out[1:] = np.where(ds > 1e-9, dth / np.maximum(ds, 1e-9), 0.0)
+    return out
+
+
+def drive_time(xy: np.ndarray, theta: np.ndarray, kin: Kinematics,
+               lateral: bool = False) -> float:
     """Seconds to drive a Hybrid A* path from rest to rest without stopping to turn.
 
     A differential-drive robot follows an arc of curvature k at speed v only while
     its yaw rate v*|k| stays within `rotation_rate`, so the speed at each sample is
     capped at min(max_speed, rotation_rate / |k|); the usual forward (acceleration)
     and backward (deceleration) passes then give the fastest feasible profile.
+    `lateral`: the cap is also the lateral-acceleration one, planner.motion.curve_speed,
+    as blended roadmap legs are driven (issue 20: the comparison on equal terms).
     """
     pts = np.asarray(xy, dtype=float)
     if len(pts) < 2:
@@ -294,7 +310,11 @@ def drive_time(xy: np.ndarray, theta: np.ndarray, kin: Kinematics) -> float:
     ds = np.linalg.norm(np.diff(pts, axis=0), axis=1)
     dth = np.abs(turning_angle(np.diff(np.asarray(theta, dtype=float))))
     kappa = np.where(ds > 1e-9, dth / np.maximum(ds, 1e-9), 0.0)
-    cap_seg = np.minimum(kin.max_speed, kin.rotation_rate / np.maximum(kappa, 1e-9))
+    if lateral:
+        cap_seg = np.asarray([curve_speed(float(k), kin.max_speed, kin.rotation_rate,
+                                          kin.max_lateral_accel) for k in kappa])
+    else:
+        cap_seg = np.minimum(kin.max_speed, kin.rotation_rate / np.maximum(kappa, 1e-9))
     n = len(pts)
     cap = np.full(n, kin.max_speed)
     cap[:-1] = np.minimum(cap[:-1], cap_seg)
@@ -316,4 +336,5 @@ def drive_time(xy: np.ndarray, theta: np.ndarray, kin: Kinematics) -> float:
 
 __all__ = [
     "FootprintChecker", "HybridAStarParams", "drive_time", "holonomic_heuristic", "hybrid_astar",
+    "move_curvature",
 ]

@@ -51,6 +51,26 @@ def test_fingerprint_ignores_the_map_stamp() -> None:
     assert differences(a, b) == []
 
 
+def test_a_journal_from_before_the_curve_limits_still_matches() -> None:
+    """The robots' digest of a fleet at the default max_curvature and max_lateral_accel is
+    the one journals stored before those fields existed; changing either is a change."""
+    import hashlib
+    import json
+
+    cfg = fast_fleet(2)
+    before = [r.model_dump(mode="json", include={"robot_id", "footprint", "kinematics"})
+              for r in cfg.robots]
+    for r in before:
+        for name in ("max_curvature", "max_lateral_accel"):
+            del r["kinematics"][name]
+    digest = hashlib.sha256(json.dumps(before, sort_keys=True).encode()).hexdigest()[:16]
+    assert fingerprint(cfg, b"{}")["robots"] == digest
+    kin = cfg.robots[0].kinematics.model_copy(update={"max_curvature": 1.0})
+    bent = cfg.model_copy(update={"robots": [cfg.robots[0].model_copy(
+        update={"kinematics": kin}), *cfg.robots[1:]]})
+    assert differences(fingerprint(cfg, b"{}"), fingerprint(bent, b"{}")) == ["robots"]
+
+
 def test_status_can_be_asked_for() -> None:
     """A get on orders/<id>/status answers the current status, or unknown_order."""
     h = Harness.make(fast_fleet(2))

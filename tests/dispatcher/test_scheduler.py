@@ -5,10 +5,15 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numpy as np
+import pytest
+
 from dispatcher.scheduler import OpenTask, PlannedTask, RobotOutcome, RobotView, commit, rebase
+from planner.motion import move_shape
 from schemas.config import Footprint, Kinematics
 from schemas.orders import TimeWindow
 from schemas.robot import Plan, PlanTask, Pose2D, RobotMode, RobotState, Waypoint
+from tests.curves import blended_plan, distance_to
 
 W = TimeWindow(earliest=0.0, latest=100.0)
 
@@ -173,3 +178,45 @@ def test_the_drive_home_is_shortcut_like_the_legs() -> None:
     assert cut[-1] == lat[-1] and len(cut) < len(lat)
     assert path_metrics(cut, math.pi / 8).length <= path_metrics(lat, math.pi / 8).length
     assert drives["shortcut"][-1].t < drives["none"][-1].t
+
+
+def _curved_plan() -> Plan:
+    plan = blended_plan("r1", [(1.0, 1.0), (5.0, 1.0), (5.0, 5.0)], 0.0, 0.0, Kinematics())
+    return plan.model_copy(update={"plan_id": "r1", "revision": 7})
+
+
+def test_commit_is_never_inside_a_curve() -> None:
+    """A horizon that falls on an arc extends the committed stretch to the arc's end: the
+    new route, which starts at rest with a straight move, joins where the robot drives
+    straight."""
+    plan = _curved_plan()
+    bent = [i for i, w in enumerate(plan.waypoints) if w.curvature != 0.0]
+    now = plan.waypoints[bent[2]].t - 0.01
+    c = commit(_view(plan, reached=1), {}, now=now, latency=0.0)
+    last = len(c.prefix)  # prefix = waypoints 1..last
+    assert last == bent[-1] and plan.waypoints[last + 1].curvature == 0.0
+    assert (c.start.x, c.start.y) == (plan.waypoints[last].x, plan.waypoints[last].y)
+
+
+def test_rebase_in_a_curve_leads_on_along_the_arc() -> None:
+    """A robot driving a blended corner gets its plan led in by a point on the arc ahead,
+    headed along it, so that the move from there keeps the plan's curvature."""
+    plan = _curved_plan()
+    wps = plan.waypoints
+    xy = [(w.x, w.y) for w in wps]
+    kappa = [w.curvature for w in wps]
+    k = next(i for i, w in enumerate(wps) if w.curvature != 0.0) + 1
+    out = RobotOutcome("r1", tuple(wps), (), True, plan.revision, 0,
+                       commit_index=len(wps) - 1)
+    st = RobotState(stamp=wps[k].t, robot_id="r1", pose=Pose2D(x=wps[k].x, y=wps[k].y,
+                                                               theta=wps[k].theta),
+                    speed=0.7, plan_id="r1", revision=7, waypoint_index=k,
+                    mode=RobotMode.MOVING)
+    rb = rebase(out, st, now=wps[k].t, in_service={})
+    assert rb is not None
+    first, nxt = rb.waypoints[0], rb.waypoints[1]
+    assert distance_to(np.asarray(xy), np.asarray(kappa), first.x, first.y) < 1e-9
+    assert 0.3 < math.hypot(first.x - wps[k].x, first.y - wps[k].y) < 0.75
+    assert nxt.curvature != 0.0 and first.theta != wps[k].theta
+    start = move_shape(first.x, first.y, nxt.x, nxt.y, nxt.curvature)[0]
+    assert math.remainder(start - first.theta, 2 * math.pi) == pytest.approx(0.0, abs=1e-9)

@@ -18,7 +18,14 @@ from schemas.config import FleetConfig, RobotConfig
 from schemas.mapspec import RoadmapSpec, WarehouseMapSpec
 from schemas.orders import Order, OrderState
 from schemas.robot import Plan
-from tests.e2e.traffic import pose, scenario_config, separation, wait_parked, write_grid_map
+from tests.e2e.traffic import (
+    pose,
+    recorded_states,
+    scenario_config,
+    separation,
+    wait_parked,
+    write_grid_map,
+)
 from tests.procs import write_fast_fleet
 from tests.reliability.harness import FLEET, fleet, order
 
@@ -137,3 +144,37 @@ def test_four_robots_serve_the_paper_map_with_shortcut_legs(tmp_path: Path) -> N
     cut = _any_angle_runs(plans)
     print(f"{len(plans)} plans, {cut} any-angle runs")
     assert cut > 0
+
+
+def _turning_while_moving(run: Path) -> int:
+    """Recorded states in which a robot drives and turns at once (a curve, not a stop and
+    a turn in place): speed over 0.1 m/s and heading changing by over 0.2 rad/s."""
+    n = 0
+    for states in recorded_states(run).values():
+        for a, b in zip(states, states[1:], strict=False):
+            dt = b.stamp - a.stamp
+            if dt <= 0:
+                continue
+            rate = abs(math.remainder(b.pose.theta - a.pose.theta, 2 * math.pi)) / dt
+            n += min(a.speed, b.speed) > 0.1 and rate > 0.2
+    return n
+
+
+def test_two_robots_cross_on_blended_curves(tmp_path: Path) -> None:
+    """`[roadmap] smoothing = "blend"`: a square room round a pillar, two robots in the
+    bottom corners each parked in the opposite top corner. Each goes round the pillar's
+    near corner on an arc and their straight runs after it cross: the plans carry the
+    arcs, the agents drive them turning while they move, and the recorded run has no
+    overlap, every pair of centres at least 0.25 m apart."""
+    m = write_grid_map(tmp_path / "pillar.map", 9.0, 9.0,
+                       [(0.25, 0.25, 8.75, 3.75), (0.25, 5.25, 8.75, 8.75),
+                        (0.25, 0.25, 3.75, 8.75), (5.25, 0.25, 8.75, 8.75)])
+    cfg = scenario_config(m, [
+        RobotConfig(robot_id="r1", start=pose(1.25, 1.25), park=pose(7.75, 7.75)),
+        RobotConfig(robot_id="r2", start=pose(7.75, 1.25, math.pi), park=pose(1.25, 7.75)),
+    ], SPEED).model_copy(update={"roadmap": RoadmapSpec.model_validate({"smoothing": "blend"})})
+    plans = _run(tmp_path, cfg)
+    bent = sum(w.curvature != 0.0 for p in plans for w in p.waypoints)
+    turning = _turning_while_moving(tmp_path / "run.mcap")
+    print(f"{len(plans)} plans, {bent} waypoints on arcs, {turning} states turning while moving")
+    assert bent > 0 and turning > 0

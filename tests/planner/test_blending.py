@@ -23,6 +23,7 @@ from planner.roadmap import Roadmap, build_roadmap
 from planner.smoothing import shortcut, shortcut_grid
 from schemas.config import Footprint, Kinematics
 from schemas.mapspec import RoadmapSpec
+from tests.curves import arc, move_poses
 
 THRESHOLD = math.pi / 8
 KIN = Kinematics()
@@ -49,38 +50,11 @@ def obstacles(paper_grid: OccupancyGrid) -> ObstacleMap:
 
 
 def _arc(a: np.ndarray, b: np.ndarray, kappa: float) -> tuple[np.ndarray, float, float]:
-    """(centre, angle of a, signed angle swept) of the arc from a to b of curvature kappa."""
-    r = 1.0 / abs(kappa)
-    chord = b - a
-    c = float(np.hypot(*chord))
-    assert c <= 2 * r + 1e-9, (a, b, kappa)
-    left = np.array([-chord[1], chord[0]]) / c
-    centre = (a + b) / 2 + math.copysign(math.sqrt(max(r * r - c * c / 4, 0.0)), kappa) * left
-    ang_a = math.atan2(*(a - centre)[::-1])
-    sweep = math.copysign(2 * math.asin(min(c / (2 * r), 1.0)), kappa)
-    return centre, ang_a, sweep
+    return arc(a, b, kappa)
 
 
 def _poses(xy: np.ndarray, kappa: np.ndarray) -> list[list[tuple[float, float, float]]]:
-    """Per move, its poses STEP_M apart (heading = tangent), start and end included."""
-    out = []
-    for k in range(1, len(xy)):
-        a, b = xy[k - 1], xy[k]
-        if kappa[k] == 0.0:
-            h = math.atan2(*(b - a)[::-1])
-            n = max(2, math.ceil(float(np.hypot(*(b - a))) / STEP_M) + 1)
-            out.append([(*(a + t * (b - a)), h) for t in np.linspace(0, 1, n)])
-            continue
-        centre, ang, sweep = _arc(a, b, kappa[k])
-        r = 1.0 / abs(kappa[k])
-        n = max(2, math.ceil(r * abs(sweep) / STEP_M) + 1)
-        move = []
-        for u in np.linspace(0.0, sweep, n):
-            q = ang + u
-            p = centre + r * np.array([math.cos(q), math.sin(q)])
-            move.append((float(p[0]), float(p[1]), q + math.copysign(math.pi / 2, kappa[k])))
-        out.append(move)
-    return out
+    return move_poses(xy, kappa, STEP_M)
 
 
 def _fcl_clear(obs: ObstacleMap, fp: Footprint, xy: np.ndarray, kappa: np.ndarray,
@@ -152,30 +126,30 @@ def test_curvature_within_limits_and_tangents_meet(blend_roadmap: Roadmap,
             assert abs(_arc(xy[k - 1], xy[k], kappa[k])[2]) < math.pi
 
 
-def test_endpoints_and_headings_are_the_shortcuts(blend_roadmap: Roadmap,
-                                                  cut_roadmap: Roadmap) -> None:
+def test_endpoints_and_headings_are_kept(blend_roadmap: Roadmap,
+                                          cut_roadmap: Roadmap) -> None:
     """Against the shortcut leg between the same endpoints: the same first and last points
-    (bit for bit), start heading, and depart and arrive headings (the first and last
-    moves are tangent to the shortcut's first and last segments); never longer, never
-    slower, and the same corners: f3 and the turned total are the shortcut's."""
+    (bit for bit) and start heading; the depart and arrive headings are the blended
+    path's own first and last tangents, the shortcut's unless a corner next to an end
+    was moved out to take its arc; never slower, hardly longer (a moved corner), and the
+    same corners: f3 is the shortcut's."""
     cut, arcs = _legs(cut_roadmap), _legs(blend_roadmap)
     assert len(cut) == len(arcs)
-    faster = 0
+    faster = same_heads = 0
     for a, b in zip(cut, arcs, strict=True):
         assert a.nodes == b.nodes
         np.testing.assert_array_equal(a.xy[[0, -1]], b.xy[[0, -1]])
-        assert (a.start_theta, a.depart_heading, a.arrive_heading) == \
-            (b.start_theta, b.depart_heading, b.arrive_heading)
+        assert a.start_theta == b.start_theta or a.xy[0].tolist() != list(POSES[0][:2])
         moves = _poses(b.xy, b.curvature)
-        if moves:
-            assert abs(math.remainder(moves[0][0][2] - a.depart_heading, 2 * math.pi)) < 1e-9
-            assert abs(math.remainder(moves[-1][-1][2] - a.arrive_heading, 2 * math.pi)) < 1e-9
-        assert b.length <= a.length + 1e-9
+        assert b.depart_heading == pytest.approx(moves[0][0][2], abs=1e-9)
+        assert b.arrive_heading == pytest.approx(moves[-1][-1][2], abs=1e-9)
+        same_heads += (a.depart_heading, a.arrive_heading) == pytest.approx(
+            (b.depart_heading, b.arrive_heading), abs=1e-9)
+        assert b.length <= a.length + 0.01
         assert b.time <= a.time + 1e-9
         faster += b.time < a.time - 0.1
         assert b.turns == a.turns
-        assert b.turned == pytest.approx(a.turned, abs=1e-9)
-    assert faster > len(cut) // 2
+    assert faster > len(cut) // 2 and same_heads > len(cut) * 3 // 4
 
 
 def test_table_terms_are_the_driven_paths(blend_roadmap: Roadmap) -> None:
@@ -213,23 +187,27 @@ def _grid(walls: list[tuple[float, float, float, float]]) -> OccupancyGrid:
 
 def test_an_open_corner_takes_the_full_speed_radius_and_a_tight_one_less() -> None:
     """Round an L: in the open, at the radius driven at full speed (1 m for the default
-    robot); with a wall inside the corner, a tighter arc that stays clear of it; with
-    the wall closer still, none (the corner is turned in place)."""
+    robot); with a wall inside the corner, a tighter arc that stays clear of it; with a
+    wall hugging the corner's inside, the corner moved out until an arc fits; all clear
+    of the walls by an fcl sweep."""
     path = np.array([[1.0, 1.0], [5.0, 1.0], [5.0, 5.0]])
     r_min, r_fast = radii(KIN)
     assert (r_min, r_fast) == (0.5, 1.0)
 
-    def radius(walls: list[tuple[float, float, float, float]]) -> float:
-        sg = shortcut_grid(_grid(walls), 0.36)
-        xy, kappa = blend(sg, path, KIN)
+    def blended(walls: list[tuple[float, float, float, float]]) -> tuple[float, np.ndarray]:
+        grid = _grid(walls)
+        xy, kappa = blend(shortcut_grid(grid, 0.36), path, KIN)
         np.testing.assert_array_equal(xy[[0, -1]], path[[0, -1]])
+        assert _fcl_clear(build_obstacles(grid, bounded=True), Footprint(), xy, kappa, 0.0)
         arcs = kappa[kappa != 0.0]
-        return 0.0 if not len(arcs) else float(1.0 / abs(arcs[0]))
+        return (0.0 if not len(arcs) else float(1.0 / abs(arcs[0]))), xy
 
-    assert radius([]) == pytest.approx(r_fast)
-    tight = radius([(4.0, 1.8, 4.6, 2.4)])  # inside the corner, 0.4-1.0 m off each leg
+    assert blended([])[0] == pytest.approx(r_fast)
+    tight = blended([(4.0, 1.8, 4.6, 2.4)])[0]  # inside the corner, 0.4-1.0 m off each leg
     assert r_min <= tight < r_fast
-    assert radius([(4.3, 1.5, 4.55, 1.75)]) == 0.0
+    r, xy = blended([(4.3, 1.5, 4.55, 1.75)])  # no room inside even for the tightest arc
+    assert r >= r_min
+    assert abs(xy[1, 1] - 1.0) > 1e-3  # the arc begins off the first leg: the corner moved
 
 
 def test_a_corner_between_short_segments_is_turned_in_place() -> None:

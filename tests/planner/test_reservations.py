@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from planner.motion import time_path
+from planner.motion import TimedPoint, time_path
 from planner.reservations import (
     PathTask,
     ReservationError,
@@ -159,3 +159,49 @@ def test_two_settled_paths_are_not_checked_against_each_other() -> None:
     c = straight("c", 5.0, 5.0 + 1e-3, y=0.0)  # stands in the middle of both
     res = resolve([a, b, c])
     assert {u.robot_id for u in res.unresolved} == {"c"}
+
+
+def _curved(rid: str, corners: list[tuple[float, float]], theta: float,
+            t0: float = 0.0) -> RobotPath:
+    from tests.curves import blended_plan
+
+    plan = blended_plan(rid, corners, theta, t0, KIN)
+    wps = tuple(TimedPoint(w.x, w.y, w.theta, w.t, curvature=w.curvature)
+                for w in plan.waypoints)
+    return RobotPath(rid, wps, (), R, KIN)
+
+
+def _driven(wps: tuple[TimedPoint, ...], times: np.ndarray) -> np.ndarray:
+    """Where an agent is at `times` driving `wps` as a plan (curves exact)."""
+    from robot_agent.kinematics import MotionState, advance
+    from schemas.robot import Plan, Waypoint
+
+    plan = Plan(robot_id="x", plan_id="p", revision=0, tasks=[], stamp=0.0, waypoints=[
+        Waypoint(x=p.x, y=p.y, theta=p.theta, t=p.t, curvature=p.curvature) for p in wps])
+    st = MotionState.adopt(plan, MotionState.idle(wps[0].x, wps[0].y, wps[0].theta, 0.0),
+                           0.0, KIN)
+    out = []
+    for t in times:
+        st, _ = advance(st, float(t), KIN)
+        out.append((st.x, st.y))
+    return np.asarray(out)
+
+
+def test_curved_paths_crossing_are_reserved_on_their_sweep() -> None:
+    """Two blended paths whose arcs cross: the reservations see the arcs (not the corners
+    they replace), hold the second robot, and the plans as agents drive them (exact arcs,
+    curve speed profiles, the hold mid-path) never bring the robots' bounding circles
+    together; the held path keeps its curvature and is re-timed by the curve model."""
+    a = _curved("a", [(1.0, 5.0), (5.0, 5.0), (5.0, 9.0)], 0.0)
+    b = _curved("b", [(2.0, 8.0), (4.5, 5.5), (8.0, 5.5)], -math.pi / 4, t0=0.3)
+    res = resolve([a, b])
+    assert res.unresolved == () and res.waits >= 1
+    ra, rb = res.paths["a"], res.paths["b"]
+    assert ra.waypoints == a.waypoints
+    bent = [p for p in rb.waypoints if p.curvature != 0.0]
+    assert len(bent) == sum(p.curvature != 0.0 for p in b.waypoints)
+    times = np.arange(0.0, max(ra.waypoints[-1].t, rb.waypoints[-1].t) + 1.0, 0.02)
+    before = np.hypot(*(_driven(a.waypoints, times) - _driven(b.waypoints, times)).T).min()
+    assert before < 2 * R  # as planned, they would meet on the arcs
+    gap = np.hypot(*(_driven(ra.waypoints, times) - _driven(rb.waypoints, times)).T)
+    assert gap.min() >= 2 * R + 0.1 - 0.05
