@@ -33,6 +33,12 @@ Searches are cached in the roadmap's own `LegCache` (planner.legcache), per
 pay only for robot poses that moved
 (measured on the paper map, 20 tasks and 3 robots: ~0.15 s cold, ~6 ms warm). The
 searches and the exact leg timing are compiled with numba (as planner.seq's kernels).
+
+`[roadmap] smoothing` post-processes the path a search chose: "shortcut" cuts it to
+any-angle runs (planner.smoothing), "blend" then rounds their corners into arcs
+(planner.blending). Every term of the table (time, f1, f3, f4, arrival heading) is
+computed on the path so driven, so the sequencing optimises what the robot does; the
+search still ranks paths by their stop-turn-go cost.
 """
 
 from __future__ import annotations

@@ -140,14 +140,29 @@ class Leg:
             return min(max(s, 0.0), self.length)
         best, at = math.inf, 0.0
         for s0, x0, y0, h0, k, piece in self.pieces:
-            n = max(2, math.ceil(piece / 0.02) + 1)
-            for i in range(n):
-                u = piece * i / (n - 1)
-                px, py, _ = move_point(x0, y0, h0, k, u)
-                d = math.hypot(px - x, py - y)
-                if d < best:
-                    best, at = d, s0 + u
+            u = _nearest_on_move(x0, y0, h0, k, piece, x, y)
+            px, py, _ = move_point(x0, y0, h0, k, u)
+            d = math.hypot(px - x, py - y)
+            if d < best:
+                best, at = d, s0 + u
         return at
+
+
+def _nearest_on_move(x0: float, y0: float, h0: float, kappa: float, length: float, x: float,
+                     y: float) -> float:
+    """The distance along a move (leaving (x0, y0) with tangent h0) of its point nearest
+    to (x, y): the projection on a line, the angle about an arc's centre."""
+    if kappa == 0.0:
+        u = (x - x0) * math.cos(h0) + (y - y0) * math.sin(h0)
+        return min(max(u, 0.0), length)
+    cx, cy = x0 - math.sin(h0) / kappa, y0 + math.cos(h0) / kappa
+    turn = math.atan2(y - cy, x - cx) - math.atan2(y0 - cy, x0 - cx)
+    u = (turn if kappa > 0.0 else -turn) % (2.0 * math.pi) / abs(kappa)
+    if u <= length:
+        return u
+    # Past the arc's end: the nearer of its two ends.
+    ex, ey, _ = move_point(x0, y0, h0, kappa, length)
+    return length if math.hypot(ex - x, ey - y) < math.hypot(x0 - x, y0 - y) else 0.0
 
 
 @dataclass(frozen=True)
