@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from dispatcher.core import MALFORMED_ORDER_ID, CancelRequested, RobotLost
 from schemas.orders import (
     CancelAccepted,
@@ -173,10 +175,12 @@ def test_two_hundred_malformed_then_a_good_one() -> None:
     assert isinstance(h.submit(order("good", ("s01", 0, 300))), OrderAccepted)
 
 
-def test_the_feasibility_bound_stays_below_shortcut_legs() -> None:
-    """With `[roadmap] smoothing = "shortcut"` a robot may drive less than the lattice
-    distance; the intake bound (scaled by the lattice's stretch) still never exceeds the
-    driven time of a shortcut leg, which the unscaled one does."""
+@pytest.mark.parametrize("mode", ["shortcut", "blend"])
+def test_the_feasibility_bound_stays_below_shortcut_legs(mode: str) -> None:
+    """With `[roadmap] smoothing = "shortcut"` (or "blend", whose arcs are shorter still and
+    need no stop) a robot may drive less than the lattice distance; the intake bound
+    (scaled by the lattice's stretch) still never exceeds the driven time of such a leg,
+    which the unscaled one does."""
     import math
 
     from dispatcher.intake import RobotAvailability, TravelTable
@@ -187,7 +191,7 @@ def test_the_feasibility_bound_stays_below_shortcut_legs() -> None:
     from schemas.mapspec import RoadmapSpec, WarehouseMapSpec
 
     rm = build_roadmap(generate_warehouse(WarehouseMapSpec()), Footprint(),
-                       RoadmapSpec(smoothing="shortcut"))
+                       RoadmapSpec(smoothing=mode))
     kin = Kinematics()
     scaled = TravelTable(rm.graph, rm.stations, any_angle=True)
     plain = TravelTable(rm.graph, rm.stations)
