@@ -8,7 +8,8 @@ bounds reassembled messages (`antfleet.router.MAX_MESSAGE_SIZE`).
 The policy (Zenoh 1.x ACL, `default_permission: "deny"`):
 
 - a robot (identity `robot-<id>`) publishes only its own `robots/<id>/state` and
-  `robots/<id>/events` and holds only its own `robots/<id>/alive` token; it reads
+  `robots/<id>/events`, holds only its own `robots/<id>/alive` token and serves only
+  its own `robots/<id>/pause`; it reads
   plans, robots' states, fleet status and the map and watches the alive tokens;
 - the dispatcher alone publishes plans, fleet status, order status and the map,
   and alone serves `orders/submit`, `orders/cancel` and `map`; it reads everything;
@@ -16,6 +17,15 @@ The policy (Zenoh 1.x ACL, `default_permission: "deny"`):
   only its own `orders/submit/<id>` / `orders/cancel/<id>` (the default client also the
   bare keys), so the dispatcher can take the order's owner from the key; it reads
   order and fleet status;
+- the VDA 5050 bridge (identity `vda5050-bridge`) speaks for the fleet's robots on MQTT:
+  it publishes each robot's `robots/<id>/state` and `robots/<id>/events`, holds its
+  `robots/<id>/alive` token and reads its plan (cached: zenoh-ext history) and the
+  fleet status; it may not publish plans nor serve orders. With the dispatcher's
+  credentials instead, the router would refuse every state, event and token it sends;
+- an operator pauses and resumes robots: only the dispatcher and the clients that are
+  operators (`operator_ids`: the fleet's `[[clients]]` with `operator = true`, or the
+  default client on a fleet that lists none) may query `robots/<id>/pause`, which the
+  robot itself serves (its agent, or the bridge for its AGV);
 - the recorder reads everything (samples and liveliness) and publishes nothing;
 - other routers (identity `router`, the router certificate) pass everything of the fleet.
 
@@ -47,6 +57,7 @@ Flow = Literal["ingress", "egress"]
 
 DISPATCHER = "dispatcher"
 RECORDER = "recorder"
+VDA5050_BRIDGE = "vda5050-bridge"
 CLIENT = "client"
 ROUTER = "router"
 ROBOT_PREFIX = "robot-"
@@ -138,9 +149,14 @@ def _adv(keys: Iterable[str]) -> tuple[str, ...]:
 
 
 def fleet_roles(fleet: str, robot_ids: Sequence[str],
-                client_ids: Sequence[str] = (DEFAULT_CLIENT,)) -> list[Role]:
-    """The roles of a fleet: dispatcher, recorder, other routers, one per client and robot."""
+                client_ids: Sequence[str] = (DEFAULT_CLIENT,),
+                operator_ids: Sequence[str] | None = None) -> list[Role]:
+    """The roles of a fleet: dispatcher, recorder, other routers, one per client and robot.
+
+    `operator_ids` (default: the default client if it is a client) may pause robots."""
     k = FleetKeys(fleet)
+    operators = set(operator_ids if operator_ids is not None else
+                    [c for c in client_ids if c == DEFAULT_CLIENT])
     everything = k.all()
     dispatcher = Role(
         identity=DISPATCHER,
@@ -150,6 +166,7 @@ def fleet_roles(fleet: str, robot_ids: Sequence[str],
         watch=(everything,),
         serve=(k.orders_submit(), k.orders_cancel(), k.orders_submit("*"),
                k.orders_cancel("*"), k.order_status(), k.map()),
+        ask=(k.robot_pause(),),
     )
     recorder = Role(identity=RECORDER, subscribe=(everything,), watch=(everything,),
                     ask=(k.map(),))
@@ -159,10 +176,19 @@ def fleet_roles(fleet: str, robot_ids: Sequence[str],
             subscribe=(k.order_status(), k.fleet_status(), k.robot_state()),
             watch=(k.dispatcher_alive(), k.robot_alive()),
             ask=(*((k.orders_submit(), k.orders_cancel()) if cid == DEFAULT_CLIENT else ()),
-                 k.orders_submit(cid), k.orders_cancel(cid), k.order_status(), k.map()),
+                 k.orders_submit(cid), k.orders_cancel(cid), k.order_status(), k.map(),
+                 *((k.robot_pause(),) if cid in operators else ())),
         )
         for cid in client_ids
     ]
+    bridge = Role(
+        identity=VDA5050_BRIDGE,
+        publish=tuple(key for rid in robot_ids
+                      for key in (k.robot_state(rid), k.robot_events(rid))),
+        subscribe=(*(k.robot_plan(rid) for rid in robot_ids), k.fleet_status()),
+        tokens=tuple(k.robot_alive(rid) for rid in robot_ids),
+        serve=tuple(k.robot_pause(rid) for rid in robot_ids),
+    )
     router = Role(identity=ROUTER, everything=(everything,))
     robots = [
         Role(
@@ -170,17 +196,19 @@ def fleet_roles(fleet: str, robot_ids: Sequence[str],
             publish=(k.robot_state(rid), k.robot_events(rid)),
             subscribe=(k.robot_plan(), k.robot_state(), k.fleet_status(), k.map()),
             tokens=(k.robot_alive(rid),),
+            serve=(k.robot_pause(rid),),
             watch=(k.robot_alive(), k.dispatcher_alive()),
             ask=(k.map(),),
         )
         for rid in robot_ids
     ]
     return [dataclasses.replace(r, discover=(everything,))
-            for r in (dispatcher, recorder, *clients, router, *robots)]
+            for r in (dispatcher, recorder, bridge, *clients, router, *robots)]
 
 
 def access_control(fleet: str, robot_ids: Sequence[str], auth: Auth = "tls",
-                   client_ids: Sequence[str] = (DEFAULT_CLIENT,)) -> dict[str, object]:
+                   client_ids: Sequence[str] = (DEFAULT_CLIENT,),
+                   operator_ids: Sequence[str] | None = None) -> dict[str, object]:
     """The router's `access_control` block: default deny, one subject and policy per identity.
 
     With `auth="tls"` identities are certificate common names (`cert_common_names`,
@@ -194,7 +222,7 @@ def access_control(fleet: str, robot_ids: Sequence[str], auth: Auth = "tls",
     rules: list[dict[str, object]] = []
     subjects: list[dict[str, object]] = []
     policies: list[dict[str, object]] = []
-    for role in fleet_roles(fleet, robot_ids, client_ids):
+    for role in fleet_roles(fleet, robot_ids, client_ids, operator_ids):
         rule_ids: list[str] = []
         for verb, steps, keys in role.grants():
             for flow in ("ingress", "egress"):
@@ -239,7 +267,8 @@ def tls_block(root_ca: str, certificate: str, private_key: str, *,
 def router_config(fleet: str, robot_ids: Sequence[str], listen: Sequence[str], *,
                   peers: Sequence[str] = (), auth: Auth = "tls", cert_dir: str = "certs",
                   credentials_file: str = "credentials.txt",
-                  client_ids: Sequence[str] = (DEFAULT_CLIENT,)) -> dict[str, object]:
+                  client_ids: Sequence[str] = (DEFAULT_CLIENT,),
+                  operator_ids: Sequence[str] | None = None) -> dict[str, object]:
     """A whole router config: router mode, explicit endpoints, TLS or user/password, ACL.
 
     `peers` are other sites' routers to link with; they authenticate with the router
@@ -251,7 +280,7 @@ def router_config(fleet: str, robot_ids: Sequence[str], listen: Sequence[str], *
         "connect": {"endpoints": list(peers)},
         "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
         "timestamping": {"enabled": True},
-        "access_control": access_control(fleet, robot_ids, auth, client_ids),
+        "access_control": access_control(fleet, robot_ids, auth, client_ids, operator_ids),
     }
     if auth == "tls":
         conf["transport"] = _transport(tls=tls_block(
@@ -296,12 +325,13 @@ def _transport(*, tls: dict[str, object] | None = None,
 def identities(robot_ids: Sequence[str],
                client_ids: Sequence[str] = (DEFAULT_CLIENT,)) -> list[str]:
     """Every identity that needs credentials, in a stable order."""
-    return [DISPATCHER, RECORDER, *(client_identity(c) for c in client_ids),
+    return [DISPATCHER, RECORDER, VDA5050_BRIDGE, *(client_identity(c) for c in client_ids),
             *(robot_identity(r) for r in robot_ids)]
 
 
 __all__ = [
-    "CLIENT", "CLIENT_PREFIX", "DISPATCHER", "RECORDER", "ROBOT_PREFIX", "ROUTER", "Auth",
+    "CLIENT", "CLIENT_PREFIX", "DISPATCHER", "RECORDER", "ROBOT_PREFIX", "ROUTER",
+    "VDA5050_BRIDGE", "Auth",
     "Role", "Step", "access_control", "client_identity", "fleet_roles", "identities",
     "identity_config", "robot_identity",
     "router_config", "tls_block",

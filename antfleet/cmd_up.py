@@ -14,8 +14,9 @@ from pathlib import Path
 
 from antfleet.acl import client_identity
 from antfleet.cmd_client import format_fleet_status
+from antfleet.etcd_args import add_etcd_security_args, etcd_security, given, security_argv
 from antfleet.fleetconf import effective_config, write_config
-from antfleet.launcher import FleetProcesses, LaunchError, LaunchPlan
+from antfleet.launcher import BROKERS, FleetProcesses, LaunchError, LaunchPlan
 from antfleet.readiness import last_lines, wait_fleet_ready
 from antfleet.signals import stop_event
 from dispatcher.client import CONNECT_TIMEOUT_S, FleetClient
@@ -65,8 +66,23 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--vda5050", nargs="?", const=START_BROKER, default=None,
                    metavar="mqtt://HOST:PORT",
                    help="run the robots as VDA 5050 agents behind `antfleet vda5050-bridge` "
-                        "on this MQTT broker; without a value, start Debian's mosquitto on a "
-                        "free loopback port")
+                        "on this MQTT broker; without a value, start one on a free loopback "
+                        "port (see --vda5050-broker)")
+    p.add_argument("--vda5050-broker", choices=["auto", *BROKERS], default="auto",
+                   help="the broker `--vda5050` starts: Debian's mosquitto, or pip's amqtt "
+                        "(`antfleet mqtt-broker`); auto: mosquitto when installed")
+    p.add_argument("--ha", type=int, default=0, metavar="N",
+                   help="run N dispatchers on an etcd journal: one leads, the others stand "
+                        "by and take over when it dies (starts a 3-member etcd cluster on "
+                        "loopback unless --etcd names one)")
+    p.add_argument("--etcd", default=None, metavar="etcd[s]://HOST:PORT[,...]/PREFIX",
+                   help="with --ha: the etcd journal to use instead of a local cluster "
+                        "(etcds://: TLS, with the --etcd-ca ... options below)")
+    p.add_argument("--etcd-tls", default=None, metavar="DIR",
+                   help="with --ha and no --etcd: the local cluster serves TLS and wants "
+                        "client certificates, from deploy/secure/gen_certs.sh's DIR "
+                        "(etcd-ca.pem, etcd.pem; the dispatchers present etcd-client.pem)")
+    add_etcd_security_args(p)
     p.set_defaults(func=_run)
 
 
@@ -96,6 +112,7 @@ def fleet_processes(plan: LaunchPlan, args: argparse.Namespace) -> FleetProcesse
 def _run(args: argparse.Namespace) -> int:
     if args.robots is not None and args.robots < 1:
         raise SchemaError(f"--robots must be >= 1 (got {args.robots})")
+    _check_ha(args)
     cfg = effective_config(args.config, args.robots, args.speed)
     if args.fleet:
         cfg = cfg.model_copy(update={"fleet": check_id(args.fleet, "--fleet")})
@@ -107,13 +124,18 @@ def _run(args: argparse.Namespace) -> int:
         embedded_router=args.connect is None,
         record=Path(args.record) if args.record else None, zenoh_config=args.zenoh_config,
         zenoh_config_dir=Path(args.zenoh_config_dir) if args.zenoh_config_dir else None,
-        live=args.live, vda5050=vda_url, vda5050_broker=vda_start)
+        live=args.live, vda5050=vda_url, vda5050_broker=vda_start, ha=args.ha,
+        etcd=args.etcd, etcd_args=security_argv(args),
+        etcd_tls=Path(args.etcd_tls) if args.etcd_tls else None)
     stop = stop_event(grace_s=None)  # fleet.stop() bounds each child's shutdown itself
     fleet = fleet_processes(plan, args)
     if not plan.embedded_router:
         check_fleet_absent(plan, fleet.zenoh_config_for(watcher_identity(cfg)))
     print(f"antfleet up: {len(cfg.robots)} robots, speed x{cfg.speed:g}, bus {plan.endpoint}, "
           f"logs in {run_dir}", flush=True)
+    if vda_url is not None:
+        print(f"antfleet up: VDA 5050 agents on {vda_url}"
+              + (f" ({vda_start}, started here)" if vda_start else ""), flush=True)
     fleet.start()
     died: list[str] = []
     try:
@@ -131,18 +153,55 @@ def _run(args: argparse.Namespace) -> int:
     return EXIT_CHILD_DIED if died or bad else 0
 
 
-def _vda(args: argparse.Namespace) -> tuple[str | None, bool]:
-    """(broker URL, whether up starts it) from `--vda5050 [URL]`."""
-    if args.vda5050 is None:
-        return None, False
-    if args.vda5050 == START_BROKER:
-        from antfleet.launcher import free_tcp_endpoint
+def _check_ha(args: argparse.Namespace) -> None:
+    """--ha and its etcd options, refused before anything starts."""
+    if args.ha < 0:
+        raise SchemaError(f"--ha must be >= 1 dispatchers (got {args.ha})")
+    etcd_opts = (["--etcd"] if args.etcd else []) + (["--etcd-tls"] if args.etcd_tls else [])
+    if not args.ha and (etcd_opts or given(args)):
+        raise SchemaError(f"{', '.join(etcd_opts + given(args))}: options of --ha N; give "
+                          "--ha too")
+    if args.etcd is None:
+        if given(args):
+            raise SchemaError(f"{', '.join(given(args))}: for the cluster --etcd names (up's "
+                              "own cluster takes its certificates from --etcd-tls DIR)")
+        if args.etcd_tls is not None:
+            _check_certs_dir(Path(args.etcd_tls))
+        return
+    from dispatcher.etcd_client import EtcdError, parse_etcd_url
 
+    if args.etcd_tls is not None:
+        raise SchemaError("--etcd-tls makes up's own cluster serve TLS; for the cluster --etcd "
+                          "names give --etcd-ca, --etcd-cert and --etcd-key")
+    try:
+        etcd_security(args, parse_etcd_url(args.etcd).tls)
+    except EtcdError as exc:
+        raise SchemaError(str(exc).replace("--journal", "--etcd")) from None
+
+
+ETCD_TLS_FILES = ("etcd-ca.pem", "etcd.pem", "etcd.key", "etcd-client.pem", "etcd-client.key")
+
+
+def _check_certs_dir(certs: Path) -> None:
+    missing = [n for n in ETCD_TLS_FILES if not (certs / n).is_file()]
+    if missing:
+        raise SchemaError(f"--etcd-tls {certs}: no {', '.join(missing)} (make them with "
+                          f"deploy/secure/gen_certs.sh {certs})")
+
+
+def _vda(args: argparse.Namespace) -> tuple[str | None, str | None]:
+    """(broker URL, the broker up starts on it or None) from `--vda5050 [URL]`."""
+    if args.vda5050 is None:
+        return None, None
+    if args.vda5050 == START_BROKER:
+        from antfleet.launcher import free_tcp_endpoint, pick_broker
+
+        kind = pick_broker(args.vda5050_broker)
         port = free_tcp_endpoint().rpartition(":")[2]
-        return f"mqtt://127.0.0.1:{port}", True
+        return f"mqtt://127.0.0.1:{port}", kind
     from vda5050_bridge.mqtt import parse_broker
 
-    return str(parse_broker(args.vda5050)), False
+    return str(parse_broker(args.vda5050)), None
 
 
 def check_fleet_absent(plan: LaunchPlan, zenoh_config: str | None) -> None:
@@ -224,6 +283,17 @@ def live_url(fleet: FleetProcesses, timeout: float = 30.0) -> str:
     return f"ws://{fleet.plan.live} (not answering yet; see {child.log_path})"
 
 
+def _vital(fleet: FleetProcesses, name: str) -> bool:
+    """Whether the fleet stops without child `name`: with --ha, the dispatchers stand in
+    for one another (the fleet stops when the last one is gone); an etcd member is one of
+    three (a majority is enough)."""
+    if not fleet.plan.ha:
+        return name in SERVICES
+    if name.startswith("dispatcher"):
+        return not any(c.running for c in fleet.children if c.name.startswith("dispatcher"))
+    return name in SERVICES and name != "dispatcher"
+
+
 def _probe(box: queue.Queue[bytes], stop: threading.Event) -> Callable[[float], FleetStatus | None]:
     def probe(timeout: float) -> FleetStatus | None:
         if stop.is_set():
@@ -248,7 +318,7 @@ def _live(fleet: FleetProcesses, box: queue.Queue[bytes], stop: threading.Event,
             code = c.proc.returncode if c.proc else None
             print(f"antfleet up: child {c.name} died (exit {code}), log {c.log_path}: "
                   f"{last_lines(c.log_path)}", flush=True)
-            if c.name in SERVICES and not keep_going:
+            if _vital(fleet, c.name) and not keep_going:
                 print(f"antfleet up: the fleet cannot run without its {c.name}: stopping "
                       "(--keep-going keeps the rest running)", flush=True)
                 return

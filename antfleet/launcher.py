@@ -15,9 +15,10 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
-from antfleet.orphan import child_env
+from antfleet.acl import VDA5050_BRIDGE
+from antfleet.orphan import child_env, die_with_parent
 from schemas.config import FleetConfig
 
 
@@ -34,6 +35,10 @@ class Child:
     log: IO[bytes] | None = None
     expected_exit: bool = False
     program: list[str] | None = None  # None: `python -m antfleet ARGS`; else this argv
+    # The signal a `program` child gets from the kernel when this process dies (None: it
+    # is not asked for; antfleet.orphan.die_with_parent). A `python -m antfleet` child
+    # guards itself (antfleet.orphan.guard_parent).
+    death_signal: int | None = None
 
     @property
     def running(self) -> bool:
@@ -61,22 +66,68 @@ class LaunchPlan:
     # connects with the recorder's identity; like an agent, its death does not stop the fleet.
     live: str | None = None
     # `up --vda5050`: the robots are VDA 5050 agents behind `antfleet vda5050-bridge` on
-    # this broker (mqtt://HOST:PORT); `vda5050_broker` also starts Debian's mosquitto on it.
+    # this broker (mqtt://HOST:PORT); `vda5050_broker` also starts one on it: "mosquitto"
+    # (Debian's) or "amqtt" (pip's, through `antfleet mqtt-broker`); None: it runs already.
     vda5050: str | None = None
-    vda5050_broker: bool = False
+    vda5050_broker: str | None = None
+    # `up --ha N`: N dispatchers on an etcd journal (one leads, the others stand by);
+    # `etcd` is that journal (etcd://HOST:PORT[,...]/PREFIX), or None to start a local
+    # cluster of ETCD_MEMBERS on free loopback ports (`antfleet.etcd_local`).
+    ha: int = 0
+    etcd: str | None = None
+    # The dispatchers' etcd TLS options for `etcd` (--etcd-ca ... as `antfleet dispatcher`
+    # takes them); or `etcd_tls`, gen_certs.sh's directory: the local cluster then serves
+    # TLS with its etcd.pem and the dispatchers present its etcd-client.pem.
+    etcd_args: list[str] = field(default_factory=list)
+    etcd_tls: Path | None = None
 
 
-def mosquitto_argv(conf: Path, port: int) -> list[str]:
-    """Debian's broker on loopback `port` (no persistence), or LaunchError naming the way out."""
+ETCD_MEMBERS = 3
+
+
+BROKERS = ("mosquitto", "amqtt")
+
+
+def mosquitto_exe() -> str | None:
     import shutil
 
-    exe = shutil.which("mosquitto") or next(
+    return shutil.which("mosquitto") or next(
         (p for p in ("/usr/sbin/mosquitto",) if Path(p).exists()), None)
+
+
+def pick_broker(kind: str) -> str:
+    """The broker `up --vda5050` starts for `kind` ("auto": mosquitto when installed, else
+    amqtt), or LaunchError naming the way out."""
+    from vda5050_bridge.broker import amqtt_available
+
+    if kind not in ("auto", *BROKERS):
+        raise LaunchError(f"--vda5050-broker {kind!r} is not auto, mosquitto or amqtt")
+    if kind in ("auto", "mosquitto") and mosquitto_exe() is not None:
+        return "mosquitto"
+    if kind in ("auto", "amqtt") and amqtt_available():
+        return "amqtt"
+    if kind == "mosquitto":
+        raise LaunchError("up --vda5050: mosquitto is not installed (apt-get install "
+                          "mosquitto, or `make broker`)")
+    raise LaunchError("up --vda5050: no MQTT broker to start: neither mosquitto (apt-get "
+                      "install mosquitto) nor amqtt (pip install amqtt) is installed; or "
+                      "pass --vda5050 mqtt://HOST:PORT of a running broker")
+
+
+def broker_child(kind: str, run_dir: Path, port: int) -> Child:
+    """The broker on loopback `port`, nothing persisted (a restart has no retained state)."""
+    log = run_dir / "broker.log"
+    if kind == "amqtt":  # our own command: it guards its parent and stops in order
+        return Child("broker", ["mqtt-broker", "--listen", f"127.0.0.1:{port}"], log)
+    exe = mosquitto_exe()
     if exe is None:
-        raise LaunchError("up --vda5050: no mosquitto to start (apt-get install mosquitto, "
-                          "or `make broker`); or pass --vda5050 mqtt://HOST:PORT of a broker")
+        raise LaunchError("up --vda5050: mosquitto is not installed")
+    conf = run_dir / "mosquitto.conf"
     conf.write_text(f"listener {port} 127.0.0.1\nallow_anonymous true\npersistence false\n")
-    return [exe, "-c", str(conf)]
+    # Not a Python child, so no antfleet.orphan guard of its own: the kernel stops it
+    # (SIGTERM, its orderly stop) if up dies without stopping it.
+    return Child("broker", [], log, program=[exe, "-c", str(conf)],
+                 death_signal=signal.SIGTERM)
 
 
 def free_tcp_endpoint() -> str:
@@ -141,6 +192,8 @@ class FleetProcesses:
     def __init__(self, plan: LaunchPlan) -> None:
         self.plan = plan
         self.children: list[Child] = []
+        self.etcd_members: list[Any] = []  # antfleet.etcd_local.Member, when up starts etcd
+        self.journal_url: str | None = None  # the dispatchers' etcd journal, with --ha
 
     def zenoh_config_for(self, identity: str) -> str | None:
         """The config file a child with `identity` uses (a per-identity file wins)."""
@@ -176,17 +229,14 @@ class FleetProcesses:
         if p.live is not None:  # as the recorder: hears the fleet from its first message
             out.append(Child("live", ["live", "--listen", p.live, "--config", cfg,
                                       *self._bus("recorder")], logs / "live.log"))
-        out.append(Child("dispatcher", ["dispatcher", "--config", cfg, "--journal",
-                                        str(logs / "journal.db"), *self._bus("dispatcher"),
-                                        *self._clock()], logs / "dispatcher.log"))
+        out += self._dispatchers(cfg)
         if p.vda5050 is not None:
-            if p.vda5050_broker:
+            if p.vda5050_broker is not None:
                 where = port_of(p.vda5050.replace("mqtt://", "tcp/"))
                 assert where is not None
-                out.append(Child("broker", [], logs / "broker.log",
-                                 program=mosquitto_argv(logs / "mosquitto.conf", where[1])))
+                out.append(broker_child(p.vda5050_broker, logs, where[1]))
             out.append(Child("vda5050-bridge", ["vda5050-bridge", "--broker", p.vda5050,
-                                                "--config", cfg, *self._bus("dispatcher"),
+                                                "--config", cfg, *self._bus(VDA5050_BRIDGE),
                                                 *self._clock()], logs / "bridge.log"))
         for r in p.config.robots:
             if p.vda5050 is not None:
@@ -200,6 +250,55 @@ class FleetProcesses:
                 args += ["--faults", p.agent_faults[r.robot_id]]
             out.append(Child(r.robot_id, args, logs / f"agent-{r.robot_id}.log"))
         return out
+
+    def _dispatchers(self, cfg: str) -> list[Child]:
+        """The dispatcher (SQLite journal), or `ha` of them on etcd after its members."""
+        p, logs = self.plan, self.plan.run_dir
+        args = ["dispatcher", "--config", cfg, *self._bus("dispatcher"), *self._clock()]
+        if not p.ha:
+            return [Child("dispatcher", [*args, "--journal", str(logs / "journal.db")],
+                          logs / "dispatcher.log")]
+        out: list[Child] = []
+        url, security = p.etcd, p.etcd_args
+        if url is None:
+            out += self._etcd_members()
+            url = self.journal_url
+            if p.etcd_tls is not None:
+                from antfleet.etcd_args import certs_dir_argv
+
+                security = certs_dir_argv(p.etcd_tls)
+        self.journal_url = url
+        assert url is not None
+        for i in range(p.ha):
+            name = "dispatcher" if i == 0 else f"dispatcher-{i + 1}"
+            out.append(Child(name, [*args, "--journal", url, "--standby", *security],
+                             logs / f"{name}.log"))
+        return out
+
+    def _etcd_members(self) -> list[Child]:
+        """ETCD_MEMBERS members of a new local cluster (over TLS with `etcd_tls`)."""
+        from antfleet.etcd_local import (
+            PARENT_GONE,
+            EtcdMissing,
+            MemberTls,
+            etcd_exe,
+            journal_url,
+            member_argv,
+            plan_members,
+        )
+
+        p, logs = self.plan, self.plan.run_dir
+        try:
+            exe = etcd_exe()
+        except EtcdMissing as exc:
+            raise LaunchError(f"up --ha: {exc}") from None
+        tls = MemberTls.from_certs(p.etcd_tls) if p.etcd_tls is not None else None
+        self.etcd_members = plan_members(logs / "etcd", ETCD_MEMBERS, tls)
+        self.journal_url = journal_url(self.etcd_members)
+        token = f"antfleet-{os.getpid()}-{int(time.time())}"
+        return [Child(m.name, [], logs / f"{m.name}.log", death_signal=PARENT_GONE,
+                      program=member_argv(exe, m, self.etcd_members, token))
+                for m in self.etcd_members]
 
     def start(self) -> None:
         self.plan.run_dir.mkdir(parents=True, exist_ok=True)
@@ -225,6 +324,8 @@ class FleetProcesses:
             self.children.append(child)
             if child.name == "router":
                 self._wait_router()
+            elif self.etcd_members and child.name == self.etcd_members[-1].name:
+                self._wait_etcd()
             elif child.name == "broker" and self.plan.vda5050 is not None:
                 self._wait_broker(self.plan.vda5050.replace("mqtt://", "tcp/"))
 
@@ -233,23 +334,36 @@ class FleetProcesses:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if not broker.running:
-                raise LaunchError(f"mosquitto exited at start; log {broker.log_path}")
+                raise LaunchError(f"the MQTT broker ({self.plan.vda5050_broker}) exited at "
+                                  f"start; log {broker.log_path}")
             if listening(endpoint):
                 return
             time.sleep(0.05)
-        raise LaunchError(f"mosquitto did not listen on {endpoint} within {timeout:g} s")
+        raise LaunchError(f"the MQTT broker ({self.plan.vda5050_broker}) did not listen on "
+                          f"{endpoint} within {timeout:g} s")
+
+    def _wait_etcd(self, timeout: float = 60.0) -> None:
+        from antfleet.etcd_local import EtcdStartError, wait_healthy
+
+        try:
+            wait_healthy(self.etcd_members, timeout, lambda m: self.child(m.name).running)
+        except EtcdStartError as exc:
+            raise LaunchError(f"up --ha: {exc} (logs in {self.plan.run_dir})") from None
 
     def _spawn(self, child: Child, env: dict[str, str], mode: str) -> None:
         child.log = open(child.log_path, mode)  # noqa: SIM115 - closed in stop()
         argv = child.program or [sys.executable, "-m", "antfleet", *child.args]
         child.proc = subprocess.Popen(argv,
                                       stdout=child.log, stderr=subprocess.STDOUT, env=env,
-                                      start_new_session=True)
+                                      start_new_session=True,
+                                      preexec_fn=None if child.death_signal is None
+                                      else die_with_parent(child.death_signal))
         child.expected_exit = False
 
     def restart(self, name: str) -> None:
         """Start child `name` again with the same arguments, its log appended (fault tests:
-        the caller killed it). Waits for a restarted router to listen."""
+        the caller killed it). Waits for a restarted router to listen, and for a restarted
+        etcd member to be healthy."""
         child = self.child(name)
         if child.proc is not None and child.proc.poll() is None:
             raise LaunchError(f"{name} is still running (pid {child.proc.pid})")
@@ -258,6 +372,8 @@ class FleetProcesses:
         self._spawn(child, child_env({**os.environ, "PYTHONUNBUFFERED": "1"}), "ab")
         if name == "router":
             self._wait_router()
+        elif name in {m.name for m in self.etcd_members}:
+            self._wait_etcd()
 
     def kill(self, name: str, sig: int = signal.SIGKILL) -> None:
         """Send `sig` to child `name` as a fault (a SIGKILLed child is not 'died' in died())."""
@@ -299,10 +415,13 @@ class FleetProcesses:
 
     def stop(self, timeout: float = 15.0) -> dict[str, int]:
         """SIGINT in reverse dependency order; returns each child's exit code."""
-        # VDA agents first, then the bridge (it hears their OFFLINE), then the broker.
-        services = ("vda5050-bridge", "broker", "dispatcher", "recorder", "router")
-        groups = [[c for c in self.children if c.name not in services]] + [
-            [c for c in self.children if c.name == name] for name in services]
+        # VDA agents first, then the bridge (it hears their OFFLINE), then the broker;
+        # every dispatcher together (the leader resigns on its etcd), then the etcd
+        # members one at a time (together each waits ~7 s for the others' votes).
+        etcd = [m.name for m in self.etcd_members]
+        services = ("vda5050-bridge", "broker", "dispatcher", *etcd, "recorder", "router")
+        groups = [[c for c in self.children if _group(c.name) not in services]] + [
+            [c for c in self.children if _group(c.name) == name] for name in services]
         codes: dict[str, int] = {}
         for group in groups:
             for c in group:
@@ -323,5 +442,10 @@ class FleetProcesses:
         return codes
 
 
-__all__ = ["Child", "FleetProcesses", "LaunchError", "LaunchPlan", "check_port_free",
-           "free_tcp_endpoint", "listening"]
+def _group(name: str) -> str:
+    """The stop group of child `name`: every dispatcher of `up --ha` stops with the first."""
+    return "dispatcher" if name.startswith("dispatcher-") else name
+
+
+__all__ = ["BROKERS", "Child", "FleetProcesses", "LaunchError", "LaunchPlan", "broker_child",
+           "check_port_free", "free_tcp_endpoint", "listening", "pick_broker"]

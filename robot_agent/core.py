@@ -123,6 +123,7 @@ class AgentCore:
         self._last_replan: float | None = None
         self._in_conflict: set[str] = set()
         self._stall: Stall | None = None
+        self.paused = False  # an operator's pause (`set_paused`): brake and hold
         self._mode = RobotMode.IDLE
         self._stale_after = max(STALE_PEER_S, STALE_PERIODS * state_period)
         # (order_id, task_id, kind) already reported: a new plan that keeps a task at the
@@ -144,6 +145,8 @@ class AgentCore:
         st = self.motion
         decision = self.follower.decide_bytes(payload, st.x, st.y)
         plan = decision.plan
+        if decision.verdict == Verdict.OLD_EPOCH:
+            return []  # not even its acknowledgement: a deposed dispatcher's word
         if plan is not None and plan.robot_id == self.robot_id:
             self.completions.acknowledge(plan.done_ack)
         if decision.verdict == Verdict.STALE:
@@ -223,11 +226,25 @@ class AgentCore:
         if plan.robot_id == self.robot_id or (key_robot is not None
                                               and plan.robot_id != key_robot):
             return
+        # Its epoch is learnt (own plans of a lower one are then dropped), but the plan is
+        # kept whatever its epoch: it predicts the peer only while the peer's state names it.
+        self.follower.saw_epoch(plan.epoch)
         peer = self._peer(plan.robot_id)
         peer.plans[(plan.plan_id, plan.revision)] = plan
         while len(peer.plans) > PLANS_KEPT:
             peer.plans.pop(next(iter(peer.plans)))
         peer._motion = None
+
+    def set_paused(self, paused: bool) -> bool:
+        """An operator's pause or resume; True when it changed anything.
+
+        Paused, the robot brakes to a halt on its path (as when it yields) and holds
+        there, reporting mode `waiting` and `paused`; its plan's clock runs on, so on
+        resume it is behind and the dispatcher replans it as any robot that fell behind.
+        A service under way still ends (a pick is not left half done)."""
+        changed = paused != self.paused
+        self.paused = paused
+        return changed
 
     # -- the tick -------------------------------------------------------------------------
 
@@ -263,6 +280,8 @@ class AgentCore:
         gate: Gate = "go"
         if stall is not None:
             gate = "freeze"
+        elif self.paused:
+            gate = "brake"
         elif yielding:
             gate, blocked = "brake", True
             self._clear_since = None
@@ -299,6 +318,8 @@ class AgentCore:
 
         if stall is not None:
             self._mode = RobotMode.FAULT
+        elif self.paused and cand.speed == 0.0 and cand.mode() != RobotMode.SERVING:
+            self._mode = RobotMode.WAITING
         elif blocked:
             self._mode = RobotMode.BLOCKED
         else:
@@ -330,7 +351,7 @@ class AgentCore:
             task_id=task.task_id if task else None, incarnation=c.incarnation,
             done_seq=c.seq, done=c.unacknowledged(),
             rejected_plan_id=rejected[0] if rejected else None,
-            rejected_revision=rejected[1] if rejected else None)
+            rejected_revision=rejected[1] if rejected else None, paused=self.paused)
 
     @property
     def mode(self) -> RobotMode:

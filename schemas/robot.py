@@ -5,7 +5,7 @@ from __future__ import annotations
 from enum import StrEnum
 from typing import Annotated, Self
 
-from pydantic import Field, model_validator
+from pydantic import Field, StrictBool, model_validator
 
 from schemas.common import Finite, FleetSeconds, Id, Message, NonNegative, StrictModel, Text
 from schemas.orders import MAX_SERVICE_SECONDS, TimeWindow
@@ -72,7 +72,12 @@ class Plan(Message):
 
     `plan_id` is `<robot_id>.<dispatcher incarnation>`: a plan from a restarted
     dispatcher (without its journal its revisions start again) has a new id, and an
-    agent takes a plan whose id differs from its current one."""
+    agent takes a plan whose id differs from its current one.
+
+    `epoch` is the leadership term of the dispatcher that sent it: with an etcd journal,
+    the revision at which it became the fleet's leader (higher for every later leader);
+    0 with SQLite or none. An agent drops a plan whose epoch is lower than the highest
+    it has seen: it comes from a leader that was deposed."""
 
     robot_id: Id
     plan_id: Id
@@ -80,6 +85,7 @@ class Plan(Message):
     waypoints: Annotated[list[Waypoint], Field(max_length=MAX_WAYPOINTS)]
     tasks: Annotated[list[PlanTask], Field(max_length=MAX_PLAN_TASKS)] = []
     done_ack: DoneAck | None = None
+    epoch: Annotated[int, Field(ge=0, le=MAX_REVISION)] = 0
 
     @model_validator(mode="after")
     def _consistent(self) -> Self:
@@ -140,6 +146,25 @@ class RobotState(Message):
     done: Annotated[list[DoneTask], Field(max_length=MAX_DONE_LISTED)] = []
     rejected_plan_id: Id | None = None
     rejected_revision: Annotated[int, Field(ge=0, le=MAX_REVISION)] | None = None
+    # An operator paused the robot (`robots/<id>/pause`): it stands where it stopped,
+    # mode `waiting`, until resumed; for a VDA 5050 AGV, its state's `paused`.
+    paused: bool = False
+
+
+class PauseRequest(Message):
+    """Query payload on `robots/<id>/pause`: `paused` true stops the robot where it is
+    and holds it, false lets it go on with its plan. Idempotent."""
+
+    paused: StrictBool  # "yes" or 1 must not pause a robot
+
+
+class PauseReply(Message):
+    """The robot's answer: whether it is paused now (for a VDA 5050 AGV: the instant
+    action was sent; its state's `paused` confirms it)."""
+
+    robot_id: Id
+    paused: bool
+    note: Text | None = None
 
 
 class EventKind(StrEnum):
@@ -177,7 +202,7 @@ class RobotEvent(Message):
 
 __all__ = [
     "MAX_CURVATURE", "MAX_DONE_LISTED", "MAX_REVISION", "Conflict", "DoneAck", "DoneTask",
-    "EventKind",
-    "FleetSeconds", "Plan", "PlanTask", "Pose2D", "RobotEvent",
+    "EventKind", "FleetSeconds", "PauseReply", "PauseRequest", "Plan", "PlanTask", "Pose2D",
+    "RobotEvent",
     "RobotMode", "RobotState", "Waypoint",
 ]

@@ -20,8 +20,14 @@ later stops are the horizon, at most `max_horizon_nodes` of them. `stitch` exten
 the base of the order sent: same orderId, orderUpdateId + 1, the previous decision
 point as first node, unchanged. A new plan revision is stitched too when it drives
 the remaining base unchanged; otherwise (another route, different actions on a
-released node, a stop before the decision point) `base_change` says why, and
+released node, a wait before the decision point) `base_change` says why, and
 `replace_order` gives the cancelOrder and the new order the spec asks for (6.6.3).
+
+A moving robot's new plan starts at a lead point a little ahead of it, between two
+nodes; when that point lies on a released edge the robot is driving, the plan is
+aligned from the edge's start node, so a replan while driving is stitched, not a
+cancel and a stop. `removed_work` names the task actions of the order that a new
+plan drops: the bridge cancels for those too (see its docstring for why).
 """
 
 from __future__ import annotations
@@ -30,7 +36,7 @@ import math
 import re
 from bisect import bisect_right
 from collections.abc import Collection
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Annotated
 
 from pydantic import Field
@@ -288,33 +294,91 @@ class _Alignment:
     anchor: int  # index in track.nodes of stops[0]
 
 
+HOLD_S = 1e-3  # fleet s: a stop left later than reached by more than this is a wait
+ON_EDGE_M = 0.01  # a lead point this near a released edge lies on it (ids are in mm)
+# How far ahead of the AGV's last node a new plan may start and still continue the base:
+# the dispatcher starts a moving robot's plan LEAD_M (0.4 m) plus up to 0.3 m past its
+# last report, which itself may be an edge (0.5 m) past its last node. Further ahead, a
+# loop in the base could be taken for the plan's start.
+AHEAD_M = 1.5
+
+
+def _last_index(track: OrderTrack, last_node_sequence_id: int | None) -> int:
+    """Index in track.nodes of the AGV's last node (0 before any state of this order)."""
+    if last_node_sequence_id is None:
+        return 0
+    return max((last_node_sequence_id - track.nodes[0].sequenceId) // 2, 0)
+
+
+def _near(track: OrderTrack, candidates: list[int], last_node_sequence_id: int | None
+          ) -> list[int]:
+    """`candidates` (node indices) the plan may start from, nearest the AGV first: its
+    last node or behind it (the dispatcher's view lags), then ahead of it along the base
+    by at most AHEAD_M (the dispatcher leads a moving robot)."""
+    k = _last_index(track, last_node_sequence_id)
+    behind = sorted((i for i in candidates if i <= k), reverse=True)
+    ahead = []
+    for i in sorted(i for i in candidates if i > k):
+        run = sum(math.hypot(track.stops[j + 1].x - track.stops[j].x,
+                             track.stops[j + 1].y - track.stops[j].y) for j in range(k, i))
+        if run <= AHEAD_M:
+            ahead.append(i)
+    return behind + ahead
+
+
+def _on_edge(p: Stop, a: Stop, b: Stop) -> bool:
+    dx, dy = b.x - a.x, b.y - a.y
+    seg2 = dx * dx + dy * dy
+    if seg2 <= 0.0:
+        return False
+    f = ((p.x - a.x) * dx + (p.y - a.y) * dy) / seg2
+    return -1e-9 <= f <= 1.0 + 1e-9 and math.hypot(
+        a.x + f * dx - p.x, a.y + f * dy - p.y) <= ON_EDGE_M
+
+
+def _lead_edges(track: OrderTrack, stops: tuple[Stop, ...]) -> list[int]:
+    """Released edges nodes[i] -> nodes[i+1] that the plan's first stop lies on, with
+    nodes[i+1] the plan's second stop: a moving robot's plan starts at a lead point
+    ahead of it (dispatcher `scheduler.LEAD_M`), between two nodes."""
+    if len(stops) < 2 or stops[0].tasks:
+        return []
+    return [i for i in range(track.decision)
+            if track.nodes[i + 1].nodeId == stops[1].node_id
+            and _on_edge(stops[0], track.stops[i], track.stops[i + 1])]
+
+
 def _align(track: OrderTrack, plan: Plan, base_end: int,
            last_node_sequence_id: int | None) -> _Alignment | str:
     if plan.plan_id == track.plan_id and plan.revision == track.revision:
-        stops, anchors = track.stops, [0]
+        stops, anchors, leads = track.stops, [0], []
     else:
         stops = route(plan)
         if not stops:
             return "the new plan has no waypoints"
-        anchors = [i for i in range(track.decision + 1)
-                   if track.nodes[i].nodeId == stops[0].node_id]
-        if last_node_sequence_id is not None:
-            # A plan starts at the robot's last node or behind it (the dispatcher's view
-            # lags the AGV's), never ahead; with a loop in the base a node occurs twice,
-            # and the occurrence nearest behind the robot is meant.
-            anchors = sorted((i for i in anchors
-                              if track.nodes[i].sequenceId <= last_node_sequence_id),
-                             reverse=True)
-        if not anchors:
+        # With a loop in the base a node occurs twice: the occurrence nearest the AGV
+        # is meant.
+        anchors = _near(track, [i for i in range(track.decision + 1)
+                                if track.nodes[i].nodeId == stops[0].node_id],
+                        last_node_sequence_id)
+        leads = _near(track, _lead_edges(track, stops), last_node_sequence_id)
+        if not anchors and not leads:
             return (f"the new plan starts at {stops[0].node_id}, not on the released base "
-                    f"({track.nodes[0].nodeId} .. {track.decision_node.nodeId})")
+                    f"({track.nodes[0].nodeId} .. {track.decision_node.nodeId}) near the AGV")
     b = _base_stop(plan, stops, base_end)
     reason = ""
-    for anchor in anchors:
-        reason = _mismatch(track, stops, anchor, b, last_node_sequence_id)
+    tries = [(stops, i) for i in anchors] + [(_as_node(stops, track, i), i) for i in leads]
+    for cand, anchor in tries:
+        reason = _mismatch(track, cand, anchor, b, last_node_sequence_id)
         if not reason:
-            return _Alignment(stops, anchor)
+            return _Alignment(cand, anchor)
     return reason
+
+
+def _as_node(stops: tuple[Stop, ...], track: OrderTrack, i: int) -> tuple[Stop, ...]:
+    """`stops` with the lead point standing for node i, the start of the edge it lies on:
+    the order keeps that node (and the track its position), the plan its waypoints."""
+    node = track.stops[i]
+    return (replace(stops[0], node_id=node.node_id, x=node.x, y=node.y), *stops[1:])
 
 
 def _mismatch(track: OrderTrack, stops: tuple[Stop, ...], anchor: int, b: int,
@@ -329,17 +393,37 @@ def _mismatch(track: OrderTrack, stops: tuple[Stop, ...], anchor: int, b: int,
             return (f"the new plan leaves the released base at {sent.nodeId} (sequenceId "
                     f"{sent.sequenceId}) for {stops[j].node_id}")
         ahead = last_node_sequence_id is None or sent.sequenceId > last_node_sequence_id
-        if j > 0 and ahead:
+        if (j > 0 or last_node_sequence_id is not None) and ahead:
             have = sorted(a.actionId for a in sent.actions)
             want = sorted(action_id(t.order_id, t.task_id) for t in stops[j].tasks)
             if have != want:
                 return (f"the actions on released node {sent.nodeId} (sequenceId "
                         f"{sent.sequenceId}) change from {have} to {want}")
-    if b < track.decision - anchor:
-        s = stops[b]
-        return (f"the new plan stops at {s.node_id} (waypoint {s.last}) before the released "
-                f"decision point {dec.nodeId} (sequenceId {dec.sequenceId})")
+    # The base reaches past what the new plan grants (`b`): harmless where the plan only
+    # drives through, since the AGV arrives no sooner than driving there; a wait it
+    # would drive past (a reservation hold) is a change. A stop with tasks waits for
+    # its actions, which the loop above compared.
+    for s in stops[max(b, 0):track.decision - anchor]:
+        if s.leave_t - s.arrive_t > HOLD_S and not s.tasks:
+            return (f"the new plan holds at {s.node_id} (waypoint {s.first}, until t "
+                    f"{s.leave_t:.1f}) before the released decision point {dec.nodeId} "
+                    f"(sequenceId {dec.sequenceId})")
     return ""
+
+
+def removed_work(track: OrderTrack, plan: Plan, ended: Collection[str] = ()) -> list[str]:
+    """The task actions of `track`'s order that `plan` no longer holds and that have not
+    ended (`ended`: the actionIds the AGV reported FINISHED or FAILED in this order).
+
+    Base or horizon alike: the spec takes nothing back from the base but by cancelOrder
+    (6.6.2, 6.6.3), and an update that leaves out a horizon action does not end it: the
+    AGV holds the horizon's action states too (6.6.2, Figure 8 steps 3 and 9: states
+    are appended on an update) and may report it WAITING for good, which reads as an
+    order still running. Only cancelOrder ends such an action, FAILED (6.6.3)."""
+    keep = {action_id(t.order_id, t.task_id) for t in plan.tasks}
+    return sorted({a.actionId for n in track.nodes for a in n.actions
+                   if task_of_action(a.actionId) is not None
+                   and a.actionId not in keep and a.actionId not in ended})
 
 
 def base_change(track: OrderTrack, plan: Plan, base_end: int,
@@ -347,9 +431,10 @@ def base_change(track: OrderTrack, plan: Plan, base_end: int,
     """Why `plan` (released to `base_end`) cannot continue `track`'s order; None if it can.
 
     The base cannot be taken back (6.6.2): a plan continues the order when it drives
-    the released nodes from where it starts (the robot's last node, or one behind it)
+    the released nodes from where it starts (a released node, or a lead point on a
+    released edge: at or behind the robot's last node, or up to `AHEAD_M` ahead of it)
     to the decision point unchanged, with the same actions on the nodes ahead of the
-    robot (`last_node_sequence_id`, from its state), and stops nowhere before it.
+    robot (`last_node_sequence_id`, from its state), and waits nowhere before it.
     """
     found = _align(track, plan, base_end, last_node_sequence_id)
     return found if isinstance(found, str) else None
@@ -373,7 +458,7 @@ def stitch(track: OrderTrack, plan: Plan, base_end: int, header: HeaderFields,
     stops, anchor = found.stops, found.anchor
     seq0 = track.nodes[anchor].sequenceId
     k_dec = track.decision - anchor
-    b = min(stop_of(stops, base_end), k_dec + settings.max_release_nodes)
+    b = max(k_dec, min(stop_of(stops, base_end), k_dec + settings.max_release_nodes))
     end = min(len(stops), b + 1 + settings.max_horizon_nodes)
     new = tuple(_node(stops[k], seq0 + 2 * k, k <= b, settings, drops, False)
                 for k in range(k_dec + 1, end))
@@ -403,5 +488,5 @@ __all__ = [
     "ACTION_ID_SEPARATOR", "DROP", "OPTIONAL_FIELDS", "PICK", "OrderSettings", "OrderTrack",
     "Stop", "action_id",
     "base_change", "edge_id", "granted_base_end", "new_order", "node_id", "order_id_for",
-    "replace_order", "route", "stitch", "stop_of", "task_of_action",
+    "removed_work", "replace_order", "route", "stitch", "stop_of", "task_of_action",
 ]

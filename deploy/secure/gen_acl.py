@@ -8,6 +8,7 @@ r"""Write the secure Zenoh configs of a fleet: a router with mTLS + access contr
 
 OUT_DIR gets `router.json5` (per-robot and per-client rules built by `antfleet.acl`)
 and one client-mode config per identity: `dispatcher.json5`, `recorder.json5`,
+`vda5050-bridge.json5` (the VDA 5050 bridge: it publishes for every robot),
 `client.json5` (or `client-<id>.json5` per listed `[[clients]]`), `robot-<id>.json5`;
 pass each to its process with `--zenoh-config`.
 Certificates come from `gen_certs.sh` (same identities); paths are written
@@ -129,7 +130,8 @@ def main(argv: list[str] | None = None) -> int:
            acl.router_config(cfg.fleet, robot_ids, listen, peers=args.peer_router,
                              auth=args.auth, cert_dir=certs,
                              credentials_file=str(credentials.resolve()),
-                             client_ids=client_ids), header)
+                             client_ids=client_ids, operator_ids=cfg.operator_ids()),
+           header)
     for who in who_all:
         _write(out / f"{who}.json5",
                acl.identity_config(who, connect, auth=args.auth, cert_dir=certs,

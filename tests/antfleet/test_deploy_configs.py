@@ -68,30 +68,53 @@ def _unit(path: Path) -> dict[str, dict[str, list[str]]]:
     return sections
 
 
-def test_the_four_units_are_shipped() -> None:
-    """router, dispatcher, recorder and the per-robot agent template."""
+def test_the_units_are_shipped() -> None:
+    """router, dispatcher, recorder, the per-robot agent template; for the hot standby an
+    etcd member and the dispatcher on etcd."""
     assert {p.name for p in UNITS} == {"antfleet-router.service", "antfleet-dispatcher.service",
-                                       "antfleet-recorder.service", "antfleet-agent@.service"}
+                                       "antfleet-recorder.service", "antfleet-agent@.service",
+                                       "antfleet-etcd.service",
+                                       "antfleet-dispatcher-ha.service"}
 
 
 @pytest.mark.parametrize("path", UNITS, ids=lambda p: p.name)
 def test_unit_has_restart_and_clean_stop(path: Path) -> None:
-    """Restart=on-failure, SIGINT for a clean shutdown, a stop timeout, an install target."""
+    """Restart=on-failure, SIGINT for a clean shutdown (etcd: its own SIGTERM, whose
+    re-raised signal is its clean exit), a stop timeout, an install target."""
     unit = _unit(path)
     service = unit["Service"]
     assert unit["Unit"]["Description"]
     assert service["Restart"] == ["on-failure"]
-    assert service["KillSignal"] == ["SIGINT"]
+    if path.name == "antfleet-etcd.service":
+        assert "KillSignal" not in service and service["SuccessExitStatus"] == ["SIGTERM"]
+    else:
+        assert service["KillSignal"] == ["SIGINT"]
     assert int(service["TimeoutStopSec"][0]) > 0
     assert service["ExecStart"][0].startswith("/")
     assert unit["Install"]["WantedBy"] == ["multi-user.target"]
 
 
+def _environment(unit: dict[str, dict[str, list[str]]]) -> dict[str, str]:
+    """The unit's own Environment= values (VAR=value, the whole assignment maybe quoted)."""
+    out = {}
+    for line in unit["Service"].get("Environment", []):
+        name, _, value = line.strip('"').partition("=")
+        out[name] = value
+    return out
+
+
 @pytest.mark.parametrize("path", UNITS, ids=lambda p: p.name)
 def test_unit_command_line_parses(path: Path) -> None:
-    """The antfleet arguments in ExecStart parse with the real CLI (if that command exists)."""
-    exec_start = _unit(path)["Service"]["ExecStart"][0]
+    """The antfleet arguments in ExecStart parse with the real CLI (if that command exists).
+    A bare `$VAR` word is systemd's split form: the unit's default value, as words."""
+    unit = _unit(path)
+    exec_start = unit["Service"]["ExecStart"][0]
+    if path.name == "antfleet-etcd.service":
+        assert exec_start == "/usr/bin/etcd"  # every flag from ETCD_* in its EnvironmentFile
+        return
     tail = exec_start.split("bin/antfleet ", 1)[1].rstrip("'")
+    env = _environment(unit)
+    tail = re.sub(r"(?<=\s)\$(\w+)(?=\s|$)", lambda m: env.get(m.group(1), ""), tail)
     tail = re.sub(r"\$\([^)]*\)", "TIME", tail)  # the recorder's $(date ...) in its file name
     tail = re.sub(r"\$\{?(\w+)\}?", r"\1", tail).replace("%i", "r1").replace('"', "")
     argv = shlex.split(tail)
@@ -158,9 +181,10 @@ def test_gen_acl_lists_robots(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def _allowed(fleet: str, robots: list[str], message: str, flow: str,
-             clients: tuple[str, ...] = ("local",)) -> dict[str, set[str]]:
+             clients: tuple[str, ...] = ("local",),
+             operators: tuple[str, ...] | None = None) -> dict[str, set[str]]:
     """identity -> key expressions it is allowed `message` on in `flow`."""
-    ac = acl.access_control(fleet, robots, client_ids=clients)
+    ac = acl.access_control(fleet, robots, client_ids=clients, operator_ids=operators)
     rules = {r["id"]: r for r in ac["rules"]}  # type: ignore[attr-defined, index]
     out: dict[str, set[str]] = {}
     for policy in ac["policies"]:  # type: ignore[attr-defined]
@@ -183,6 +207,39 @@ def test_only_the_dispatcher_publishes_plans_and_status() -> None:
         assert puts[f"robot-{rid}"] == own | {f"{key}/@adv/**" for key in own}
     assert "recorder" not in puts and "client" not in puts
     assert puts["router"] == {k.all(), f"{k.all()}/@adv/**"}
+
+
+def test_the_vda_bridge_publishes_for_every_robot_and_nothing_else() -> None:
+    """vda5050-bridge: each robot's state and events and its alive token, never a plan."""
+    k = FleetKeys("f")
+    own = {key for rid in ("r1", "r2") for key in (k.robot_state(rid), k.robot_events(rid))}
+    puts = _allowed("f", ["r1", "r2"], "put", "ingress")
+    assert puts["vda5050-bridge"] == own | {f"{key}/@adv/**" for key in own}
+    tokens = _allowed("f", ["r1", "r2"], "liveliness_token", "ingress")["vda5050-bridge"]
+    assert {k.robot_alive("r1"), k.robot_alive("r2")} <= tokens
+    assert not {key for key in tokens if "alive" in key and "/@adv/" not in key} - {
+        k.robot_alive("r1"), k.robot_alive("r2")}
+    serve = _allowed("f", ["r1", "r2"], "declare_queryable", "ingress")
+    assert {key for key in serve["vda5050-bridge"] if "/@adv/" not in key} == {
+        k.robot_pause("r1"), k.robot_pause("r2")}  # the operator's pause, for its AGVs
+
+
+def test_only_operators_and_the_dispatcher_may_pause_a_robot() -> None:
+    """robots/<id>/pause: each robot serves only its own; the dispatcher and the operator
+    clients may query it (the default client when the fleet lists none), no other client,
+    robot, bridge or recorder."""
+    k = FleetKeys("f")
+    serve = _allowed("f", ["r1", "r2"], "declare_queryable", "ingress")
+    for rid in ("r1", "r2"):
+        assert {key for key in serve[f"robot-{rid}"] if "pause" in key} == {k.robot_pause(rid)}
+    for clients, operators, expect in (
+            (("local",), None, {"dispatcher", "client"}),
+            (("wms", "ops"), ("ops",), {"dispatcher", "client-ops"}),
+            (("wms",), (), {"dispatcher"})):
+        ask = _allowed("f", ["r1"], "query", "ingress", clients=clients, operators=operators)
+        assert {who for who, keys in ask.items() if k.robot_pause() in keys} == expect
+        assert not any(k.robot_pause("r1") in keys or k.robot_pause() in keys
+                       for who, keys in ask.items() if who not in expect | {"router"})
 
 
 def test_only_the_dispatcher_serves_orders() -> None:
@@ -242,3 +299,86 @@ def test_bad_robot_lists_are_rejected() -> None:
         acl.access_control("f", ["r1", "r1"])
     with pytest.raises(Exception, match="r/1"):
         acl.access_control("f", ["r/1"])
+
+
+# --- the hot standby's etcd: client TLS everywhere ------------------------------------------
+
+ETCD_TLS_FILES = {"ETCD_CERT_FILE": "etcd.pem", "ETCD_KEY_FILE": "etcd.key",
+                  "ETCD_TRUSTED_CA_FILE": "etcd-ca.pem", "ETCD_PEER_CERT_FILE": "etcd.pem",
+                  "ETCD_PEER_KEY_FILE": "etcd.key", "ETCD_PEER_TRUSTED_CA_FILE": "etcd-ca.pem"}
+
+
+def _etcd_env_is_mutual_tls(env: dict[str, str], where: str) -> None:
+    """Clients and peers on https only, certificates required, gen_certs.sh's files."""
+    for key in ("ETCD_LISTEN_CLIENT_URLS", "ETCD_LISTEN_PEER_URLS", "ETCD_INITIAL_CLUSTER"):
+        urls = [u.split("=")[-1] for u in env[key].split(",")]
+        assert all(u.startswith("https://") for u in urls), f"{where}: {key}={env[key]}"
+    assert env["ETCD_CLIENT_CERT_AUTH"] == env["ETCD_PEER_CLIENT_CERT_AUTH"] == "true", where
+    for key, name in ETCD_TLS_FILES.items():
+        assert env[key].rsplit("/", 1)[1] == name, f"{where}: {key}={env[key]}"
+    script = (DEPLOY / "secure" / "gen_certs.sh").read_text()
+    assert "sign etcd etcd" in script and "newca etcd-ca" in script
+
+
+def _known_etcd_flags(env: dict[str, str]) -> None:
+    """Every ETCD_<FLAG> is a flag of the installed etcd (when there is one)."""
+    from antfleet.etcd_local import EtcdMissing, etcd_exe
+
+    try:
+        exe = etcd_exe()
+    except EtcdMissing:
+        return
+    import subprocess
+
+    text = subprocess.run([exe, "--help"], capture_output=True, text=True, timeout=30)
+    flags = set(re.findall(r"--([a-z0-9-]+)", text.stdout + text.stderr))
+    unknown = [k for k in env if k[5:].lower().replace("_", "-") not in flags]
+    assert not unknown, unknown
+
+
+def test_the_etcd_member_template_serves_clients_over_mutual_tls() -> None:
+    """member.env.example: https client and peer URLs, client certificates required, the
+    etcd CA and member certificate gen_certs.sh makes; every variable a real etcd flag."""
+    lines = (DEPLOY / "etcd" / "member.env.example").read_text().splitlines()
+    env = dict(line.split("=", 1) for line in lines if line and not line.startswith("#"))
+    _etcd_env_is_mutual_tls(env, "member.env.example")
+    assert env["ETCD_ADVERTISE_CLIENT_URLS"].startswith("https://")
+    _known_etcd_flags(env)
+
+
+def test_the_ha_dispatcher_unit_presents_the_etcd_client_certificate() -> None:
+    """antfleet-dispatcher-ha: by default --etcd-ca, --etcd-cert and --etcd-key name
+    gen_certs.sh's etcd files; the example journal is etcds://."""
+    path = DEPLOY / "systemd" / "antfleet-dispatcher-ha.service"
+    env = _environment(_unit(path))
+    argv = shlex.split(env["ANTFLEET_ETCD_TLS"])
+    opts = dict(zip(argv[::2], argv[1::2], strict=True))
+    assert {k: v.rsplit("/", 1)[1] for k, v in opts.items()} == {
+        "--etcd-ca": "etcd-ca.pem", "--etcd-cert": "etcd-client.pem",
+        "--etcd-key": "etcd-client.key"}
+    assert "#   ANTFLEET_ETCD=etcds://" in path.read_text()
+    assert env["ANTFLEET_ETCD_AUTH"] == ""  # etcd users: optional, set in antfleet.env
+
+
+def test_compose_ha_runs_etcd_and_the_dispatchers_over_mutual_tls() -> None:
+    """compose-ha.yaml: every member on mutual TLS; the dispatchers on etcds:// with the
+    etcd CA and client certificate; members mount only the etcd files."""
+    import yaml
+
+    doc = yaml.safe_load((DEPLOY / "compose-ha.yaml").read_text())
+    services = doc["services"]
+    members = [s for s in services if s.startswith("etcd-")]
+    assert len(members) == 3
+    for name in members:
+        env = services[name]["environment"]
+        _etcd_env_is_mutual_tls(env, name)
+        assert env["ETCD_ADVERTISE_CLIENT_URLS"] == f"https://{name}:2379"
+        mounts = [v.split(":")[-2] for v in services[name]["volumes"][1:]]
+        assert sorted(mounts) == sorted(f"/etc/antfleet/certs/{n}"
+                                        for n in ("etcd-ca.pem", "etcd.pem", "etcd.key"))
+    for name in ("dispatcher-1", "dispatcher-2"):
+        args = build_parser().parse_args(services[name]["command"])
+        assert args.journal.startswith("etcds://") and args.standby
+        assert (args.etcd_ca, args.etcd_cert, args.etcd_key) == tuple(
+            f"/etc/antfleet/certs/{n}" for n in ("etcd-ca.pem", "etcd-client.pem",
+                                                 "etcd-client.key"))

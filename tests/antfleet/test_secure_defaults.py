@@ -29,7 +29,8 @@ from tests.procs import REPO, endpoint, free_port, spawn, stop, wait_port
 
 DEPLOY = REPO / "deploy"
 JSON5 = sorted(DEPLOY.rglob("*.json5"))
-UNITS = sorted((DEPLOY / "systemd").glob("*.service"))
+ALL_UNITS = sorted((DEPLOY / "systemd").glob("*.service"))
+UNITS = [p for p in ALL_UNITS if "etcd" not in p.name]  # on Zenoh: etcd's own unit is not
 FLEET = DEPLOY / "fleet.toml"
 SHIPPED_ROUTER = DEPLOY / "zenoh" / "router.json5"
 MIB = 1024 * 1024
@@ -117,7 +118,7 @@ def test_shipped_router_configs_listen_on_loopback(tmp_path: Path) -> None:
     env = _unit(DEPLOY / "systemd" / "antfleet-router.service")["Service"]["Environment"]
     assert "ANTFLEET_LISTEN=tls/127.0.0.1:7447" in env
     assert "endpoint = \"tcp/127.0.0.1:7447\"" in FLEET.read_text()
-    for path in [*JSON5, *UNITS, DEPLOY / "fleet.toml"]:
+    for path in [*JSON5, *ALL_UNITS, DEPLOY / "fleet.toml"]:
         # 0.0.0.0 only ever appears in comments that explain how to ask for it.
         code = [line for line in path.read_text().splitlines()
                 if not line.lstrip().startswith(("//", "#"))]
@@ -173,7 +174,7 @@ def test_generated_configs_set_max_message_size(tmp_path: Path, auth: str) -> No
     assert _load_gen_acl().main([str(FLEET), "--auth", auth, "--certs", str(tmp_path / "c"),
                                  "--out", str(tmp_path / "o")]) == 0
     paths = sorted((tmp_path / "o").glob("*.json5"))
-    assert len(paths) == 8
+    assert len(paths) == 9  # router, dispatcher, recorder, vda5050-bridge, client, 4 robots
     for path in paths:
         assert _get(path, router.MAX_MESSAGE_SIZE_PATH) == router.MAX_MESSAGE_SIZE, path.name
 
@@ -300,7 +301,8 @@ def test_gen_certs_keys_are_private(tmp_path: Path) -> None:
     for d in (out, out / "sub"):
         assert _mode(d) == 0o700
         keys = sorted(d.glob("*.key"))
-        assert len(keys) == 9  # ca, router, dispatcher, recorder, client, 4 robots
+        assert len(keys) == 13  # ca, router, dispatcher, recorder, vda5050-bridge, client,
+        # 4 robots; etcd-ca, etcd, etcd-client
         assert {p.name: _mode(p) for p in d.iterdir() if p.is_file()} == {
             p.name: 0o600 for p in d.iterdir() if p.is_file()}
     assert "BEGIN PRIVATE KEY" in stale.read_text()

@@ -175,6 +175,29 @@ def test_only_the_dispatcher_serves_orders(secure_fleet: SecureFleet) -> None:
         assert ask(r1) == []  # robots may not submit orders
 
 
+def test_only_operators_and_the_dispatcher_reach_a_robots_pause(
+        secure_fleet: SecureFleet) -> None:
+    """robots/r1/pause: r1 serves it, the recorder may not (its queryable never answers);
+    the operator (`client`: the fleet lists no clients) and the dispatcher reach r1's,
+    another robot and the bridge reach nothing. (A session's own queryable answers its
+    own queries without the router, so the askers hold none.)"""
+    with ExitStack() as stack:
+        sessions = {who: stack.enter_context(secure_fleet.session(who)) for who in (
+            "dispatcher", "client", "robot-r1", "robot-r2", "vda5050-bridge", "recorder")}
+        for who, answer in (("robot-r1", b"r1"), ("recorder", b"hijacked")):
+            q = sessions[who].declare_queryable(
+                KEYS.robot_pause("r1"), lambda query, a=answer: query.reply(query.key_expr, a))
+            stack.callback(q.undeclare)
+
+        def ask(who: str) -> list[bytes]:
+            return [r.ok.payload.to_bytes() for r in sessions[who].get(
+                KEYS.robot_pause("r1"), payload=b'{"paused": true}', timeout=1.0) if r.ok]
+
+        wait_for(lambda: ask("client") == [b"r1"], 10.0, "r1's answer to the operator")
+        assert ask("dispatcher") == [b"r1"] and ask("client") == [b"r1"]
+        assert ask("robot-r2") == [] and ask("vda5050-bridge") == []
+
+
 def test_cached_plan_and_tokens_pass_the_acl(secure_fleet: SecureFleet) -> None:
     """A late robot gets its cached plan (zenoh-ext history); it holds only its own alive token."""
     import zenoh.ext
@@ -205,6 +228,41 @@ def test_cached_plan_and_tokens_pass_the_acl(secure_fleet: SecureFleet) -> None:
         wait_for(lambda: alive.count(KEYS.robot_alive("r1")) > 0, 10.0, "r1's alive token")
         time.sleep(0.3)
         assert alive.count(KEYS.robot_alive("r2")) == 0
+
+
+def test_the_vda_bridge_speaks_for_every_robot_but_plans_nothing(
+        secure_fleet: SecureFleet) -> None:
+    """vda5050-bridge publishes r1's and r2's states and events and holds their tokens
+    (the dispatcher's credentials may do none of it, as `up --vda5050` once used); its
+    forged plans and fleet status never arrive."""
+    with ExitStack() as stack:
+        dispatcher = stack.enter_context(secure_fleet.session("dispatcher"))
+        recorder = stack.enter_context(secure_fleet.session("recorder"))
+        bridge = stack.enter_context(secure_fleet.session("vda5050-bridge"))
+        watchers = [_subscribe(stack, dispatcher, f"{KEYS.prefix}/**"),
+                    _subscribe(stack, recorder, KEYS.all())]
+        alive = Inbox()
+        watch = dispatcher.liveliness().declare_subscriber(KEYS.robot_alive(), alive,
+                                                           history=True)
+        stack.callback(watch.undeclare)
+        for rid in ("r1", "r2"):
+            stack.callback(bridge.liveliness().declare_token(KEYS.robot_alive(rid)).undeclare)
+            _until_received(bridge.put, watchers, KEYS.robot_state(rid), b"bridged",
+                            f"{rid}'s state from the bridge")
+            _until_received(bridge.put, watchers, KEYS.robot_events(rid), b"bridged",
+                            f"{rid}'s events from the bridge")
+        for _ in range(NEGATIVE_ROUNDS):
+            bridge.put(KEYS.robot_plan("r1"), b"forged")
+            bridge.put(KEYS.fleet_status(), b"forged")
+            dispatcher.put(KEYS.robot_state("r2"), b"as-dispatcher")  # its own sub hears it
+            time.sleep(ROUND_S)
+        _until_received(bridge.put, watchers, KEYS.robot_state("r1"), b"bridged-after",
+                        "r1's state from the bridge after the forgeries")
+        wait_for(lambda: alive.count(KEYS.robot_alive("r1")) > 0
+                 and alive.count(KEYS.robot_alive("r2")) > 0, 10.0, "the bridge's tokens")
+        time.sleep(0.2)
+        assert [w.count(payload=b"forged") for w in watchers] == [0, 0]
+        assert watchers[1].count(payload=b"as-dispatcher") == 0
 
 
 def test_real_agent_runs_under_its_robot_credentials(secure_fleet: SecureFleet,

@@ -321,3 +321,71 @@ def test_a_peer_state_from_the_future_is_ignored() -> None:
     real = forged.model_copy(update={"stamp": 0.1})
     r1.on_peer_state(real.to_bytes())
     assert r1.peers["r2"].state == real
+
+
+def test_plans_of_a_deposed_dispatchers_epoch_are_dropped() -> None:
+    """Once a plan of epoch 7 was seen (own or a peer's), an epoch-5 plan is dropped whatever
+    its id: no adoption, no event, no acknowledgement; a republished plan teaches the epoch."""
+    cfg = _fleet(("r1", 0), ("r2", 1))
+    core = AgentCore(cfg, "r1", Pose2D(x=1.0, y=1.0), 0.0)
+    kin = cfg.robot("r1").kinematics
+    old = timed_plan("r1", [(1.2, 1.0), (4.0, 1.0)], 0.0, 0.0, kin, plan_id="r1.a",
+                     revision=3).model_copy(update={"epoch": 5})
+    assert _kinds(core.on_own_plan(old.to_bytes())) == [EventKind.PLAN_ACCEPTED]
+    # The new leader republishes the same plan under its epoch: stale, but epoch 7 learnt.
+    assert core.on_own_plan(old.model_copy(update={"epoch": 7}).to_bytes()) == []
+    assert core.follower.epoch == 7
+    from schemas.robot import DoneAck
+
+    deposed = timed_plan("r1", [(1.2, 1.0), (2.0, 3.0)], 0.0, 0.5, kin, plan_id="r1.a",
+                         revision=4).model_copy(update={
+                             "epoch": 5, "done_ack": DoneAck(incarnation="x", seq=1)})
+    assert core.on_own_plan(deposed.to_bytes()) == []
+    assert core.follower.old_epoch == 1 and "epoch 5" in core.follower.dropped
+    core.tick(0.5)
+    assert (core.state_message(0.5).plan_id, core.state_message(0.5).revision) == ("r1.a", 3)
+    # Learnt from a peer's plan too: an epoch-8 plan of r2 makes epoch-7 plans of r1 stale.
+    peer = timed_plan("r2", [(9.0, 9.0), (9.0, 8.0)], 0.0, 0.5, kin, plan_id="r2.b",
+                      revision=9).model_copy(update={"epoch": 8})
+    core.on_peer_plan(peer.to_bytes(), "r2")
+    new = deposed.model_copy(update={"plan_id": "r1.b", "revision": 10, "epoch": 7})
+    assert core.on_own_plan(new.to_bytes()) == [] and core.follower.old_epoch == 2
+    newer = new.model_copy(update={"epoch": 8})
+    assert _kinds(core.on_own_plan(newer.to_bytes())) == [EventKind.PLAN_ACCEPTED]
+
+
+def test_a_paused_robot_brakes_holds_and_finishes_its_task_once_resumed() -> None:
+    """An operator's pause mid-run: the robot decelerates within its kinematics, stands
+    still in mode waiting with `paused` for as long as the pause lasts, and on resume
+    drives on and serves its task (late by about the pause: the plan's clock ran on)."""
+    cfg = _fleet(("r1", 0))
+    kin = cfg.robot("r1").kinematics
+    core = AgentCore(cfg, "r1", Pose2D(x=0.0, y=0.0), 0.0)
+    plan = timed_plan("r1", [(0.0, 0.0), (10.0, 0.0)], 0.0, 0.0, kin, tasks=[(1, 0.0, 1.0)])
+    core.on_own_plan(plan.to_bytes())
+    t, states, events = 0.0, [], []
+
+    def run(until: float) -> None:
+        nonlocal t
+        while t < until - 1e-9:
+            t += 0.1
+            out = core.tick(t)
+            events.extend(out.events)
+            assert out.state is not None
+            states.append(out.state)
+
+    run(3.0)
+    assert core.motion.speed > 0.3
+    assert core.set_paused(True) and not core.set_paused(True)  # idempotent
+    stop_by = 3.0 + core.motion.speed / kin.max_decel + 0.2  # braking time, 2 ticks margin
+    run(10.0)
+    held = [s for s in states if s.stamp >= stop_by]
+    assert held and {(s.pose.x, s.speed, s.mode, s.paused) for s in held} == {
+        (held[0].pose.x, 0.0, RobotMode.WAITING, True)}
+    assert held[0].pose.x < 10.0 - 1.0  # stopped on its way, not at the station
+    assert not any(e.kind == EventKind.TASK_ARRIVED for e in events)
+    assert core.set_paused(False)
+    run(25.0)
+    done = [e for e in events if e.kind == EventKind.TASK_DONE]
+    assert len(done) == 1 and done[0].stamp > plan.waypoints[-1].t + 5.0
+    assert not states[-1].paused and core.motion.x == pytest.approx(10.0)

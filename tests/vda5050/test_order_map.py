@@ -233,13 +233,13 @@ def test_a_revision_that_keeps_the_base_is_stitched(stamper: HeaderStamper,
 
 @pytest.mark.parametrize("tail, base_end, tasks, why", [
     ([(1.0, 0.5, 0.0)], 2, (), "leaves the released base"),
-    ([(1.5, 0.0, 0.0), (2.0, 0.0, 0.0), (2.5, 0.0, 0.0)], 1, (), "stops at"),
+    ([(1.5, 0.0, 3.0), (2.0, 0.0, 0.0), (2.5, 0.0, 0.0)], 1, (), "holds at"),
     ([(1.5, 0.0, 0.0), (2.0, 0.0, 0.0)], 3, [("o9", "t9", 1)], "actions on released node"),
 ])
 def test_a_changed_base_needs_cancel_and_a_new_order(
         stamper: HeaderStamper, schema_valid: Check, tail: list[Point], base_end: int,
         tasks: list[tuple[str, str, int]], why: str) -> None:
-    """Another route, a stop before the decision point or new actions on released nodes:
+    """Another route, a wait before the decision point or new actions on released nodes:
     stitching refuses, and the replacement is a cancelOrder plus a fresh order."""
     plan = make_plan(line(6))
     order, track = new_order(plan, 4, stamper.stamp(Topic.ORDER, NOW), SETTINGS)
@@ -256,6 +256,21 @@ def test_a_changed_base_needs_cancel_and_a_new_order(
     assert [a.actionType for a in cancel.actions] == ["cancelOrder"]
     assert fresh.orderId == "r1.inc7.3" != order.orderId
     assert (fresh.orderUpdateId, fresh.nodes[0].sequenceId, t2.order_update_id) == (0, 0, 0)
+
+
+def test_a_plan_granting_less_but_driving_through_the_base_is_stitched(
+        stamper: HeaderStamper) -> None:
+    """A revision granted only to a node before the released decision point, driving
+    through the rest: the base cannot shrink, the AGV arrives no sooner than driving, so
+    the update keeps the decision point (and the horizon follows it)."""
+    plan = make_plan(line(8))
+    _, track = new_order(plan, 4, stamper.stamp(Topic.ORDER, NOW), SETTINGS)
+    new = _revision(make_plan(line(3)), 1, line(8)[3:], revision=3)
+    assert base_change(track, new, 1, last_node_sequence_id=2) is None
+    upd, t2 = stitch(track, new, 1, stamper.stamp(Topic.ORDER, NOW), SETTINGS,
+                     last_node_sequence_id=2)
+    assert upd.nodes[0].nodeId == node_id(2.0, 0) and not any(n.released for n in upd.nodes[1:])
+    assert t2.decision_node.nodeId == node_id(2.0, 0)
 
 
 def test_a_plan_starting_off_the_base_is_a_change(stamper: HeaderStamper) -> None:
@@ -328,3 +343,52 @@ def test_random_plans_give_valid_orders(steps: list[tuple[tuple[float, float], f
     held = {n.sequenceId: [a.actionId for a in n.actions] for o in orders for n in o.nodes}
     assert sorted(a for ids in held.values() for a in ids) == sorted(f"o1:t{w}"
                                                                      for w in task_wps)
+
+
+def test_a_plan_from_a_lead_point_on_a_released_edge_is_stitched(
+        stamper: HeaderStamper, schema_valid: Check) -> None:
+    """A moving robot's replan starts at a lead point ahead of it, between two released
+    nodes: aligned from the edge's start, it is an update, not a cancel; twice in a row
+    too (the robot still on that edge), and from an edge a little ahead of the AGV's last
+    node. Off the edge, onto another node, or too far ahead, it is not."""
+    plan = make_plan(line(8))
+    order, track = new_order(plan, 5, stamper.stamp(Topic.ORDER, NOW), SETTINGS)
+    # The AGV passed x = 1.0 (node 2, sequenceId 4) and drives to 1.5.
+    lead = make_plan([(1.2, 0.0, 0.0), *line(8)[3:]], revision=4)
+    assert base_change(track, lead, 4, last_node_sequence_id=4) is None
+    upd, t2 = stitch(track, lead, 5, stamper.stamp(Topic.ORDER, NOW), SETTINGS,
+                     last_node_sequence_id=4)
+    schema_valid("order", upd)
+    _check_stitched(order, track, upd)
+    assert (upd.orderId, upd.orderUpdateId) == (order.orderId, 1)
+    assert [(n.nodeId, n.sequenceId) for n in upd.nodes] == [
+        (node_id(2.5, 0), 10), (node_id(3.0, 0), 12), (node_id(3.5, 0), 14)]
+    # The track keeps the edge's start node for the lead point (at its position), so the
+    # same plan stitches on as its holds pass.
+    assert (t2.nodes[0].nodeId, t2.stops[0].node_id, t2.stops[0].x, t2.stops[0].first) == (
+        node_id(1.0, 0), node_id(1.0, 0), 1.0, 0)
+    assert base_change(t2, lead, 5, last_node_sequence_id=4) is None
+    again = make_plan([(1.4, 0.0, 0.0), *line(8)[3:]], revision=5)
+    assert base_change(t2, again, 5, last_node_sequence_id=4) is None
+    off = make_plan([(1.2, 0.2, 0.0), *line(8)[3:]], revision=6)
+    assert "not on the released base" in str(base_change(t2, off, 4, last_node_sequence_id=4))
+    skip = make_plan([(1.2, 0.0, 0.0), *line(8)[4:]], revision=7)
+    assert base_change(t2, skip, 4, last_node_sequence_id=4) is not None
+    # Ahead of the AGV (the dispatcher extrapolates): within AHEAD_M along the base, yes.
+    ahead = make_plan([(2.2, 0.0, 0.0), *line(8)[5:]], revision=8)
+    assert base_change(t2, ahead, 3, last_node_sequence_id=4) is None
+    far = make_plan([(3.2, 0.0, 0.0), *line(8)[7:]], revision=9)
+    assert base_change(t2, far, 1, last_node_sequence_id=4) is not None
+
+
+def test_removed_work_names_the_unended_task_actions_a_plan_drops(
+        stamper: HeaderStamper) -> None:
+    """Base or horizon alike; an action the AGV ended is no removed work."""
+    from vda5050.order_map import removed_work
+
+    plan = make_plan(line(6), tasks=[("o1", "a", 1), ("o1", "b", 4), ("o2", "c", 5)])
+    _, track = new_order(plan, 2, stamper.stamp(Topic.ORDER, NOW), SETTINGS)
+    keep_c = plan.model_copy(update={"revision": 1, "tasks": plan.tasks[2:]})
+    assert removed_work(track, keep_c) == ["o1:a", "o1:b"]
+    assert removed_work(track, keep_c, ended={"o1:a"}) == ["o1:b"]
+    assert removed_work(track, plan) == []
