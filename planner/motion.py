@@ -6,6 +6,11 @@ rate between runs, so turning is never free (paper f3/f4). The schedule the
 dispatcher publishes, the leg tables (planner.legs, compiled) and the agent's
 simulation (`RunProfile`, which also starts a run at speed) all come from
 `trapezoid` and `wrap_angle` here; the angle and same-place conventions live here too.
+
+Blended plans (issue 20) add arcs: a run then goes on through moves whose tangents
+meet, slowing for each arc to what the yaw-rate and lateral-acceleration limits
+allow (the curve section below, `CurveProfile` for the agent). Paths without arcs
+are timed by the straight model alone, unchanged.
 """
 
 from __future__ import annotations
@@ -193,9 +198,9 @@ def distance_at_time(t: float, length: float, kin: Kinematics) -> tuple[float, f
 # an arc by the yaw-rate and lateral-acceleration limits (`curve_speed`), and the run's
 # profile is the fastest one under those caps, the acceleration and the deceleration
 # (`boundary_speeds`, then one `piece_profile` per move). Every function down to
-# `curve_schedule` is jitable (plain arithmetic; planner.legs registers `JITABLE`
-# with numba and compiles callers), so the leg tables, the schedule and the agents
-# share the arithmetic.
+# `curve_schedule` is jitable (plain arithmetic; planner.jitable registers `JITABLE`
+# with numba, and planner.legs and planner.blending compile callers), so the leg
+# tables, the schedule and the agents share the arithmetic.
 
 
 def move_shape(ax: float, ay: float, bx: float, by: float,
@@ -344,7 +349,7 @@ def curve_schedule(xy: np.ndarray, kappa: np.ndarray, theta0: float, vmax: float
 
 JITABLE = (wrap_angle, move_shape, move_point, curve_speed, boundary_speeds, piece_profile,
            piece_at, piece_time_at, curve_schedule)
-"""What numba must know as jitable before it compiles a caller of these (planner.legs)."""
+"""What numba must know as jitable before it compiles a caller of these (planner.jitable)."""
 
 
 @dataclass(frozen=True)

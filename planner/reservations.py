@@ -3,8 +3,9 @@
 Method: prioritised planning with waits (Erdmann & Lozano-Perez 1987; Silver's
 cooperative A* without the search). Robots are taken in priority order; each
 robot's timed path, built by the motion model (`planner.motion`: turn in place,
-then rest-to-rest straight runs), is checked against the reservations of every
-robot before it: positions are sampled every `dt` fleet seconds, each robot is
+then rest-to-rest runs, straight or, on blended plans, through arcs), is checked
+against the reservations of every robot before it: positions are sampled every
+`dt` fleet seconds, each robot is
 its footprint's bounding circle, and two robots conflict when their centres come
 closer than the sum of the radii plus `margin`. A conflict is resolved by making
 the lower-priority robot hold at the last point it stood at (or passed) before
