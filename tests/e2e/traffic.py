@@ -9,6 +9,7 @@ overlapped (separating axes on interpolated poses, not the fcl the robots use).
 
 from __future__ import annotations
 
+import bisect
 import math
 import time
 from collections.abc import Sequence
@@ -124,20 +125,30 @@ def recorded_states(run: Path) -> dict[str, list[RobotState]]:
     return out
 
 
-def pose_at(states: Sequence[RobotState], t: float) -> tuple[float, float, float] | None:
-    """A robot's pose at fleet time `t`, linearly interpolated between its reports."""
-    for a, b in zip(states, states[1:], strict=False):
-        if a.stamp <= t <= b.stamp:
-            f = 0.0 if b.stamp == a.stamp else (t - a.stamp) / (b.stamp - a.stamp)
-            dth = math.remainder(b.pose.theta - a.pose.theta, 2 * math.pi)
-            return (a.pose.x + f * (b.pose.x - a.pose.x), a.pose.y + f * (b.pose.y - a.pose.y),
-                    a.pose.theta + f * dth)
-    return None
+def pose_at(states: Sequence[RobotState], t: float,
+            stamps: Sequence[float] | None = None) -> tuple[float, float, float] | None:
+    """A robot's pose at fleet time `t`, linearly interpolated between its reports (sorted
+    by stamp; `stamps`, their stamps, saves building the list on every call).
+
+    The first pair of reports around `t`, found by bisection: a scan per call made the
+    eight-robot scenario's check quadratic, minutes of the test under load."""
+    stamps = [s.stamp for s in states] if stamps is None else stamps
+    k = bisect.bisect_left(stamps, t) - 1  # the last report before t ...
+    if k < 0 and stamps and stamps[0] == t:
+        k = 0  # ... or the first, when t is its stamp
+    if k < 0 or k + 1 >= len(states):
+        return None
+    a, b = states[k], states[k + 1]
+    f = 0.0 if b.stamp == a.stamp else (t - a.stamp) / (b.stamp - a.stamp)
+    dth = math.remainder(b.pose.theta - a.pose.theta, 2 * math.pi)
+    return (a.pose.x + f * (b.pose.x - a.pose.x), a.pose.y + f * (b.pose.y - a.pose.y),
+            a.pose.theta + f * dth)
 
 
 def separation(run: Path, cfg: FleetConfig) -> Separation:
     """Pairwise footprint checks at every recorded state of either robot of each pair."""
     states = recorded_states(run)
+    stamps = {rid: [s.stamp for s in sts] for rid, sts in states.items()}
     checks, closest, bad = 0, math.inf, []
     ids = sorted(states)
     for i, a in enumerate(ids):
@@ -145,7 +156,7 @@ def separation(run: Path, cfg: FleetConfig) -> Separation:
             fa, fb = cfg.robot(a).footprint, cfg.robot(b).footprint
             for me, other, fm, fo in ((a, b, fa, fb), (b, a, fb, fa)):
                 for s in states[me]:
-                    q = pose_at(states[other], s.stamp)
+                    q = pose_at(states[other], s.stamp, stamps[other])
                     if q is None:
                         continue
                     p = (s.pose.x, s.pose.y, s.pose.theta)
